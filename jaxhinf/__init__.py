@@ -1,0 +1,46 @@
+"""jaxhinf: data-driven H-infinity norm estimation and data-driven control with JAX kernels.
+
+Importing jaxhinf enables 64-bit floats in JAX (``jax_enable_x64``): the H-infinity norm of
+lightly damped systems needs them. Set ``JAXHINF_X64=0`` before the import to keep JAX's default.
+"""
+
+import os as _os
+from importlib.metadata import PackageNotFoundError as _NotFound
+from importlib.metadata import version as _version
+
+import jax as _jax
+
+if _os.environ.get("JAXHINF_X64", "1") != "0":
+    _jax.config.update("jax_enable_x64", True)
+
+from . import kernels as kernels
+from ._errors import IllPosedError as IllPosedError
+from ._errors import JaxhinfError as JaxhinfError
+from ._errors import NonFiniteError as NonFiniteError
+from ._errors import SampleTimeError as SampleTimeError
+from ._errors import ShapeError as ShapeError
+from ._errors import SolverError as SolverError
+from ._errors import UnstableSystemError as UnstableSystemError
+from ._freqresp import freqresp as freqresp
+from ._freqresp import sigma_max as sigma_max
+from ._hinf import HinfResult as HinfResult
+from ._hinf import hinf_norm as hinf_norm
+from ._interconnect import append as append
+from ._interconnect import feedback as feedback
+from ._interconnect import lft as lft
+from ._interconnect import parallel as parallel
+from ._interconnect import series as series
+from ._lifted import lifted_matrix as lifted_matrix
+from ._lifted import markov as markov
+from ._lifted import simulate as simulate
+from ._lifted import toeplitz_matvec as toeplitz_matvec
+from ._lifted import toeplitz_rmatvec as toeplitz_rmatvec
+from ._system import StateSpace as StateSpace
+from ._system import as_statespace as as_statespace
+from ._system import c2d as c2d
+from ._system import is_stable as is_stable
+
+try:
+    __version__ = _version("jaxhinf")
+except _NotFound:  # pragma: no cover - running from a source tree without installation
+    __version__ = "0.0.0+unknown"

@@ -1,0 +1,157 @@
+"""Model-based H-infinity norm: SLICOT AB13DD (the reference) and a batched JAX path."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+import numpy as np
+
+from . import kernels
+from ._checks import check_choice, check_positive_int, is_concrete
+from ._errors import SolverError
+from ._system import StateSpace, as_statespace, is_stable
+
+
+class HinfResult(NamedTuple):
+    """H-infinity norm of a system (or a batch of systems).
+
+    Attributes
+    ----------
+    gamma : peak of the largest singular value over frequency (``inf`` if unstable).
+    frequency : frequency of the peak, rad/sample (discrete) or rad/s (continuous); ``nan``
+        if unstable.
+    frequency_hz : the same in Hz when the sample time is known (``dt`` of the system;
+        for continuous time ``frequency / 2 pi``).
+    stable : whether each system is asymptotically stable.
+    method : ``"slicot"`` or ``"grid"``.
+    """
+
+    gamma: np.ndarray
+    frequency: np.ndarray
+    frequency_hz: np.ndarray
+    stable: np.ndarray
+    method: str
+
+
+def _slicot_one(A, B, C, D, discrete: bool, tol: float):
+    import slycot
+
+    n, m, p = A.shape[0], B.shape[1], C.shape[0]
+    if n == 0:
+        return float(np.linalg.norm(D, 2)) if D.size else 0.0, 0.0
+    try:
+        gpeak, fpeak = slycot.ab13dd(
+            "D" if discrete else "C", "I", "S", "D", n, m, p, A, np.eye(n), B, C, D, tol
+        )
+    except Exception as err:  # slycot raises its own arithmetic/value errors
+        raise SolverError(f"SLICOT AB13DD failed: {err}") from err
+    return float(gpeak), float(fpeak)
+
+
+def _frequency_grid(poles: np.ndarray, discrete: bool, n_grid: int) -> np.ndarray:
+    """A grid that resolves every resonance: uniform + logarithmic + points around each pole."""
+    offsets = np.array([-3.0, -1.5, -0.75, -0.25, 0.0, 0.25, 0.75, 1.5, 3.0])
+    if discrete:
+        base = np.concatenate(
+            [np.linspace(0, np.pi, n_grid // 2), np.geomspace(1e-6 * np.pi, np.pi, n_grid // 2)]
+        )
+        theta = np.abs(np.angle(poles))
+        width = np.maximum(np.abs(1 - np.abs(poles)), 1e-12)
+        near = theta[..., :, None] + offsets * width[..., :, None]
+        near = np.clip(near, 0.0, np.pi)
+    else:
+        mag = np.abs(poles) if poles.size else np.ones(poles.shape[:-1] + (1,))
+        lo = np.maximum(np.min(mag, axis=-1, initial=np.inf), 1e-8) * 1e-3
+        hi = np.maximum(np.max(mag, axis=-1, initial=0.0), 1e-8) * 1e3
+        u = np.linspace(0.0, 1.0, n_grid - 1)
+        base = np.concatenate(
+            [np.zeros(np.shape(lo) + (1,)), lo[..., None] * (hi / lo)[..., None] ** u], axis=-1
+        )
+        near = (
+            np.abs(poles.imag)[..., :, None]
+            + offsets * np.maximum(np.abs(poles.real), 1e-12)[..., :, None]
+        )
+        near = np.clip(near, 0.0, None)
+    near = near.reshape(near.shape[:-2] + (-1,))
+    batch = np.broadcast_shapes(np.shape(base)[:-1], near.shape[:-1])
+    return np.concatenate(
+        [
+            np.broadcast_to(base, batch + base.shape[-1:]),
+            np.broadcast_to(near, batch + near.shape[-1:]),
+        ],
+        axis=-1,
+    )
+
+
+def hinf_norm(
+    sys: StateSpace,
+    method: str = "auto",
+    tol: float = 1e-12,
+    n_grid: int = 2048,
+) -> HinfResult:
+    """H-infinity norm ``max_w sigma_max(G(e^{jw}))`` of a stable system and its peak frequency.
+
+    Parameters
+    ----------
+    sys : a system or a batch of systems (discrete or continuous time).
+    method : ``"slicot"`` (SLICOT AB13DD through slycot: the model-based ground truth),
+        ``"grid"`` (batched JAX path: a grid with points around every pole, then golden-section
+        refinement of the largest local maxima) or ``"auto"`` (SLICOT for a single system, the
+        grid for a batch).
+    tol : relative tolerance passed to AB13DD.
+    n_grid : base grid size of the JAX path (pole-adapted points are added).
+
+    Returns
+    -------
+    HinfResult
+        ``gamma`` is ``inf`` (and ``frequency`` ``nan``) for unstable systems: their
+        H-infinity norm is unbounded even when the L-infinity norm is finite.
+
+    Notes
+    -----
+    ``control.system_norm`` was seen to return ``inf`` for stable systems with poles close to
+    the unit circle; this calls AB13DD directly with equilibration and checks stability itself.
+
+    Examples
+    --------
+    >>> import jaxhinf as jh
+    >>> g = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]])
+    >>> round(float(jh.hinf_norm(g).gamma), 12)
+    2.0
+    """
+    sys = as_statespace(sys)
+    check_choice("method", method, ("auto", "slicot", "grid"))
+    n_grid = check_positive_int("n_grid", n_grid, minimum=8)
+    if not is_concrete(sys.A):
+        raise TypeError(
+            "hinf_norm needs concrete matrices; call jaxhinf.kernels.peak_gain inside jit"
+        )
+    batch = sys.batch_shape
+    if method == "auto":
+        method = "grid" if batch else "slicot"
+    stable = np.asarray(is_stable(sys))
+    discrete = sys.dt is not None
+    if method == "slicot":
+        mats = [
+            np.broadcast_to(np.asarray(X, np.float64), batch + X.shape[-2:])
+            for X in (sys.A, sys.B, sys.C, sys.D)
+        ]
+        gamma = np.empty(batch)
+        freq = np.empty(batch)
+        for idx in np.ndindex(batch):
+            gamma[idx], freq[idx] = _slicot_one(*(M[idx] for M in mats), discrete, tol)
+    else:
+        poles = np.asarray(sys.poles()) if sys.n_states else np.zeros(batch + (0,))
+        w = _frequency_grid(np.broadcast_to(poles, batch + poles.shape[-1:]), discrete, n_grid)
+        g, f = kernels.peak_gain(sys.A, sys.B, sys.C, sys.D, jnp.asarray(w), discrete=discrete)
+        gamma, freq = np.asarray(g, np.float64), np.asarray(f, np.float64)
+    gamma = np.where(stable, gamma, np.inf)
+    freq = np.where(stable, np.abs(freq), np.nan)
+    if discrete:
+        freq_hz = freq / (2 * np.pi * sys.dt)
+    else:
+        freq_hz = freq / (2 * np.pi)
+    if not batch:
+        gamma, freq, freq_hz, stable = (np.asarray(x)[()] for x in (gamma, freq, freq_hz, stable))
+    return HinfResult(gamma, freq, freq_hz, stable, method)

@@ -1,0 +1,191 @@
+"""Lifted (Toeplitz) finite-time representation and exact simulation at the user boundary.
+
+Oomen et al. (2014), (13) and (18): on ``N`` samples a system with ``q`` inputs and ``p`` outputs
+is the block lower-triangular Toeplitz matrix of its Markov parameters acting on the stacked
+signal; its transpose is applied by time reversal, (15) and (19)-(21).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import kernels
+from ._checks import check_choice, check_finite, check_ndim, check_positive_int
+from ._errors import SampleTimeError, ShapeError
+from ._system import StateSpace, as_statespace
+
+SIMULATION_METHODS = ("auto", "scan", "lifted", "fft", "dense")
+
+
+def _discrete(sys, name: str = "sys") -> StateSpace:
+    sys = as_statespace(sys)
+    if sys.dt is None:
+        raise SampleTimeError(
+            f"{name} must be a discrete-time system; discretize it first with jaxhinf.c2d"
+        )
+    return sys
+
+
+def markov(sys: StateSpace, N: int) -> jax.Array:
+    """Markov parameters ``h_0 = D``, ``h_k = C A^{k-1} B`` for ``k < N``: shape ``(..., N, p, q)``.
+
+    Examples
+    --------
+    >>> import jaxhinf as jh
+    >>> g = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]])
+    >>> jh.markov(g, 4)[:, 0, 0].tolist()
+    [0.0, 1.0, 0.5, 0.25]
+    """
+    sys = _discrete(sys)
+    N = check_positive_int("N", N)
+    return kernels.markov(sys.A, sys.B, sys.C, sys.D, N)
+
+
+def _markov_arg(name: str, h) -> jax.Array:
+    h = jnp.asarray(h)
+    check_ndim(name, h, 3, "(..., N, p, q) (Markov parameters)")
+    check_finite(name, h)
+    return h
+
+
+def lifted_matrix(sys_or_markov, N: int) -> jax.Array:
+    """The ``(p N) x (q N)`` block lower-triangular Toeplitz matrix of (13)/(18).
+
+    Channel-major layout: block ``(i, j)`` is the ``N x N`` Toeplitz matrix of ``h[:, i, j]``,
+    so it multiplies ``u.reshape(..., q * N)`` for ``u`` of shape ``(..., q, N)``.
+
+    Parameters
+    ----------
+    sys_or_markov : a discrete-time system, or Markov parameters ``(..., Nh, p, q)``.
+    N : number of samples.
+
+    Examples
+    --------
+    >>> import jaxhinf as jh
+    >>> g = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[1.0]])
+    >>> jh.lifted_matrix(g, 3).tolist()
+    [[1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.5, 1.0, 1.0]]
+    """
+    N = check_positive_int("N", N)
+    if isinstance(sys_or_markov, jax.Array | np.ndarray):
+        h = _markov_arg("sys_or_markov", sys_or_markov)
+    else:
+        h = markov(sys_or_markov, N)
+    return kernels.lifted_matrix(h, N)
+
+
+def _signal_arg(name: str, x, channels: int, what: str) -> jax.Array:
+    x = jnp.asarray(x)
+    check_ndim(name, x, 2, f"(..., {what}, N)")
+    if x.shape[-2] != channels:
+        raise ShapeError(
+            f"{name} must have {channels} {what} channels (shape (..., {channels}, N)), got {x.shape}"
+        )
+    check_finite(name, x)
+    return x
+
+
+def toeplitz_matvec(h, u, method: str = "fft") -> jax.Array:
+    """Apply the lifted operator of Markov parameters ``h`` (..., Nh, p, q) to ``u`` (..., q, N).
+
+    Exact linear convolution (zero initial state); batch dimensions broadcast. ``h`` may be
+    computed (:func:`markov`) or measured (an estimated impulse response).
+
+    Examples
+    --------
+    >>> import jaxhinf as jh
+    >>> h = jh.markov(jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]]), 8)
+    >>> jh.toeplitz_matvec(h, [[1.0, 0.0, 0.0]]).tolist()
+    [[0.0, 1.0, 0.5]]
+    """
+    h = _markov_arg("h", h)
+    u = _signal_arg("u", u, h.shape[-1], "input")
+    check_choice("method", method, ("fft", "dense"))
+    return kernels.toeplitz_matvec(h, u, method)
+
+
+def toeplitz_rmatvec(h, y, method: str = "fft") -> jax.Array:
+    """Apply the transposed lifted operator to ``y`` (..., p, N) by time reversal, (15), (19)-(21).
+
+    ``x = T_qN T(h~) T_pN y``: reverse ``y`` in time, filter it with the transposed system
+    (``h~[k] = h[k]^T``), reverse the result. Returns ``(..., q, N)``.
+
+    Examples
+    --------
+    >>> import jaxhinf as jh
+    >>> h = jh.markov(jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]]), 8)
+    >>> jh.toeplitz_rmatvec(h, [[0.0, 0.0, 1.0]]).tolist()
+    [[0.5, 1.0, 0.0]]
+    """
+    h = _markov_arg("h", h)
+    y = _signal_arg("y", y, h.shape[-2], "output")
+    check_choice("method", method, ("fft", "dense"))
+    return kernels.toeplitz_rmatvec(h, y, method)
+
+
+def _auto_method(N: int, n_states: int) -> str:
+    # Measured on CPU (bench/simulation.py): the dense product wins only for very short records;
+    # the block-lifted recursion is fastest otherwise and its cost does not grow with log N.
+    if N <= 64:
+        return "dense"
+    return "lifted"
+
+
+def simulate(
+    sys: StateSpace,
+    u,
+    x0=None,
+    method: str = "auto",
+    block_length: int | None = None,
+) -> jax.Array:
+    """Exact response of a discrete-time system to ``u`` (..., q, N), from rest or from ``x0``.
+
+    Parameters
+    ----------
+    sys : discrete-time system; its batch dimensions broadcast against those of ``u``/``x0``.
+    u : (..., q, N) input signals.
+    x0 : (..., n) initial state; ``None`` is the system at rest (the finite-time operator (13)).
+    method : ``"scan"`` (state recursion), ``"lifted"`` (block-lifted recursion: batched
+        matrix products over chunks of ``block_length`` samples), ``"fft"`` (Toeplitz product
+        by FFT from the Markov parameters), ``"dense"`` (lifted matrix times stacked signal,
+        small ``N``) or ``"auto"``. All are exact to rounding.
+    block_length : chunk length of ``"lifted"`` (default chosen from ``N`` and the order).
+
+    Returns
+    -------
+    y : (..., p, N)
+
+    Examples
+    --------
+    >>> import jaxhinf as jh
+    >>> g = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]])
+    >>> jh.simulate(g, [[1.0, 1.0, 1.0]]).tolist()
+    [[0.0, 1.0, 1.5]]
+    """
+    sys = _discrete(sys)
+    u = _signal_arg("u", u, sys.n_inputs, "input")
+    check_choice("method", method, SIMULATION_METHODS)
+    if x0 is not None:
+        x0 = jnp.asarray(x0)
+        check_ndim("x0", x0, 1, f"(..., {sys.n_states})")
+        if x0.shape[-1] != sys.n_states:
+            raise ShapeError(
+                f"x0 must have shape (..., {sys.n_states}) (one entry per state), got {x0.shape}"
+            )
+        check_finite("x0", x0)
+    try:
+        jnp.broadcast_shapes(sys.batch_shape, u.shape[:-2], () if x0 is None else x0.shape[:-1])
+    except ValueError as err:
+        raise ShapeError(
+            f"batch dimensions do not broadcast: system {sys.batch_shape}, u {u.shape[:-2]}"
+            + ("" if x0 is None else f", x0 {x0.shape[:-1]}")
+        ) from err
+    if block_length is not None:
+        block_length = check_positive_int("block_length", block_length)
+    if method == "auto":
+        method = _auto_method(u.shape[-1], sys.n_states)
+    return kernels.simulate(
+        sys.A, sys.B, sys.C, sys.D, u, x0, method=method, block_length=block_length
+    )

@@ -1,0 +1,248 @@
+"""State-space systems as JAX pytrees, conversions and zero-order-hold discretization."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import kernels
+from ._checks import check_finite, is_concrete
+from ._errors import SampleTimeError, ShapeError
+
+
+def _check_dt(dt):
+    if dt is None:
+        return None
+    if dt is True:  # python-control's "discrete, unspecified sample time"
+        return 1.0
+    if isinstance(dt, bool) or not isinstance(dt, int | float | np.floating | np.integer):
+        raise TypeError(f"dt must be a positive float or None (continuous time), got {dt!r}")
+    if not dt > 0 or not np.isfinite(dt):
+        raise SampleTimeError(f"dt must be a positive finite float or None, got {dt!r}")
+    return float(dt)
+
+
+@jax.tree_util.register_pytree_node_class
+class StateSpace:
+    """Linear time-invariant system ``x+ = A x + B u, y = C x + D u``; a JAX pytree.
+
+    Parameters
+    ----------
+    A : (..., n, n) array
+    B : (..., n, q) array
+    C : (..., p, n) array
+    D : (..., p, q) array
+    dt : float or None
+        Sample time; ``None`` means continuous time (``dx/dt = A x + B u``). The default 1.0 is
+        a discrete-time system with frequencies in rad/sample.
+
+    Leading batch dimensions of the matrices broadcast: one ``StateSpace`` can hold many systems
+    of the same size. The matrices are the pytree leaves and ``dt`` is static, so systems pass
+    through ``jit``, ``vmap`` and ``grad``.
+
+    Examples
+    --------
+    >>> import jaxhinf as jh
+    >>> sys = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]], dt=0.01)
+    >>> sys.shape, sys.n_states
+    ((1, 1), 1)
+    """
+
+    def __init__(self, A, B, C, D, dt: float | None = 1.0):
+        dtype = jnp.result_type(*(jnp.asarray(X) for X in (A, B, C, D)), float)
+        A, B, C, D = (jnp.asarray(X, dtype) for X in (A, B, C, D))
+        for name, X in zip("ABCD", (A, B, C, D)):
+            if X.ndim < 2:
+                raise ShapeError(
+                    f"{name} must be a matrix with shape (..., rows, cols), got shape {X.shape}"
+                )
+        n, q, p = A.shape[-1], B.shape[-1], C.shape[-2]
+        expected = {"A": (n, n), "B": (n, q), "C": (p, n), "D": (p, q)}
+        for name, X in zip("ABCD", (A, B, C, D)):
+            if X.shape[-2:] != expected[name]:
+                raise ShapeError(
+                    f"{name} must have shape (..., {expected[name][0]}, {expected[name][1]}) for a "
+                    f"system with {n} states, {q} inputs and {p} outputs, got {X.shape}"
+                )
+        try:
+            jnp.broadcast_shapes(*(X.shape[:-2] for X in (A, B, C, D)))
+        except ValueError as err:
+            raise ShapeError(
+                f"batch dimensions of A, B, C, D do not broadcast: "
+                f"{[X.shape[:-2] for X in (A, B, C, D)]}"
+            ) from err
+        for name, X in zip("ABCD", (A, B, C, D)):
+            check_finite(name, X)
+        self.A, self.B, self.C, self.D = A, B, C, D
+        self.dt = _check_dt(dt)
+
+    # pytree protocol: unflatten bypasses the checks (leaves may be tracers or sentinels).
+    def tree_flatten(self):
+        return (self.A, self.B, self.C, self.D), self.dt
+
+    @classmethod
+    def tree_unflatten(cls, dt, leaves):
+        obj = object.__new__(cls)
+        obj.A, obj.B, obj.C, obj.D = leaves
+        obj.dt = dt
+        return obj
+
+    @property
+    def n_states(self) -> int:
+        return self.A.shape[-1]
+
+    @property
+    def n_inputs(self) -> int:
+        return self.B.shape[-1]
+
+    @property
+    def n_outputs(self) -> int:
+        return self.C.shape[-2]
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """``(n_outputs, n_inputs)``, like python-control."""
+        return (self.n_outputs, self.n_inputs)
+
+    @property
+    def batch_shape(self) -> tuple[int, ...]:
+        return jnp.broadcast_shapes(*(X.shape[:-2] for X in (self.A, self.B, self.C, self.D)))
+
+    @property
+    def is_discrete(self) -> bool:
+        return self.dt is not None
+
+    def __repr__(self) -> str:
+        batch = f", batch_shape={self.batch_shape}" if self.batch_shape else ""
+        return (
+            f"StateSpace(n_states={self.n_states}, n_inputs={self.n_inputs}, "
+            f"n_outputs={self.n_outputs}, dt={self.dt}{batch})"
+        )
+
+    def __getitem__(self, index) -> StateSpace:
+        """Index the batch dimensions (not the channels)."""
+        batch = self.batch_shape
+        mats = [
+            jnp.broadcast_to(X, batch + X.shape[-2:])[index]
+            for X in (self.A, self.B, self.C, self.D)
+        ]
+        return StateSpace.tree_unflatten(self.dt, mats)
+
+    def to_control(self):
+        """The same system as a ``control.StateSpace`` (unbatched systems only)."""
+        import control
+
+        if self.batch_shape:
+            raise ShapeError(
+                f"to_control needs a single system, this one has batch_shape {self.batch_shape}"
+            )
+        mats = [np.asarray(X) for X in (self.A, self.B, self.C, self.D)]
+        return control.ss(*mats, 0 if self.dt is None else self.dt)
+
+    def poles(self) -> np.ndarray:
+        """Eigenvalues of ``A`` (numpy, batched), shape ``(..., n)``."""
+        return np.linalg.eigvals(np.asarray(self.A))
+
+
+def as_statespace(obj: Any, dt: float | None = None) -> StateSpace:
+    """Convert a python-control, scipy or tuple description into a :class:`StateSpace`.
+
+    Accepts a ``StateSpace`` (returned as is), a ``control.StateSpace`` or
+    ``control.TransferFunction``, a ``scipy.signal`` ``dlti``/``lti`` object, or a tuple
+    ``(A, B, C, D)`` / ``(A, B, C, D, dt)``. ``dt`` overrides the sample time of a tuple
+    (default 1.0 for a 4-tuple).
+
+    Examples
+    --------
+    >>> import control, jaxhinf as jh
+    >>> sys = jh.as_statespace(control.tf([1.0], [1.0, -0.5], 0.1))
+    >>> sys.n_states, sys.dt
+    (1, 0.1)
+    """
+    if isinstance(obj, StateSpace):
+        return obj
+    if isinstance(obj, tuple | list):
+        if len(obj) == 4:
+            return StateSpace(*obj, dt=1.0 if dt is None else dt)
+        if len(obj) == 5:
+            return StateSpace(*obj[:4], dt=obj[4] if dt is None else dt)
+        raise ShapeError(
+            f"a tuple system must be (A, B, C, D) or (A, B, C, D, dt), got length {len(obj)}"
+        )
+    try:
+        import control
+
+        if isinstance(obj, control.TransferFunction):
+            obj = control.ss(obj)
+        if isinstance(obj, control.StateSpace):
+            sys_dt = None if obj.dt in (0, None) else obj.dt
+            return StateSpace(obj.A, obj.B, obj.C, obj.D, dt=sys_dt if dt is None else dt)
+    except ImportError:  # pragma: no cover - control is a core dependency
+        pass
+    import scipy.signal as ss
+
+    if isinstance(obj, ss.dlti | ss.lti):
+        s = obj.to_ss()
+        sys_dt = getattr(obj, "dt", None)
+        return StateSpace(s.A, s.B, s.C, s.D, dt=sys_dt if dt is None else dt)
+    raise TypeError(
+        "expected a jaxhinf.StateSpace, control.StateSpace/TransferFunction, scipy.signal "
+        f"lti/dlti or an (A, B, C, D[, dt]) tuple, got {type(obj).__name__}"
+    )
+
+
+def c2d(sys: StateSpace, dt: float) -> StateSpace:
+    """Zero-order-hold discretization of a continuous-time system (differentiable).
+
+    ``[[Ad, Bd], [0, I]] = expm([[A, B], [0, 0]] dt)``; ``C`` and ``D`` are unchanged.
+
+    Examples
+    --------
+    >>> import jaxhinf as jh
+    >>> sysd = jh.c2d(jh.StateSpace([[-1.0]], [[1.0]], [[1.0]], [[0.0]], dt=None), 0.1)
+    >>> round(float(sysd.A[0, 0]), 6)
+    0.904837
+    """
+    sys = as_statespace(sys)
+    if sys.dt is not None:
+        raise SampleTimeError(f"c2d needs a continuous-time system (dt=None), got dt={sys.dt}")
+    dt = _check_dt(dt)
+    if dt is None:
+        raise SampleTimeError("c2d needs a sample time dt > 0, got None")
+    Ad, Bd = kernels.c2d_zoh(sys.A, sys.B, dt)
+    return StateSpace.tree_unflatten(dt, (Ad, Bd, sys.C, sys.D))
+
+
+def is_stable(sys: StateSpace, margin: float = 0.0) -> np.ndarray | bool:
+    """Asymptotic stability: all poles with ``|z| < 1 - margin`` (discrete) or ``Re s < -margin``.
+
+    Returns a bool, or a boolean array of the batch shape.
+
+    Examples
+    --------
+    >>> import jaxhinf as jh
+    >>> jh.is_stable(jh.StateSpace([[0.999]], [[1.0]], [[1.0]], [[0.0]]))
+    True
+    """
+    sys = as_statespace(sys)
+    if not is_concrete(sys.A):
+        raise TypeError("is_stable needs concrete matrices; call it outside jit")
+    p = sys.poles()
+    if sys.n_states == 0:
+        out = np.ones(sys.A.shape[:-2], bool)
+    elif sys.dt is None:
+        out = np.all(p.real < -margin, axis=-1)
+    else:
+        out = np.all(np.abs(p) < 1.0 - margin, axis=-1)
+    return bool(out) if out.ndim == 0 else out
+
+
+def common_dt(*systems: StateSpace) -> float | None:
+    """The sample time shared by ``systems``; raises :class:`SampleTimeError` if they differ."""
+    dts = {s.dt for s in systems}
+    if len(dts) > 1:
+        raise SampleTimeError(f"systems have different sample times {sorted(dts, key=str)}")
+    return dts.pop()

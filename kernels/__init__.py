@@ -1,0 +1,19 @@
+"""Pure, jitted array kernels of jaxhinf: arrays in, arrays out, batch dimensions first.
+
+Nothing here imports the rest of ``jaxhinf``; the user-facing wrappers (argument checks, systems,
+results) live in ``jaxhinf`` itself.
+"""
+
+from ._batch import broadcast_apply as broadcast_apply
+from ._c2d import c2d_zoh as c2d_zoh
+from ._freqresp import freqresp as freqresp
+from ._freqresp import sigma_max as sigma_max
+from ._hinf_grid import peak_gain as peak_gain
+from ._markov import free_response_core as free_response_core
+from ._markov import markov as markov
+from ._markov import matrix_powers as matrix_powers
+from ._simulate import default_block_length as default_block_length
+from ._simulate import simulate as simulate
+from ._toeplitz import lifted_matrix as lifted_matrix
+from ._toeplitz import toeplitz_matvec as toeplitz_matvec
+from ._toeplitz import toeplitz_rmatvec as toeplitz_rmatvec

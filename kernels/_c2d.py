@@ -1,0 +1,23 @@
+"""Zero-order-hold discretization by one matrix exponential (differentiable)."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from jax.scipy.linalg import expm
+
+
+@jax.jit
+def c2d_zoh(A: jax.Array, B: jax.Array, dt: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """ZOH discretization: ``expm([[A, B], [0, 0]] dt) = [[Ad, Bd], [0, I]]``.
+
+    Batch dimensions of ``A`` and ``B`` broadcast; ``C`` and ``D`` are unchanged by ZOH.
+    """
+    batch = jnp.broadcast_shapes(A.shape[:-2], B.shape[:-2])
+    n, m = A.shape[-1], B.shape[-1]
+    A = jnp.broadcast_to(A, batch + (n, n))
+    B = jnp.broadcast_to(B, batch + (n, m))
+    top = jnp.concatenate([A, B], axis=-1)
+    M = jnp.concatenate([top, jnp.zeros(batch + (m, n + m), top.dtype)], axis=-2)
+    E = expm(M * dt)
+    return E[..., :n, :n], E[..., :n, n:]

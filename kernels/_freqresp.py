@@ -1,0 +1,33 @@
+"""Frequency responses and their largest singular value, batched over systems and points."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+
+@jax.jit
+def freqresp(A: jax.Array, B: jax.Array, C: jax.Array, D: jax.Array, s: jax.Array) -> jax.Array:
+    """``G(s) = C (s I - A)^{-1} B + D`` at complex points ``s`` (..., K) -> (..., K, p, q).
+
+    For a discrete-time system pass ``s = exp(1j * w)`` (``w`` in rad/sample); for a
+    continuous-time one ``s = 1j * w``. Batch dimensions of the matrices and of ``s`` broadcast.
+    """
+    ctype = jnp.result_type(A, B, C, D, s, jnp.complex64)
+    A, B, C, D, s = (jnp.asarray(X, ctype) for X in (A, B, C, D, s))
+    n = A.shape[-1]
+    if n == 0:
+        return jnp.broadcast_to(D[..., None, :, :], s.shape + D.shape[-2:])
+    resolvent = s[..., None, None] * jnp.eye(n, dtype=ctype) - A[..., None, :, :]
+    X = jnp.linalg.solve(
+        resolvent, jnp.broadcast_to(B[..., None, :, :], resolvent.shape[:-1] + B.shape[-1:])
+    )
+    return C[..., None, :, :] @ X + D[..., None, :, :]
+
+
+@jax.jit
+def sigma_max(G: jax.Array) -> jax.Array:
+    """Largest singular value of each matrix of a frequency response ``(..., K, p, q)``."""
+    if G.shape[-1] == 1 or G.shape[-2] == 1:
+        return jnp.sqrt(jnp.sum(jnp.abs(G) ** 2, axis=(-2, -1)))
+    return jnp.linalg.svd(G, compute_uv=False)[..., 0]

@@ -1,0 +1,83 @@
+"""Batched peak of the largest singular value over frequency: grid, then golden-section refine."""
+
+from __future__ import annotations
+
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+
+from ._freqresp import freqresp, sigma_max
+
+_INV_PHI = 0.6180339887498949  # 1 / golden ratio
+
+
+def _gain(A, B, C, D, w, discrete):
+    s = jnp.exp(1j * w) if discrete else 1j * w
+    return sigma_max(freqresp(A, B, C, D, s))
+
+
+def _peak_core(A, B, C, D, w, discrete, n_candidates, n_refine):
+    w = jnp.sort(w)
+    f = _gain(A, B, C, D, w, discrete)
+    K = w.shape[0]
+    left = jnp.concatenate([f[:1], f[:-1]])
+    right = jnp.concatenate([f[1:], f[-1:]])
+    score = jnp.where((f >= left) & (f >= right), f, -jnp.inf)
+    _, idx = jax.lax.top_k(score, min(n_candidates, K))
+    # Each local maximum of the samples brackets a local maximum of the gain between its
+    # neighbours (unimodal there once the grid resolves every resonance; the caller's grid
+    # contains the pole frequencies for that reason).
+    a = w[jnp.clip(idx - 1, 0, K - 1)]
+    b = w[jnp.clip(idx + 1, 0, K - 1)]
+    c = b - _INV_PHI * (b - a)
+    d = a + _INV_PHI * (b - a)
+    fc = _gain(A, B, C, D, c, discrete)
+    fd = _gain(A, B, C, D, d, discrete)
+
+    def step(state, _):
+        a, b, c, d, fc, fd = state
+        go_left = fc > fd  # maximum lies in [a, d]
+        a_new = jnp.where(go_left, a, c)
+        b_new = jnp.where(go_left, d, b)
+        c_new = jnp.where(go_left, b_new - _INV_PHI * (b_new - a_new), d)
+        d_new = jnp.where(go_left, c, a_new + _INV_PHI * (b_new - a_new))
+        x = jnp.where(go_left, c_new, d_new)
+        fx = _gain(A, B, C, D, x, discrete)
+        fc_new = jnp.where(go_left, fx, fd)
+        fd_new = jnp.where(go_left, fc, fx)
+        return (a_new, b_new, c_new, d_new, fc_new, fd_new), None
+
+    (a, b, c, d, fc, fd), _ = jax.lax.scan(step, (a, b, c, d, fc, fd), None, length=n_refine)
+    cand_w = jnp.concatenate([w, c, d])
+    cand_f = jnp.concatenate([f, fc, fd])
+    best = jnp.argmax(cand_f)
+    return cand_f[best], cand_w[best]
+
+
+@partial(jax.jit, static_argnames=("discrete", "n_candidates", "n_refine"))
+def peak_gain(
+    A: jax.Array,
+    B: jax.Array,
+    C: jax.Array,
+    D: jax.Array,
+    w: jax.Array,
+    discrete: bool = True,
+    n_candidates: int = 8,
+    n_refine: int = 80,
+) -> tuple[jax.Array, jax.Array]:
+    """Largest ``sigma_max(G)`` over frequency, starting from the grid ``w`` (..., K).
+
+    The ``n_candidates`` largest local maxima of the sampled gain are refined by golden-section
+    search between their neighbouring grid points (``n_refine`` steps shrink each bracket by
+    ``0.618^n_refine``). Returns ``(gamma, w_peak)`` with the batch shape of the inputs.
+    """
+    batch = jnp.broadcast_shapes(
+        A.shape[:-2], B.shape[:-2], C.shape[:-2], D.shape[:-2], w.shape[:-1]
+    )
+    core = partial(_peak_core, discrete=discrete, n_candidates=n_candidates, n_refine=n_refine)
+    args = [jnp.broadcast_to(M, batch + M.shape[-2:]) for M in (A, B, C, D)]
+    args.append(jnp.broadcast_to(w, batch + w.shape[-1:]))
+    for _ in batch:
+        core = jax.vmap(core)
+    return core(*args)

@@ -1,0 +1,129 @@
+"""Exact simulation of discrete-time state-space systems from a given initial state.
+
+Four algorithms with the same contract ``u (..., q, N), x0 (..., n) -> y (..., p, N)``:
+
+* ``scan``: the state recursion ``x_{k+1} = A x_k + B u_k``, ``y_k = C x_k + D u_k``;
+* ``lifted``: the block-lifted recursion over chunks of ``L`` samples,
+  ``y_b = O_L x_b + T_L u_b`` and ``x_{b+1} = A^L x_b + R_L u_b``, so that almost all work is
+  large matrix products (only an ``N/L``-step scan on the small state remains);
+* ``fft``: the lifted (Toeplitz) product (13)/(18) by FFT from the Markov parameters, plus the
+  free response;
+* ``dense``: the lifted matrix times the stacked signal (small ``N``; a reference).
+"""
+
+from __future__ import annotations
+
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+
+from ._batch import broadcast_apply
+from ._markov import _markov_core, free_response_core, matrix_powers
+from ._toeplitz import toeplitz_matvec
+
+
+def _scan_core(A, B, C, D, u, x0):
+    def step(x, uk):
+        return x @ A.T + uk @ B.T, x @ C.T + uk @ D.T
+
+    _, y = jax.lax.scan(step, x0, jnp.moveaxis(u, -1, 0))  # y: (N, M, p)
+    return jnp.moveaxis(y, 0, -1)
+
+
+def default_block_length(N: int, n_states: int) -> int:
+    """Chunk length of the lifted recursion.
+
+    The products cost about ``p q L + (p + q) n + n^2 / L`` flops per sample: ``L`` a few times
+    the state dimension balances the Toeplitz block against the state update, and 32 or more
+    keeps the sequential scan short and the matrix products large.
+    """
+    return int(min(max(N, 1), max(32, min(128, 4 * n_states))))
+
+
+def _lifted_core(A, B, C, D, u, x0, L):
+    M, q, N = u.shape
+    p, nx = C.shape
+    nb = -(-N // L)
+    if nb * L != N:
+        u = jnp.pad(u, ((0, 0), (0, 0), (0, nb * L - N)))
+    powers = matrix_powers(A, L + 1)  # A^0 .. A^L
+    obs = jnp.einsum("pn,tnm->ptm", C, powers[:L]).reshape(p * L, nx)  # O_L, (p*L, n)
+    # R_L stacked per input sample: column (j, s) is A^{L-1-s} B e_j.
+    reach = jnp.einsum("snm,mq->qsn", powers[L - 1 :: -1][:L], B).reshape(q * L, nx)
+    h = _markov_core(A, B, C, D, L)  # (L, p, q)
+    lag = jnp.arange(L)[:, None] - jnp.arange(L)[None, :]
+    T = jnp.where((lag >= 0)[..., None, None], h[jnp.clip(lag, 0, None)], 0)  # (t, s, p, q)
+    T = jnp.transpose(T, (2, 0, 3, 1)).reshape(p * L, q * L)
+    # Blocks as rows: (M, q, nb, L) -> (M, nb, q*L); a pure reshape in the SISO case.
+    ub = jnp.swapaxes(u.reshape(M, q, nb, L), 1, 2).reshape(M, nb, q * L)
+    w = jnp.swapaxes(ub @ reach, 0, 1)  # (nb, M, n): R_L u_b for every block at once
+    AL_T = powers[L].T
+
+    def step(x, wb):
+        return x @ AL_T + wb, x
+
+    _, X = jax.lax.scan(step, x0, w)  # states at block starts, (nb, M, n)
+    y = ub @ T.T + jnp.swapaxes(X, 0, 1) @ obs.T  # (M, nb, p*L)
+    y = jnp.swapaxes(y.reshape(M, nb, p, L), 1, 2).reshape(M, p, nb * L)
+    return y[..., :N]
+
+
+def _fft_core(A, B, C, D, u, x0, use_x0):
+    h = _markov_core(A, B, C, D, u.shape[-1])
+    y = toeplitz_matvec(h, u, "fft")
+    if use_x0:
+        y = y + free_response_core(A, C, x0, u.shape[-1])
+    return y
+
+
+def _dense_core(A, B, C, D, u, x0, use_x0):
+    h = _markov_core(A, B, C, D, u.shape[-1])
+    y = toeplitz_matvec(h, u, "dense")
+    if use_x0:
+        y = y + free_response_core(A, C, x0, u.shape[-1])
+    return y
+
+
+@partial(jax.jit, static_argnames=("method", "block_length"))
+def simulate(
+    A: jax.Array,
+    B: jax.Array,
+    C: jax.Array,
+    D: jax.Array,
+    u: jax.Array,
+    x0: jax.Array | None = None,
+    method: str = "lifted",
+    block_length: int | None = None,
+) -> jax.Array:
+    """Response of ``x_{k+1} = A x_k + B u_k, y_k = C x_k + D u_k`` to ``u`` from ``x0``.
+
+    Parameters
+    ----------
+    A, B, C, D : system matrices with optional leading batch dimensions.
+    u : (..., q, N) input. Batch dimensions of the system, ``u`` and ``x0`` broadcast.
+    x0 : (..., n) initial state, or ``None`` for the system at rest (the finite-time operator
+        of (13)).
+    method : ``"scan"``, ``"lifted"``, ``"fft"`` or ``"dense"`` (see the module docstring).
+    block_length : chunk length ``L`` of the lifted recursion (default: ``default_block_length``).
+
+    Returns
+    -------
+    y : (..., p, N)
+    """
+    dtype = jnp.result_type(A, B, C, D, u)
+    A, B, C, D, u = (jnp.asarray(X, dtype) for X in (A, B, C, D, u))
+    use_x0 = x0 is not None
+    x0 = jnp.zeros(A.shape[-1], dtype) if x0 is None else jnp.asarray(x0, dtype)
+    if method == "scan":
+        core = _scan_core
+    elif method == "lifted":
+        L = block_length or default_block_length(u.shape[-1], A.shape[-1])
+        core = partial(_lifted_core, L=L)
+    elif method == "fft":
+        core = partial(_fft_core, use_x0=use_x0)
+    elif method == "dense":
+        core = partial(_dense_core, use_x0=use_x0)
+    else:
+        raise ValueError(f"method must be 'scan', 'lifted', 'fft' or 'dense', got {method!r}")
+    return broadcast_apply(core, (A, B, C, D), (u, x0), (2, 1))

@@ -1,0 +1,93 @@
+"""Lifted (block Toeplitz) representation of finite-time LTI operators.
+
+Conventions (Oomen et al. 2014, (13) and (18)): a signal is ``(..., channels, N)``; stacking its
+channels one after another gives the paper's vector. The lifted matrix is block lower-triangular
+Toeplitz in that channel-major layout: block ``(i, j)`` is the ``N x N`` Toeplitz matrix of the
+impulse response ``h[:, i, j]``.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+
+
+@partial(jax.jit, static_argnames=("N",))
+def lifted_matrix(h: jax.Array, N: int) -> jax.Array:
+    """Block lower-triangular Toeplitz matrix of Markov parameters ``h`` (..., Nh, p, q).
+
+    Returns ``(..., p*N, q*N)``; entry ``[i*N + t, j*N + s] = h[t - s, i, j]`` for ``t >= s``
+    and zero otherwise (Markov parameters beyond ``Nh`` are taken as zero).
+    """
+    Nh = h.shape[-3]
+    if Nh < N:
+        pad = [(0, 0)] * (h.ndim - 3) + [(0, N - Nh), (0, 0), (0, 0)]
+        h = jnp.pad(h, pad)
+    lag = jnp.arange(N)[:, None] - jnp.arange(N)[None, :]
+    blocks = jnp.where((lag >= 0)[..., None, None], h[..., jnp.clip(lag, 0, None), :, :], 0)
+    # (..., N_t, N_s, p, q) -> (..., p, N_t, q, N_s)
+    blocks = jnp.moveaxis(blocks, (-4, -3, -2, -1), (-3, -1, -4, -2))
+    p, q = blocks.shape[-4], blocks.shape[-2]
+    return blocks.reshape(blocks.shape[:-4] + (p * N, q * N))
+
+
+def _fft_length(n: int) -> int:
+    return 1 << max(0, (n - 1).bit_length())
+
+
+@partial(jax.jit, static_argnames=("method",))
+def toeplitz_matvec(h: jax.Array, u: jax.Array, method: str = "fft") -> jax.Array:
+    """Finite-time response ``y = T(h) u`` of the lifted operator (13)/(18), zero initial state.
+
+    Parameters
+    ----------
+    h : (..., Nh, p, q) Markov parameters (computed or measured impulse responses).
+    u : (..., q, N) input signals. Batch dimensions of ``h`` and ``u`` broadcast.
+    method : ``"fft"`` (exact linear convolution by zero-padded FFT, O(N log N)) or
+        ``"dense"`` (the lifted matrix times the stacked signal, O(N^2); a reference).
+
+    Returns
+    -------
+    y : (..., p, N)
+    """
+    N = u.shape[-1]
+    if h.shape[-3] > N:
+        h = h[..., :N, :, :]
+    Nh = h.shape[-3]
+    if method == "dense":
+        T = lifted_matrix(h, N)
+        q = u.shape[-2]
+        y = jnp.einsum("...ab,...b->...a", T, u.reshape(u.shape[:-2] + (q * N,)))
+        return y.reshape(y.shape[:-1] + (T.shape[-2] // N, N))
+    if method != "fft":
+        raise ValueError(f"method must be 'fft' or 'dense', got {method!r}")
+    nfft = _fft_length(N + Nh - 1)
+    real = not (jnp.iscomplexobj(h) or jnp.iscomplexobj(u))
+    fwd, inv = (jnp.fft.rfft, jnp.fft.irfft) if real else (jnp.fft.fft, jnp.fft.ifft)
+    Hf = fwd(h, n=nfft, axis=-3)  # (..., K, p, q)
+    Uf = fwd(u, n=nfft, axis=-1)  # (..., q, K)
+    Yf = jnp.einsum("...kij,...jk->...ik", Hf, Uf)
+    y = inv(Yf, n=nfft, axis=-1)[..., :N]
+    return y.astype(jnp.result_type(h, u))
+
+
+@partial(jax.jit, static_argnames=("method",))
+def toeplitz_rmatvec(h: jax.Array, y: jax.Array, method: str = "fft") -> jax.Array:
+    """Transposed finite-time operator ``x = T(h)^T y`` by time reversal.
+
+    Implements (15) and (19)-(21) of Oomen et al. (2014): ``T^T = T_qN T(h~) T_pN`` where
+    ``T_N`` reverses time and ``h~`` is the impulse response of the transposed system
+    (``h~[k] = h[k]^T``). The transpose is thus one forward product on reversed data.
+
+    Parameters
+    ----------
+    h : (..., Nh, p, q) Markov parameters.
+    y : (..., p, N) signals in the output space.
+
+    Returns
+    -------
+    x : (..., q, N)
+    """
+    return jnp.flip(toeplitz_matvec(jnp.swapaxes(h, -1, -2), jnp.flip(y, -1), method), -1)
