@@ -1,0 +1,123 @@
+"""A small end-to-end study: the H-infinity norm of a two-mass motion system from data.
+
+The plant is a lightly damped 2x2 two-mass-spring-damper (sampled at 1 kHz). Its norm is
+estimated purely from experiments ``u -> y`` with Procedure 2 of Oomen et al. (2014): one
+experiment on the system, then the ``p q`` experiments of (21) on time-reversed signals give the
+transposed product, and (22) the estimate. The model-based truth is SLICOT AB13DD; the finite-
+time norm (12) is checked by a dense SVD of the lifted matrix.
+"""
+
+from __future__ import annotations
+
+import time
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._hinf import hinf_norm
+from ._lifted import markov, simulate, toeplitz_matvec, toeplitz_rmatvec
+from ._system import StateSpace, c2d
+
+
+def two_mass_system(dt: float = 1e-3) -> StateSpace:
+    """Two masses (1 kg, 0.5 kg) coupled by a spring, both forced and measured; ZOH at ``dt``."""
+    m1, m2, k1, k12, c1, c12 = 1.0, 0.5, 4.0e3, 2.0e4, 20.0, 4.0
+    M = np.diag([m1, m2])
+    K = np.array([[k1 + k12, -k12], [-k12, k12]])
+    Cd = np.array([[c1 + c12, -c12], [-c12, c12]])
+    A = np.block([[np.zeros((2, 2)), np.eye(2)], [-np.linalg.solve(M, K), -np.linalg.solve(M, Cd)]])
+    B = np.vstack([np.zeros((2, 2)), np.linalg.inv(M)])
+    C = np.hstack([np.eye(2), np.zeros((2, 2))]) * 1e3  # positions in mm
+    return c2d(StateSpace(A, B, C, np.zeros((2, 2)), dt=None), dt)
+
+
+def procedure2(experiment, p: int, q: int, u0: jax.Array, n_iter: int):
+    """Procedure 2 of Oomen et al. (2014): MIMO power iterations from experiments only."""
+
+    @jax.jit
+    def iteration(u):
+        y = experiment(u)  # step 2
+        x = jnp.flip(y, -1)  # step 3: T_pN
+        z = jnp.zeros_like(u)
+        for i in range(q):  # step 4: sum_ij I_ij Delta I_ij x, one experiment each
+            for j in range(p):
+                v = jnp.zeros_like(u).at[j].set(x[j])  # route output channel j to input j
+                z = z.at[i].add(experiment(v)[i])
+        w = jnp.flip(z, -1)  # step 5: T_qN
+        gamma = jnp.sqrt(jnp.vdot(u, w) / jnp.vdot(u, u))  # estimator (22)
+        return w / jnp.linalg.norm(w), gamma  # step 6, normalized ((23), energy budget)
+
+    u = u0 / jnp.linalg.norm(u0)
+    history = []
+    for _ in range(n_iter):
+        u, gamma = iteration(u)
+        history.append(float(gamma))
+    return np.array(history), n_iter * (1 + p * q)
+
+
+def finite_time_norm(sys: StateSpace, N: int) -> float:
+    """``||Delta_N||_i2`` of (12) by ARPACK (scipy ``svds``) on the lifted operator.
+
+    An independent check of the power iterations: Lanczos with products by the Toeplitz matrix
+    of the Markov parameters and by its transpose.
+    """
+    from scipy.sparse.linalg import LinearOperator, svds
+
+    h = markov(sys, N)
+    p, q = sys.shape
+    op = LinearOperator(
+        (p * N, q * N),
+        matvec=lambda v: np.asarray(toeplitz_matvec(h, np.reshape(v, (q, N)))).ravel(),
+        rmatvec=lambda v: np.asarray(toeplitz_rmatvec(h, np.reshape(v, (p, N)))).ravel(),
+        dtype=np.float64,
+    )
+    return float(svds(op, k=1, tol=1e-12, return_singular_vectors=False, random_state=0)[0])
+
+
+def run_demo(N: int = 4096, n_iter: int = 100, seed: int = 0) -> dict:
+    """Run the study and return its numbers (also printed by ``python -m jaxhinf demo``)."""
+    sys = two_mass_system()
+    truth = hinf_norm(sys)
+    grid = hinf_norm(sys, method="grid")
+    experiment = partial(simulate, sys)
+    u0 = jax.random.normal(jax.random.PRNGKey(seed), (sys.n_inputs, N))
+    t0 = time.perf_counter()
+    history, n_exp = procedure2(experiment, sys.n_outputs, sys.n_inputs, u0, n_iter)
+    elapsed = time.perf_counter() - t0
+    return {
+        "slicot_gamma": float(truth.gamma),
+        "slicot_frequency_hz": float(truth.frequency_hz),
+        "grid_gamma": float(grid.gamma),
+        "finite_time_norm": finite_time_norm(sys, N),
+        "power_gamma": float(history[-1]),
+        "power_history": history,
+        "experiments": n_exp,
+        "samples": n_exp * N * sys.n_inputs,
+        "N": N,
+        "seconds": elapsed,
+    }
+
+
+def main(argv=None) -> int:
+    r = run_demo()
+    rel = abs(r["power_gamma"] - r["slicot_gamma"]) / r["slicot_gamma"]
+    rel_n = abs(r["power_gamma"] - r["finite_time_norm"]) / r["finite_time_norm"]
+    print("jaxhinf demo: H-infinity norm of a 2x2 two-mass system (1 kHz) from experiments")
+    print(f"  SLICOT AB13DD (model-based truth)   : {r['slicot_gamma']:.10g} at {r['slicot_frequency_hz']:.3f} Hz")
+    print(f"  JAX grid-and-refine (batched path)  : {r['grid_gamma']:.10g}")
+    print(f"  finite-time norm (12), N = {r['N']} (ARPACK): {r['finite_time_norm']:.10g}")
+    for k in (0, 9, 39, len(r["power_history"]) - 1):
+        print(f"  Procedure 2, iteration {k + 1:3d}        : {r['power_history'][k]:.10g}")
+    print(f"  {r['experiments']} experiments of N = {r['N']} samples in {r['seconds']:.2f} s")
+    print(f"  relative gap to the finite-time norm: {rel_n:.2e}; to the H-infinity norm: {rel:.2e}")
+    tol = 1e-9
+    ok = (
+        r["power_gamma"] <= r["finite_time_norm"] * (1 + tol)
+        and r["finite_time_norm"] <= r["slicot_gamma"] * (1 + tol)
+        and abs(r["grid_gamma"] - r["slicot_gamma"]) <= 1e-9 * r["slicot_gamma"]
+        and rel < 1e-2
+    )
+    print("  check:", "PASS" if ok else "FAIL", "(estimate <= finite-time norm <= SLICOT, within 1 %)")
+    return 0 if ok else 1

@@ -1,0 +1,162 @@
+"""Independent float64 references and random test systems shared by the tests.
+
+Nothing here uses jaxhinf: the references are numpy / scipy / slycot only.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def random_stable_system(
+    rng: np.random.Generator,
+    n: int,
+    p: int,
+    q: int,
+    radius: tuple[float, float] = (0.2, 0.95),
+    lightly_damped: int = 0,
+    zeta: float = 1e-3,
+    near_unit: int = 0,
+):
+    """A random stable discrete-time (A, B, C, D) built from chosen poles.
+
+    ``lightly_damped`` complex pole pairs get damping ratio ``zeta`` at a random natural
+    frequency; ``near_unit`` real poles sit at ``|z| = 0.999``. A random orthogonal similarity
+    makes ``A`` dense without hurting its conditioning.
+    """
+    poles = []
+    for _ in range(lightly_damped):
+        if len(poles) + 2 > n:
+            break
+        wn = rng.uniform(0.05, 2.5)
+        poles.append(np.exp(-zeta * wn + 1j * wn * np.sqrt(1 - zeta**2)))
+    for _ in range(near_unit):
+        if len(poles) + (2 if poles and np.iscomplexobj(poles) else 1) > n:
+            break
+        poles.append(0.999 * rng.choice([-1.0, 1.0]))
+    blocks = []
+    for z in poles:
+        if abs(np.imag(z)) > 0:
+            blocks.append(np.array([[z.real, z.imag], [-z.imag, z.real]]))
+        else:
+            blocks.append(np.array([[np.real(z)]]))
+    size = sum(b.shape[0] for b in blocks)
+    while size < n:
+        r = rng.uniform(*radius)
+        if n - size >= 2 and rng.random() < 0.6:
+            th = rng.uniform(0.05, np.pi - 0.05)
+            blocks.append(r * np.array([[np.cos(th), np.sin(th)], [-np.sin(th), np.cos(th)]]))
+            size += 2
+        else:
+            blocks.append(np.array([[r * rng.choice([-1.0, 1.0])]]))
+            size += 1
+    A = np.zeros((n, n))
+    i = 0
+    for b in blocks:
+        k = b.shape[0]
+        A[i : i + k, i : i + k] = b
+        i += k
+    Q, _ = np.linalg.qr(rng.standard_normal((n, n))) if n else (np.zeros((0, 0)), None)
+    A = Q @ A @ Q.T
+    B = rng.standard_normal((n, q))
+    C = rng.standard_normal((p, n))
+    D = rng.standard_normal((p, q))
+    return A, B, C, D
+
+
+def simulate_numpy(A, B, C, D, u, x0=None):
+    """Plain float64 state recursion: u (q, N) -> y (p, N)."""
+    n = A.shape[0]
+    x = np.zeros(n) if x0 is None else np.asarray(x0, float)
+    y = np.empty((C.shape[0], u.shape[1]))
+    for k in range(u.shape[1]):
+        y[:, k] = C @ x + D @ u[:, k]
+        x = A @ x + B @ u[:, k]
+    return y
+
+
+def markov_numpy(A, B, C, D, N):
+    h = np.empty((N, C.shape[0], B.shape[1]))
+    h[0] = D
+    X = B.copy()
+    for k in range(1, N):
+        h[k] = C @ X
+        X = A @ X
+    return h
+
+
+def lifted_dense_numpy(h, N):
+    """Channel-major block lower-triangular Toeplitz matrix, built entry by entry."""
+    p, q = h.shape[1:]
+    T = np.zeros((p * N, q * N))
+    for i in range(p):
+        for j in range(q):
+            for t in range(N):
+                for s in range(t + 1):
+                    if t - s < h.shape[0]:
+                        T[i * N + t, j * N + s] = h[t - s, i, j]
+    return T
+
+
+def slicot_hinf(A, B, C, D, discrete=True):
+    import slycot
+
+    n, m, p = A.shape[0], B.shape[1], C.shape[0]
+    g, f = slycot.ab13dd("D" if discrete else "C", "I", "S", "D", n, m, p, A, np.eye(n), B, C, D, 1e-13)
+    return g, f
+
+
+def rel_err(a, b) -> float:
+    a, b = np.asarray(a), np.asarray(b)
+    return float(np.max(np.abs(a - b)) / max(np.max(np.abs(b)), 1e-300))
+
+
+def lifted_dense_scipy(h, N):
+    """Channel-major block lower-triangular Toeplitz matrix from ``scipy.linalg.toeplitz``.
+
+    The same matrix as :func:`lifted_dense_numpy` (block ``(i, j)`` is the Toeplitz matrix of
+    ``h[:, i, j]``, zero beyond ``h.shape[0]``), fast enough for ``N`` in the hundreds and
+    complex ``h``. Unbatched: ``h`` is ``(Nh, p, q)``.
+    """
+    import scipy.linalg
+
+    h = np.asarray(h)
+    Nh, p, q = h.shape
+    col = np.zeros((N, p, q), dtype=h.dtype)
+    col[: min(N, Nh)] = h[:N]
+    T = np.zeros((p * N, q * N), dtype=h.dtype)
+    zero_row = np.zeros(N, dtype=h.dtype)
+    for i in range(p):
+        for j in range(q):
+            T[i * N : (i + 1) * N, j * N : (j + 1) * N] = scipy.linalg.toeplitz(col[:, i, j], zero_row)
+    return T
+
+
+def dlsim_reference(A, B, C, D, u, x0=None):
+    """``scipy.signal.dlsim`` for u (q, N) -> y (p, N); the static-gain case n = 0 is ``D u``."""
+    import scipy.signal
+
+    A, B, C, D, u = (np.asarray(X, float) for X in (A, B, C, D, u))
+    if A.shape[0] == 0:
+        return D @ u
+    _, y, _ = scipy.signal.dlsim((A, B, C, D, 1.0), u.T, x0=x0)
+    return np.asarray(y).reshape(u.shape[1], C.shape[0]).T
+
+
+def c2d_zoh_scipy(A, B, C, D, dt):
+    """Zero-order hold by ``scipy.signal.cont2discrete``: returns ``(Ad, Bd, Cd, Dd)``."""
+    import scipy.signal
+
+    Ad, Bd, Cd, Dd, _ = scipy.signal.cont2discrete((A, B, C, D), dt, method="zoh")
+    return Ad, Bd, Cd, Dd
+
+
+def random_stable_continuous(rng: np.random.Generator, n: int, p: int, q: int):
+    """A random stable continuous-time (A, B, C, D): eigenvalues with real parts in [-3, -0.2]."""
+    M = rng.standard_normal((n, n))
+    A = M - (np.max(np.real(np.linalg.eigvals(M))) + rng.uniform(0.2, 1.0)) * np.eye(n) if n else M
+    A = A / max(1.0, np.max(np.abs(np.linalg.eigvals(A))) / 3.0) if n else A
+    B = rng.standard_normal((n, q))
+    C = rng.standard_normal((p, n))
+    D = rng.standard_normal((p, q))
+    return A, B, C, D

@@ -1,0 +1,116 @@
+"""hinf_norm: SLICOT AB13DD path and the batched JAX grid-and-refine path."""
+
+import control
+import numpy as np
+import pytest
+from _reference import random_stable_system, slicot_hinf
+
+import jaxhinf as jh
+
+
+def _sigma_numpy(A, B, C, D, w, discrete=True):
+    s = np.exp(1j * w) if discrete else 1j * w
+    G = np.stack([C @ np.linalg.solve(x * np.eye(A.shape[0]) - A, B) + D for x in s])
+    return np.linalg.svd(G, compute_uv=False)[:, 0]
+
+
+CASES = [
+    dict(n=6, p=2, q=2),
+    dict(n=10, p=3, q=2, lightly_damped=2, zeta=1e-3),
+    dict(n=12, p=2, q=3, lightly_damped=3, zeta=1e-4),
+    dict(n=8, p=1, q=1, near_unit=1, lightly_damped=1),
+    dict(n=20, p=4, q=4, lightly_damped=4, zeta=1e-3),
+    dict(n=40, p=6, q=6, lightly_damped=5, zeta=1e-3, near_unit=1),
+]
+
+
+@pytest.mark.parametrize("case", CASES, ids=lambda c: f"n{c['n']}p{c['p']}q{c['q']}")
+def test_slicot_path_against_dense_frequency_grid(case):
+    rng = np.random.default_rng(case["n"])
+    A, B, C, D = random_stable_system(rng, **case)
+    res = jh.hinf_norm(jh.StateSpace(A, B, C, D, dt=0.001))
+    assert res.method == "slicot" and bool(res.stable)
+    # An independent lower bound: a dense numpy grid around the reported peak and over [0, pi].
+    w = np.concatenate([np.linspace(0, np.pi, 4001), res.frequency + np.linspace(-1e-3, 1e-3, 2001)])
+    w = np.clip(w, 0, np.pi)
+    grid = _sigma_numpy(A, B, C, D, w).max()
+    assert grid <= res.gamma * (1 + 1e-12)
+    assert abs(grid - res.gamma) / res.gamma < 1e-9  # the fine local grid resolves the peak
+    assert abs(res.frequency_hz - res.frequency / (2 * np.pi * 0.001)) < 1e-9 * max(1.0, res.frequency_hz)
+
+
+@pytest.mark.parametrize("case", CASES, ids=lambda c: f"n{c['n']}p{c['p']}q{c['q']}")
+def test_grid_path_matches_ab13dd(case):
+    rng = np.random.default_rng(100 + case["n"])
+    A, B, C, D = random_stable_system(rng, **case)
+    ref, fref = slicot_hinf(A, B, C, D)
+    res = jh.hinf_norm(jh.StateSpace(A, B, C, D), method="grid")
+    assert abs(res.gamma - ref) / ref < 1e-9
+    # the peak frequency itself is only determined to about sqrt(eps) relative near a flat peak
+    assert _sigma_numpy(A, B, C, D, np.array([res.frequency]))[0] == pytest.approx(ref, rel=1e-9)
+
+
+def test_grid_path_batched_matches_ab13dd_per_system():
+    rng = np.random.default_rng(7)
+    systems = [random_stable_system(rng, 8, 2, 2, lightly_damped=2, zeta=1e-3) for _ in range(12)]
+    mats = [np.stack(m) for m in zip(*systems)]
+    res = jh.hinf_norm(jh.StateSpace(*mats))
+    assert res.method == "grid" and res.gamma.shape == (12,)
+    ref = np.array([slicot_hinf(*s)[0] for s in systems])
+    np.testing.assert_allclose(res.gamma, ref, rtol=1e-9)
+    res_slicot = jh.hinf_norm(jh.StateSpace(*mats), method="slicot")
+    np.testing.assert_allclose(res_slicot.gamma, ref, rtol=1e-12)
+
+
+def test_continuous_time_both_paths():
+    rng = np.random.default_rng(3)
+    A = rng.standard_normal((6, 6))
+    A = A - (np.max(np.linalg.eigvals(A).real) + 0.01) * np.eye(6)  # stable, slowest pole near the axis
+    B, C, D = rng.standard_normal((6, 2)), rng.standard_normal((2, 6)), np.zeros((2, 2))
+    ref, _ = slicot_hinf(A, B, C, D, discrete=False)
+    sys = jh.StateSpace(A, B, C, D, dt=None)
+    assert jh.hinf_norm(sys).gamma == pytest.approx(ref, rel=1e-12)
+    assert jh.hinf_norm(sys, method="grid").gamma == pytest.approx(ref, rel=1e-9)
+
+
+def test_near_unit_circle_where_system_norm_is_fragile():
+    # A real pole at 0.9999 and a zeta = 1e-4 resonance: stable, huge but finite norm.
+    rng = np.random.default_rng(11)
+    A, B, C, D = random_stable_system(rng, 6, 2, 2, lightly_damped=1, zeta=1e-4)
+    A[0, :] = 0.0
+    A[:, 0] = 0.0
+    A[0, 0] = 0.9999
+    sys = jh.StateSpace(A, B, C, D)
+    res = jh.hinf_norm(sys)
+    assert np.isfinite(res.gamma) and bool(res.stable)
+    w = np.concatenate([np.linspace(0, np.pi, 20001), res.frequency + np.linspace(-1e-4, 1e-4, 2001)])
+    grid = _sigma_numpy(A, B, C, D, np.clip(w, 0, np.pi)).max()
+    assert abs(grid - res.gamma) / res.gamma < 1e-9
+    assert jh.hinf_norm(sys, method="grid").gamma == pytest.approx(res.gamma, rel=1e-9)
+    cres = control.system_norm(sys.to_control(), "inf")
+    # python-control may return inf here; whenever it is finite it must agree.
+    if np.isfinite(cres):
+        assert cres == pytest.approx(res.gamma, rel=1e-6)
+
+
+def test_unstable_static_and_errors():
+    unstable = jh.StateSpace([[1.2]], [[1.0]], [[1.0]], [[0.0]])
+    for m in ("slicot", "grid"):
+        res = jh.hinf_norm(unstable, method=m)
+        assert res.gamma == np.inf and np.isnan(res.frequency) and not res.stable
+    static = jh.StateSpace(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((2, 0)), [[3.0, 0.0], [0.0, 4.0]])
+    assert jh.hinf_norm(static).gamma == pytest.approx(4.0, rel=1e-14)
+    with pytest.raises(ValueError, match="method must be one of"):
+        jh.hinf_norm(unstable, method="magic")
+    with pytest.raises(ValueError, match="n_grid must be an integer"):
+        jh.hinf_norm(unstable, n_grid=2)
+
+
+def test_peak_gain_kernel_no_recompile():
+    rng = np.random.default_rng(5)
+    for k in range(3):
+        A, B, C, D = random_stable_system(rng, 5, 2, 2)
+        jh.hinf_norm(jh.StateSpace(A, B, C, D), method="grid")
+        if k == 0:
+            size = jh.kernels.peak_gain._cache_size()
+    assert jh.kernels.peak_gain._cache_size() == size
