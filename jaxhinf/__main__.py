@@ -9,7 +9,9 @@ import sys
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="jaxhinf", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
-    sub.add_parser("demo", help="estimate an H-infinity norm from experiments and check it against SLICOT")
+    sub.add_parser(
+        "demo", help="estimate an H-infinity norm from experiments and check it against SLICOT"
+    )
     args = parser.parse_args(argv)
     if args.command == "demo":
         from ._demo import main as demo

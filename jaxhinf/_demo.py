@@ -105,7 +105,9 @@ def main(argv=None) -> int:
     rel = abs(r["power_gamma"] - r["slicot_gamma"]) / r["slicot_gamma"]
     rel_n = abs(r["power_gamma"] - r["finite_time_norm"]) / r["finite_time_norm"]
     print("jaxhinf demo: H-infinity norm of a 2x2 two-mass system (1 kHz) from experiments")
-    print(f"  SLICOT AB13DD (model-based truth)   : {r['slicot_gamma']:.10g} at {r['slicot_frequency_hz']:.3f} Hz")
+    print(
+        f"  SLICOT AB13DD (model-based truth)   : {r['slicot_gamma']:.10g} at {r['slicot_frequency_hz']:.3f} Hz"
+    )
     print(f"  JAX grid-and-refine (batched path)  : {r['grid_gamma']:.10g}")
     print(f"  finite-time norm (12), N = {r['N']} (ARPACK): {r['finite_time_norm']:.10g}")
     for k in (0, 9, 39, len(r["power_history"]) - 1):
@@ -119,5 +121,7 @@ def main(argv=None) -> int:
         and abs(r["grid_gamma"] - r["slicot_gamma"]) <= 1e-9 * r["slicot_gamma"]
         and rel < 1e-2
     )
-    print("  check:", "PASS" if ok else "FAIL", "(estimate <= finite-time norm <= SLICOT, within 1 %)")
+    print(
+        "  check:", "PASS" if ok else "FAIL", "(estimate <= finite-time norm <= SLICOT, within 1 %)"
+    )
     return 0 if ok else 1

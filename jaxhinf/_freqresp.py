@@ -53,6 +53,10 @@ def freqresp(sys: StateSpace, w, unit: str | None = None) -> jax.Array:
 def sigma_max(sys: StateSpace, w, unit: str | None = None) -> jax.Array:
     """Largest singular value of the frequency response at ``w``, shape ``(..., K)``.
 
+    Parameters
+    ----------
+    sys, w, unit : as for :func:`freqresp`.
+
     Examples
     --------
     >>> import jaxhinf as jh

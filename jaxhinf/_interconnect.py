@@ -35,7 +35,19 @@ def _block_diag(mats, batch):
 
 
 def append(*systems: StateSpace) -> StateSpace:
-    """Block-diagonal stacking: inputs and outputs of ``systems`` side by side."""
+    """Block-diagonal stacking: inputs and outputs of ``systems`` side by side.
+
+    Parameters
+    ----------
+    *systems : systems with a common sample time; their batch dimensions broadcast.
+
+    Examples
+    --------
+    >>> import jaxhinf as jh
+    >>> g = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]])
+    >>> jh.append(g, g).shape
+    (2, 2)
+    """
     systems = [as_statespace(s) for s in systems]
     dt = common_dt(*systems)
     batch, mats = _broadcast(*systems)

@@ -31,6 +31,11 @@ def _discrete(sys, name: str = "sys") -> StateSpace:
 def markov(sys: StateSpace, N: int) -> jax.Array:
     """Markov parameters ``h_0 = D``, ``h_k = C A^{k-1} B`` for ``k < N``: shape ``(..., N, p, q)``.
 
+    Parameters
+    ----------
+    sys : a discrete-time system (batch dimensions lead).
+    N : number of Markov parameters.
+
     Examples
     --------
     >>> import jaxhinf as jh
@@ -91,7 +96,8 @@ def toeplitz_matvec(h, u, method: str = "fft") -> jax.Array:
     """Apply the lifted operator of Markov parameters ``h`` (..., Nh, p, q) to ``u`` (..., q, N).
 
     Exact linear convolution (zero initial state); batch dimensions broadcast. ``h`` may be
-    computed (:func:`markov`) or measured (an estimated impulse response).
+    computed (:func:`markov`) or measured (an estimated impulse response). ``method`` is
+    ``"fft"`` (zero-padded FFT, O(N log N)) or ``"dense"`` (lifted matrix product, a reference).
 
     Examples
     --------
@@ -110,7 +116,8 @@ def toeplitz_rmatvec(h, y, method: str = "fft") -> jax.Array:
     """Apply the transposed lifted operator to ``y`` (..., p, N) by time reversal, (15), (19)-(21).
 
     ``x = T_qN T(h~) T_pN y``: reverse ``y`` in time, filter it with the transposed system
-    (``h~[k] = h[k]^T``), reverse the result. Returns ``(..., q, N)``.
+    (``h~[k] = h[k]^T``), reverse the result. Returns ``(..., q, N)``. ``method`` as for
+    :func:`toeplitz_matvec`.
 
     Examples
     --------

@@ -219,6 +219,11 @@ def c2d(sys: StateSpace, dt: float) -> StateSpace:
 def is_stable(sys: StateSpace, margin: float = 0.0) -> np.ndarray | bool:
     """Asymptotic stability: all poles with ``|z| < 1 - margin`` (discrete) or ``Re s < -margin``.
 
+    Parameters
+    ----------
+    sys : a system or a batch of systems.
+    margin : required distance of the poles from the stability boundary.
+
     Returns a bool, or a boolean array of the batch shape.
 
     Examples

@@ -102,7 +102,9 @@ def slicot_hinf(A, B, C, D, discrete=True):
     import slycot
 
     n, m, p = A.shape[0], B.shape[1], C.shape[0]
-    g, f = slycot.ab13dd("D" if discrete else "C", "I", "S", "D", n, m, p, A, np.eye(n), B, C, D, 1e-13)
+    g, f = slycot.ab13dd(
+        "D" if discrete else "C", "I", "S", "D", n, m, p, A, np.eye(n), B, C, D, 1e-13
+    )
     return g, f
 
 
@@ -128,7 +130,9 @@ def lifted_dense_scipy(h, N):
     zero_row = np.zeros(N, dtype=h.dtype)
     for i in range(p):
         for j in range(q):
-            T[i * N : (i + 1) * N, j * N : (j + 1) * N] = scipy.linalg.toeplitz(col[:, i, j], zero_row)
+            T[i * N : (i + 1) * N, j * N : (j + 1) * N] = scipy.linalg.toeplitz(
+                col[:, i, j], zero_row
+            )
     return T
 
 

@@ -31,12 +31,16 @@ def test_slicot_path_against_dense_frequency_grid(case):
     res = jh.hinf_norm(jh.StateSpace(A, B, C, D, dt=0.001))
     assert res.method == "slicot" and bool(res.stable)
     # An independent lower bound: a dense numpy grid around the reported peak and over [0, pi].
-    w = np.concatenate([np.linspace(0, np.pi, 4001), res.frequency + np.linspace(-1e-3, 1e-3, 2001)])
+    w = np.concatenate(
+        [np.linspace(0, np.pi, 4001), res.frequency + np.linspace(-1e-3, 1e-3, 2001)]
+    )
     w = np.clip(w, 0, np.pi)
     grid = _sigma_numpy(A, B, C, D, w).max()
     assert grid <= res.gamma * (1 + 1e-12)
     assert abs(grid - res.gamma) / res.gamma < 1e-9  # the fine local grid resolves the peak
-    assert abs(res.frequency_hz - res.frequency / (2 * np.pi * 0.001)) < 1e-9 * max(1.0, res.frequency_hz)
+    assert abs(res.frequency_hz - res.frequency / (2 * np.pi * 0.001)) < 1e-9 * max(
+        1.0, res.frequency_hz
+    )
 
 
 @pytest.mark.parametrize("case", CASES, ids=lambda c: f"n{c['n']}p{c['p']}q{c['q']}")
@@ -65,7 +69,9 @@ def test_grid_path_batched_matches_ab13dd_per_system():
 def test_continuous_time_both_paths():
     rng = np.random.default_rng(3)
     A = rng.standard_normal((6, 6))
-    A = A - (np.max(np.linalg.eigvals(A).real) + 0.01) * np.eye(6)  # stable, slowest pole near the axis
+    A = A - (np.max(np.linalg.eigvals(A).real) + 0.01) * np.eye(
+        6
+    )  # stable, slowest pole near the axis
     B, C, D = rng.standard_normal((6, 2)), rng.standard_normal((2, 6)), np.zeros((2, 2))
     ref, _ = slicot_hinf(A, B, C, D, discrete=False)
     sys = jh.StateSpace(A, B, C, D, dt=None)
@@ -83,7 +89,9 @@ def test_near_unit_circle_where_system_norm_is_fragile():
     sys = jh.StateSpace(A, B, C, D)
     res = jh.hinf_norm(sys)
     assert np.isfinite(res.gamma) and bool(res.stable)
-    w = np.concatenate([np.linspace(0, np.pi, 20001), res.frequency + np.linspace(-1e-4, 1e-4, 2001)])
+    w = np.concatenate(
+        [np.linspace(0, np.pi, 20001), res.frequency + np.linspace(-1e-4, 1e-4, 2001)]
+    )
     grid = _sigma_numpy(A, B, C, D, np.clip(w, 0, np.pi)).max()
     assert abs(grid - res.gamma) / res.gamma < 1e-9
     assert jh.hinf_norm(sys, method="grid").gamma == pytest.approx(res.gamma, rel=1e-9)
@@ -98,7 +106,9 @@ def test_unstable_static_and_errors():
     for m in ("slicot", "grid"):
         res = jh.hinf_norm(unstable, method=m)
         assert res.gamma == np.inf and np.isnan(res.frequency) and not res.stable
-    static = jh.StateSpace(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((2, 0)), [[3.0, 0.0], [0.0, 4.0]])
+    static = jh.StateSpace(
+        np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((2, 0)), [[3.0, 0.0], [0.0, 4.0]]
+    )
     assert jh.hinf_norm(static).gamma == pytest.approx(4.0, rel=1e-14)
     with pytest.raises(ValueError, match="method must be one of"):
         jh.hinf_norm(unstable, method="magic")

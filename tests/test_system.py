@@ -49,7 +49,12 @@ def test_batched_statespace_and_indexing(rng):
 
 
 def test_float32_is_kept():
-    sys = jh.StateSpace(np.eye(2, dtype=np.float32) * 0.5, np.ones((2, 1), np.float32), np.ones((1, 2), np.float32), np.zeros((1, 1), np.float32))
+    sys = jh.StateSpace(
+        np.eye(2, dtype=np.float32) * 0.5,
+        np.ones((2, 1), np.float32),
+        np.ones((1, 2), np.float32),
+        np.zeros((1, 1), np.float32),
+    )
     assert sys.A.dtype == jnp.float32
 
 
@@ -57,11 +62,20 @@ def test_float32_is_kept():
     ("mats", "match"),
     [
         (([[0.5]], [[1.0]], [[1.0]], [1.0]), "D must be a matrix"),
-        ((np.eye(2), np.ones((3, 1)), np.ones((1, 2)), np.zeros((1, 1))), r"B must have shape \(\.\.\., 2, 1\)"),
+        (
+            (np.eye(2), np.ones((3, 1)), np.ones((1, 2)), np.zeros((1, 1))),
+            r"B must have shape \(\.\.\., 2, 1\)",
+        ),
         ((np.eye(2), np.ones((2, 1)), np.ones((1, 3)), np.zeros((1, 1))), r"C must have shape"),
         ((np.eye(2), np.ones((2, 1)), np.ones((1, 2)), np.zeros((2, 1))), r"D must have shape"),
-        ((np.ones((2, 3)), np.ones((2, 1)), np.ones((1, 2)), np.zeros((1, 1))), r"A must have shape"),
-        ((np.ones((3, 2, 2)), np.ones((4, 2, 1)), np.ones((1, 2)), np.zeros((1, 1))), "batch dimensions"),
+        (
+            (np.ones((2, 3)), np.ones((2, 1)), np.ones((1, 2)), np.zeros((1, 1))),
+            r"A must have shape",
+        ),
+        (
+            (np.ones((3, 2, 2)), np.ones((4, 2, 1)), np.ones((1, 2)), np.zeros((1, 1))),
+            "batch dimensions",
+        ),
     ],
 )
 def test_statespace_shape_errors(mats, match):
@@ -106,7 +120,9 @@ def test_to_control_roundtrip(rng):
     assert back.dt == 0.2
     np.testing.assert_array_equal(back.A, np.asarray(sys.A))
     with pytest.raises(jh.ShapeError, match="single system"):
-        jh.StateSpace(np.zeros((2, 1, 1)), np.ones((1, 1)), np.ones((1, 1)), np.zeros((1, 1))).to_control()
+        jh.StateSpace(
+            np.zeros((2, 1, 1)), np.ones((1, 1)), np.ones((1, 1)), np.zeros((1, 1))
+        ).to_control()
 
 
 def test_as_statespace_errors():
@@ -143,7 +159,9 @@ def test_c2d_gradient_matches_finite_differences(rng):
         E = np.zeros_like(A)
         E[i] = h
         fd[i] = (f(A + E) - f(A - E)) / (2 * h)
-    np.testing.assert_allclose(g, fd, rtol=1e-6, atol=1e-9)  # central differences: O(h^2) + rounding/h
+    np.testing.assert_allclose(
+        g, fd, rtol=1e-6, atol=1e-9
+    )  # central differences: O(h^2) + rounding/h
 
 
 def test_c2d_errors(rng):
@@ -158,7 +176,9 @@ def test_is_stable(rng):
     assert not jh.is_stable(jh.StateSpace([[1.0001]], [[1.0]], [[1.0]], [[0.0]]))
     assert jh.is_stable(jh.StateSpace([[-1.0]], [[1.0]], [[1.0]], [[0.0]], dt=None))
     assert not jh.is_stable(jh.StateSpace([[0.1]], [[1.0]], [[1.0]], [[0.0]], dt=None))
-    batch = jh.StateSpace(np.array([[[0.5]], [[1.5]]]), np.ones((1, 1)), np.ones((1, 1)), np.zeros((1, 1)))
+    batch = jh.StateSpace(
+        np.array([[[0.5]], [[1.5]]]), np.ones((1, 1)), np.ones((1, 1)), np.zeros((1, 1))
+    )
     np.testing.assert_array_equal(jh.is_stable(batch), [True, False])
 
 
@@ -197,7 +217,9 @@ def test_freqresp_unit_errors(rng):
     with pytest.raises(ValueError, match="unit must be one of"):
         jh.freqresp(_sys(rng), [0.1], unit="furlongs")
     with pytest.raises(ValueError, match="rad/sample"):
-        jh.freqresp(jh.StateSpace([[-1.0]], [[1.0]], [[1.0]], [[0.0]], dt=None), [0.1], unit="rad/sample")
+        jh.freqresp(
+            jh.StateSpace([[-1.0]], [[1.0]], [[1.0]], [[0.0]], dt=None), [0.1], unit="rad/sample"
+        )
 
 
 # ---------------------------------------------------------------- interconnections
