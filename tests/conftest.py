@@ -2,9 +2,10 @@ import os
 
 os.environ.setdefault("JAXHINF_X64", "1")
 
-import jaxhinf  # noqa: E402,F401  (enables float64 before any test builds arrays)
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
+import numpy as np
+import pytest
+
+import jaxhinf  # noqa: F401  (enables float64 before any test builds arrays)
 
 
 @pytest.fixture

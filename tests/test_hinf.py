@@ -47,7 +47,7 @@ def test_slicot_path_against_dense_frequency_grid(case):
 def test_grid_path_matches_ab13dd(case):
     rng = np.random.default_rng(100 + case["n"])
     A, B, C, D = random_stable_system(rng, **case)
-    ref, fref = slicot_hinf(A, B, C, D)
+    ref, _ = slicot_hinf(A, B, C, D)
     res = jh.hinf_norm(jh.StateSpace(A, B, C, D), method="grid")
     assert abs(res.gamma - ref) / ref < 1e-9
     # the peak frequency itself is only determined to about sqrt(eps) relative near a flat peak

@@ -88,7 +88,7 @@ def test_statespace_nonfinite_and_dt_errors():
         jh.StateSpace([[np.nan]], [[1.0]], [[1.0]], [[0.0]])
     with pytest.raises(jh.NonFiniteError, match="D must be finite"):
         jh.StateSpace([[0.1]], [[1.0]], [[1.0]], [[np.inf]])
-    with pytest.raises(jh.SampleTimeError, match="dt must be a positive"):
+    with pytest.raises(jh.SampleTimeError, match=r"dt must be a positive"):
         jh.StateSpace([[0.1]], [[1.0]], [[1.0]], [[0.0]], dt=-1.0)
     with pytest.raises(TypeError, match="dt must be"):
         jh.StateSpace([[0.1]], [[1.0]], [[1.0]], [[0.0]], dt="fast")
@@ -126,7 +126,7 @@ def test_to_control_roundtrip(rng):
 
 
 def test_as_statespace_errors():
-    with pytest.raises(TypeError, match="expected a jaxhinf.StateSpace"):
+    with pytest.raises(TypeError, match=r"expected a jaxhinf\.StateSpace"):
         jh.as_statespace("not a system")
     with pytest.raises(jh.ShapeError, match="tuple system"):
         jh.as_statespace((1.0, 2.0))
@@ -167,7 +167,7 @@ def test_c2d_gradient_matches_finite_differences(rng):
 def test_c2d_errors(rng):
     with pytest.raises(jh.SampleTimeError, match="continuous-time"):
         jh.c2d(_sys(rng), 0.1)
-    with pytest.raises(jh.SampleTimeError, match="dt must be a positive"):
+    with pytest.raises(jh.SampleTimeError, match=r"dt must be a positive"):
         jh.c2d(jh.StateSpace([[-1.0]], [[1.0]], [[1.0]], [[0.0]], dt=None), 0.0)
 
 
