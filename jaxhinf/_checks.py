@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from ._errors import NonFiniteError, ShapeError
@@ -13,8 +14,25 @@ def is_concrete(x) -> bool:
     return not isinstance(x, jax.core.Tracer)
 
 
+@jax.jit
+def _all_finite(x) -> jax.Array:
+    # A sum is finite exactly when every entry is, unless it overflows; only then pay for the
+    # elementwise test. The sum is a plain streaming reduction (several times faster).
+    return jax.lax.cond(
+        jnp.isfinite(jnp.sum(x)), lambda: jnp.bool_(True), lambda: jnp.all(jnp.isfinite(x))
+    )
+
+
 def check_finite(name: str, x) -> None:
-    if is_concrete(x) and not np.all(np.isfinite(np.asarray(x))):
+    """Raise :class:`NonFiniteError` if a concrete ``x`` holds NaN or Inf.
+
+    The reduction runs where the data lives (one boolean comes back), so checking a large
+    signal on every experiment costs one pass over it, not a copy to the host.
+    """
+    if not is_concrete(x):
+        return
+    ok = _all_finite(x) if isinstance(x, jax.Array) else np.all(np.isfinite(np.asarray(x)))
+    if not bool(ok):
         raise NonFiniteError(f"{name} must be finite; it contains NaN or Inf")
 
 

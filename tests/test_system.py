@@ -291,3 +291,13 @@ def test_interconnection_under_jit_and_batch(rng):
     assert closed.batch_shape == (3,)
     for k in range(3):
         assert rel_err(_fr(closed[k], W), _fr(jh.series(batch[k], G2), W)) < 1e-13
+
+
+def test_finite_check_survives_overflowing_sums():
+    from jaxhinf._checks import check_finite
+
+    check_finite("x", jnp.full((10,), 1e308))  # the sum overflows, every entry is finite
+    with pytest.raises(jh.NonFiniteError, match="x must be finite"):
+        check_finite("x", jnp.full((10,), 1e308).at[3].set(jnp.nan))
+    with pytest.raises(jh.NonFiniteError, match="y must be finite"):
+        check_finite("y", np.array([1.0, -np.inf]))
