@@ -22,14 +22,16 @@ from ._system import StateSpace, c2d
 
 
 def two_mass_system(dt: float = 1e-3) -> StateSpace:
-    """Two masses (1 kg, 0.5 kg) coupled by a spring, both forced and measured; ZOH at ``dt``."""
+    """Two masses (1 kg, 0.5 kg) coupled by a spring, both forced; ZOH at ``dt``."""
     m1, m2, k1, k12, c1, c12 = 1.0, 0.5, 4.0e3, 2.0e4, 20.0, 4.0
     M = np.diag([m1, m2])
     K = np.array([[k1 + k12, -k12], [-k12, k12]])
     Cd = np.array([[c1 + c12, -c12], [-c12, c12]])
     A = np.block([[np.zeros((2, 2)), np.eye(2)], [-np.linalg.solve(M, K), -np.linalg.solve(M, Cd)]])
     B = np.vstack([np.zeros((2, 2)), np.linalg.inv(M)])
-    C = np.hstack([np.eye(2), np.zeros((2, 2))]) * 1e3  # positions in mm
+    # position of mass 1 and the spring elongation, in mm: non-collocated, so G(z) != G(z)^T
+    # and the transposed experiments of (21) matter.
+    C = np.hstack([np.array([[1.0, 0.0], [-1.0, 1.0]]), np.zeros((2, 2))]) * 1e3
     return c2d(StateSpace(A, B, C, np.zeros((2, 2)), dt=None), dt)
 
 
@@ -43,8 +45,9 @@ def procedure2(experiment, p: int, q: int, u0: jax.Array, n_iter: int):
         z = jnp.zeros_like(u)
         for i in range(q):  # step 4: sum_ij I_ij Delta I_ij x, one experiment each
             for j in range(p):
-                v = jnp.zeros_like(u).at[j].set(x[j])  # route output channel j to input j
-                z = z.at[i].add(experiment(v)[i])
+                # I_ij Delta I_ij x = Delta_ji x_j e_i: x_j on input i, output j read into z_i
+                v = jnp.zeros_like(u).at[i].set(x[j])
+                z = z.at[i].add(experiment(v)[j])
         w = jnp.flip(z, -1)  # step 5: T_qN
         gamma = jnp.sqrt(jnp.vdot(u, w) / jnp.vdot(u, u))  # estimator (22)
         return w / jnp.linalg.norm(w), gamma  # step 6, normalized ((23), energy budget)
