@@ -41,6 +41,11 @@ def default_block_length(N: int, n_states: int) -> int:
     return int(min(max(N, 1), max(32, min(128, 4 * n_states))))
 
 
+# Below this state dimension the free response ``O_L x_b`` is added by an unrolled elementwise
+# sum fused into the output pass; above it a matrix product is cheaper than the long fusion.
+_FUSED_FREE_RESPONSE_MAX_STATES = 16
+
+
 def _lifted_core(A, B, C, D, u, x0, L):
     M, q, N = u.shape
     p, nx = C.shape
@@ -57,14 +62,27 @@ def _lifted_core(A, B, C, D, u, x0, L):
     T = jnp.transpose(T, (2, 0, 3, 1)).reshape(p * L, q * L)
     # Blocks as rows: (M, q, nb, L) -> (M, nb, q*L); a pure reshape in the SISO case.
     ub = jnp.swapaxes(u.reshape(M, q, nb, L), 1, 2).reshape(M, nb, q * L)
-    w = jnp.swapaxes(ub @ reach, 0, 1)  # (nb, M, n): R_L u_b for every block at once
+    # One pass over the input gives both the forced response inside each block (T_L u_b) and
+    # the block input map (R_L u_b): G = u_b [T_L^T | R_L], shape (M, nb, p*L + n). Memory
+    # traffic, not flops, dominates on CPUs, so reading u once matters more than the GEMM shape.
+    G = ub @ jnp.concatenate([T.T, reach], axis=1)
+    w = jnp.swapaxes(G[..., p * L :], 0, 1)  # (nb, M, n): R_L u_b for every block
     AL_T = powers[L].T
 
     def step(x, wb):
         return x @ AL_T + wb, x
 
     _, X = jax.lax.scan(step, x0, w)  # states at block starts, (nb, M, n)
-    y = ub @ T.T + jnp.swapaxes(X, 0, 1) @ obs.T  # (M, nb, p*L)
+    yT = G[..., : p * L]
+    if nx <= _FUSED_FREE_RESPONSE_MAX_STATES:
+        # y_b = T_L u_b + O_L x_b with the rank-n term as n broadcast multiply-adds: XLA fuses
+        # them, the slice of G and the final layout change into a single output pass (no
+        # (M, nb, p*L) temporary for O_L x_b and no separate add).
+        y = yT
+        for k in range(nx):
+            y = y + jnp.swapaxes(X[:, :, k], 0, 1)[:, :, None] * obs[:, k]
+    else:
+        y = yT + jnp.einsum("bmn,ln->mbl", X, obs)
     y = jnp.swapaxes(y.reshape(M, nb, p, L), 1, 2).reshape(M, p, nb * L)
     return y[..., :N]
 
