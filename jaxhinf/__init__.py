@@ -21,6 +21,7 @@ from ._errors import SampleTimeError as SampleTimeError
 from ._errors import ShapeError as ShapeError
 from ._errors import SolverError as SolverError
 from ._errors import UnstableSystemError as UnstableSystemError
+from ._experiment import Experiment as Experiment
 from ._freqresp import freqresp as freqresp
 from ._freqresp import sigma_max as sigma_max
 from ._hinf import HinfResult as HinfResult
@@ -35,6 +36,10 @@ from ._lifted import markov as markov
 from ._lifted import simulate as simulate
 from ._lifted import toeplitz_matvec as toeplitz_matvec
 from ._lifted import toeplitz_rmatvec as toeplitz_rmatvec
+from ._power_asktell import PowerIteration as PowerIteration
+from ._power_iteration import STATUS_MESSAGES as STATUS_MESSAGES
+from ._power_iteration import PowerIterationResult as PowerIterationResult
+from ._power_iteration import power_iteration as power_iteration
 from ._system import StateSpace as StateSpace
 from ._system import as_statespace as as_statespace
 from ._system import c2d as c2d

@@ -31,7 +31,9 @@ def check_finite(name: str, x) -> None:
     """
     if not is_concrete(x):
         return
-    ok = _all_finite(x) if isinstance(x, jax.Array) else np.all(np.isfinite(np.asarray(x)))
+    # small arrays (system matrices) are cheaper to check on the host than to compile for
+    large = isinstance(x, jax.Array) and x.size > 1 << 16
+    ok = _all_finite(x) if large else np.all(np.isfinite(np.asarray(x)))
     if not bool(ok):
         raise NonFiniteError(f"{name} must be finite; it contains NaN or Inf")
 

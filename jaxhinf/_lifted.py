@@ -25,6 +25,9 @@ def _discrete(sys, name: str = "sys") -> StateSpace:
         raise SampleTimeError(
             f"{name} must be a discrete-time system; discretize it first with jaxhinf.c2d"
         )
+    # systems built by c2d or interconnections skip the constructor's checks (pytree unflatten)
+    for label, X in zip("ABCD", (sys.A, sys.B, sys.C, sys.D)):
+        check_finite(f"{name}.{label}", X)
     return sys
 
 
@@ -81,6 +84,16 @@ def lifted_matrix(sys_or_markov, N: int) -> jax.Array:
     return kernels.lifted_matrix(h, N)
 
 
+def _check_batches(h, x, name: str) -> None:
+    try:
+        jnp.broadcast_shapes(h.shape[:-3], x.shape[:-2])
+    except ValueError as err:
+        raise ShapeError(
+            f"batch dimensions do not broadcast: h {h.shape[:-3]} (shape {h.shape}), "
+            f"{name} {x.shape[:-2]} (shape {x.shape})"
+        ) from err
+
+
 def _signal_arg(name: str, x, channels: int, what: str) -> jax.Array:
     x = jnp.asarray(x)
     check_ndim(name, x, 2, f"(..., {what}, N)")
@@ -108,6 +121,7 @@ def toeplitz_matvec(h, u, method: str = "fft") -> jax.Array:
     """
     h = _markov_arg("h", h)
     u = _signal_arg("u", u, h.shape[-1], "input")
+    _check_batches(h, u, "u")
     check_choice("method", method, ("fft", "dense"))
     return kernels.toeplitz_matvec(h, u, method)
 
@@ -128,6 +142,7 @@ def toeplitz_rmatvec(h, y, method: str = "fft") -> jax.Array:
     """
     h = _markov_arg("h", h)
     y = _signal_arg("y", y, h.shape[-2], "output")
+    _check_batches(h, y, "y")
     check_choice("method", method, ("fft", "dense"))
     return kernels.toeplitz_rmatvec(h, y, method)
 

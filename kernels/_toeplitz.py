@@ -52,6 +52,8 @@ def toeplitz_matvec(h: jax.Array, u: jax.Array, method: str = "fft") -> jax.Arra
     -------
     y : (..., p, N)
     """
+    dtype = jnp.result_type(h, u, float)  # integer data are filtered in floating point
+    h, u = h.astype(dtype), u.astype(dtype)
     N = u.shape[-1]
     if h.shape[-3] > N:
         h = h[..., :N, :, :]
@@ -70,7 +72,7 @@ def toeplitz_matvec(h: jax.Array, u: jax.Array, method: str = "fft") -> jax.Arra
     Uf = fwd(u, n=nfft, axis=-1)  # (..., q, K)
     Yf = jnp.einsum("...kij,...jk->...ik", Hf, Uf)
     y = inv(Yf, n=nfft, axis=-1)[..., :N]
-    return y.astype(jnp.result_type(h, u))
+    return y.astype(dtype)
 
 
 @partial(jax.jit, static_argnames=("method",))

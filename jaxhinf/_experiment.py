@@ -1,0 +1,193 @@
+"""Experiments: maps ``u -> y`` on finite records, pure and vmappable when made from a model.
+
+An experiment in jaxhinf is any callable ``u (..., q, N) -> y (..., p, N)``. Hardware is a plain
+Python callable (or an ask/tell loop); :meth:`Experiment.from_system` makes a pure one from a
+model, ``y = Delta u + e`` with the system at rest (the finite-time operator (13) of Oomen et al.
+2014) and Gaussian noise ``e`` from an explicit ``jax.random`` key.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._checks import check_finite, check_positive_int
+from ._errors import ShapeError
+from ._lifted import simulate
+from ._system import StateSpace, as_statespace
+
+
+@jax.tree_util.register_pytree_node_class
+class Experiment:
+    """A pure experiment ``u -> Delta u + e`` on records of ``N`` samples.
+
+    Build it with :meth:`from_system`. Calling ``exp(u, key)`` runs one experiment per leading
+    index of ``u``; ``key`` draws the noise of that call (default: the key given at
+    construction, so a call without a key is deterministic). Batch over noise realizations with
+    ``jax.vmap(exp, in_axes=(None, 0))(u, keys)``.
+
+    Attributes
+    ----------
+    system : the simulated system ``Delta``.
+    N : record length.
+    noise_std : (p,) standard deviation of the white driving noise per output, or ``None``.
+    snr : signal-to-noise power ratio per output (noise scaled to each output's power), or
+        ``None``.
+    noise_filter : ``StateSpace`` ``H`` colouring the noise, ``e = H w`` (``None``: white).
+    key : default noise key.
+    x0 : initial state of ``Delta`` (``None``: at rest).
+    burn_in : samples of coloured noise discarded before each record (steady state).
+
+    Examples
+    --------
+    >>> import jax, jaxhinf as jh
+    >>> g = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]])
+    >>> exp = jh.Experiment.from_system(g, 4)
+    >>> exp(jax.numpy.array([[1.0, 0.0, 0.0, 0.0]])).tolist()
+    [[0.0, 1.0, 0.5, 0.25]]
+    """
+
+    def __init__(self, system, N, noise_std, snr, noise_filter, key, x0, burn_in):
+        self.system, self.N, self.noise_std, self.snr = system, N, noise_std, snr
+        self.noise_filter, self.key, self.x0, self.burn_in = noise_filter, key, x0, burn_in
+
+    def tree_flatten(self):
+        leaves = (self.system, self.noise_std, self.snr, self.noise_filter, self.key, self.x0)
+        return leaves, (self.N, self.burn_in)
+
+    @classmethod
+    def tree_unflatten(cls, aux, leaves):
+        system, noise_std, snr, noise_filter, key, x0 = leaves
+        return cls(system, aux[0], noise_std, snr, noise_filter, key, x0, aux[1])
+
+    @property
+    def n_inputs(self) -> int:
+        return self.system.n_inputs
+
+    @property
+    def n_outputs(self) -> int:
+        return self.system.n_outputs
+
+    @property
+    def noisy(self) -> bool:
+        return self.noise_std is not None or self.snr is not None
+
+    @classmethod
+    def from_system(
+        cls,
+        sys: StateSpace,
+        N: int,
+        noise_std=None,
+        snr=None,
+        noise_filter: StateSpace | None = None,
+        key: jax.Array | None = None,
+        x0=None,
+        burn_in: int | None = None,
+    ) -> Experiment:
+        """A pure experiment on a discrete-time model.
+
+        Parameters
+        ----------
+        sys : discrete-time system ``Delta`` (``q`` inputs, ``p`` outputs).
+        N : record length of every experiment.
+        noise_std : scalar or ``(p,)`` standard deviation of the (driving) white noise; ``0`` or
+            ``None`` for none. Mutually exclusive with ``snr``.
+        snr : scalar or ``(p,)`` power ratio ``mean(y_clean^2) / mean(e^2)`` per output,
+            evaluated on each experiment's own noise-free output (noise scales with the input,
+            as for a fixed-gain sensor chain whose noise floor the user states relative to it).
+        noise_filter : stable discrete ``H`` with ``p`` inputs and ``p`` outputs; the noise is
+            ``e = H w`` in steady state (``burn_in`` samples discarded), ``w`` white with
+            ``noise_std`` (or scaled to ``snr`` after filtering).
+        key : ``jax.random`` key used when a call passes none; required for noise.
+        x0 : ``(n,)`` initial state of ``sys`` (default at rest: the finite-time operator (13)).
+        burn_in : samples simulated and discarded before the coloured noise record (default
+            ``N``).
+
+        Examples
+        --------
+        >>> import jax, jaxhinf as jh
+        >>> g = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]])
+        >>> exp = jh.Experiment.from_system(g, 64, noise_std=0.1, key=jax.random.PRNGKey(0))
+        >>> exp(jax.numpy.zeros((1, 64))).shape
+        (1, 64)
+        """
+        sys = as_statespace(sys)
+        if sys.dt is None:
+            from ._errors import SampleTimeError
+
+            raise SampleTimeError(
+                "sys must be a discrete-time system; discretize it with jaxhinf.c2d"
+            )
+        if sys.batch_shape:
+            raise ShapeError(f"sys must be a single system, got batch_shape {sys.batch_shape}")
+        N = check_positive_int("N", N)
+        p = sys.n_outputs
+        if noise_std is not None and snr is not None:
+            raise ValueError("give either noise_std or snr, not both")
+
+        def per_output(name, value):
+            shape = np.shape(value)
+            if len(shape) > 1 or (len(shape) == 1 and shape[0] not in (1, p)):
+                raise ShapeError(f"{name} must be a scalar or have shape ({p},), got shape {shape}")
+            arr = jnp.broadcast_to(jnp.asarray(value, sys.A.dtype), (p,))
+            check_finite(name, arr)
+            if bool(jnp.any(arr < 0)):
+                raise ValueError(f"{name} must be >= 0, got {value!r}")
+            return arr
+
+        if noise_std is not None:
+            if np.ndim(noise_std) == 0 and float(noise_std) == 0.0:
+                noise_std = None
+            else:
+                noise_std = per_output("noise_std", noise_std)
+        if snr is not None:
+            snr = per_output("snr", snr)
+            if bool(jnp.any(snr == 0)):
+                raise ValueError(f"snr must be > 0, got {snr!r}")
+        if noise_filter is not None:
+            noise_filter = as_statespace(noise_filter)
+            if noise_filter.shape != (p, p) or noise_filter.dt is None:
+                raise ShapeError(
+                    f"noise_filter must be a discrete {p}x{p} system (p outputs in and out), "
+                    f"got shape {noise_filter.shape}, dt={noise_filter.dt}"
+                )
+            if noise_std is None and snr is None:
+                raise ValueError("noise_filter needs noise_std or snr to set the noise level")
+        if (noise_std is not None or snr is not None) and key is None:
+            raise ValueError("a noisy experiment needs an explicit key (jax.random.PRNGKey)")
+        if x0 is not None:
+            x0 = jnp.asarray(x0, sys.A.dtype)
+            if x0.shape != (sys.n_states,):
+                raise ShapeError(f"x0 must have shape ({sys.n_states},), got {x0.shape}")
+            check_finite("x0", x0)
+        burn_in = N if burn_in is None else check_positive_int("burn_in", burn_in, minimum=0)
+        return cls(sys, N, noise_std, snr, noise_filter, key, x0, burn_in)
+
+    def noise(self, key: jax.Array, y_clean: jax.Array) -> jax.Array:
+        """The noise record ``e`` added to the noise-free output ``y_clean`` (..., p, N)."""
+        shape = y_clean.shape
+        if self.noise_filter is None:
+            e = jax.random.normal(key, shape, y_clean.dtype)
+            if self.noise_std is not None:
+                return self.noise_std[:, None] * e
+        else:
+            w = jax.random.normal(key, shape[:-1] + (self.N + self.burn_in,), y_clean.dtype)
+            if self.noise_std is not None:
+                w = self.noise_std[:, None] * w
+            e = simulate(self.noise_filter, w)[..., self.burn_in :]
+            if self.noise_std is not None:
+                return e
+        signal_power = jnp.mean(y_clean**2, axis=-1, keepdims=True)
+        noise_power = jnp.maximum(jnp.mean(e**2, axis=-1, keepdims=True), jnp.finfo(e.dtype).tiny)
+        return e * jnp.sqrt(signal_power / (self.snr[:, None] * noise_power))
+
+    def __call__(self, u, key: jax.Array | None = None) -> jax.Array:
+        u = jnp.asarray(u)
+        if u.ndim < 2 or u.shape[-2:] != (self.n_inputs, self.N):
+            raise ShapeError(f"u must have shape (..., {self.n_inputs}, {self.N}), got {u.shape}")
+        y = simulate(self.system, u, self.x0)
+        if not self.noisy:
+            return y
+        key = self.key if key is None else key
+        return y + self.noise(key, y)

@@ -1,0 +1,339 @@
+"""Data-driven H-infinity norm estimation by time-reversal power iterations and Lanczos.
+
+Oomen, van der Maas, Rojas, Hjalmarsson (2014), Sec. III. On records of ``N`` samples the
+system is its lifted matrix ``Delta`` (13)/(18) and ``||Delta||_i2 = sigma_max(Delta)`` (12),
+(14), which tends to the H-infinity norm as ``N -> oo``. Products with ``Delta`` are
+experiments; products with ``Delta^T`` are experiments on time-reversed signals:
+
+* SISO: ``T_N Delta`` is symmetric (15), its largest eigenvalue in magnitude is the norm (16):
+  one experiment per product.
+* MIMO: ``Delta^T = T_qN (sum_ij I_ij Delta I_ij) T_pN`` (19)-(21): ``p q`` experiments, each
+  feeding output channel ``j`` of the reversed record into input ``i``.
+
+Both estimators are written as one state machine over experiments (``init``, then per
+iteration the forward experiment and, for MIMO, the ``p q`` transposed experiments, then an
+update). The functional :func:`power_iteration` runs it under ``jit``/``vmap``; the ask/tell
+:class:`~jaxhinf.PowerIteration` drives it one hardware experiment at a time.
+
+Methods: ``"paper"`` is Procedure 1 (SISO, estimator (17)) and Procedure 2 (MIMO, estimator
+(22)) exactly as published. ``"lanczos"`` applies symmetric Lanczos with full
+reorthogonalization to the same operator (``T_N Delta`` for SISO, ``Delta^T Delta`` for MIMO,
+i.e. Golub-Kahan bidiagonalization in exact arithmetic), restarted every ``krylov_dim``
+products with the current Ritz vector.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+# termination status codes (the ``status`` field of states and results)
+RUNNING, CONVERGED, MAX_ITERATIONS, MAX_EXPERIMENTS, MAX_SAMPLES, NONFINITE = range(6)
+STATUS_MESSAGES = {
+    RUNNING: "running",
+    CONVERGED: "converged: relative change of the estimate below rtol",
+    MAX_ITERATIONS: "stopped after n_iter iterations",
+    MAX_EXPERIMENTS: "stopped at max_experiments",
+    MAX_SAMPLES: "stopped at max_samples",
+    NONFINITE: "an experiment returned NaN or Inf; the estimate is the last finite one",
+}
+METHODS = ("paper", "lanczos")
+CONSTRAINTS = ("energy", "power", "amplitude")
+
+
+class Config(NamedTuple):
+    """Static configuration (hashable; part of the jit cache key)."""
+
+    n_inputs: int
+    n_outputs: int
+    N: int
+    method: str = "paper"
+    n_iter: int = 40
+    krylov_dim: int = 20
+    constraint: str = "energy"
+    rtol: float = 0.0
+    max_experiments: int = 2**31 - 1
+    max_samples: float = float("inf")
+
+    @property
+    def symmetric(self) -> bool:
+        """SISO: iterate on the symmetric ``T_N Delta`` (Procedure 1)."""
+        return self.n_inputs == 1 and self.n_outputs == 1
+
+    @property
+    def experiments_per_iteration(self) -> int:
+        return 1 if self.symmetric else 1 + self.n_inputs * self.n_outputs
+
+    @property
+    def basis_size(self) -> int:
+        return self.krylov_dim if self.method == "lanczos" else 1
+
+
+class State(NamedTuple):
+    """Loop state of one estimation (batch dimensions lead when vmapped)."""
+
+    v: jax.Array  # (q, N) unit vector the operator is applied to next
+    x: jax.Array  # (p, N) time-reversed forward output of the current iteration (MIMO)
+    Q: jax.Array  # (m, q, N) Lanczos basis (m = 1 for "paper")
+    Y: jax.Array  # (m, p, N) forward outputs Delta Q[i]
+    W: jax.Array  # (m, q, N) images M Q[i] of the basis
+    residual: jax.Array  # norm of the residual M u - theta u of the top Ritz pair (lanczos)
+    k: jax.Array  # index of v in the basis
+    gamma: jax.Array  # current estimate
+    history: jax.Array  # (n_iter,) estimate after every iteration (nan before)
+    u_best: jax.Array  # (q, N) unit worst-case input direction (Ritz vector / iterate)
+    y_best: jax.Array  # (p, N) its measured output Delta u_best
+    iteration: jax.Array
+    n_experiments: jax.Array
+    status: jax.Array
+    oscillating: jax.Array  # SISO paper: (17) is far from the norm ratio (+-sigma mixing)
+    level: jax.Array  # constraint level of (23) (energy, rms power or amplitude)
+
+
+def _measure(u: jax.Array, constraint: str) -> jax.Array:
+    if constraint == "energy":
+        return jnp.sqrt(jnp.sum(u**2))
+    if constraint == "power":  # mean power over samples, summed over channels
+        return jnp.sqrt(jnp.sum(u**2) / u.shape[-1])
+    return jnp.max(jnp.abs(u))  # amplitude
+
+
+def scaling(raw: jax.Array, level: jax.Array, cfg: Config) -> jax.Array:
+    """Normalization constant of (23): ``mu`` such that ``mu * raw`` meets the constraint.
+
+    A zero record gets ``mu = 0`` (its experiment contributes nothing; see ``unscale``).
+    """
+    m = _measure(raw, cfg.constraint)
+    return jnp.where(m > 0, level / jnp.where(m > 0, m, 1.0), 0.0)
+
+
+def unscale(y: jax.Array, mu: jax.Array) -> jax.Array:
+    """Undo (23) by linearity: ``Delta raw = (Delta (mu raw)) / mu``."""
+    return jnp.where(mu > 0, y / jnp.where(mu > 0, mu, 1.0), 0.0)
+
+
+def init(u0: jax.Array, level: jax.Array, cfg: Config) -> State:
+    """Initial state from one initial input ``u0`` (q, N) and the constraint level."""
+    q, p, N, m = cfg.n_inputs, cfg.n_outputs, cfg.N, cfg.basis_size
+    dtype = u0.dtype
+    v = u0 / jnp.sqrt(jnp.sum(u0**2))
+    zeros_i = jnp.zeros((), jnp.int32)
+    return State(
+        v=v,
+        x=jnp.zeros((p, N), dtype),
+        Q=jnp.zeros((m, q, N), dtype).at[0].set(v),
+        Y=jnp.zeros((m, p, N), dtype),
+        W=jnp.zeros((m, q, N), dtype),
+        residual=jnp.full((), jnp.inf, dtype),
+        k=zeros_i,
+        gamma=jnp.zeros((), dtype),
+        history=jnp.full((cfg.n_iter,), jnp.nan, dtype),
+        u_best=v,
+        y_best=jnp.zeros((p, N), dtype),
+        iteration=zeros_i,
+        n_experiments=zeros_i,
+        status=zeros_i,
+        oscillating=jnp.zeros((), bool),
+        level=jnp.asarray(level, dtype),
+    )
+
+
+# ------------------------------------------------------------------ experiments of an iteration
+
+
+def forward_input(state: State, cfg: Config) -> jax.Array:
+    """Step 2 of Procedures 1/2: the (scaled) input of the forward experiment, (1, q, N)."""
+    return (scaling(state.v, state.level, cfg) * state.v)[None]
+
+
+def transposed_raw(state: State, cfg: Config) -> jax.Array:
+    """Step 4 of Procedure 2, unscaled: record ``x_j`` on input ``i`` for every (i, j), (qp, q, N)."""
+    q, p = cfg.n_inputs, cfg.n_outputs
+    eye_q = jnp.eye(q, dtype=state.x.dtype)
+    # experiment (i, j) has x_j on input channel i and zeros elsewhere (Fig. 6)
+    raw = eye_q[:, None, :, None] * state.x[None, :, None, :]  # (q, p, q, N)
+    return raw.reshape(q * p, q, cfg.N)
+
+
+def transposed_inputs(state: State, cfg: Config) -> jax.Array:
+    raw = transposed_raw(state, cfg)
+    mu = jax.vmap(lambda r: scaling(r, state.level, cfg))(raw)
+    return mu[:, None, None] * raw
+
+
+def after_forward(state: State, Y0: jax.Array, cfg: Config) -> State:
+    """Step 3: time-reverse the forward output; SISO completes the product ``T_N Delta v``."""
+    y = unscale(Y0[0], scaling(state.v, state.level, cfg))
+    state = state._replace(
+        x=jnp.flip(y, -1),
+        Y=state.Y.at[state.k].set(y),
+        n_experiments=state.n_experiments + 1,
+    )
+    if cfg.symmetric:
+        return _update(state, jnp.flip(y, -1), y, cfg)
+    return state
+
+
+def after_transposed(state: State, Y1: jax.Array, cfg: Config) -> State:
+    """Steps 4-5 of Procedure 2: accumulate ``z_i += (Delta_ji x_j)``, reverse: ``Delta^T Delta v``."""
+    q, p = cfg.n_inputs, cfg.n_outputs
+    raw = transposed_raw(state, cfg)
+    mu = jax.vmap(lambda r: scaling(r, state.level, cfg))(raw)
+    outs = jax.vmap(unscale)(Y1, mu).reshape(q, p, p, cfg.N)  # (i, j, output, N)
+    z = jnp.einsum("ijjn->in", outs)  # keep output channel j of experiment (i, j)
+    state = state._replace(n_experiments=state.n_experiments + q * p)
+    return _update(state, jnp.flip(z, -1), jnp.flip(state.x, -1), cfg)
+
+
+# ------------------------------------------------------------------ estimator updates
+
+
+def _update(state: State, Mv: jax.Array, y: jax.Array, cfg: Config) -> State:
+    """One operator product ``Mv`` is known: update the estimate and the next vector."""
+    finite = jnp.all(jnp.isfinite(Mv))
+    Mv = jnp.where(finite, Mv, 0.0)
+    if cfg.method == "paper":
+        new = _paper_update(state, Mv, y, cfg)
+    else:
+        new = _lanczos_update(state, Mv, cfg)
+    it = state.iteration
+    gamma = jnp.where(finite, new.gamma, state.gamma)
+    history = state.history.at[it].set(jnp.where(finite, new.history_value, jnp.nan))
+    prev = jnp.where(it > 0, state.gamma, jnp.nan)
+    change = jnp.abs(gamma - prev) / jnp.maximum(jnp.abs(gamma), jnp.finfo(gamma.dtype).tiny)
+    n_exp = state.n_experiments
+    next_exp = n_exp + cfg.experiments_per_iteration
+    status = jnp.select(
+        [
+            ~finite,
+            (it > 0) & (change < cfg.rtol),
+            it + 1 >= cfg.n_iter,
+            next_exp > cfg.max_experiments,
+            next_exp.astype(jnp.float64 if jax.config.jax_enable_x64 else jnp.float32) * cfg.N
+            > cfg.max_samples,
+        ],
+        [NONFINITE, CONVERGED, MAX_ITERATIONS, MAX_EXPERIMENTS, MAX_SAMPLES],
+        RUNNING,
+    ).astype(jnp.int32)
+    keep = lambda a, b: jnp.where(finite, a, b)  # noqa: E731 - a non-finite product changes nothing
+    return new.state._replace(
+        v=keep(new.state.v, state.v),
+        Q=keep(new.state.Q, state.Q),
+        Y=keep(new.state.Y, state.Y),
+        W=keep(new.state.W, state.W),
+        residual=keep(new.state.residual, state.residual),
+        k=keep(new.state.k, state.k),
+        u_best=keep(new.state.u_best, state.u_best),
+        y_best=keep(new.state.y_best, state.y_best),
+        gamma=gamma,
+        history=history,
+        iteration=it + 1,
+        status=status,
+    )
+
+
+class _Update(NamedTuple):
+    state: State
+    gamma: jax.Array
+    history_value: jax.Array
+
+
+def _paper_update(state: State, Mv, y, cfg: Config) -> _Update:
+    v = state.v
+    rayleigh = jnp.vdot(v, Mv) / jnp.vdot(v, v)
+    if cfg.symmetric:
+        value = rayleigh  # estimator (17), signed as published
+        gamma = jnp.abs(rayleigh)
+        # ||T Delta v|| / ||v|| is the norm ratio of the same experiment; (17) falls below it
+        # when v mixes eigenvectors of +sigma and -sigma (the iteration then oscillates).
+        ratio = jnp.sqrt(jnp.vdot(Mv, Mv) / jnp.vdot(v, v))
+        oscillating = gamma < (1 - 1e-3) * ratio
+    else:
+        value = jnp.sqrt(jnp.maximum(rayleigh, 0.0))  # estimator (22)
+        gamma = value
+        oscillating = state.oscillating
+    norm = jnp.sqrt(jnp.vdot(Mv, Mv))
+    v_next = Mv / jnp.where(norm > 0, norm, 1.0)  # steps 4/6, normalized ((23), energy)
+    new = state._replace(
+        v=v_next, Q=state.Q.at[0].set(v_next), u_best=v, y_best=y, oscillating=oscillating
+    )
+    return _Update(new, gamma, value)
+
+
+def _lanczos_update(state: State, Mv, cfg: Config) -> _Update:
+    """Rayleigh-Ritz on the Krylov basis with full reorthogonalization and thick restart.
+
+    The basis ``Q`` (orthonormal), its images ``W = M Q`` and outputs ``Y = Delta Q`` are kept,
+    so the projected matrix ``H = Q W^T`` is formed exactly (symmetrized; without noise it is
+    the Lanczos tridiagonal). The next vector is the residual of the top Ritz pair, which is
+    the next Lanczos vector in exact arithmetic. When the basis is full the ``n_keep`` best
+    Ritz vectors are kept together with their images (thick restart, Wu & Simon 2000), so no
+    experiment is repeated.
+    """
+    m, k = cfg.krylov_dim, state.k
+    n_keep = min(3, m - 1)
+    W = state.W.at[k].set(Mv)
+    active = jnp.arange(m) <= k
+    H = jnp.einsum("iqn,jqn->ij", state.Q, W)
+    H = jnp.where(active[:, None] & active[None, :], 0.5 * (H + H.T), 0.0)
+    theta, S = jnp.linalg.eigh(H)
+    # inactive rows/columns of H are zero: their eigenvalues 0 never rank first for |theta|
+    # (SISO) nor for theta of the positive semi-definite Delta^T Delta (MIMO)
+    score = jnp.abs(theta) if cfg.symmetric else theta
+    order = jnp.argsort(-score)
+    S = jnp.where(active[:, None], S[:, order], 0.0)
+    theta = theta[order]
+    top, s = theta[0], S[:, 0]
+    ritz = jnp.einsum("m,mqn->qn", s, state.Q)
+    ritz_y = jnp.einsum("m,mpn->pn", s, state.Y)
+    r = jnp.einsum("m,mqn->qn", s, W) - top * ritz
+    for _ in range(2):  # full reorthogonalization against the active basis
+        coef = jnp.where(active, jnp.einsum("mqn,qn->m", state.Q, r), 0.0)
+        r = r - jnp.einsum("m,mqn->qn", coef, state.Q)
+    rnorm = jnp.sqrt(jnp.vdot(r, r))
+    v_next = r / jnp.where(rnorm > 0, rnorm, 1.0)
+    gamma = jnp.abs(top) if cfg.symmetric else jnp.sqrt(jnp.maximum(top, 0.0))
+    full = k + 1 >= m
+    # thick restart: the n_keep best Ritz vectors (and their images) span the new basis
+    keep = jnp.where(jnp.arange(m) < n_keep, 1.0, 0.0)
+    Sk = S * keep[None, :]
+    Q_r = jnp.einsum("ml,mqn->lqn", Sk, state.Q).at[n_keep].set(v_next)
+    W_r = jnp.einsum("ml,mqn->lqn", Sk, W)
+    Y_r = jnp.einsum("ml,mpn->lpn", Sk, state.Y)
+    new = state._replace(
+        v=v_next,
+        Q=jnp.where(full, Q_r, state.Q.at[k + 1].set(v_next, mode="drop")),
+        W=jnp.where(full, W_r, W),
+        Y=jnp.where(full, Y_r, state.Y),
+        k=jnp.where(full, n_keep, k + 1).astype(jnp.int32),
+        u_best=ritz,
+        y_best=ritz_y,
+        residual=rnorm,
+    )
+    return _Update(new, gamma, gamma)
+
+
+# ------------------------------------------------------------------ functional driver
+
+
+def run(u0: jax.Array, level: jax.Array, experiment, key: jax.Array | None, cfg: Config) -> State:
+    """All iterations for one ``u0`` with a pure experiment ``experiment(u, key) -> y``.
+
+    Keys: the forward experiments of iteration ``n`` use ``fold_in(key, 2 n)``, the transposed
+    ones ``fold_in(key, 2 n + 1)``.
+    """
+
+    def call(u, index):
+        k = None if key is None else jax.random.fold_in(key, index)
+        return experiment(u) if k is None else experiment(u, k)
+
+    def body(state):
+        n = state.iteration
+        state = after_forward(state, call(forward_input(state, cfg), 2 * n), cfg)
+        if not cfg.symmetric:
+            state = after_transposed(state, call(transposed_inputs(state, cfg), 2 * n + 1), cfg)
+        return state
+
+    return jax.lax.while_loop(lambda s: s.status == RUNNING, body, init(u0, level, cfg))

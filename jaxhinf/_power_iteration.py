@@ -1,0 +1,365 @@
+"""``power_iteration``: the functional driver of the time-reversal estimators (``_power``)."""
+
+from __future__ import annotations
+
+import math
+import warnings
+from functools import partial
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import _power as core
+from ._checks import check_choice, check_finite, check_positive_int, is_concrete
+from ._errors import NonFiniteError, ShapeError
+from ._experiment import Experiment
+
+
+class PowerIterationResult(NamedTuple):
+    """Result of :func:`power_iteration` (batch dimensions of ``u0`` lead every field).
+
+    Attributes
+    ----------
+    gamma : final estimate of ``||Delta||_i2`` (12), which tends to the H-infinity norm.
+    history : (n_iter,) estimate after every iteration, ``nan`` after the stop. For SISO
+        ``"paper"`` it is estimator (17) with its sign, as published.
+    u : (q, N) worst-case input found, scaled to the input constraint (23).
+    y : (p, N) the output ``Delta u`` measured for it.
+    input_direction : (q,) share of the energy of ``u`` in every input channel.
+    output_direction : (p,) share of the energy of ``y`` in every output channel.
+    frequency : dominant frequency of ``u`` (rad/sample), the peak of its periodogram.
+    frequency_hz : the same in Hz when the experiment's sample time is known, else ``nan``.
+    n_iterations : iterations done (operator products).
+    n_experiments : experiments spent (1 per SISO iteration, ``1 + p q`` per MIMO one).
+    n_samples : samples spent (experiments times ``N``).
+    status : termination code, see ``STATUS_MESSAGES``.
+    oscillating : SISO ``"paper"`` only: estimator (17) is below the norm ratio of the same
+        experiment, the sign of the iteration of ``T_N Delta`` alternates between eigenvalues
+        ``+sigma`` and ``-sigma`` and (17) does not converge to the norm.
+    residual : ``lanczos`` only: norm of ``M u - theta u`` for the top Ritz pair.
+    method : ``"paper"`` or ``"lanczos"``.
+    """
+
+    gamma: jax.Array
+    history: jax.Array
+    u: jax.Array
+    y: jax.Array
+    input_direction: jax.Array
+    output_direction: jax.Array
+    frequency: jax.Array
+    frequency_hz: jax.Array
+    n_iterations: jax.Array
+    n_experiments: jax.Array
+    n_samples: jax.Array
+    status: jax.Array
+    oscillating: jax.Array
+    residual: jax.Array
+    method: str
+
+
+STATUS_MESSAGES = core.STATUS_MESSAGES
+
+
+def _dominant_frequency(u: jax.Array) -> jax.Array:
+    spectrum = jnp.sum(jnp.abs(jnp.fft.rfft(u, axis=-1)) ** 2, axis=-2)
+    return 2 * jnp.pi * jnp.argmax(spectrum, axis=-1) / u.shape[-1]
+
+
+def result_from_state(
+    state: core.State, cfg: core.Config, dt: float | None
+) -> PowerIterationResult:
+    """Assemble the user-facing result (pure; works on batched states)."""
+    mu = jax.vmap(lambda u, lv: core.scaling(u, lv, cfg))(
+        state.u_best.reshape((-1,) + state.u_best.shape[-2:]), state.level.reshape(-1)
+    ).reshape(state.level.shape)
+    u = mu[..., None, None] * state.u_best
+    y = mu[..., None, None] * state.y_best
+    eu = jnp.sum(u**2, axis=-1)
+    ey = jnp.sum(y**2, axis=-1)
+    w = _dominant_frequency(u)
+    return PowerIterationResult(
+        gamma=state.gamma,
+        history=state.history,
+        u=u,
+        y=y,
+        input_direction=eu / jnp.sum(eu, axis=-1, keepdims=True),
+        output_direction=ey
+        / jnp.maximum(jnp.sum(ey, axis=-1, keepdims=True), jnp.finfo(ey.dtype).tiny),
+        frequency=w,
+        frequency_hz=w / (2 * jnp.pi * dt) if dt else jnp.full_like(w, jnp.nan),
+        n_iterations=state.iteration,
+        n_experiments=state.n_experiments,
+        n_samples=state.n_experiments * cfg.N,
+        status=state.status,
+        oscillating=state.oscillating,
+        residual=state.residual,
+        method=cfg.method,
+    )
+
+
+@partial(jax.jit, static_argnames=("cfg",))
+def _run_pure(u0, level, experiment, keys, cfg):
+    run = lambda u, lv, k: core.run(u, lv, experiment, k, cfg)  # noqa: E731
+    return jax.vmap(run)(u0, level, keys)
+
+
+@partial(jax.jit, static_argnames=("cfg",))
+def _init(u0, level, cfg):
+    return jax.vmap(lambda u, lv: core.init(u, lv, cfg))(u0, level)
+
+
+def _masked(fn):
+    """Apply a state update only where the estimation is still running (as vmapped while_loop)."""
+
+    def apply(state, Y, cfg):
+        new = jax.vmap(lambda s, y: fn(s, y, cfg))(state, Y)
+        running = state.status == core.RUNNING
+        return jax.tree_util.tree_map(
+            lambda a, b: jnp.where(running.reshape(running.shape + (1,) * (a.ndim - 1)), a, b),
+            new,
+            state,
+        )
+
+    return jax.jit(apply, static_argnames=("cfg",))
+
+
+_forward_input = jax.jit(
+    lambda s, cfg: jax.vmap(lambda x: core.forward_input(x, cfg))(s), static_argnames=("cfg",)
+)
+_transposed_inputs = jax.jit(
+    lambda s, cfg: jax.vmap(lambda x: core.transposed_inputs(x, cfg))(s), static_argnames=("cfg",)
+)
+_after_forward = _masked(core.after_forward)
+_after_transposed = _masked(core.after_transposed)
+
+
+def _check_output(y, batch, stack, p, N):
+    y = jnp.asarray(y)
+    expected = batch + (stack, p, N)
+    if y.shape != expected:
+        raise ShapeError(
+            f"the experiment returned shape {y.shape} for inputs of shape {batch + (stack,)}"
+            f"(..., q, {N}); expected {expected} (n_outputs={p})"
+        )
+    if not bool(jnp.all(jnp.isfinite(y))):
+        raise NonFiniteError("the experiment returned NaN or Inf outputs")
+    return y
+
+
+def _run_python(u0, level, experiment, cfg, batch):
+    """Python loop over the same state machine for plain callables (hardware, external sims)."""
+    state = _init(u0, level, cfg)
+    q, p, N = cfg.n_inputs, cfg.n_outputs, cfg.N
+    while bool(jnp.any(state.status == core.RUNNING)):
+        U0 = _forward_input(state, cfg)
+        Y0 = _check_output(experiment(U0.reshape(batch + U0.shape[1:])), batch, 1, p, N)
+        state = _after_forward(state, Y0.reshape((-1, 1, p, N)), cfg)
+        if not cfg.symmetric:
+            U1 = _transposed_inputs(state, cfg)
+            Y1 = _check_output(experiment(U1.reshape(batch + U1.shape[1:])), batch, q * p, p, N)
+            state = _after_transposed(state, Y1.reshape((-1, q * p, p, N)), cfg)
+    return state
+
+
+def make_config(
+    n_inputs,
+    n_outputs,
+    N,
+    method,
+    n_iter,
+    krylov_dim,
+    constraint,
+    rtol,
+    max_experiments,
+    max_samples,
+) -> core.Config:
+    """Check the options and build the static configuration (shared with the ask/tell driver)."""
+    check_choice("method", method, core.METHODS)
+    check_choice("constraint", constraint, core.CONSTRAINTS)
+    n_iter = check_positive_int("n_iter", n_iter)
+    krylov_dim = check_positive_int("krylov_dim", krylov_dim, minimum=2)
+    if not (isinstance(rtol, int | float) and rtol >= 0):
+        raise ValueError(f"rtol must be a float >= 0, got {rtol!r}")
+    max_experiments = (
+        2**31 - 1
+        if max_experiments is None
+        else check_positive_int("max_experiments", max_experiments)
+    )
+    max_samples = (
+        float("inf")
+        if max_samples is None
+        else float(check_positive_int("max_samples", max_samples))
+    )
+    return core.Config(
+        n_inputs=n_inputs,
+        n_outputs=n_outputs,
+        N=N,
+        method=method,
+        n_iter=n_iter,
+        krylov_dim=krylov_dim,
+        constraint=constraint,
+        rtol=float(rtol),
+        max_experiments=max_experiments,
+        max_samples=max_samples,
+    )
+
+
+def check_resolution(N: int, resolution, dt) -> None:
+    """Error if records of ``N`` samples cannot resolve ``resolution`` (Hz if ``dt`` known)."""
+    if resolution is None:
+        return
+    bin_width = 1.0 / (N * dt) if dt else 2 * np.pi / N
+    unit = "Hz" if dt else "rad/sample"
+    if not resolution > 0:
+        raise ValueError(f"resolution must be > 0, got {resolution!r}")
+    if bin_width > resolution:
+        need = math.ceil((1.0 / (resolution * dt)) if dt else 2 * np.pi / resolution)
+        raise ValueError(
+            f"N = {N} samples give a frequency resolution of {bin_width:.4g} {unit}, coarser than "
+            f"the requested resolution {resolution:.4g} {unit}; use N >= {need}"
+        )
+
+
+def power_iteration(
+    experiment,
+    u0,
+    n_iter: int = 40,
+    method: str = "paper",
+    key: jax.Array | None = None,
+    n_outputs: int | None = None,
+    constraint: str = "energy",
+    level=None,
+    rtol: float = 0.0,
+    max_experiments: int | None = None,
+    max_samples: int | None = None,
+    krylov_dim: int = 20,
+    resolution: float | None = None,
+    dt: float | None = None,
+    throw: bool = True,
+) -> PowerIterationResult:
+    """Estimate ``||Delta||_i2`` (and so the H-infinity norm) from experiments only.
+
+    Parameters
+    ----------
+    experiment : an :class:`Experiment` (pure: the whole estimation is jitted and vmapped over
+        the batch of ``u0``), or any callable ``u (..., k, q, N) -> y (..., k, p, N)`` (run in a
+        Python loop; real hardware, external simulators). Each call runs ``k`` experiments.
+    u0 : (..., q, N) initial inputs; leading dimensions are independent estimations.
+    n_iter : maximum number of iterations (operator products).
+    method : ``"paper"`` (Procedure 1 for SISO with estimator (17), Procedure 2 for MIMO with
+        estimator (22), as published) or ``"lanczos"`` (Krylov acceleration on the same
+        experiments; see Notes).
+    key : ``jax.random`` key for the noise of a pure experiment; realization ``b`` of the batch
+        uses ``fold_in(key, b)``, its experiments in iteration ``n`` ``fold_in(., 2n)`` and
+        ``fold_in(., 2n + 1)``. ``None`` uses the experiment's own key (the same noise each call).
+    n_outputs : number of outputs ``p`` of a plain callable (an ``Experiment`` knows it).
+    constraint : ``"energy"``, ``"power"`` (rms over samples) or ``"amplitude"``: every
+        experiment's input is scaled by ``mu`` of (23) to meet it and the outputs are divided by
+        ``mu``, so the estimates do not depend on the scaling.
+    level : the constraint's level, scalar or one per realization; default: the value of
+        ``u0`` itself (experiments keep the energy/power/amplitude of the initial input).
+    rtol : stop when the relative change of the estimate between iterations is below it.
+    max_experiments, max_samples : budgets; the iteration stops before exceeding them.
+    krylov_dim : ``lanczos`` basis size before a thick restart.
+    resolution : required frequency resolution (Hz when ``dt`` is known, else rad/sample);
+        raises if ``N`` is too short for it.
+    dt : sample time, for Hz (default: the experiment's system's ``dt``).
+    throw : raise :class:`NonFiniteError` if an experiment returned NaN/Inf (else the status
+        says so); warn if the SISO paper iteration oscillates.
+
+    Returns
+    -------
+    PowerIterationResult
+
+    Notes
+    -----
+    ``lanczos``: in exact arithmetic and without noise, every estimate is a Ritz value of the
+    finite-time operator, hence a lower bound of ``||Delta||_i2`` that does not decrease from one
+    iteration to the next; ``residual`` bounds the distance of that Ritz value to *an*
+    eigenvalue. It needs the same experiments per iteration as ``paper`` and usually far fewer
+    iterations. With noise the operator is perturbed in every experiment; the thick restart
+    after ``krylov_dim`` products keeps that perturbation from accumulating in the basis.
+
+    Examples
+    --------
+    >>> import jax, jaxhinf as jh
+    >>> g = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]])
+    >>> exp = jh.Experiment.from_system(g, 512)
+    >>> u0 = jax.random.normal(jax.random.PRNGKey(0), (1, 512))
+    >>> res = jh.power_iteration(exp, u0, n_iter=60, method="lanczos")
+    >>> round(float(res.gamma), 3)  # H-infinity norm 2 at w = 0; finite-time norm slightly below
+    1.999
+    """
+    u0 = jnp.asarray(u0)
+    if u0.ndim < 2:
+        raise ShapeError(f"u0 must have shape (..., q, N), got shape {u0.shape}")
+    check_finite("u0", u0)
+    batch, (q, N) = u0.shape[:-2], u0.shape[-2:]
+    pure = isinstance(experiment, Experiment)
+    if pure:
+        if (experiment.n_inputs, experiment.N) != (q, N):
+            raise ShapeError(
+                f"u0 has shape (..., {q}, {N}) but the experiment takes {experiment.n_inputs} inputs "
+                f"of N = {experiment.N} samples"
+            )
+        if n_outputs is not None and n_outputs != experiment.n_outputs:
+            raise ShapeError(
+                f"n_outputs={n_outputs} but the experiment has {experiment.n_outputs} outputs"
+            )
+        p = experiment.n_outputs
+        dt = experiment.system.dt if dt is None else dt
+    else:
+        if not callable(experiment):
+            raise TypeError(
+                f"experiment must be an Experiment or a callable u -> y, got {type(experiment).__name__}"
+            )
+        if n_outputs is None:
+            raise ValueError("n_outputs is required for a plain callable experiment")
+        p = check_positive_int("n_outputs", n_outputs)
+    check_resolution(N, resolution, dt)
+    cfg = make_config(
+        q, p, N, method, n_iter, krylov_dim, constraint, rtol, max_experiments, max_samples
+    )
+    flat = u0.reshape((-1, q, N))
+    measure = jax.vmap(lambda u: core._measure(u, constraint))(flat)
+    if is_concrete(measure) and bool(jnp.any(measure == 0)):
+        raise ValueError("u0 must be nonzero in every realization (a zero input excites nothing)")
+    if level is None:
+        level = measure
+    else:
+        level = jnp.broadcast_to(jnp.asarray(level, u0.dtype), batch).reshape(-1)
+        if is_concrete(level) and not bool(jnp.all(level > 0)):
+            raise ValueError(f"level must be > 0, got {level}")
+    if pure:
+        base = (
+            key
+            if key is not None
+            else (experiment.key if experiment.noisy else jax.random.PRNGKey(0))
+        )
+        keys = jax.vmap(lambda b: jax.random.fold_in(base, b))(jnp.arange(flat.shape[0]))
+        state = _run_pure(flat, level, experiment, keys, cfg)
+    else:
+        state = _run_python(flat, level, experiment, cfg, batch)
+    res = result_from_state(state, cfg, dt)
+    res = res._replace(
+        **{
+            f: getattr(res, f).reshape(batch + getattr(res, f).shape[1:])
+            for f in res._fields
+            if f != "method"
+        }
+    )
+    if throw and is_concrete(res.status):
+        if bool(jnp.any(res.status == core.NONFINITE)):
+            raise NonFiniteError(
+                "an experiment returned NaN or Inf outputs; pass throw=False to get the partial result"
+            )
+        if bool(jnp.any(res.oscillating)):
+            warnings.warn(
+                "the SISO power iteration on T_N Delta oscillates between eigenvalues +sigma and -sigma;"
+                " estimator (17) does not converge to the norm. Use method='lanczos'.",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+    return res

@@ -1,0 +1,319 @@
+"""Time-reversal power iterations (Procedures 1, 2) and Lanczos against the dense lifted matrix."""
+
+import warnings
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from _reference import lifted_dense_numpy, markov_numpy, random_stable_system
+
+import jaxhinf as jh
+
+
+def _case(seed, n, p, q, N, **kw):
+    rng = np.random.default_rng(seed)
+    A, B, C, D = random_stable_system(rng, n, p, q, **kw)
+    T = lifted_dense_numpy(markov_numpy(A, B, C, D, N), N)  # independent numpy reference
+    _, s, Vt = np.linalg.svd(T)
+    sys = jh.StateSpace(A, B, C, D, dt=1e-3)
+    u0 = rng.standard_normal((q, N))
+    return sys, s, Vt, u0
+
+
+def _first_within(history, truth, tol):
+    err = np.abs(np.asarray(history) - truth) / truth
+    hit = np.nonzero(err < tol)[0]
+    return int(hit[0]) + 1 if hit.size else None
+
+
+# Power iteration converges like (sigma_2 / sigma_1)^(2n): these random systems have a gap that
+# lets it reach 1e-6 within 1500 iterations at N = 48 (some random 3x3 systems have
+# sigma_2 / sigma_1 > 0.999 there and need 10^4 or more; Lanczos does not care as much).
+@pytest.mark.parametrize(("p", "q", "seed"), [(2, 2, 22), (3, 2, 32), (1, 3, 5), (3, 3, 5)])
+def test_mimo_both_methods_converge_to_dense_sigma_max(p, q, seed):
+    sys, s, _, u0 = _case(seed, 12, p, q, 48)
+    exp = jh.Experiment.from_system(sys, 48)
+    for method, n_iter in (("paper", 1500), ("lanczos", 200)):
+        res = jh.power_iteration(exp, u0, n_iter=n_iter, method=method, rtol=1e-13)
+        assert abs(float(res.gamma) - s[0]) / s[0] < 1e-6, method
+        assert float(res.gamma) <= s[0] * (1 + 1e-10)  # both estimate sigma_max from below
+        assert int(res.n_experiments) == int(res.n_iterations) * (1 + p * q)
+        assert int(res.n_samples) == int(res.n_experiments) * 48
+
+
+def test_siso_paper_converges_when_the_top_eigenvalue_is_isolated():
+    # A positive low-pass: T_N Delta has one dominant positive eigenvalue (smooth eigenvector).
+    sys = jh.StateSpace([[0.8]], [[1.0]], [[1.0]], [[0.5]])
+    N = 128
+    T = lifted_dense_numpy(
+        markov_numpy(*(np.asarray(M) for M in (sys.A, sys.B, sys.C, sys.D)), N), N
+    )
+    smax = np.linalg.svd(T, compute_uv=False)[0]
+    res = jh.power_iteration(jh.Experiment.from_system(sys, N), np.ones((1, N)), n_iter=400)
+    assert abs(float(res.gamma) - smax) / smax < 1e-6
+    assert float(res.history[-1]) > 0 and not bool(res.oscillating)
+    assert int(res.n_experiments) == 400  # Procedure 1: one experiment per iteration
+
+
+def test_siso_paper_failure_mode_is_detected_and_lanczos_is_not_fooled():
+    # A pure delay of 3 samples: T_N Delta is a permutation with eigenvalues +1 and -1.
+    A = np.diag(np.ones(2), -1)
+    sys = jh.StateSpace(A, [[1.0], [0.0], [0.0]], [[0.0, 0.0, 1.0]], [[0.0]])
+    N = 64
+    u0 = np.random.default_rng(0).standard_normal((1, N))
+    exp = jh.Experiment.from_system(sys, N)
+    with pytest.warns(RuntimeWarning, match="oscillates"):
+        res = jh.power_iteration(exp, u0, n_iter=50)
+    assert bool(res.oscillating)
+    assert abs(float(res.gamma)) < 0.9  # (17) stays away from the norm 1
+    lan = jh.power_iteration(exp, u0, n_iter=50, method="lanczos")
+    assert abs(float(lan.gamma) - 1.0) < 1e-10 and not bool(lan.oscillating)
+
+
+def test_lanczos_needs_at_most_a_fifth_of_the_experiments():
+    # Median over 20 random stable 2x2 systems of order 10 (the issue's acceptance test).
+    ratios = []
+    for seed in range(20):
+        sys, s, _, u0 = _case(seed, 10, 2, 2, 128)
+        exp = jh.Experiment.from_system(sys, 128)
+        paper = jh.power_iteration(exp, u0, n_iter=3000, method="paper")
+        lan = jh.power_iteration(exp, u0, n_iter=300, method="lanczos")
+        n_paper = _first_within(paper.history, s[0], 1e-6) or 3000  # capped: favours paper
+        n_lan = _first_within(lan.history, s[0], 1e-6)
+        assert n_lan is not None, seed
+        ratios.append(n_lan / n_paper)  # same experiments per iteration for both methods
+    assert np.median(ratios) <= 0.2, ratios
+
+
+@pytest.mark.parametrize("method", ["paper", "lanczos"])
+def test_worst_case_input_direction_and_frequency(method):
+    # a well-separated peak (one lightly damped resonance dominates)
+    sys, s, Vt, u0 = _case(4, 8, 2, 2, 512, lightly_damped=1, zeta=0.02)
+    exp = jh.Experiment.from_system(sys, 512)
+    res = jh.power_iteration(exp, u0, n_iter=400 if method == "paper" else 80, method=method)
+    v = Vt[0].reshape(2, 512)
+    energy = (v**2).sum(axis=-1)
+    cos = np.dot(np.asarray(res.input_direction), energy) / (
+        np.linalg.norm(res.input_direction) * np.linalg.norm(energy)
+    )
+    assert cos >= 0.999
+    u = np.asarray(res.u).ravel()
+    if method == "lanczos":  # the Ritz vector is the top right singular vector; power iteration
+        # still mixes the cluster of singular values next to sigma_1 at N = 512
+        assert abs(np.dot(u, Vt[0])) / np.linalg.norm(u) > 0.999
+    np.testing.assert_allclose(res.y, np.asarray(jh.simulate(sys, res.u)), rtol=1e-8, atol=1e-10)
+    peak = jh.hinf_norm(sys)
+    assert abs(float(res.frequency) - float(peak.frequency)) <= 2 * 2 * np.pi / 512  # within 2 bins
+    assert float(res.frequency_hz) == pytest.approx(float(res.frequency) / (2 * np.pi * 1e-3))
+
+
+@pytest.mark.parametrize("constraint", ["energy", "power", "amplitude"])
+def test_input_constraints_do_not_change_the_estimate(constraint):
+    sys, s, _, u0 = _case(7, 6, 2, 2, 128)
+    exp = jh.Experiment.from_system(sys, 128)
+    ref = jh.power_iteration(exp, u0, n_iter=60, method="lanczos")
+    res = jh.power_iteration(
+        exp, u0, n_iter=60, method="lanczos", constraint=constraint, level=0.37
+    )
+    np.testing.assert_allclose(res.history, ref.history, rtol=1e-10)
+    u = np.asarray(res.u)
+    measured = {
+        "energy": np.sqrt((u**2).sum()),
+        "power": np.sqrt((u**2).sum() / 128),
+        "amplitude": np.abs(u).max(),
+    }[constraint]
+    assert measured == pytest.approx(0.37, rel=1e-12)
+    # every experiment the ask/tell driver asks for meets the constraint too
+    est = jh.PowerIteration(
+        2, 2, 128, method="paper", n_iter=2, u0=u0, constraint=constraint, level=0.37
+    )
+    while not est.done:
+        x = np.asarray(est.ask())
+        m = {
+            "energy": np.sqrt((x**2).sum()),
+            "power": np.sqrt((x**2).sum() / 128),
+            "amplitude": np.abs(x).max(),
+        }
+        assert m[constraint] == pytest.approx(0.37, rel=1e-12)
+        est.tell(jh.simulate(sys, x))
+
+
+def test_batched_u0_equals_a_loop_and_no_recompilation():
+    sys, s, _, _ = _case(3, 6, 2, 2, 64)
+    exp = jh.Experiment.from_system(sys, 64)
+    u0 = np.random.default_rng(1).standard_normal((2, 3, 2, 64))
+    res = jh.power_iteration(exp, u0, n_iter=20, method="lanczos")
+    assert (
+        res.gamma.shape == (2, 3)
+        and res.history.shape == (2, 3, 20)
+        and res.u.shape == (2, 3, 2, 64)
+    )
+    for i, j in np.ndindex(2, 3):
+        one = jh.power_iteration(exp, u0[i, j], n_iter=20, method="lanczos")
+        np.testing.assert_allclose(res.history[i, j], one.history, rtol=1e-12)
+    from jaxhinf._power_iteration import _run_pure
+
+    size = _run_pure._cache_size()
+    other = jh.StateSpace(
+        *random_stable_system(np.random.default_rng(9), 6, 2, 2), dt=1e-3
+    )  # same dt: static
+    exp2 = jh.Experiment.from_system(other, 64)
+    jh.power_iteration(exp2, u0 * 2.0, n_iter=20, method="lanczos")
+    assert _run_pure._cache_size() == size  # new values, same shapes: no new compilation
+
+
+def test_callable_experiment_matches_pure_experiment():
+    sys, s, _, u0 = _case(5, 6, 2, 3, 64)
+    exp = jh.Experiment.from_system(sys, 64)
+    calls = []
+
+    def hardware(u):
+        calls.append(u.shape)
+        return np.asarray(jh.simulate(sys, u))
+
+    a = jh.power_iteration(exp, u0, n_iter=15, method="lanczos")
+    b = jh.power_iteration(hardware, u0, n_iter=15, method="lanczos", n_outputs=2)
+    np.testing.assert_allclose(b.history, a.history, rtol=1e-12)
+    assert calls[0] == (1, 3, 64) and calls[1] == (6, 3, 64)  # forward, then the p q transposed
+
+
+def test_stopping_rules_and_status():
+    sys, s, _, u0 = _case(6, 6, 2, 2, 64)
+    exp = jh.Experiment.from_system(sys, 64)
+    r = jh.power_iteration(exp, u0, n_iter=500, method="lanczos", rtol=1e-9)
+    assert int(r.status) == 1 and int(r.n_iterations) < 500  # converged
+    assert jh.STATUS_MESSAGES[int(r.status)].startswith("converged")
+    r = jh.power_iteration(exp, u0, n_iter=500, max_experiments=52)
+    assert int(r.status) == 3 and int(r.n_experiments) == 50  # stops before exceeding the budget
+    r = jh.power_iteration(exp, u0, n_iter=500, max_samples=64 * 27)
+    assert int(r.status) == 4 and int(r.n_samples) <= 64 * 27
+    r = jh.power_iteration(exp, u0, n_iter=7)
+    assert int(r.status) == 2 and int(r.n_iterations) == 7
+    assert np.isnan(np.asarray(r.history)).sum() == 0
+
+
+def test_noise_unbiased_variance_proportional_to_lambda_e():
+    # Sec. III-C3: with a good SNR the estimator is essentially unbiased and its standard
+    # deviation scales with the noise standard deviation.
+    sys, s, _, u0 = _case(8, 6, 2, 2, 256, lightly_damped=1, zeta=0.05)
+    stds = []
+    for sigma in (1e-3, 2e-3):
+        exp = jh.Experiment.from_system(sys, 256, noise_std=sigma, key=jax.random.PRNGKey(0))
+        u = np.broadcast_to(u0, (300, 2, 256))
+        res = jh.power_iteration(exp, u, n_iter=60, key=jax.random.PRNGKey(1))
+        g = np.asarray(res.gamma)
+        assert abs(g.mean() - s[0]) / s[0] < 1e-3
+        stds.append(g.std())
+    assert 1.6 < stds[1] / stds[0] < 2.4  # std of 300 samples: ~4 % relative error each
+
+
+def test_nonfinite_outputs():
+    sys = jh.StateSpace([[10.0]], [[1.0]], [[1.0]], [[0.0]])  # overflows to inf within N samples
+    exp = jh.Experiment.from_system(sys, 400)
+    u0 = np.ones((1, 400))
+    with pytest.raises(jh.NonFiniteError, match="NaN or Inf"):
+        jh.power_iteration(exp, u0, n_iter=5)
+    res = jh.power_iteration(exp, u0, n_iter=5, throw=False)
+    assert int(res.status) == 5
+    with pytest.raises(jh.NonFiniteError, match="NaN or Inf"):
+        jh.power_iteration(lambda u: np.full(u.shape[:-2] + (1, 400), np.nan), u0, n_outputs=1)
+
+
+def test_power_iteration_errors():
+    sys, _, _, u0 = _case(2, 4, 2, 3, 32)
+    exp = jh.Experiment.from_system(sys, 32)
+    with pytest.raises(jh.ShapeError, match="u0 must have shape"):
+        jh.power_iteration(exp, np.ones(32))
+    with pytest.raises(jh.ShapeError, match="takes 3 inputs of N = 32"):
+        jh.power_iteration(exp, np.ones((2, 32)))
+    with pytest.raises(jh.ShapeError, match="takes 3 inputs of N = 32"):
+        jh.power_iteration(exp, np.ones((3, 31)))
+    with pytest.raises(jh.ShapeError, match="n_outputs=3 but the experiment has 2"):
+        jh.power_iteration(exp, u0, n_outputs=3)
+    with pytest.raises(ValueError, match="u0 must be nonzero"):
+        jh.power_iteration(exp, np.zeros((3, 32)))
+    with pytest.raises(jh.NonFiniteError, match="u0 must be finite"):
+        jh.power_iteration(exp, np.full((3, 32), np.nan))
+    with pytest.raises(ValueError, match="method must be one of"):
+        jh.power_iteration(exp, u0, method="arnoldi")
+    with pytest.raises(ValueError, match="constraint must be one of"):
+        jh.power_iteration(exp, u0, constraint="peak")
+    with pytest.raises(ValueError, match="n_outputs is required"):
+        jh.power_iteration(lambda u: u, u0)
+    with pytest.raises(jh.ShapeError, match="the experiment returned shape"):
+        jh.power_iteration(lambda u: u, u0, n_outputs=2)  # returns 3 channels
+    with pytest.raises(ValueError, match="frequency resolution of 31.25 Hz"):
+        jh.power_iteration(exp, u0, resolution=1.0)  # N = 32 at 1 kHz: 31.25 Hz bins
+    with pytest.raises(ValueError, match="rtol must be"):
+        jh.power_iteration(exp, u0, rtol=-1.0)
+    with pytest.raises(TypeError, match="experiment must be"):
+        jh.power_iteration(3.0, u0)
+
+
+# ------------------------------------------------------------------ ask / tell
+
+
+def _drive(est, sys, save_every=None, tmp_path=None):
+    k = 0
+    while not est.done:
+        u = est.ask()
+        if save_every and k % save_every == 0:
+            path = tmp_path / f"state{k}.npz"
+            est.save(path)
+            est = jh.PowerIteration.load(path)
+            np.testing.assert_array_equal(est.ask(), u)  # the same experiment is asked again
+        est.tell(np.asarray(jh.simulate(sys, u)))
+        k += 1
+        if save_every and k % save_every == 1:  # also interrupt right after a tell
+            path = tmp_path / f"told{k}.npz"
+            est.save(path)
+            est = jh.PowerIteration.load(path)
+    return est, k
+
+
+@pytest.mark.parametrize("method", ["paper", "lanczos"])
+def test_ask_tell_resumes_bitwise_after_any_experiment(method, tmp_path):
+    sys, s, _, u0 = _case(11, 5, 2, 2, 48)
+    plain, n = _drive(jh.PowerIteration(2, 2, 48, method=method, n_iter=12, u0=u0), sys)
+    resumed, m = _drive(
+        jh.PowerIteration(2, 2, 48, method=method, n_iter=12, u0=u0), sys, 1, tmp_path
+    )
+    assert n == m == 12 * 5 == plain.n_experiments == resumed.n_experiments
+    a, b = plain.result(), resumed.result()
+    for f in a._fields:
+        if f != "method":
+            np.testing.assert_array_equal(np.asarray(getattr(a, f)), np.asarray(getattr(b, f)))
+    # and the same estimate as the functional driver
+    ref = jh.power_iteration(jh.Experiment.from_system(sys, 48), u0, n_iter=12, method=method)
+    np.testing.assert_allclose(a.history, ref.history, rtol=1e-12)
+
+
+def test_ask_tell_errors(tmp_path):
+    est = jh.PowerIteration(2, 1, 16, key=jax.random.PRNGKey(0), n_iter=1)
+    with pytest.raises(RuntimeError, match="tell\\(\\) before ask\\(\\)"):
+        est.tell(np.zeros((1, 16)))
+    est.ask()
+    with pytest.raises(jh.ShapeError, match=r"y must have shape \(1, 16\)"):
+        est.tell(np.zeros((2, 16)))
+    with pytest.raises(jh.NonFiniteError, match="y must be finite"):
+        est.tell(np.full((1, 16), np.inf))
+    with pytest.raises(ValueError, match="u0 or a key"):
+        jh.PowerIteration(2, 1, 16)
+    with pytest.raises(jh.ShapeError, match=r"u0 must have shape \(2, 16\)"):
+        jh.PowerIteration(2, 1, 16, u0=np.ones((1, 16)))
+    with pytest.raises(ValueError, match="u0 must be nonzero"):
+        jh.PowerIteration(2, 1, 16, u0=np.zeros((2, 16)))
+    with pytest.raises(ValueError, match="n_inputs must be an integer"):
+        jh.PowerIteration(0, 1, 16, key=jax.random.PRNGKey(0))
+    while not est.done:
+        est.tell(np.ones((1, 16)) * float(jnp.sum(est.ask())))
+    with pytest.raises(RuntimeError, match="has finished"):
+        est.ask()
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, header=np.array('{"format": "something else"}'))
+    with pytest.raises(ValueError, match="not a saved PowerIteration"):
+        jh.PowerIteration.load(bad)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a finished estimation's result does not warn
+        est.result()
