@@ -89,7 +89,7 @@ def test_lanczos_needs_at_most_a_fifth_of_the_experiments():
 @pytest.mark.parametrize("method", ["paper", "lanczos"])
 def test_worst_case_input_direction_and_frequency(method):
     # a well-separated peak (one lightly damped resonance dominates)
-    sys, s, Vt, u0 = _case(4, 8, 2, 2, 512, lightly_damped=1, zeta=0.02)
+    sys, _s, Vt, u0 = _case(4, 8, 2, 2, 512, lightly_damped=1, zeta=0.02)
     exp = jh.Experiment.from_system(sys, 512)
     res = jh.power_iteration(exp, u0, n_iter=400 if method == "paper" else 80, method=method)
     v = Vt[0].reshape(2, 512)
@@ -110,7 +110,7 @@ def test_worst_case_input_direction_and_frequency(method):
 
 @pytest.mark.parametrize("constraint", ["energy", "power", "amplitude"])
 def test_input_constraints_do_not_change_the_estimate(constraint):
-    sys, s, _, u0 = _case(7, 6, 2, 2, 128)
+    sys, _s, _, u0 = _case(7, 6, 2, 2, 128)
     exp = jh.Experiment.from_system(sys, 128)
     ref = jh.power_iteration(exp, u0, n_iter=60, method="lanczos")
     res = jh.power_iteration(
@@ -140,7 +140,7 @@ def test_input_constraints_do_not_change_the_estimate(constraint):
 
 
 def test_batched_u0_equals_a_loop_and_no_recompilation():
-    sys, s, _, _ = _case(3, 6, 2, 2, 64)
+    sys, _s, _, _ = _case(3, 6, 2, 2, 64)
     exp = jh.Experiment.from_system(sys, 64)
     u0 = np.random.default_rng(1).standard_normal((2, 3, 2, 64))
     res = jh.power_iteration(exp, u0, n_iter=20, method="lanczos")
@@ -164,7 +164,7 @@ def test_batched_u0_equals_a_loop_and_no_recompilation():
 
 
 def test_callable_experiment_matches_pure_experiment():
-    sys, s, _, u0 = _case(5, 6, 2, 3, 64)
+    sys, _s, _, u0 = _case(5, 6, 2, 3, 64)
     exp = jh.Experiment.from_system(sys, 64)
     calls = []
 
@@ -179,7 +179,7 @@ def test_callable_experiment_matches_pure_experiment():
 
 
 def test_stopping_rules_and_status():
-    sys, s, _, u0 = _case(6, 6, 2, 2, 64)
+    sys, _s, _, u0 = _case(6, 6, 2, 2, 64)
     exp = jh.Experiment.from_system(sys, 64)
     r = jh.power_iteration(exp, u0, n_iter=500, method="lanczos", rtol=1e-9)
     assert int(r.status) == 1 and int(r.n_iterations) < 500  # converged
@@ -243,7 +243,7 @@ def test_power_iteration_errors():
         jh.power_iteration(lambda u: u, u0)
     with pytest.raises(jh.ShapeError, match="the experiment returned shape"):
         jh.power_iteration(lambda u: u, u0, n_outputs=2)  # returns 3 channels
-    with pytest.raises(ValueError, match="frequency resolution of 31.25 Hz"):
+    with pytest.raises(ValueError, match=r"frequency resolution of 31\.25 Hz"):
         jh.power_iteration(exp, u0, resolution=1.0)  # N = 32 at 1 kHz: 31.25 Hz bins
     with pytest.raises(ValueError, match="rtol must be"):
         jh.power_iteration(exp, u0, rtol=-1.0)
@@ -274,7 +274,7 @@ def _drive(est, sys, save_every=None, tmp_path=None):
 
 @pytest.mark.parametrize("method", ["paper", "lanczos"])
 def test_ask_tell_resumes_bitwise_after_any_experiment(method, tmp_path):
-    sys, s, _, u0 = _case(11, 5, 2, 2, 48)
+    sys, _s, _, u0 = _case(11, 5, 2, 2, 48)
     plain, n = _drive(jh.PowerIteration(2, 2, 48, method=method, n_iter=12, u0=u0), sys)
     resumed, m = _drive(
         jh.PowerIteration(2, 2, 48, method=method, n_iter=12, u0=u0), sys, 1, tmp_path
