@@ -38,6 +38,7 @@ class Experiment:
     key : default noise key.
     x0 : initial state of ``Delta`` (``None``: at rest).
     burn_in : samples of coloured noise discarded before each record (steady state).
+    noise_dtype : precision the Gaussian samples are drawn in (then cast to the signals' dtype).
 
     Examples
     --------
@@ -48,18 +49,19 @@ class Experiment:
     [[0.0, 1.0, 0.5, 0.25]]
     """
 
-    def __init__(self, system, N, noise_std, snr, noise_filter, key, x0, burn_in):
+    def __init__(self, system, N, noise_std, snr, noise_filter, key, x0, burn_in, noise_dtype):
         self.system, self.N, self.noise_std, self.snr = system, N, noise_std, snr
         self.noise_filter, self.key, self.x0, self.burn_in = noise_filter, key, x0, burn_in
+        self.noise_dtype = noise_dtype
 
     def tree_flatten(self):
         leaves = (self.system, self.noise_std, self.snr, self.noise_filter, self.key, self.x0)
-        return leaves, (self.N, self.burn_in)
+        return leaves, (self.N, self.burn_in, self.noise_dtype)
 
     @classmethod
     def tree_unflatten(cls, aux, leaves):
         system, noise_std, snr, noise_filter, key, x0 = leaves
-        return cls(system, aux[0], noise_std, snr, noise_filter, key, x0, aux[1])
+        return cls(system, aux[0], noise_std, snr, noise_filter, key, x0, aux[1], aux[2])
 
     @property
     def n_inputs(self) -> int:
@@ -84,6 +86,7 @@ class Experiment:
         key: jax.Array | None = None,
         x0=None,
         burn_in: int | None = None,
+        noise_dtype=jnp.float32,
     ) -> Experiment:
         """A pure experiment on a discrete-time model.
 
@@ -103,6 +106,10 @@ class Experiment:
         x0 : ``(n,)`` initial state of ``sys`` (default at rest: the finite-time operator (13)).
         burn_in : samples simulated and discarded before the coloured noise record (default
             ``N``).
+        noise_dtype : dtype the standard normal samples are drawn in, then cast. Drawing them
+            dominates the cost of a CPU Monte Carlo study, and float32 draws cost about half
+            of float64 ones while their 24-bit resolution is immaterial for noise; pass
+            ``jnp.float64`` for float64 draws.
 
         Examples
         --------
@@ -162,17 +169,21 @@ class Experiment:
                 raise ShapeError(f"x0 must have shape ({sys.n_states},), got {x0.shape}")
             check_finite("x0", x0)
         burn_in = N if burn_in is None else check_positive_int("burn_in", burn_in, minimum=0)
-        return cls(sys, N, noise_std, snr, noise_filter, key, x0, burn_in)
+        noise_dtype = jnp.dtype(noise_dtype)
+        if not jnp.issubdtype(noise_dtype, jnp.floating):
+            raise TypeError(f"noise_dtype must be a floating dtype, got {noise_dtype}")
+        return cls(sys, N, noise_std, snr, noise_filter, key, x0, burn_in, noise_dtype.name)
 
     def noise(self, key: jax.Array, y_clean: jax.Array) -> jax.Array:
         """The noise record ``e`` added to the noise-free output ``y_clean`` (..., p, N)."""
         shape = y_clean.shape
         if self.noise_filter is None:
-            e = jax.random.normal(key, shape, y_clean.dtype)
+            e = jax.random.normal(key, shape, self.noise_dtype).astype(y_clean.dtype)
             if self.noise_std is not None:
                 return self.noise_std[:, None] * e
         else:
-            w = jax.random.normal(key, shape[:-1] + (self.N + self.burn_in,), y_clean.dtype)
+            w = jax.random.normal(key, shape[:-1] + (self.N + self.burn_in,), self.noise_dtype)
+            w = w.astype(y_clean.dtype)
             if self.noise_std is not None:
                 w = self.noise_std[:, None] * w
             e = simulate(self.noise_filter, w)[..., self.burn_in :]

@@ -68,7 +68,23 @@ class Config(NamedTuple):
 
     @property
     def basis_size(self) -> int:
-        return self.krylov_dim if self.method == "lanczos" else 1
+        return self.krylov_dim if self.method == "lanczos" else 0  # "paper" keeps no basis
+
+
+def basis_index(n, cfg: Config):
+    """Position in the Lanczos basis of the vector applied in iteration ``n``.
+
+    The basis fills up to ``krylov_dim`` vectors, then every thick restart keeps ``n_keep``:
+    the position depends on the iteration count only, so a batch of estimations shares it and
+    the restart is a real branch, not a select over the whole batch.
+    """
+    m, keep = cfg.krylov_dim, n_keep(cfg)
+    return jnp.where(n < m, n, keep + (n - m) % (m - keep)).astype(jnp.int32)
+
+
+def n_keep(cfg: Config) -> int:
+    """Ritz vectors kept by a thick restart."""
+    return min(3, cfg.krylov_dim - 1)
 
 
 class State(NamedTuple):
@@ -79,8 +95,8 @@ class State(NamedTuple):
     Q: jax.Array  # (m, q, N) Lanczos basis (m = 1 for "paper")
     Y: jax.Array  # (m, p, N) forward outputs Delta Q[i]
     W: jax.Array  # (m, q, N) images M Q[i] of the basis
+    H: jax.Array  # (m, m) projected matrix Q M Q^T (lanczos)
     residual: jax.Array  # norm of the residual M u - theta u of the top Ritz pair (lanczos)
-    k: jax.Array  # index of v in the basis
     gamma: jax.Array  # current estimate
     history: jax.Array  # (n_iter,) estimate after every iteration (nan before)
     u_best: jax.Array  # (q, N) unit worst-case input direction (Ritz vector / iterate)
@@ -123,11 +139,11 @@ def init(u0: jax.Array, level: jax.Array, cfg: Config) -> State:
     return State(
         v=v,
         x=jnp.zeros((p, N), dtype),
-        Q=jnp.zeros((m, q, N), dtype).at[0].set(v),
+        Q=jnp.zeros((m, q, N), dtype).at[0].set(v) if m else jnp.zeros((0, q, N), dtype),
         Y=jnp.zeros((m, p, N), dtype),
         W=jnp.zeros((m, q, N), dtype),
+        H=jnp.zeros((m, m), dtype),
         residual=jnp.full((), jnp.inf, dtype),
-        k=zeros_i,
         gamma=jnp.zeros((), dtype),
         history=jnp.full((cfg.n_iter,), jnp.nan, dtype),
         u_best=v,
@@ -148,56 +164,58 @@ def forward_input(state: State, cfg: Config) -> jax.Array:
     return (scaling(state.v, state.level, cfg) * state.v)[None]
 
 
-def transposed_raw(state: State, cfg: Config) -> jax.Array:
-    """Step 4 of Procedure 2, unscaled: record ``x_j`` on input ``i`` for every (i, j), (qp, q, N)."""
-    q, p = cfg.n_inputs, cfg.n_outputs
-    eye_q = jnp.eye(q, dtype=state.x.dtype)
-    # experiment (i, j) has x_j on input channel i and zeros elsewhere (Fig. 6)
-    raw = eye_q[:, None, :, None] * state.x[None, :, None, :]  # (q, p, q, N)
-    return raw.reshape(q * p, q, cfg.N)
+def _transposed_scaling(state: State, cfg: Config) -> jax.Array:
+    """``mu`` of (23) for the transposed experiments, (p,): experiment (i, j) carries ``x_j``
+    alone, so its constraint measure is that of ``x_j`` whatever the input channel ``i``."""
+    return jax.vmap(lambda xj: scaling(xj[None], state.level, cfg))(state.x)
 
 
 def transposed_inputs(state: State, cfg: Config) -> jax.Array:
-    raw = transposed_raw(state, cfg)
-    mu = jax.vmap(lambda r: scaling(r, state.level, cfg))(raw)
-    return mu[:, None, None] * raw
+    """Step 4 of Procedure 2: the record ``x_j`` (scaled) on input ``i`` for every (i, j), (qp, q, N)."""
+    q, p = cfg.n_inputs, cfg.n_outputs
+    scaled = _transposed_scaling(state, cfg)[:, None] * state.x  # (p, N)
+    eye_q = jnp.eye(q, dtype=state.x.dtype)
+    # experiment (i, j) has x_j on input channel i and zeros elsewhere (Fig. 6)
+    return (eye_q[:, None, :, None] * scaled[None, :, None, :]).reshape(q * p, q, cfg.N)
 
 
-def after_forward(state: State, Y0: jax.Array, cfg: Config) -> State:
-    """Step 3: time-reverse the forward output; SISO completes the product ``T_N Delta v``."""
+def after_forward(state: State, Y0: jax.Array, cfg: Config, n=None) -> State:
+    """Step 3: time-reverse the forward output; SISO completes the product ``T_N Delta v``.
+
+    ``n`` is the iteration (default: the state's own count; batched drivers pass a shared one).
+    """
+    n = state.iteration if n is None else n
     y = unscale(Y0[0], scaling(state.v, state.level, cfg))
-    state = state._replace(
-        x=jnp.flip(y, -1),
-        Y=state.Y.at[state.k].set(y),
-        n_experiments=state.n_experiments + 1,
-    )
+    state = state._replace(x=jnp.flip(y, -1), n_experiments=state.n_experiments + 1)
+    if cfg.method == "lanczos":
+        state = state._replace(Y=state.Y.at[basis_index(n, cfg)].set(y))
     if cfg.symmetric:
-        return _update(state, jnp.flip(y, -1), y, cfg)
+        return _update(state, jnp.flip(y, -1), y, cfg, n)
     return state
 
 
-def after_transposed(state: State, Y1: jax.Array, cfg: Config) -> State:
+def after_transposed(state: State, Y1: jax.Array, cfg: Config, n=None) -> State:
     """Steps 4-5 of Procedure 2: accumulate ``z_i += (Delta_ji x_j)``, reverse: ``Delta^T Delta v``."""
     q, p = cfg.n_inputs, cfg.n_outputs
-    raw = transposed_raw(state, cfg)
-    mu = jax.vmap(lambda r: scaling(r, state.level, cfg))(raw)
-    outs = jax.vmap(unscale)(Y1, mu).reshape(q, p, p, cfg.N)  # (i, j, output, N)
-    z = jnp.einsum("ijjn->in", outs)  # keep output channel j of experiment (i, j)
+    picked = jnp.einsum("ijjn->ijn", Y1.reshape(q, p, p, cfg.N))  # output j of experiment (i, j)
+    mu = _transposed_scaling(state, cfg)
+    z = jnp.sum(unscale(picked, mu[None, :, None]), axis=1)
     state = state._replace(n_experiments=state.n_experiments + q * p)
-    return _update(state, jnp.flip(z, -1), jnp.flip(state.x, -1), cfg)
+    n = state.iteration if n is None else n
+    return _update(state, jnp.flip(z, -1), jnp.flip(state.x, -1), cfg, n)
 
 
 # ------------------------------------------------------------------ estimator updates
 
 
-def _update(state: State, Mv: jax.Array, y: jax.Array, cfg: Config) -> State:
+def _update(state: State, Mv: jax.Array, y: jax.Array, cfg: Config, n) -> State:
     """One operator product ``Mv`` is known: update the estimate and the next vector."""
     finite = jnp.all(jnp.isfinite(Mv))
     Mv = jnp.where(finite, Mv, 0.0)
     if cfg.method == "paper":
         new = _paper_update(state, Mv, y, cfg)
     else:
-        new = _lanczos_update(state, Mv, cfg)
+        new = _lanczos_update(state, Mv, cfg, basis_index(n, cfg))
     it = state.iteration
     gamma = jnp.where(finite, new.gamma, state.gamma)
     history = state.history.at[it].set(jnp.where(finite, new.history_value, jnp.nan))
@@ -217,14 +235,11 @@ def _update(state: State, Mv: jax.Array, y: jax.Array, cfg: Config) -> State:
         [NONFINITE, CONVERGED, MAX_ITERATIONS, MAX_EXPERIMENTS, MAX_SAMPLES],
         RUNNING,
     ).astype(jnp.int32)
-    keep = lambda a, b: jnp.where(finite, a, b)  # noqa: E731 - a non-finite product changes nothing
+    # A non-finite product stops the estimation: the reported fields keep their last finite
+    # values (the basis is not used again, so it is not worth copying).
+    keep = lambda a, b: jnp.where(finite, a, b)  # noqa: E731
     return new.state._replace(
-        v=keep(new.state.v, state.v),
-        Q=keep(new.state.Q, state.Q),
-        Y=keep(new.state.Y, state.Y),
-        W=keep(new.state.W, state.W),
         residual=keep(new.state.residual, state.residual),
-        k=keep(new.state.k, state.k),
         u_best=keep(new.state.u_best, state.u_best),
         y_best=keep(new.state.y_best, state.y_best),
         gamma=gamma,
@@ -256,28 +271,27 @@ def _paper_update(state: State, Mv, y, cfg: Config) -> _Update:
         oscillating = state.oscillating
     norm = jnp.sqrt(jnp.vdot(Mv, Mv))
     v_next = Mv / jnp.where(norm > 0, norm, 1.0)  # steps 4/6, normalized ((23), energy)
-    new = state._replace(
-        v=v_next, Q=state.Q.at[0].set(v_next), u_best=v, y_best=y, oscillating=oscillating
-    )
+    new = state._replace(v=v_next, u_best=v, y_best=y, oscillating=oscillating)
     return _Update(new, gamma, value)
 
 
-def _lanczos_update(state: State, Mv, cfg: Config) -> _Update:
+def _lanczos_update(state: State, Mv, cfg: Config, k) -> _Update:
     """Rayleigh-Ritz on the Krylov basis with full reorthogonalization and thick restart.
 
     The basis ``Q`` (orthonormal), its images ``W = M Q`` and outputs ``Y = Delta Q`` are kept,
-    so the projected matrix ``H = Q W^T`` is formed exactly (symmetrized; without noise it is
-    the Lanczos tridiagonal). The next vector is the residual of the top Ritz pair, which is
-    the next Lanczos vector in exact arithmetic. When the basis is full the ``n_keep`` best
-    Ritz vectors are kept together with their images (thick restart, Wu & Simon 2000), so no
-    experiment is repeated.
+    and the projected matrix ``H = Q M Q^T`` is extended by one row and column per product
+    (symmetrized; without noise it is the Lanczos tridiagonal). The next vector is the
+    residual of the top Ritz pair, the next Lanczos vector in exact arithmetic. When the basis
+    is full the ``n_keep`` best Ritz vectors are kept with their images and outputs (thick
+    restart, Wu & Simon 2000), so no experiment is repeated.
     """
-    m, k = cfg.krylov_dim, state.k
-    n_keep = min(3, m - 1)
+    m, keep = cfg.krylov_dim, n_keep(cfg)
+    Q, Y = state.Q, state.Y
     W = state.W.at[k].set(Mv)
     active = jnp.arange(m) <= k
-    H = jnp.einsum("iqn,jqn->ij", state.Q, W)
-    H = jnp.where(active[:, None] & active[None, :], 0.5 * (H + H.T), 0.0)
+    column = 0.5 * (jnp.einsum("mqn,qn->m", Q, Mv) + jnp.einsum("mqn,qn->m", W, state.v))
+    column = jnp.where(active, column, 0.0)
+    H = state.H.at[:, k].set(column).at[k, :].set(column)
     theta, S = jnp.linalg.eigh(H)
     # inactive rows/columns of H are zero: their eigenvalues 0 never rank first for |theta|
     # (SISO) nor for theta of the positive semi-definite Delta^T Delta (MIMO)
@@ -286,54 +300,28 @@ def _lanczos_update(state: State, Mv, cfg: Config) -> _Update:
     S = jnp.where(active[:, None], S[:, order], 0.0)
     theta = theta[order]
     top, s = theta[0], S[:, 0]
-    ritz = jnp.einsum("m,mqn->qn", s, state.Q)
-    ritz_y = jnp.einsum("m,mpn->pn", s, state.Y)
+    ritz = jnp.einsum("m,mqn->qn", s, Q)
+    ritz_y = jnp.einsum("m,mpn->pn", s, Y)
     r = jnp.einsum("m,mqn->qn", s, W) - top * ritz
     for _ in range(2):  # full reorthogonalization against the active basis
-        coef = jnp.where(active, jnp.einsum("mqn,qn->m", state.Q, r), 0.0)
-        r = r - jnp.einsum("m,mqn->qn", coef, state.Q)
+        coef = jnp.where(active, jnp.einsum("mqn,qn->m", Q, r), 0.0)
+        r = r - jnp.einsum("m,mqn->qn", coef, Q)
     rnorm = jnp.sqrt(jnp.vdot(r, r))
     v_next = r / jnp.where(rnorm > 0, rnorm, 1.0)
     gamma = jnp.abs(top) if cfg.symmetric else jnp.sqrt(jnp.maximum(top, 0.0))
-    full = k + 1 >= m
-    # thick restart: the n_keep best Ritz vectors (and their images) span the new basis
-    keep = jnp.where(jnp.arange(m) < n_keep, 1.0, 0.0)
-    Sk = S * keep[None, :]
-    Q_r = jnp.einsum("ml,mqn->lqn", Sk, state.Q).at[n_keep].set(v_next)
-    W_r = jnp.einsum("ml,mqn->lqn", Sk, W)
-    Y_r = jnp.einsum("ml,mpn->lpn", Sk, state.Y)
-    new = state._replace(
-        v=v_next,
-        Q=jnp.where(full, Q_r, state.Q.at[k + 1].set(v_next, mode="drop")),
-        W=jnp.where(full, W_r, W),
-        Y=jnp.where(full, Y_r, state.Y),
-        k=jnp.where(full, n_keep, k + 1).astype(jnp.int32),
-        u_best=ritz,
-        y_best=ritz_y,
-        residual=rnorm,
-    )
+
+    def extend(_):
+        return Q.at[k + 1].set(v_next, mode="drop"), W, Y, H
+
+    def restart(_):
+        # thick restart: the n_keep best Ritz vectors span the new basis; H becomes diagonal
+        Sk = S[:, :keep]
+        Q_r = jnp.zeros_like(Q).at[:keep].set(jnp.einsum("ml,mqn->lqn", Sk, Q)).at[keep].set(v_next)
+        W_r = jnp.zeros_like(W).at[:keep].set(jnp.einsum("ml,mqn->lqn", Sk, W))
+        Y_r = jnp.zeros_like(Y).at[:keep].set(jnp.einsum("ml,mpn->lpn", Sk, Y))
+        H_r = jnp.zeros_like(H).at[:keep, :keep].set(Sk.T @ H @ Sk)
+        return Q_r, W_r, Y_r, H_r
+
+    Q, W, Y, H = jax.lax.cond(k + 1 >= m, restart, extend, None)
+    new = state._replace(v=v_next, Q=Q, W=W, Y=Y, H=H, u_best=ritz, y_best=ritz_y, residual=rnorm)
     return _Update(new, gamma, gamma)
-
-
-# ------------------------------------------------------------------ functional driver
-
-
-def run(u0: jax.Array, level: jax.Array, experiment, key: jax.Array | None, cfg: Config) -> State:
-    """All iterations for one ``u0`` with a pure experiment ``experiment(u, key) -> y``.
-
-    Keys: the forward experiments of iteration ``n`` use ``fold_in(key, 2 n)``, the transposed
-    ones ``fold_in(key, 2 n + 1)``.
-    """
-
-    def call(u, index):
-        k = None if key is None else jax.random.fold_in(key, index)
-        return experiment(u) if k is None else experiment(u, k)
-
-    def body(state):
-        n = state.iteration
-        state = after_forward(state, call(forward_input(state, cfg), 2 * n), cfg)
-        if not cfg.symmetric:
-            state = after_transposed(state, call(transposed_inputs(state, cfg), 2 * n + 1), cfg)
-        return state
-
-    return jax.lax.while_loop(lambda s: s.status == RUNNING, body, init(u0, level, cfg))

@@ -99,40 +99,87 @@ def result_from_state(
     )
 
 
-@partial(jax.jit, static_argnames=("cfg",))
-def _run_pure(u0, level, experiment, keys, cfg):
-    run = lambda u, lv, k: core.run(u, lv, experiment, k, cfg)  # noqa: E731
-    return jax.vmap(run)(u0, level, keys)
+# Fields the result reports: a finished estimation keeps them while the rest of the batch runs
+# on. Its scratch state (vectors, basis) may keep evolving; nothing reads it again, and not
+# selecting it saves a copy of the whole basis per iteration.
+_REPORTED = frozenset(
+    (
+        "gamma",
+        "history",
+        "u_best",
+        "y_best",
+        "iteration",
+        "n_experiments",
+        "status",
+        "oscillating",
+        "residual",
+    )
+)
 
 
-@partial(jax.jit, static_argnames=("cfg",))
+def _freeze(running, new: core.State, old: core.State) -> core.State:
+    def pick(name):
+        a, b = getattr(new, name), getattr(old, name)
+        if name not in _REPORTED:
+            return a
+        return jnp.where(running.reshape(running.shape + (1,) * (a.ndim - 1)), a, b)
+
+    return core.State(*(pick(f) for f in core.State._fields))
+
+
+def _forward_step(state, Y0, n, cfg):
+    new = jax.vmap(lambda s, y: core.after_forward(s, y, cfg, n))(state, Y0)
+    return _freeze(state.status == core.RUNNING, new, state)
+
+
+def _transposed_step(state, Y1, n, cfg):
+    new = jax.vmap(lambda s, y: core.after_transposed(s, y, cfg, n))(state, Y1)
+    return _freeze(state.status == core.RUNNING, new, state)
+
+
+def _forward_inputs(state, cfg):
+    return jax.vmap(lambda s: core.forward_input(s, cfg))(state)
+
+
+def _transposed_inputs(state, cfg):
+    return jax.vmap(lambda s: core.transposed_inputs(s, cfg))(state)
+
+
 def _init(u0, level, cfg):
     return jax.vmap(lambda u, lv: core.init(u, lv, cfg))(u0, level)
 
 
-def _masked(fn):
-    """Apply a state update only where the estimation is still running (as vmapped while_loop)."""
+@partial(jax.jit, static_argnames=("cfg",))
+def _run_pure(u0, level, experiment, keys, cfg):
+    """The whole batch in one compiled loop; the iteration counter ``n`` is shared.
 
-    def apply(state, Y, cfg):
-        new = jax.vmap(lambda s, y: fn(s, y, cfg))(state, Y)
-        running = state.status == core.RUNNING
-        return jax.tree_util.tree_map(
-            lambda a, b: jnp.where(running.reshape(running.shape + (1,) * (a.ndim - 1)), a, b),
-            new,
-            state,
-        )
+    Keys: realization ``b`` draws the noise of its forward experiment in iteration ``n`` from
+    ``fold_in(keys[b], 2 n)`` and of its transposed experiments from ``fold_in(keys[b], 2 n + 1)``.
+    """
 
-    return jax.jit(apply, static_argnames=("cfg",))
+    def call(U, index):
+        return jax.vmap(lambda u, k: experiment(u, jax.random.fold_in(k, index)))(U, keys)
+
+    def body(carry):
+        state, n = carry
+        state = _forward_step(state, call(_forward_inputs(state, cfg), 2 * n), n, cfg)
+        if not cfg.symmetric:
+            state = _transposed_step(state, call(_transposed_inputs(state, cfg), 2 * n + 1), n, cfg)
+        return state, n + 1
+
+    state, _ = jax.lax.while_loop(
+        lambda c: jnp.any(c[0].status == core.RUNNING), body, (_init(u0, level, cfg), jnp.int32(0))
+    )
+    return state
 
 
-_forward_input = jax.jit(
-    lambda s, cfg: jax.vmap(lambda x: core.forward_input(x, cfg))(s), static_argnames=("cfg",)
+_jit = partial(jax.jit, static_argnames=("cfg",))
+_init_jit, _forward_inputs_jit, _transposed_inputs_jit = (
+    _jit(_init),
+    _jit(_forward_inputs),
+    _jit(_transposed_inputs),
 )
-_transposed_inputs = jax.jit(
-    lambda s, cfg: jax.vmap(lambda x: core.transposed_inputs(x, cfg))(s), static_argnames=("cfg",)
-)
-_after_forward = _masked(core.after_forward)
-_after_transposed = _masked(core.after_transposed)
+_forward_step_jit, _transposed_step_jit = _jit(_forward_step), _jit(_transposed_step)
 
 
 def _check_output(y, batch, stack, p, N):
@@ -149,17 +196,19 @@ def _check_output(y, batch, stack, p, N):
 
 
 def _run_python(u0, level, experiment, cfg, batch):
-    """Python loop over the same state machine for plain callables (hardware, external sims)."""
-    state = _init(u0, level, cfg)
+    """The same steps in a Python loop, for plain callables (hardware, external simulators)."""
+    state = _init_jit(u0, level, cfg)
     q, p, N = cfg.n_inputs, cfg.n_outputs, cfg.N
+    n = 0
     while bool(jnp.any(state.status == core.RUNNING)):
-        U0 = _forward_input(state, cfg)
+        U0 = _forward_inputs_jit(state, cfg)
         Y0 = _check_output(experiment(U0.reshape(batch + U0.shape[1:])), batch, 1, p, N)
-        state = _after_forward(state, Y0.reshape((-1, 1, p, N)), cfg)
+        state = _forward_step_jit(state, Y0.reshape((-1, 1, p, N)), jnp.int32(n), cfg)
         if not cfg.symmetric:
-            U1 = _transposed_inputs(state, cfg)
+            U1 = _transposed_inputs_jit(state, cfg)
             Y1 = _check_output(experiment(U1.reshape(batch + U1.shape[1:])), batch, q * p, p, N)
-            state = _after_transposed(state, Y1.reshape((-1, q * p, p, N)), cfg)
+            state = _transposed_step_jit(state, Y1.reshape((-1, q * p, p, N)), jnp.int32(n), cfg)
+        n += 1
     return state
 
 

@@ -73,7 +73,7 @@ def test_coloured_noise_has_the_filter_spectrum(system):
     np.testing.assert_allclose(e.var(axis=-1), [1 / (1 - 0.81), 1 / (1 - 0.25)], rtol=0.1)
     np.testing.assert_allclose([np.corrcoef(x[:-1], x[1:])[0, 1] for x in e], [0.9, 0.5], atol=0.03)
     # and is the scipy filter of the same white record
-    w = np.asarray(jax.random.normal(jax.random.PRNGKey(5), (2, N + N)))
+    w = np.asarray(jax.random.normal(jax.random.PRNGKey(5), (2, N + N), np.float32), np.float64)
     ref = np.stack([ss.lfilter([0.0, 1.0], [1.0, -a], x)[N:] for x, a in zip(w, (0.9, 0.5))])
     assert rel_err(e, ref) < 1e-10
 
