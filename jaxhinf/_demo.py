@@ -1,23 +1,23 @@
 """A small end-to-end study: the H-infinity norm of a two-mass motion system from data.
 
 The plant is a lightly damped 2x2 two-mass-spring-damper (sampled at 1 kHz). Its norm is
-estimated purely from experiments ``u -> y`` with Procedure 2 of Oomen et al. (2014): one
-experiment on the system, then the ``p q`` experiments of (21) on time-reversed signals give the
-transposed product, and (22) the estimate. The model-based truth is SLICOT AB13DD; the finite-
-time norm (12) is checked by a dense SVD of the lifted matrix.
+estimated purely from experiments ``u -> y`` with Procedure 2 of Oomen et al. (2014) (one
+experiment on the system, then the ``p q`` experiments of (21) on time-reversed signals, and
+estimator (22)) and with Lanczos on the same experiments. The model-based truth is SLICOT
+AB13DD; the finite-time norm (12) is checked independently by ARPACK on the lifted operator.
 """
 
 from __future__ import annotations
 
 import time
-from functools import partial
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
+from ._experiment import Experiment
 from ._hinf import hinf_norm
-from ._lifted import markov, simulate, toeplitz_matvec, toeplitz_rmatvec
+from ._lifted import markov, toeplitz_matvec, toeplitz_rmatvec
+from ._power_iteration import power_iteration
 from ._system import StateSpace, c2d
 
 
@@ -33,31 +33,6 @@ def two_mass_system(dt: float = 1e-3) -> StateSpace:
     # and the transposed experiments of (21) matter.
     C = np.hstack([np.array([[1.0, 0.0], [-1.0, 1.0]]), np.zeros((2, 2))]) * 1e3
     return c2d(StateSpace(A, B, C, np.zeros((2, 2)), dt=None), dt)
-
-
-def procedure2(experiment, p: int, q: int, u0: jax.Array, n_iter: int):
-    """Procedure 2 of Oomen et al. (2014): MIMO power iterations from experiments only."""
-
-    @jax.jit
-    def iteration(u):
-        y = experiment(u)  # step 2
-        x = jnp.flip(y, -1)  # step 3: T_pN
-        z = jnp.zeros_like(u)
-        for i in range(q):  # step 4: sum_ij I_ij Delta I_ij x, one experiment each
-            for j in range(p):
-                # I_ij Delta I_ij x = Delta_ji x_j e_i: x_j on input i, output j read into z_i
-                v = jnp.zeros_like(u).at[i].set(x[j])
-                z = z.at[i].add(experiment(v)[j])
-        w = jnp.flip(z, -1)  # step 5: T_qN
-        gamma = jnp.sqrt(jnp.vdot(u, w) / jnp.vdot(u, u))  # estimator (22)
-        return w / jnp.linalg.norm(w), gamma  # step 6, normalized ((23), energy budget)
-
-    u = u0 / jnp.linalg.norm(u0)
-    history = []
-    for _ in range(n_iter):
-        u, gamma = iteration(u)
-        history.append(float(gamma))
-    return np.array(history), n_iter * (1 + p * q)
 
 
 def finite_time_norm(sys: StateSpace, N: int) -> float:
@@ -84,20 +59,24 @@ def run_demo(N: int = 4096, n_iter: int = 100, seed: int = 0) -> dict:
     sys = two_mass_system()
     truth = hinf_norm(sys)
     grid = hinf_norm(sys, method="grid")
-    experiment = partial(simulate, sys)
+    experiment = Experiment.from_system(sys, N)
     u0 = jax.random.normal(jax.random.PRNGKey(seed), (sys.n_inputs, N))
     t0 = time.perf_counter()
-    history, n_exp = procedure2(experiment, sys.n_outputs, sys.n_inputs, u0, n_iter)
+    paper = power_iteration(experiment, u0, n_iter=n_iter, method="paper")
+    paper.gamma.block_until_ready()
     elapsed = time.perf_counter() - t0
+    lanczos = power_iteration(experiment, u0, n_iter=n_iter, method="lanczos")
     return {
         "slicot_gamma": float(truth.gamma),
         "slicot_frequency_hz": float(truth.frequency_hz),
         "grid_gamma": float(grid.gamma),
         "finite_time_norm": finite_time_norm(sys, N),
-        "power_gamma": float(history[-1]),
-        "power_history": history,
-        "experiments": n_exp,
-        "samples": n_exp * N * sys.n_inputs,
+        "power_gamma": float(paper.gamma),
+        "power_history": np.asarray(paper.history),
+        "lanczos_history": np.asarray(lanczos.history),
+        "power_frequency_hz": float(paper.frequency_hz),
+        "experiments": int(paper.n_experiments),
+        "samples": int(paper.n_samples),
         "N": N,
         "seconds": elapsed,
     }
@@ -113,8 +92,10 @@ def main(argv=None) -> int:
     )
     print(f"  JAX grid-and-refine (batched path)  : {r['grid_gamma']:.10g}")
     print(f"  finite-time norm (12), N = {r['N']} (ARPACK): {r['finite_time_norm']:.10g}")
-    for k in (0, 9, 39, len(r["power_history"]) - 1):
-        print(f"  Procedure 2, iteration {k + 1:3d}        : {r['power_history'][k]:.10g}")
+    print("  iteration   Procedure 2 (paper)   Lanczos (same experiments)")
+    for k in (0, 4, 9, 19, 39, len(r["power_history"]) - 1):
+        print(f"  {k + 1:9d}   {r['power_history'][k]:.12f}        {r['lanczos_history'][k]:.12f}")
+    print(f"  dominant frequency of the worst-case input: {r['power_frequency_hz']:.3f} Hz")
     print(f"  {r['experiments']} experiments of N = {r['N']} samples in {r['seconds']:.2f} s")
     print(f"  relative gap to the finite-time norm: {rel_n:.2e}; to the H-infinity norm: {rel:.2e}")
     tol = 1e-9
