@@ -317,3 +317,32 @@ def test_ask_tell_errors(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # a finished estimation's result does not warn
         est.result()
+
+
+def test_finite_time_norm_approaches_the_hinf_norm_as_N_grows():
+    # (12) -> H-infinity norm for N -> oo [17, Th. 3]; a lightly damped resonance (zeta = 0.01)
+    # needs records several times its decay time 1/(zeta w) before the gap closes.
+    rng = np.random.default_rng(12)
+    A, B, C, D = random_stable_system(rng, 6, 2, 2, lightly_damped=1, zeta=0.01)
+    sys = jh.StateSpace(A, B, C, D)
+    truth = float(jh.hinf_norm(sys).gamma)
+    gaps = []
+    for N in (32, 128, 512, 2048):
+        if N <= 512:  # dense SVD of the lifted matrix (numpy reference)
+            T = (
+                lifted_dense_numpy(markov_numpy(A, B, C, D, N), N)
+                if N <= 128
+                else np.asarray(jh.lifted_matrix(sys, N))
+            )
+            finite = np.linalg.svd(T, compute_uv=False)[0]
+        else:  # too large for a dense SVD: noise-free Lanczos to convergence
+            u0 = rng.standard_normal((2, N))
+            finite = float(
+                jh.power_iteration(
+                    jh.Experiment.from_system(sys, N), u0, n_iter=300, method="lanczos", rtol=1e-12
+                ).gamma
+            )
+        assert finite <= truth * (1 + 1e-9)
+        gaps.append((truth - finite) / truth)
+    assert all(a > b for a, b in zip(gaps, gaps[1:])), gaps  # the gap closes monotonically
+    assert gaps[0] > 0.5 and gaps[-1] < 0.03, gaps  # 88 %, 61 %, 20 %, 2.2 % for this system
