@@ -293,9 +293,12 @@ def _lanczos_update(state: State, Mv, cfg: Config, k) -> _Update:
     column = jnp.where(active, column, 0.0)
     H = state.H.at[:, k].set(column).at[k, :].set(column)
     theta, S = jnp.linalg.eigh(H)
-    # inactive rows/columns of H are zero: their eigenvalues 0 never rank first for |theta|
-    # (SISO) nor for theta of the positive semi-definite Delta^T Delta (MIMO)
-    score = jnp.abs(theta) if cfg.symmetric else theta
+    # Only eigenpairs of the active block count: the zero rows/columns of the unused basis
+    # slots add eigenvalues 0 whose eigenvectors live there. They must not rank first when
+    # noise makes the active block indefinite (then an all-zero Ritz vector would stop the
+    # iteration).
+    in_block = jnp.sum(jnp.where(active[:, None], S**2, 0.0), axis=0) > 0.5
+    score = jnp.where(in_block, jnp.abs(theta) if cfg.symmetric else theta, -jnp.inf)
     order = jnp.argsort(-score)
     S = jnp.where(active[:, None], S[:, order], 0.0)
     theta = theta[order]

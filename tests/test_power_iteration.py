@@ -346,3 +346,17 @@ def test_finite_time_norm_approaches_the_hinf_norm_as_N_grows():
         gaps.append((truth - finite) / truth)
     assert all(a > b for a, b in zip(gaps, gaps[1:])), gaps  # the gap closes monotonically
     assert gaps[0] > 0.5 and gaps[-1] < 0.03, gaps  # 88 %, 61 %, 20 %, 2.2 % for this system
+
+
+def test_lanczos_survives_an_indefinite_projected_matrix():
+    # With low SNR the noisy projected matrix of Delta^T Delta can be indefinite. Emulate the
+    # extreme: transposed experiments that return -Delta x make every Ritz value negative.
+    sys, _, _, u0 = _case(13, 4, 2, 2, 32)
+
+    def flipped(u):
+        y = np.asarray(jh.simulate(sys, u))
+        return y if u.shape[-3] == 1 else -y
+
+    res = jh.power_iteration(flipped, u0, n_iter=12, method="lanczos", n_outputs=2, krylov_dim=5)
+    assert np.all(np.isfinite(np.asarray(res.history)))
+    assert float(np.linalg.norm(res.u)) > 0  # the iteration did not collapse onto a zero input

@@ -1,0 +1,64 @@
+"""The example scripts run end to end with --quick and produce their figures and tables."""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+
+pytestmark = pytest.mark.slow
+
+
+def run_example(name: str, out: Path) -> str:
+    env = dict(os.environ, MPLBACKEND="Agg")
+    proc = subprocess.run(
+        [sys.executable, str(EXAMPLES / name), "--quick", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
+        check=False,
+    )
+    assert proc.returncode == 0, f"{name} failed:\n{proc.stdout}\n{proc.stderr}"
+    return proc.stdout
+
+
+def test_power_iteration_mimo_quick(tmp_path):
+    out = run_example("power_iteration_mimo.py", tmp_path)
+    for png in ("fig11_signals.png", "fig12_psd.png", "fig13_estimate.png"):
+        assert (tmp_path / png).stat().st_size > 10_000, png
+    rows = {}
+    for method in ("paper", "lanczos"):
+        line = next(ln for ln in out.splitlines() if ln.startswith(f"| {method} |"))
+        rows[method] = [c.strip() for c in line.strip("|").split("|")]
+    gamma_inf = float(re.search(r"\|\|Delta\|\|_inf = ([0-9.]+)", out).group(1))
+    gamma_N = float(re.search(r"\|\|Delta_N\|\|_i2 = ([0-9.]+)", out).group(1))
+    f_peak = float(re.search(r"at ([0-9.]+) Hz \(SLICOT", out).group(1))
+    assert 0 < gamma_N < gamma_inf
+    for cells in rows.values():
+        estimate, f_dom = float(cells[3]), float(cells[6])
+        assert abs(estimate - gamma_N) < 0.05 * gamma_N  # within 5 % after 40 noisy iterations
+        assert abs(f_dom - f_peak) < 2.0  # the input became a sinusoid near the H-inf peak
+        assert int(cells[9]) == 40 * 5  # 1 + p q experiments per iteration
+    assert "MISMATCH" not in out  # ask/tell recording reproduced the functional estimation
+
+
+def test_noise_study_quick(tmp_path):
+    out = run_example("noise_study.py", tmp_path)
+    assert (tmp_path / "noise_study.png").stat().st_size > 10_000
+    text = (tmp_path / "noise_study.md").read_text()
+    assert (tmp_path / "noise_study.json").exists()
+    for snr in ("10", "1000"):
+        for method in ("paper n=1", "paper n=4", "lanczos n=4"):
+            assert re.search(rf"^\| 256 \| {snr} \| {method} \|", out, re.M), (snr, method)
+    assert re.search(r"^\| 256 \| 100 \| paper n=4 \|", out, re.M)  # study B
+    assert "Claims of Sec. III-C3" in text
+    # the estimate from the exact eigenvector is unbiased (the paper's claim 1)
+    assert re.search(r"\[holds\] paper n=1: essentially unbiased", out)
+    assert re.search(r"\[holds\] paper n=1: variance proportional to lambda_e", out)
