@@ -1,5 +1,6 @@
 """Time-reversal power iterations (Procedures 1, 2) and Lanczos against the dense lifted matrix."""
 
+import itertools
 import warnings
 
 import jax
@@ -344,7 +345,7 @@ def test_finite_time_norm_approaches_the_hinf_norm_as_N_grows():
             )
         assert finite <= truth * (1 + 1e-9)
         gaps.append((truth - finite) / truth)
-    assert all(a > b for a, b in zip(gaps, gaps[1:])), gaps  # the gap closes monotonically
+    assert all(a > b for a, b in itertools.pairwise(gaps)), gaps  # the gap closes monotonically
     assert gaps[0] > 0.5 and gaps[-1] < 0.03, gaps  # 88 %, 61 %, 20 %, 2.2 % for this system
 
 
