@@ -55,7 +55,7 @@ def _fmt(v) -> str:
     return "n/a" if v is None else str(v)
 
 
-def render_markdown() -> str:
+def render_markdown(results_dir: Path) -> str:
     lines = [
         "# Benchmark results",
         "",
@@ -63,7 +63,7 @@ def render_markdown() -> str:
         "Each table compares jaxhinf with the peers measured in the same run on the same machine.",
         "",
     ]
-    for path in sorted(RESULTS.glob("*.json")):
+    for path in sorted(results_dir.glob("*.json")):
         data = json.loads(path.read_text())
         m = data.get("machine", {})
         lines += [f"## {data.get('name', path.stem)}", ""]
@@ -109,7 +109,10 @@ def main(argv: list[str] | None = None) -> int:
     unknown = [n for n in args.names if n not in available]
     if unknown:
         parser.error(f"unknown benchmark(s) {unknown}; available: {available}")
-    RESULTS.mkdir(exist_ok=True)
+    # --quick (CI's smoke run) writes beside, never over, the full results that are committed
+    results_dir = RESULTS / "quick" if args.quick else RESULTS
+    report = results_dir / "RESULTS.md" if args.quick else HERE / "RESULTS.md"
+    results_dir.mkdir(parents=True, exist_ok=True)
     failed = []
     for name in args.names or available:
         print(f"== bench {name} (quick={args.quick})", flush=True)
@@ -124,11 +127,11 @@ def main(argv: list[str] | None = None) -> int:
         result.setdefault("name", name)
         result["quick"] = args.quick
         result["machine"] = machine
-        out = RESULTS / f"{name}.json"
+        out = results_dir / f"{name}.json"
         out.write_text(json.dumps(result, indent=2, default=float) + "\n")
         print(f"wrote {out.relative_to(HERE.parent)}", flush=True)
-    (HERE / "RESULTS.md").write_text(render_markdown())
-    print(f"wrote bench/RESULTS.md{'; FAILED: ' + ', '.join(failed) if failed else ''}")
+    report.write_text(render_markdown(results_dir))
+    print(f"wrote {report.relative_to(HERE.parent)}{'; FAILED: ' + ', '.join(failed) if failed else ''}")
     return 1 if failed else 0
 
 
