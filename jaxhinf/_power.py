@@ -108,7 +108,8 @@ class State(NamedTuple):
     level: jax.Array  # constraint level of (23) (energy, rms power or amplitude)
 
 
-def _measure(u: jax.Array, constraint: str) -> jax.Array:
+def constraint_measure(u: jax.Array, constraint: str) -> jax.Array:
+    """The quantity (23) constrains: energy ``||u||_2``, rms power or peak amplitude."""
     if constraint == "energy":
         return jnp.sqrt(jnp.sum(u**2))
     if constraint == "power":  # mean power over samples, summed over channels
@@ -121,7 +122,7 @@ def scaling(raw: jax.Array, level: jax.Array, cfg: Config) -> jax.Array:
 
     A zero record gets ``mu = 0`` (its experiment contributes nothing; see ``unscale``).
     """
-    m = _measure(raw, cfg.constraint)
+    m = constraint_measure(raw, cfg.constraint)
     return jnp.where(m > 0, level / jnp.where(m > 0, m, 1.0), 0.0)
 
 

@@ -97,7 +97,7 @@ class PowerIteration:
             raise ShapeError(f"u0 must have shape ({q}, {N}) (n_inputs, N), got {u0.shape}")
         if not bool(jnp.all(jnp.isfinite(u0))):
             raise NonFiniteError("u0 must be finite; it contains NaN or Inf")
-        measure = core._measure(u0, constraint)
+        measure = core.constraint_measure(u0, constraint)
         if not float(measure) > 0:
             raise ValueError("u0 must be nonzero (a zero input excites nothing)")
         level = measure if level is None else jnp.asarray(level, u0.dtype)

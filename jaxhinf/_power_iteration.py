@@ -372,7 +372,7 @@ def power_iteration(
         q, p, N, method, n_iter, krylov_dim, constraint, rtol, max_experiments, max_samples
     )
     flat = u0.reshape((-1, q, N))
-    measure = jax.vmap(lambda u: core._measure(u, constraint))(flat)
+    measure = jax.vmap(lambda u: core.constraint_measure(u, constraint))(flat)
     if is_concrete(measure) and bool(jnp.any(measure == 0)):
         raise ValueError("u0 must be nonzero in every realization (a zero input excites nothing)")
     if level is None:
