@@ -1,10 +1,12 @@
 """Independent float64 references and random test systems shared by the tests.
 
-Nothing here uses jaxhinf: the references are numpy / scipy / slycot only.
+Nothing here uses jaxhinf: the references are numpy / scipy / slycot only (plus a counter of
+JAX compilations, for the no-recompilation tests).
 """
 
 from __future__ import annotations
 
+import jax
 import numpy as np
 
 
@@ -164,3 +166,21 @@ def random_stable_continuous(rng: np.random.Generator, n: int, p: int, q: int):
     C = rng.standard_normal((p, n))
     D = rng.standard_normal((p, q))
     return A, B, C, D
+
+
+class CompileCounter:
+    """Counts XLA backend compilations in a ``with`` block (any jitted function, any depth)."""
+
+    def __init__(self):
+        self.count = 0
+
+    def _listener(self, event, *args, **kwargs):
+        if event == "/jax/core/compile/backend_compile_duration":
+            self.count += 1
+
+    def __enter__(self):
+        jax.monitoring.register_event_duration_secs_listener(self._listener)
+        return self
+
+    def __exit__(self, *exc):
+        jax.monitoring.unregister_event_duration_listener(self._listener)

@@ -16,6 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from _reference import (
+    CompileCounter,
     lifted_dense_numpy,
     lifted_dense_scipy,
     markov_numpy,
@@ -243,27 +244,9 @@ def test_toeplitz_grad_is_rmatvec(rng):
 # --------------------------------------------------------------------------- recompilation
 
 
-class _CompileCounter:
-    """Counts XLA backend compilations in a ``with`` block (any jitted function, any depth)."""
-
-    def __init__(self):
-        self.count = 0
-
-    def _listener(self, event, *args, **kwargs):
-        if event == "/jax/core/compile/backend_compile_duration":
-            self.count += 1
-
-    def __enter__(self):
-        jax.monitoring.register_event_duration_secs_listener(self._listener)
-        return self
-
-    def __exit__(self, *exc):
-        jax.monitoring.unregister_event_duration_listener(self._listener)
-
-
 def test_compile_counter_sees_compilations(rng):
     # guards the counter: a fresh shape must register at least one compilation
-    with _CompileCounter() as cc:
+    with CompileCounter() as cc:
         jh.toeplitz_matvec(rng.standard_normal((3, 1, 1)), rng.standard_normal((1, 1237)))
     assert cc.count >= 1
 
@@ -283,7 +266,7 @@ def test_no_recompilation_markov_toeplitz(rng):
     for fn, call in calls:
         jax.block_until_ready(call(0.0))
         size = fn._cache_size()
-        with _CompileCounter() as cc:
+        with CompileCounter() as cc:
             jax.block_until_ready(call(0.01))  # new values, same shapes and dtypes
         assert fn._cache_size() == size
         assert cc.count == 0

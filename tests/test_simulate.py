@@ -27,6 +27,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from _reference import (
+    CompileCounter,
     c2d_zoh_scipy,
     dlsim_reference,
     lifted_dense_scipy,
@@ -351,24 +352,6 @@ def test_c2d_errors(rng):
 # --------------------------------------------------------------------------- recompilation
 
 
-class _CompileCounter:
-    """Counts XLA backend compilations in a ``with`` block (any jitted function, any depth)."""
-
-    def __init__(self):
-        self.count = 0
-
-    def _listener(self, event, *args, **kwargs):
-        if event == "/jax/core/compile/backend_compile_duration":
-            self.count += 1
-
-    def __enter__(self):
-        jax.monitoring.register_event_duration_secs_listener(self._listener)
-        return self
-
-    def __exit__(self, *exc):
-        jax.monitoring.unregister_event_duration_listener(self._listener)
-
-
 @pytest.mark.parametrize("method", [*METHODS, "auto"])
 @pytest.mark.parametrize("with_x0", [False, True])
 def test_no_recompilation(rng, method, with_x0):
@@ -384,7 +367,7 @@ def test_no_recompilation(rng, method, with_x0):
 
     call(0.0)
     size = kernels.simulate._cache_size()
-    with _CompileCounter() as cc:
+    with CompileCounter() as cc:
         call(1.0)  # new values, same shapes and dtypes
     assert kernels.simulate._cache_size() == size
     assert cc.count == 0
@@ -393,7 +376,7 @@ def test_no_recompilation(rng, method, with_x0):
 def test_compile_counter_sees_compilations(rng):
     # guards the counter used above: a shape used nowhere else must compile
     A, B, C, D = random_stable_system(rng, 2, 1, 1)
-    with _CompileCounter() as cc:
+    with CompileCounter() as cc:
         jax.block_until_ready(jh.simulate(jh.StateSpace(A, B, C, D), np.ones((1, 1009))))
     assert cc.count >= 1
 
