@@ -49,7 +49,8 @@ def record_paper(sys, exp, u0, n_iter, key):
     The noise of every experiment is drawn exactly as ``power_iteration(exp, u0, key=key)``
     does (realization 0 uses ``fold_in(key, 0)``; iteration ``n`` draws its forward noise with
     ``fold_in(., 2n)`` and the ``p q`` transposed experiments' noise in one call with
-    ``fold_in(., 2n + 1)``), so the recorded estimation is the functional one.
+    ``fold_in(., 2n + 1)``, on the one output each of them reads: ``Experiment.measure``), so the
+    recorded estimation is the functional one.
 
     Returns the estimator and per iteration the input ``u`` (q, N), the forward output ``y``
     (p, N) and the measured output ``w`` (q, N) of ``Delta^T Delta`` for that input.
@@ -67,12 +68,14 @@ def record_paper(sys, exp, u0, n_iter, key):
         y = np.asarray(jh.simulate(sys, u)) + e
         est.tell(y)
         # steps 3-5: p q experiments on the time-reversed output, channel j on input i
-        e_tr = np.asarray(exp(zeros_tr, jax.random.fold_in(base, 2 * n + 1)))
+        read = np.tile(np.arange(p), q)  # experiment (i, j) reads output j
+        e_tr = np.asarray(exp.measure(zeros_tr, read, jax.random.fold_in(base, 2 * n + 1)))
         z = np.zeros((q, N))
         for idx in range(q * p):
             i, j = divmod(idx, p)
             v = np.asarray(est.ask())  # x_j (scaled to the input constraint) on input i
-            yv = np.asarray(jh.simulate(sys, v)) + e_tr[idx]
+            yv = np.array(jh.simulate(sys, v))
+            yv[j] += e_tr[idx]  # the read output's noise (the others are not read)
             est.tell(yv)
             # undo the scaling (23) of this experiment: x_j = flip(y_j), v_i = mu x_j
             mu = np.linalg.norm(v[i]) / np.linalg.norm(y[j])

@@ -193,6 +193,61 @@ class Experiment:
         noise_power = jnp.maximum(jnp.mean(e**2, axis=-1, keepdims=True), jnp.finfo(e.dtype).tiny)
         return e * jnp.sqrt(signal_power / (self.snr[:, None] * noise_power))
 
+    def measure(self, u, outputs, key: jax.Array | None = None) -> jax.Array:
+        """Run experiments and read one output each: experiment ``k`` reports ``outputs[k]``.
+
+        Same distribution as picking those channels from ``self(u, key)``, but the noise of the
+        channels nobody reads is not drawn (unless a noise filter couples the outputs). The
+        transposed experiments of Procedure 2 read one output each, so a batched Monte Carlo
+        study draws ``(1 + q) p`` instead of ``(1 + q p) p`` noise records per iteration.
+
+        Parameters
+        ----------
+        u : (..., k, q, N) inputs of ``k`` experiments.
+        outputs : (k,) integer output channel read in each experiment.
+        key : noise key (default: the experiment's own).
+
+        Returns
+        -------
+        (..., k, N)
+
+        Examples
+        --------
+        >>> import jax.numpy as jnp, jaxhinf as jh
+        >>> g = jh.StateSpace([[0.5]], [[1.0, 0.0]], [[1.0], [2.0]], [[0.0, 0.0], [0.0, 0.0]])
+        >>> exp = jh.Experiment.from_system(g, 3)
+        >>> exp.measure(jnp.array([[[1.0, 0, 0], [0, 0, 0]]]), [1]).tolist()
+        [[0.0, 2.0, 1.0]]
+        """
+        u = jnp.asarray(u)
+        if u.ndim < 3 or u.shape[-2:] != (self.n_inputs, self.N):
+            raise ShapeError(
+                f"u must have shape (..., k, {self.n_inputs}, {self.N}), got {u.shape}"
+            )
+        outputs = jnp.asarray(outputs)
+        if outputs.shape != u.shape[-3:-2]:
+            raise ShapeError(
+                f"outputs must have shape ({u.shape[-3]},) (one per experiment), got {outputs.shape}"
+            )
+        if self.noise_filter is not None:  # coloured noise couples the outputs: draw it all
+            y = self(u, key)
+            return jnp.take_along_axis(
+                y, jnp.broadcast_to(outputs[:, None, None], y.shape[:-2] + (1, self.N)), -2
+            )[..., 0, :]
+        y = simulate(self.system, u, self.x0)
+        y = jnp.take_along_axis(
+            y, jnp.broadcast_to(outputs[:, None, None], y.shape[:-2] + (1, self.N)), -2
+        )[..., 0, :]
+        if not self.noisy:
+            return y
+        key = self.key if key is None else key
+        e = jax.random.normal(key, y.shape, self.noise_dtype).astype(y.dtype)
+        if self.noise_std is not None:
+            return y + self.noise_std[outputs][:, None] * e
+        signal_power = jnp.mean(y**2, axis=-1, keepdims=True)
+        noise_power = jnp.maximum(jnp.mean(e**2, axis=-1, keepdims=True), jnp.finfo(e.dtype).tiny)
+        return y + e * jnp.sqrt(signal_power / (self.snr[outputs][:, None] * noise_power))
+
     def __call__(self, u, key: jax.Array | None = None) -> jax.Array:
         u = jnp.asarray(u)
         if u.ndim < 2 or u.shape[-2:] != (self.n_inputs, self.N):

@@ -196,9 +196,18 @@ def after_forward(state: State, Y0: jax.Array, cfg: Config, n=None) -> State:
 
 
 def after_transposed(state: State, Y1: jax.Array, cfg: Config, n=None) -> State:
-    """Steps 4-5 of Procedure 2: accumulate ``z_i += (Delta_ji x_j)``, reverse: ``Delta^T Delta v``."""
+    """Steps 4-5 of Procedure 2: accumulate ``z_i += (Delta_ji x_j)``, reverse: ``Delta^T Delta v``.
+
+    ``Y1`` holds the outputs of the ``q p`` experiments, ``(qp, p, N)``, or only the output
+    ``j`` read from experiment ``(i, j)``, ``(qp, N)``.
+    """
     q, p = cfg.n_inputs, cfg.n_outputs
-    picked = jnp.einsum("ijjn->ijn", Y1.reshape(q, p, p, cfg.N))  # output j of experiment (i, j)
+    if Y1.ndim == 2:  # (qp, N): each experiment reported only the output j that is read
+        picked = Y1.reshape(q, p, cfg.N)
+    else:
+        picked = jnp.einsum(
+            "ijjn->ijn", Y1.reshape(q, p, p, cfg.N)
+        )  # output j of experiment (i, j)
     mu = _transposed_scaling(state, cfg)
     z = jnp.sum(unscale(picked, mu[None, :, None]), axis=1)
     state = state._replace(n_experiments=state.n_experiments + q * p)

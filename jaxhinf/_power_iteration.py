@@ -154,17 +154,28 @@ def _run_pure(u0, level, experiment, keys, cfg):
     """The whole batch in one compiled loop; the iteration counter ``n`` is shared.
 
     Keys: realization ``b`` draws the noise of its forward experiment in iteration ``n`` from
-    ``fold_in(keys[b], 2 n)`` and of its transposed experiments from ``fold_in(keys[b], 2 n + 1)``.
+    ``fold_in(keys[b], 2 n)`` and of its transposed experiments (the output each one reads,
+    ``experiment.measure``) from ``fold_in(keys[b], 2 n + 1)``.
     """
 
     def call(U, index):
         return jax.vmap(lambda u, k: experiment(u, jax.random.fold_in(k, index)))(U, keys)
 
+    # experiment (i, j) of the transposed product reads output j only: do not draw the noise
+    # of the other outputs (Experiment.measure; same distribution, fewer random numbers)
+    read = jnp.tile(jnp.arange(cfg.n_outputs), cfg.n_inputs)
+
+    def call_transposed(U, index):
+        return jax.vmap(lambda u, k: experiment.measure(u, read, jax.random.fold_in(k, index)))(
+            U, keys
+        )
+
     def body(carry):
         state, n = carry
         state = _forward_step(state, call(_forward_inputs(state, cfg), 2 * n), n, cfg)
         if not cfg.symmetric:
-            state = _transposed_step(state, call(_transposed_inputs(state, cfg), 2 * n + 1), n, cfg)
+            U1 = _transposed_inputs(state, cfg)
+            state = _transposed_step(state, call_transposed(U1, 2 * n + 1), n, cfg)
         return state, n + 1
 
     state, _ = jax.lax.while_loop(

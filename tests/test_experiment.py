@@ -115,3 +115,28 @@ def test_experiment_errors(system):
     exp = jh.Experiment.from_system(system, 64)
     with pytest.raises(jh.ShapeError, match=r"u must have shape \(\.\.\., 3, 64\)"):
         exp(jnp.zeros((3, 65)))
+
+
+def test_measure_reads_one_output_per_experiment(system, rng):
+    N = 2048
+    u = jnp.asarray(rng.standard_normal((6, 3, N)))
+    read = jnp.array([0, 1, 1, 0, 1, 0])
+    clean = jh.Experiment.from_system(system, N)
+    full = np.asarray(clean(u))
+    np.testing.assert_array_equal(clean.measure(u, read), full[np.arange(6), np.asarray(read)])
+    std = np.array([0.5, 2.0])
+    noisy = jh.Experiment.from_system(system, N, noise_std=std, key=jax.random.PRNGKey(2))
+    e = np.asarray(noisy.measure(u, read)) - full[np.arange(6), np.asarray(read)]
+    np.testing.assert_allclose(
+        e.std(axis=-1), std[np.asarray(read)], rtol=0.08
+    )  # 1/sqrt(2N) ~ 1.6 %
+    snr = jh.Experiment.from_system(system, N, snr=[4.0, 40.0], key=jax.random.PRNGKey(3))
+    y = full[np.arange(6), np.asarray(read)]
+    e = np.asarray(snr.measure(u, read)) - y
+    np.testing.assert_allclose(
+        np.mean(y**2, -1) / np.mean(e**2, -1), np.array([4.0, 40.0])[np.asarray(read)], rtol=1e-10
+    )
+    with pytest.raises(jh.ShapeError, match=r"outputs must have shape \(6,\)"):
+        clean.measure(u, read[:3])
+    with pytest.raises(jh.ShapeError, match=r"u must have shape \(\.\.\., k, 3, 2048\)"):
+        clean.measure(u[0], read)
