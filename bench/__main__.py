@@ -131,7 +131,9 @@ def main(argv: list[str] | None = None) -> int:
         out.write_text(json.dumps(result, indent=2, default=float) + "\n")
         print(f"wrote {out.relative_to(HERE.parent)}", flush=True)
     report.write_text(render_markdown(results_dir))
-    print(f"wrote {report.relative_to(HERE.parent)}{'; FAILED: ' + ', '.join(failed) if failed else ''}")
+    print(
+        f"wrote {report.relative_to(HERE.parent)}{'; FAILED: ' + ', '.join(failed) if failed else ''}"
+    )
     return 1 if failed else 0
 
 

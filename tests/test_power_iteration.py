@@ -206,7 +206,8 @@ def test_noise_unbiased_variance_proportional_to_lambda_e():
         g = np.asarray(res.gamma)
         assert abs(g.mean() - s[0]) / s[0] < 1e-3
         stds.append(g.std())
-    assert 1.6 < stds[1] / stds[0] < 2.4  # std of 300 samples: ~4 % relative error each
+    ratio = stds[1] / stds[0]  # doubling the noise std doubles the estimator std
+    assert 1.6 < ratio < 2.4, ratio  # std of 300 samples: ~4 % relative error each
 
 
 def test_nonfinite_outputs():
