@@ -207,7 +207,7 @@ def test_noise_unbiased_variance_proportional_to_lambda_e():
         assert abs(g.mean() - s[0]) / s[0] < 1e-3
         stds.append(g.std())
     ratio = stds[1] / stds[0]  # doubling the noise std doubles the estimator std
-    assert 1.6 < ratio < 2.4, ratio  # std of 300 samples: ~4 % relative error each
+    assert abs(ratio - 2.0) < 0.4, ratio  # std of 300 samples: ~4 % relative error each
 
 
 def test_nonfinite_outputs():
