@@ -45,6 +45,8 @@ from ._frf import etfe as etfe
 from ._frf import h1 as h1
 from ._hinf import HinfResult as HinfResult
 from ._hinf import hinf_norm as hinf_norm
+from ._hinf_local import LocalHinfResult as LocalHinfResult
+from ._hinf_local import hinf_from_local_models as hinf_from_local_models
 from ._interconnect import append as append
 from ._interconnect import feedback as feedback
 from ._interconnect import lft as lft
@@ -55,6 +57,8 @@ from ._lifted import markov as markov
 from ._lifted import simulate as simulate
 from ._lifted import toeplitz_matvec as toeplitz_matvec
 from ._lifted import toeplitz_rmatvec as toeplitz_rmatvec
+from ._linf import LinfResult as LinfResult
+from ._linf import finite_frequency_linf as finite_frequency_linf
 from ._local_models import Descriptor as Descriptor
 from ._local_models import LocalModels as LocalModels
 from ._local_models import LocalPeakResult as LocalPeakResult

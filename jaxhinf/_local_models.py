@@ -31,8 +31,6 @@ from . import kernels
 from ._checks import check_choice, check_finite, check_positive_int, is_concrete
 from ._errors import ShapeError
 
-_INV_PHI = 0.6180339887498949
-
 
 def to_variable(omega, center, spacing, variable):
     """Local variable ``xi`` of the model centred at ``center`` (see the module docstring)."""
@@ -606,31 +604,14 @@ def _peaks(models, n_grid, n_refine):
     wbest = jnp.take_along_axis(jnp.broadcast_to(grid, f.shape), best[..., None], -1)[..., 0]
     a = jnp.maximum(wbest - step, models.lower)
     b = jnp.minimum(wbest + step, models.upper)
-    c = b - _INV_PHI * (b - a)
-    d = a + _INV_PHI * (b - a)
 
     def g1(omega):  # (..., K) -> (..., K)
         return _gain(models, omega[..., None])[..., 0]
 
-    fc, fd = g1(c), g1(d)
-
-    def body(state, _):
-        a, b, c, d, fc, fd = state
-        left = fc > fd  # the maximum lies in [a, d]
-        a2 = jnp.where(left, a, c)
-        b2 = jnp.where(left, d, b)
-        c2 = jnp.where(left, b2 - _INV_PHI * (b2 - a2), d)
-        d2 = jnp.where(left, c, a2 + _INV_PHI * (b2 - a2))
-        x = jnp.where(left, c2, d2)
-        fx = g1(x)
-        return (a2, b2, c2, d2, jnp.where(left, fx, fd), jnp.where(left, fc, fx)), None
-
-    (a, b, c, d, fc, fd), _ = jax.lax.scan(body, (a, b, c, d, fc, fd), None, length=n_refine)
-    cand = jnp.stack([jnp.max(f, axis=-1), fc, fd], axis=-1)
-    wcand = jnp.stack([wbest, c, d], axis=-1)
-    pick = jnp.argmax(cand, axis=-1)
-    gamma_k = jnp.take_along_axis(cand, pick[..., None], -1)[..., 0]
-    freq_k = jnp.take_along_axis(wcand, pick[..., None], -1)[..., 0]
+    wref, fref = kernels.golden_section_max(g1, a, b, n_refine)
+    fgrid = jnp.max(f, axis=-1)
+    gamma_k = jnp.maximum(fgrid, fref)
+    freq_k = jnp.where(fref > fgrid, wref, wbest)
     k = jnp.argmax(gamma_k, axis=-1)
     at_grid = kernels.sigma_max(models.frf)
     kg = jnp.argmax(at_grid, axis=-1)

@@ -8,7 +8,12 @@ from ._batch import broadcast_apply as broadcast_apply
 from ._c2d import c2d_zoh as c2d_zoh
 from ._freqresp import freqresp as freqresp
 from ._freqresp import sigma_max as sigma_max
+from ._golden import golden_section_max as golden_section_max
 from ._hinf_grid import peak_gain as peak_gain
+from ._levelset import segment_finish as segment_finish
+from ._levelset import segment_levels as segment_levels
+from ._levelset import segment_peak as segment_peak
+from ._levelset import segment_setup as segment_setup
 from ._local import gather_windows as gather_windows
 from ._local import local_descriptor as local_descriptor
 from ._local import local_fit as local_fit

@@ -8,8 +8,7 @@ import jax
 import jax.numpy as jnp
 
 from ._freqresp import freqresp, sigma_max
-
-_INV_PHI = 0.6180339887498949  # 1 / golden ratio
+from ._golden import golden_section_max
 
 
 def _gain(A, B, C, D, w, discrete):
@@ -30,27 +29,9 @@ def _peak_core(A, B, C, D, w, discrete, n_candidates, n_refine):
     # contains the pole frequencies for that reason).
     a = w[jnp.clip(idx - 1, 0, K - 1)]
     b = w[jnp.clip(idx + 1, 0, K - 1)]
-    c = b - _INV_PHI * (b - a)
-    d = a + _INV_PHI * (b - a)
-    fc = _gain(A, B, C, D, c, discrete)
-    fd = _gain(A, B, C, D, d, discrete)
-
-    def step(state, _):
-        a, b, c, d, fc, fd = state
-        go_left = fc > fd  # maximum lies in [a, d]
-        a_new = jnp.where(go_left, a, c)
-        b_new = jnp.where(go_left, d, b)
-        c_new = jnp.where(go_left, b_new - _INV_PHI * (b_new - a_new), d)
-        d_new = jnp.where(go_left, c, a_new + _INV_PHI * (b_new - a_new))
-        x = jnp.where(go_left, c_new, d_new)
-        fx = _gain(A, B, C, D, x, discrete)
-        fc_new = jnp.where(go_left, fx, fd)
-        fd_new = jnp.where(go_left, fc, fx)
-        return (a_new, b_new, c_new, d_new, fc_new, fd_new), None
-
-    (a, b, c, d, fc, fd), _ = jax.lax.scan(step, (a, b, c, d, fc, fd), None, length=n_refine)
-    cand_w = jnp.concatenate([w, c, d])
-    cand_f = jnp.concatenate([f, fc, fd])
+    c, fc = golden_section_max(lambda x: _gain(A, B, C, D, x, discrete), a, b, n_refine)
+    cand_w = jnp.concatenate([w, c])
+    cand_f = jnp.concatenate([f, fc])
     best = jnp.argmax(cand_f)
     return cand_f[best], cand_w[best]
 

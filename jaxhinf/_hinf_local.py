@@ -1,0 +1,207 @@
+"""Global H-infinity estimate from local models: the maximum (5) of finite-frequency norms (4).
+
+Tacx & Oomen, (4)-(5) and Sec. V: ``gamma~ = max_k gamma_k`` with ``gamma_k`` the peak of the
+``k``-th local model over its validity range (13). The paper computes every ``gamma_k`` by an
+LMI bisection; here the batched level-set path computes all of them at once, and the LMI
+(one SDP per model, verified) certifies only the models whose peak is within ``prune_rtol``
+of the global maximum. For every other model the level test already proves ``gamma_k <=
+fast_k (1 + 1e-10) < (1 - prune_rtol) max``, so the certified global bound is the larger of
+the certified ``gamma_k`` and those.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import NamedTuple
+
+import numpy as np
+
+from ._checks import check_choice
+from ._errors import ShapeError
+from ._linf import finite_frequency_linf
+from ._local_models import LocalModels, from_variable, local_peak
+
+
+class LocalHinfResult(NamedTuple):
+    """H-infinity estimate from local models (returned by :func:`hinf_from_local_models`).
+
+    Attributes
+    ----------
+    gamma : (...) array
+        The estimate ``max_k gamma_k`` (5); for the LMI methods the certified upper bound.
+    gamma_lower : (...) array
+        ``max_k`` of the attained peaks (a lower bound of (5)).
+    bin : (...) int array
+        Index of the model attaining ``gamma``.
+    frequency, frequency_hz : (...) arrays
+        Where (rad/sample; Hz when the models know ``dt``, else ``None``).
+    gamma_k : (..., K) array
+        Every local model's finite-frequency peak (4): certified upper bounds where
+        ``certified``, the fast path's value elsewhere.
+    frequency_k : (..., K) array
+    gamma_at_grid, frequency_at_grid : (...) arrays
+        The traditional estimate: ``max_k sigma_max`` at the bins only.
+    certified : (..., K) bool array
+        Which ``gamma_k`` carry a verified LMI certificate.
+    status : (..., K) array of str
+        Per model (see :class:`jaxhinf.LinfResult`); ``"pruned"`` for models the LMI methods
+        skipped because their peak is far below the maximum.
+    n_certified : int
+        LMIs that were solved and verified.
+    method : str
+    stats : dict
+        ``n_solves``, ``solve_time`` (solver seconds), ``n_lmi`` (models given to the LMI),
+        ``realizations`` (how many of each kind), ``failures``.
+    time : float
+        Wall-clock seconds.
+    """
+
+    gamma: np.ndarray
+    gamma_lower: np.ndarray
+    bin: np.ndarray
+    frequency: np.ndarray
+    frequency_hz: np.ndarray | None
+    gamma_k: np.ndarray
+    frequency_k: np.ndarray
+    gamma_at_grid: np.ndarray
+    frequency_at_grid: np.ndarray
+    certified: np.ndarray
+    status: np.ndarray
+    n_certified: int
+    method: str
+    stats: dict
+    time: float
+
+
+def hinf_from_local_models(
+    models: LocalModels,
+    method: str = "fast",
+    *,
+    prune_rtol: float = 1e-2,
+    certify_all: bool = False,
+    rtol: float | None = None,
+    executor="auto",
+) -> LocalHinfResult:
+    """Global H-infinity estimate (5) from local models, each peak (4) over its validity range.
+
+    Parameters
+    ----------
+    models : LocalModels
+        From :func:`jaxhinf.lrm` or :func:`jaxhinf.lpm`. Batched models (leading dimensions,
+        e.g. Monte Carlo runs) are allowed for ``"fast"`` and ``"grid"``.
+    method : {"fast", "grid", "lmi", "bisection"}
+        ``"fast"``: batched level sets (:func:`jaxhinf.finite_frequency_linf`); ``"grid"``: the
+        sub-grid of :func:`jaxhinf.local_peak`; ``"lmi"``: the fast path, then Theorem 1 as one
+        verified SDP for the models within ``prune_rtol`` of the maximum; ``"bisection"``: the
+        same with the paper's Algorithm 1.
+    prune_rtol : float
+        Relative distance from the maximum within which models get an LMI.
+    certify_all : bool
+        Give every model an LMI (the paper's route; slow).
+    rtol : float, optional
+        Passed to :func:`jaxhinf.finite_frequency_linf`.
+    executor : "auto", "serial", None or concurrent.futures.Executor
+        Where the LMIs run.
+
+    Returns
+    -------
+    LocalHinfResult
+
+    Examples
+    --------
+    >>> import jax, numpy as np
+    >>> import jaxhinf as jh
+    >>> w0, zeta = 2 * np.pi * 27.5 / 256, 0.01    # a resonance between lines 27 and 28
+    >>> csys = jh.StateSpace([[0, 1], [-w0**2, -2 * zeta * w0]], [[0], [w0**2]], [[1, 0]],
+    ...                      [[0]], dt=None)
+    >>> sys = jh.c2d(csys, 1.0)
+    >>> ms = jh.multisine(256, np.arange(1, 128), key=jax.random.key(0))
+    >>> y = jh.simulate(sys, ms.u)
+    >>> m = jh.lrm(jh.dft(ms.u, ms.bins), jh.dft(y, ms.bins), 4, (2, 2, 2),
+    ...            frequency=2 * np.pi * ms.bins / 256)
+    >>> est = jh.hinf_from_local_models(m, method="lmi")
+    >>> true = jh.hinf_norm(sys).gamma
+    >>> bool(abs(est.gamma / true - 1) < 1e-6), bool(est.gamma_at_grid < 0.8 * true)
+    (True, True)
+    >>> int(est.n_certified) >= 1
+    True
+    """
+    check_choice("method", method, ("fast", "grid", "lmi", "bisection"))
+    if not isinstance(models, LocalModels):
+        raise TypeError(f"models must be jaxhinf.LocalModels (from lrm/lpm), got {type(models)}")
+    if not (0 <= prune_rtol < 1):
+        raise ValueError(f"prune_rtol must be in [0, 1), got {prune_rtol}")
+    start = time.perf_counter()
+    frf = np.asarray(models.frf)
+    batch = frf.shape[:-3]
+    if method in ("lmi", "bisection") and batch:
+        raise ShapeError(
+            f"method={method!r} takes one set of local models (no batch dimensions), got a "
+            f"batch of shape {batch}; loop over it or use method='fast'"
+        )
+    at_grid = np.linalg.svd(frf, compute_uv=False)[..., 0]
+    kg = np.argmax(at_grid, axis=-1)
+    freq = np.asarray(models.frequency)
+    stats = dict(n_solves=0, solve_time=0.0, n_lmi=0, realizations={}, failures=0)
+    if method == "grid":
+        r = local_peak(models)
+        gk = np.asarray(r.gamma_k)
+        return _result(models, gk, gk, np.asarray(r.frequency_k), np.zeros(gk.shape, bool),
+                       np.full(gk.shape, "sampled"), at_grid, kg, method, stats,
+                       start)  # fmt: skip
+    d = models.descriptor()
+    fast = finite_frequency_linf(d.E, d.A, d.B, d.C, d.D, d.lower, d.upper, "fast", rtol=rtol)
+    gk = np.asarray(fast.gamma)
+    wk = np.asarray(from_variable(fast.xi, freq, np.asarray(models.spacing), models.variable))
+    status = np.asarray(fast.status).astype(object)
+    certified = np.zeros(gk.shape, bool)
+    upper_k = np.asarray(fast.upper).copy()
+    if method in ("lmi", "bisection"):
+        finite = np.isfinite(gk)
+        top = np.max(np.where(finite, gk, -np.inf))
+        pick = np.flatnonzero(finite & ((gk >= (1 - prune_rtol) * top) | certify_all))
+        pick = pick[np.argsort(-gk[pick])]
+        sub = [np.asarray(X)[pick] for X in (d.E, d.A, d.B, d.C, d.D)]
+        lmi = finite_frequency_linf(*sub, np.asarray(d.lower)[pick], np.asarray(d.upper)[pick],
+                                    method, rtol=rtol, executor=executor)  # fmt: skip
+        status[finite] = "pruned"
+        status[pick] = lmi.status
+        certified[pick] = lmi.certified
+        upper_k[pick] = lmi.upper
+        stats.update(
+            n_solves=int(np.sum(lmi.n_solves)),
+            solve_time=float(np.sum(lmi.solve_time)),
+            n_lmi=int(pick.size),
+            failures=int(np.sum(~lmi.certified)),
+            realizations={k: int(np.sum(lmi.realization == k)) for k in set(lmi.realization)},
+        )
+        # certified models report their bound; pruned ones keep the level-set value
+        gk = np.where(certified, upper_k, gk)
+    return _result(models, gk, np.asarray(fast.gamma), wk, certified, status.astype(str),
+                   at_grid, kg, method, stats, start)  # fmt: skip
+
+
+def _result(models, gk, lower_k, wk, certified, status, at_grid, kg, method, stats, start):
+    safe = np.where(np.isnan(gk), -np.inf, gk)
+    k = np.argmax(safe, axis=-1)
+    take = lambda X: np.take_along_axis(X, k[..., None], -1)[..., 0]  # noqa: E731
+    freq = np.asarray(models.frequency)
+    w = take(np.broadcast_to(wk, gk.shape))
+    dt = models.dt
+    return LocalHinfResult(
+        gamma=take(gk),
+        gamma_lower=np.max(np.where(np.isnan(lower_k), -np.inf, lower_k), axis=-1),
+        bin=k,
+        frequency=w,
+        frequency_hz=None if dt is None else w / (2 * np.pi * dt),
+        gamma_k=gk,
+        frequency_k=wk,
+        gamma_at_grid=np.max(at_grid, axis=-1),
+        frequency_at_grid=freq[kg],
+        certified=certified,
+        status=status,
+        n_certified=int(np.sum(certified)),
+        method=method,
+        stats=stats,
+        time=time.perf_counter() - start,
+    )

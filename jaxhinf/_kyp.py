@@ -1,0 +1,375 @@
+"""Finite-frequency L-infinity norm of a local model by the generalized KYP lemma (CVXPY).
+
+Tacx & Oomen, Sec. V: for ``G(xi) = C (xi E - A)^{-1} B + D`` on the segment ``[r_min, r_max]``
+(the curve ``Lambda(Phi, Psi)`` of (17) with ``Phi`` (18) and ``Psi`` (19)), Theorem 1 says
+``sup sigma_max(G) < gamma`` on the segment exactly when Hermitian ``P``, ``Q`` exist with
+``Q > 0`` (22) and
+
+    F = [A B; E 0]^* (Phi (x) P + Psi (x) Q) [A B; E 0] + [C D; 0 I]^* diag(I, -gamma^2 I) [C D; 0 I] < 0
+
+(23) (Iwasaki & Hara 2005, the generalized KYP lemma). ``F`` is linear in ``(P, Q, gamma^2)``,
+so besides the paper's Algorithm 1 (bisection on ``gamma`` over feasibility problems) the
+smallest ``gamma^2`` is one SDP. This is the only module of jaxhinf that uses CVXPY.
+
+How it is made reliable (the companion/Horner realizations of local models are badly
+conditioned, and a bare solver status is not a proof):
+
+* the variable is centred and scaled so the segment is ``[-1, 1]`` (then ``Psi = diag(-1, 1)``)
+  and ``G`` is divided by a lower bound of its peak, so ``gamma`` is about 1 and the
+  strictness margins are relative;
+* the realization is, in this order of preference, modal (the singular part of ``E`` removed
+  first when that is an index-1 elimination), complex Schur, or the descriptor itself with
+  diagonal equilibration; each is checked against the original transfer function;
+* the SDP is built once per shape with ``cp.Parameter`` s (DPP: ``F`` is written as
+  ``K_P vec(P) + K_Q vec(Q) + f_0 - gamma^2 g`` with Kronecker coefficient matrices as the
+  parameters) and re-solved for every model;
+* every answer is verified in numpy: ``Q`` positive definite and ``F`` negative definite at the
+  reported ``gamma`` (raised by at most 1e-6 relative if the interior-point solution sits on the
+  boundary); a failed check or a status other than optimal moves to the next realization and
+  then to the next solver (Clarabel, then SCS). What still fails is reported, never returned
+  as a number.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from typing import NamedTuple
+
+import numpy as np
+
+from ._errors import SolverError
+
+# Strictness margin of (23) in the normalized problem (segment [-1, 1], peak about 1):
+# F <= -eps I, first with eps = 1e-10, then 1e-8 if the answer does not verify. It costs about
+# eps |P| in gamma^2 (below 1e-7 relative in our tests) and keeps the interior-point solution
+# off the boundary. Q >= 0 is imposed as is; a Q on the boundary to solver accuracy is shifted
+# by twice its smallest eigenvalue before the check (and F re-checked with it).
+MARGINS = (1e-10, 1e-8)
+_BUMPS = (0.0, 1e-10, 1e-9, 1e-8, 1e-7, 1e-6)
+_SOLVERS = ("CLARABEL", "SCS")
+
+
+class Realization(NamedTuple):
+    """A conditioned realization ``C (x E - A)^{-1} B + D`` of ``G`` in ``x = (xi - c) / h``,
+    divided by ``scale`` (so its peak over ``x`` in ``[-1, 1]`` is about 1)."""
+
+    E: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    kind: str
+    error: float  # max relative difference from the original transfer function, sampled
+
+
+class LmiSolve(NamedTuple):
+    """One LMI answer for one model: ``gamma`` and how it was obtained."""
+
+    gamma: float  # certified upper bound (nan if not certified)
+    certified: bool
+    status: str  # "certified", "infeasible", "failed: ...", "pole"
+    realization: str
+    solver: str
+    n_solves: int
+    solve_time: float
+    max_eig_F: float
+    min_eig_Q: float
+    realization_error: float
+
+
+def _transfer(E, A, B, C, D, x):
+    Z = x[:, None, None] * E - A
+    return C @ np.linalg.solve(Z, np.broadcast_to(B, (len(x), *B.shape))) + D
+
+
+def _eliminate_singular_E(E, A, B, C, D):
+    """Index-1 elimination of the algebraic part of ``x E z = A z + B u`` (``None`` if not)."""
+    U, s, Vh = np.linalg.svd(E)
+    tol = 1e-12 * max(s[0], 1e-300)
+    r = int(np.sum(s > tol))
+    n = E.shape[0]
+    if r == n:
+        return np.linalg.solve(E, A), np.linalg.solve(E, B), C, D
+    V = Vh.conj().T
+    At = U.conj().T @ A @ V
+    Bt = U.conj().T @ B
+    Ct = C @ V
+    A11, A12, A21, A22 = At[:r, :r], At[:r, r:], At[r:, :r], At[r:, r:]
+    if r == 0 or np.linalg.cond(A22) > 1e10:
+        return None  # higher index: a polynomial (improper) part; keep the descriptor
+    X = np.linalg.solve(A22, np.hstack([A21, Bt[r:]]))
+    Ar = A11 - A12 @ X[:, :r]
+    Br = Bt[:r] - A12 @ X[:, r:]
+    Cr = Ct[:, :r] - Ct[:, r:] @ X[:, :r]
+    Dr = D - Ct[:, r:] @ X[:, r:]
+    Sinv = 1 / s[:r]
+    return Sinv[:, None] * Ar, Sinv[:, None] * Br, Cr, Dr
+
+
+def _equilibrate(E, A, B, C):
+    """Diagonal row and column scaling of the pencil (a few sweeps of max-norm balancing)."""
+    n = A.shape[0]
+    for _ in range(4):
+        rows = np.sqrt(np.max(np.abs(np.hstack([A, E, B])), axis=1))
+        rows = np.where(rows > 0, rows, 1.0)
+        A, E, B = A / rows[:, None], E / rows[:, None], B / rows[:, None]
+        cols = np.sqrt(np.max(np.abs(np.vstack([A, E, C])), axis=0))
+        cols = np.where(cols > 0, cols, 1.0)
+        A, E, C = A / cols, E / cols, C / cols
+    return E, A, B, C, n
+
+
+def realizations(E, A, B, C, D, lo, hi, scale):
+    """Candidate realizations for the LMI, best conditioned first (see the module docstring)."""
+    E, A, B, C, D = (np.asarray(X, complex) for X in (E, A, B, C, D))
+    c, h = (lo + hi) / 2, (hi - lo) / 2
+    E1, A1 = h * E, A - c * E
+    C1, D1 = C / scale, D / scale
+    x = np.linspace(-1, 1, 33)
+    G0 = _transfer(E1, A1, B, C1, D1, x)
+    g0 = max(np.max(np.abs(G0)), 1e-300)
+    out = []
+
+    def add(kind, Ek, Ak, Bk, Ck, Dk):
+        err = float(np.max(np.abs(_transfer(Ek, Ak, Bk, Ck, Dk, x) - G0)) / g0)
+        if np.isfinite(err):
+            out.append(Realization(Ek, Ak, Bk, Ck, Dk, kind, err))
+
+    std = _eliminate_singular_E(E1, A1, B, C1, D1)
+    if std is not None:
+        As, Bs, Cs, Ds = std
+        n = As.shape[0]
+        lam, V = np.linalg.eig(As)
+        if np.linalg.cond(V) < 1e8:
+            Bm = np.linalg.solve(V, Bs)
+            Cm = Cs @ V
+            # balance each mode: |row of B| = |column of C|
+            nb = np.linalg.norm(Bm, axis=1)
+            nc = np.linalg.norm(Cm, axis=0)
+            s = np.sqrt(np.where((nb > 0) & (nc > 0), nc / np.where(nb > 0, nb, 1), 1.0))
+            add("modal", np.eye(n), np.diag(lam), Bm * s[:, None], Cm / s, Ds)
+        import scipy.linalg
+
+        T, Z = scipy.linalg.schur(As, output="complex")
+        add("schur", np.eye(n), T, Z.conj().T @ Bs, Cs @ Z, Ds)
+    Ee, Ae, Be, Ce, _ = _equilibrate(E1, A1, B, C1)
+    add("descriptor", Ee, Ae, Be, Ce, D1)
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
+# the SDP, built once per shape
+
+
+_PROBLEMS: dict = {}
+
+
+def _problem(n: int, p: int, q: int, mode: str):
+    """The DPP problem of (22)-(23) for state dimension ``n`` (cached per process)."""
+    key = (n, p, q, mode)
+    if key in _PROBLEMS:
+        return _PROBLEMS[key]
+    import cvxpy as cp
+
+    m = n + q
+    KP = cp.Parameter((m * m, n * n), complex=True)
+    KQ = cp.Parameter((m * m, n * n), complex=True)
+    f0 = cp.Parameter(m * m, complex=True)
+    P = cp.Variable((n, n), hermitian=True)
+    Q = cp.Variable((n, n), hermitian=True)
+    g = np.zeros((m, m))
+    g[n:, n:] = np.eye(q)
+    lin = cp.reshape(KP @ cp.vec(P, order="F") + KQ @ cp.vec(Q, order="F") + f0, (m, m), order="F")
+    if mode == "direct":
+        t = cp.Variable()
+        objective = cp.Minimize(t)
+    else:
+        t = cp.Parameter(nonneg=True)
+        objective = cp.Minimize(0)
+    eps = cp.Parameter(nonneg=True)
+    F = lin - t * g
+    F = (F + F.H) / 2
+    constraints = [Q >> 0, F << -eps * np.eye(m)]
+    prob = cp.Problem(objective, constraints)
+    _PROBLEMS[key] = (prob, KP, KQ, f0, P, Q, t, eps)
+    return _PROBLEMS[key]
+
+
+def lmi_data(E, A, B, C, D):
+    """``K_P, K_Q, f_0``: ``vec(F) = K_P vec(P) + K_Q vec(Q) + f_0 - gamma^2 vec(g)`` for the
+    segment ``[-1, 1]`` (``Psi = diag(-1, 1)``), column-major ``vec``."""
+    n, q = B.shape
+    M1 = np.hstack([A, B])
+    M2 = np.hstack([E, np.zeros((n, q), complex)])
+
+    def kron(X, Y):  # vec(X^H P Y) = (Y^T kron X^H) vec(P)
+        return np.kron(Y.T, X.conj().T)
+
+    KP = 1j * kron(M1, M2) - 1j * kron(M2, M1)  # Phi (x) P with Phi = [[0, j], [-j, 0]] (18)
+    KQ = -kron(M1, M1) + kron(M2, M2)  # Psi (x) Q with Psi = diag(-1, 1) (19) on [-1, 1]
+    CD = np.hstack([C, D])
+    return KP, KQ, (CD.conj().T @ CD).flatten(order="F")
+
+
+def lmi_matrix(R: Realization, P, Q, t):
+    """``F(gamma^2 = t)`` of (23) in numpy for given ``P``, ``Q`` (the verification)."""
+    n, q = R.B.shape
+    KP, KQ, f0 = lmi_data(R.E, R.A, R.B, R.C, R.D)
+    m = n + q
+    F = (KP @ P.flatten(order="F") + KQ @ Q.flatten(order="F") + f0).reshape((m, m), order="F")
+    F[n:, n:] -= t * np.eye(q)
+    return (F + F.conj().T) / 2
+
+
+def _verify(R, P, Q, t):
+    """Smallest ``t' >= t`` (up to 1e-6 relative) with ``Q > 0`` and ``F(t') < 0``, or None."""
+    if P is None or Q is None or t is None or not np.all(np.isfinite(P)) or not np.isfinite(t):
+        return None, np.nan, np.nan
+    P = (P + P.conj().T) / 2
+    Q = (Q + Q.conj().T) / 2
+    n, q = R.B.shape
+    qmin = float(np.linalg.eigvalsh(Q)[0])
+    if qmin <= 0:  # on the boundary of Q >= 0 to solver accuracy: shift Q, F is re-checked
+        Q = Q + (2 * abs(qmin) + 1e-12) * np.eye(n)
+        qmin = float(np.linalg.eigvalsh(Q)[0])
+    F0 = lmi_matrix(R, P, Q, 0.0)
+    fmax = np.nan
+    for bump in _BUMPS:
+        tb = t * (1 + bump) + bump
+        F = F0.copy()
+        F[n:, n:] -= tb * np.eye(q)
+        fmax = float(np.linalg.eigvalsh(F)[-1])
+        if fmax < 0 and qmin > 0:
+            return tb, fmax, qmin
+    return None, fmax, qmin
+
+
+def _solve(R: Realization, mode: str, t_fixed: float | None, solver: str, margin: float):
+    import cvxpy as cp
+
+    n, q = R.B.shape
+    p = R.C.shape[0]
+    prob, KP, KQ, f0, P, Q, t, eps = _problem(n, p, q, mode)
+    KP.value, KQ.value, f0.value = lmi_data(R.E, R.A, R.B, R.C, R.D)
+    eps.value = margin
+    if mode != "direct":
+        t.value = t_fixed
+    start = time.perf_counter()
+    try:
+        with warnings.catch_warnings():  # "may be inaccurate": we verify every answer ourselves
+            warnings.simplefilter("ignore", UserWarning)
+            prob.solve(solver=solver)
+        status = prob.status
+    except cp.error.SolverError as err:
+        status = f"solver_error ({err})"
+    elapsed = time.perf_counter() - start
+    tv = t.value if mode == "direct" else t_fixed
+    tv = None if tv is None else float(tv)
+    return status, P.value, Q.value, tv, elapsed
+
+
+def _attempts(reals):
+    """Clarabel on every realization (and margin), then SCS: the retry policy."""
+    for solver in _SOLVERS:
+        if solver not in _installed_solvers():
+            continue
+        for R in reals:
+            for margin in MARGINS if solver == "CLARABEL" else MARGINS[-1:]:
+                yield R, solver, margin
+
+
+def _with_retries(reals, mode, t_fixed=None):
+    """Solve by :func:`_attempts` until one answer verifies; returns a dict."""
+    tried, n_solves, spent = [], 0, 0.0
+    infeasible = 0
+    for R, solver, margin in _attempts(reals):
+        status, P, Q, t, dt = _solve(R, mode, t_fixed, solver, margin)
+        n_solves += 1
+        spent += dt
+        if status in ("infeasible", "infeasible_inaccurate"):
+            infeasible += 1
+            tried.append(f"{R.kind}/{solver}: {status}")
+            if status == "infeasible":
+                return dict(ok=False, infeasible=True, R=R, solver=solver, n=n_solves,
+                            time=spent, tried=tried, fmax=np.nan, qmin=np.nan)  # fmt: skip
+            continue
+        tv, fmax, qmin = _verify(R, P, Q, t) if status.startswith("optimal") else (None,) * 3
+        if tv is not None:
+            return dict(ok=True, t=tv, R=R, solver=solver, n=n_solves, time=spent,
+                        fmax=fmax, qmin=qmin, tried=tried)  # fmt: skip
+        tried.append(f"{R.kind}/{solver}/eps={margin:g}: {status}, not verified")
+    return dict(ok=False, infeasible=infeasible > 0, R=reals[0] if reals else None, solver="",
+                n=n_solves, time=spent, tried=tried, fmax=np.nan, qmin=np.nan)  # fmt: skip
+
+
+_SOLVER_CACHE: list = []
+
+
+def _installed_solvers():
+    if not _SOLVER_CACHE:
+        import cvxpy as cp
+
+        _SOLVER_CACHE.extend(cp.installed_solvers())
+    return _SOLVER_CACHE
+
+
+def lmi_peak(E, A, B, C, D, lo, hi, lower, *, mode="direct", rtol=1e-7) -> LmiSolve:
+    """Certified upper bound of the peak of one model on ``[lo, hi]`` by Theorem 1.
+
+    ``lower`` is a lower bound of the peak (an attained value, e.g. from the level-set or grid
+    path; it normalizes the problem). ``mode="direct"`` minimizes ``gamma^2`` in one SDP;
+    ``mode="bisection"`` is the paper's Algorithm 1: feasibility problems on ``gamma``, bracket
+    ``[lower, 2 lower]`` (``lower`` is infeasible by Lemma 1; the upper end doubles until
+    feasible), stopped when ``(gamma_u - gamma_l) <= rtol gamma_l``; the answer is the
+    verified ``gamma_u``.
+    """
+    scale = float(lower) if np.isfinite(lower) and lower > 0 else 1.0
+    reals = realizations(E, A, B, C, D, lo, hi, scale)
+    reals = [R for R in reals if R.error <= 1e-8] or reals[-1:]
+    if mode == "direct":
+        r = _with_retries(reals, "direct")
+        return _result(r, scale, r["n"], r["time"])
+    # Algorithm 1
+    lo_g, hi_g, n, spent, best = 1.0, 2.0, 0, 0.0, None
+    for _ in range(60):  # find a feasible upper end
+        r = _with_retries(reals, "feasibility", hi_g**2)
+        n, spent = n + r["n"], spent + r["time"]
+        if r["ok"]:
+            best = r
+            break
+        lo_g, hi_g = hi_g, 2 * hi_g
+    else:
+        return _result(r, scale, n, spent)
+    while hi_g - lo_g > rtol * lo_g:
+        mid = (lo_g + hi_g) / 2
+        r = _with_retries(reals, "feasibility", mid**2)
+        n, spent = n + r["n"], spent + r["time"]
+        if r["ok"]:
+            hi_g, best = mid, r
+        else:
+            lo_g = mid
+    return _result(best, scale, n, spent)
+
+
+def _result(r, scale, n_solves, spent) -> LmiSolve:
+    R = r["R"]
+    kind, err = (R.kind, R.error) if R is not None else ("", np.nan)
+    if r["ok"]:
+        return LmiSolve(float(np.sqrt(r["t"]) * scale), True, "certified", kind, r["solver"],
+                        n_solves, spent, r["fmax"], r["qmin"], err)  # fmt: skip
+    status = "infeasible" if r.get("infeasible") else "failed: " + "; ".join(r["tried"])
+    return LmiSolve(np.nan, False, status, kind, r["solver"], n_solves, spent, r["fmax"],
+                    r["qmin"], err)  # fmt: skip
+
+
+def lmi_peak_batch(jobs, mode="direct", rtol=1e-7):
+    """:func:`lmi_peak` for a list of ``(E, A, B, C, D, lo, hi, lower)`` (an executor's unit)."""
+    return [lmi_peak(*job, mode=mode, rtol=rtol) for job in jobs]
+
+
+def require_cvxpy():
+    try:
+        import cvxpy  # noqa: F401
+    except ImportError as err:  # pragma: no cover - cvxpy is a core dependency
+        raise SolverError("the LMI methods need cvxpy (pip install cvxpy clarabel)") from err

@@ -1,0 +1,311 @@
+"""Finite-frequency L-infinity norm of descriptor models on a segment: fast, grid, or LMI.
+
+``finite_frequency_linf`` computes (4) of Tacx & Oomen, ``sup sigma_max(C (xi E - A)^{-1} B +
+D)`` over real ``xi`` in ``[r_min, r_max]``, for one model or a batch:
+
+* ``"fast"``: the batched level-set method of :func:`jaxhinf.kernels.segment_peak` (global
+  maximum with an eigenvalue-based upper bound), continued only for the models that need more
+  than one level test;
+* ``"grid"``: samples, the poles' real parts and golden-section refinement (no bound);
+* ``"lmi"``: Theorem 1 as one SDP that minimizes ``gamma^2``, verified in numpy (a certified
+  upper bound), the fast path's value as the lower bound;
+* ``"bisection"``: the paper's Algorithm 1 on the same LMI.
+
+LMIs run through any ``concurrent.futures.Executor`` (a process pool by default when there is
+more than one; a ``dask.distributed`` client's ``get_executor()`` works too).
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import multiprocessing
+import os
+import time
+import warnings
+from typing import NamedTuple
+
+import jax.numpy as jnp
+import numpy as np
+
+from . import _kyp, kernels
+from ._checks import check_choice, check_positive_int
+from ._errors import NonFiniteError, ShapeError
+
+_STATUS = {0: "converged", 1: "max_iter", 2: "pole", 3: "nonfinite"}
+
+
+class LinfResult(NamedTuple):
+    """Finite-frequency L-infinity norm of one model or a batch (from
+    :func:`finite_frequency_linf`).
+
+    Attributes
+    ----------
+    gamma : (...) array
+        The answer: for ``"fast"`` and ``"grid"`` the peak found (an attained value); for
+        ``"lmi"`` and ``"bisection"`` the certified upper bound (``nan`` where not certified).
+        ``inf`` where a pole lies on the segment.
+    lower : (...) array
+        An attained value of ``sigma_max`` (a lower bound of the peak).
+    upper : (...) array
+        An upper bound: the LMI's (verified ``Q > 0``, ``F < 0``) for the LMI methods, the final
+        level test's for ``"fast"`` (``nan`` where none).
+    xi : (...) array
+        Where ``lower`` is attained.
+    certified : (...) bool array
+        Whether ``upper`` comes from a verified LMI certificate.
+    status : (...) array of str
+        ``"converged"`` / ``"certified"``; ``"pole"`` (a pole on the segment: the norm is
+        infinite), ``"infeasible"`` (the LMI has no solution at any ``gamma``), ``"max_iter"``,
+        ``"nonfinite"``, or ``"failed: ..."`` with every realization and solver tried.
+    realization : (...) array of str
+        The realization the LMI was solved on (``"modal"``, ``"schur"``, ``"descriptor"``).
+    n_solves : (...) int array
+        SDP solves per model (0 for the fast and grid methods).
+    solve_time : (...) array
+        Solver seconds per model.
+    method : str
+    time : float
+        Wall-clock seconds of the whole call.
+    """
+
+    gamma: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    xi: np.ndarray
+    certified: np.ndarray
+    status: np.ndarray
+    realization: np.ndarray
+    n_solves: np.ndarray
+    solve_time: np.ndarray
+    method: str
+    time: float
+
+
+def _as_models(E, A, B, C, D, r_min, r_max):
+    arrs = [np.asarray(X) for X in (E, A, B, C, D)]
+    for name, X in zip("EABCD", arrs):
+        if X.ndim < 2:
+            raise ShapeError(f"{name} must be a (..., rows, columns) matrix, got shape {X.shape}")
+    E, A, B, C, D = arrs
+    n = A.shape[-1]
+    if A.shape[-2] != n or E.shape[-2:] != (n, n):
+        raise ShapeError(f"E and A must be (..., n, n) of one n, got {E.shape} and {A.shape}")
+    q, p = B.shape[-1], C.shape[-2]
+    if B.shape[-2] != n or C.shape[-1] != n or D.shape[-2:] != (p, q):
+        raise ShapeError(
+            f"expected B (..., {n}, q), C (..., p, {n}), D (..., p, q); got B {B.shape}, "
+            f"C {C.shape}, D {D.shape}"
+        )
+    lo, hi = np.asarray(r_min, float), np.asarray(r_max, float)
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+        raise NonFiniteError("r_min and r_max must be finite")
+    if np.any(lo >= hi):
+        raise ValueError(f"r_min must be below r_max, got r_min={lo} and r_max={hi}")
+    for name, X in zip("EABCD", arrs):
+        if not np.all(np.isfinite(X)):
+            raise NonFiniteError(f"{name} has non-finite entries (nan or inf)")
+    try:
+        batch = np.broadcast_shapes(*(X.shape[:-2] for X in arrs), lo.shape, hi.shape)
+    except ValueError as err:
+        raise ShapeError(f"the batch dimensions do not broadcast: {err}") from None
+    E, A, B, C, D = (np.broadcast_to(X, (*batch, *X.shape[-2:])) for X in arrs)
+    return E, A, B, C, D, np.broadcast_to(lo, batch), np.broadcast_to(hi, batch), batch
+
+
+def _fast(E, A, B, C, D, lo, hi, rtol, n_grid, n_refine, max_iter):
+    """Level sets for all models; only those that need more than one test go on."""
+    model, g, x, scale, c, h, flag = kernels.segment_setup(E, A, B, C, D, lo, hi, n_grid, n_refine)
+    g, x, done, count, singular = kernels.segment_levels(model, g, x, flag != 0, rtol, 1)
+    todo = np.flatnonzero(~np.asarray(done).reshape(-1))
+    if todo.size and max_iter > 1:
+        # continue the few that are not done, padded to a power of two (few compilations)
+        size = 1 << int(np.ceil(np.log2(todo.size)))
+        pick = jnp.asarray(np.concatenate([todo, np.full(size - todo.size, todo[0])]))
+        flat = lambda X, k: X.reshape((-1, *X.shape[X.ndim - k :]))  # noqa: E731
+        sub = tuple(flat(X, 2)[pick] for X in model)
+        g2, x2, done2, count2, sing2 = kernels.segment_levels(
+            sub, flat(g, 0)[pick], flat(x, 0)[pick], flat(done, 0)[pick], rtol, max_iter - 1
+        )
+        sel = pick[: todo.size]
+        k = slice(0, todo.size)
+        g = flat(g, 0).at[sel].set(g2[k]).reshape(g.shape)
+        x = flat(x, 0).at[sel].set(x2[k]).reshape(x.shape)
+        done = flat(done, 0).at[sel].set(done2[k]).reshape(done.shape)
+        count = flat(count, 0).at[sel].add(count2[k]).reshape(count.shape)
+        singular = flat(singular, 0).at[sel].set(sing2[k]).reshape(singular.shape)
+    gamma, xi, upper, status = kernels.segment_finish(g, x, done, singular, scale, c, h, flag, rtol)
+    return tuple(np.asarray(v) for v in (gamma, xi, upper, status))
+
+
+def _grid(E, A, B, C, D, lo, hi, n_grid, n_refine):
+    _, g, x, scale, c, h, flag = kernels.segment_setup(E, A, B, C, D, lo, hi, n_grid, n_refine)
+    gamma, xi, _, status = kernels.segment_finish(
+        g, x, jnp.ones(g.shape, bool), jnp.zeros(g.shape, bool), scale, c, h, flag, 0.0
+    )
+    return np.asarray(gamma), np.asarray(xi), np.asarray(status)
+
+
+def default_executor(n_jobs: int):
+    """A spawn-context process pool (JAX is multithreaded: never fork it) or ``None``."""
+    workers = min(os.cpu_count() or 1, n_jobs)
+    if workers <= 1:
+        return None
+    ctx = multiprocessing.get_context("spawn")
+    return concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+
+
+def run_lmis(jobs, mode, rtol, executor="auto"):
+    """:func:`jaxhinf._kyp.lmi_peak` for every job, serially or through an executor."""
+    if not jobs:
+        return []
+    own = None
+    if executor == "auto":
+        executor = own = default_executor(len(jobs)) if len(jobs) > 2 else None
+    elif executor == "serial":
+        executor = None
+    elif executor is not None and not hasattr(executor, "map"):
+        raise TypeError(
+            "executor must be 'auto', 'serial', None or a concurrent.futures.Executor, "
+            f"got {executor!r}"
+        )
+    try:
+        if executor is None:
+            return _kyp.lmi_peak_batch(jobs, mode, rtol)
+        n_chunks = min(len(jobs), 4 * (os.cpu_count() or 1))
+        chunks = [jobs[i::n_chunks] for i in range(n_chunks)]
+        results = list(executor.map(_kyp.lmi_peak_batch, chunks, [mode] * n_chunks,
+                                    [rtol] * n_chunks))  # fmt: skip
+        out = [None] * len(jobs)
+        for i, res in enumerate(results):
+            for j, r in enumerate(res):
+                out[i + j * n_chunks] = r
+        return out
+    finally:
+        if own is not None:
+            own.shutdown()
+
+
+def finite_frequency_linf(
+    E,
+    A,
+    B,
+    C,
+    D,
+    r_min,
+    r_max,
+    method: str = "fast",
+    *,
+    rtol: float | None = None,
+    n_grid: int = 16,
+    n_refine: int = 40,
+    max_iter: int = 30,
+    executor="auto",
+) -> LinfResult:
+    """Finite-frequency L-infinity norm (4) of ``C (xi E - A)^{-1} B + D`` on ``[r_min, r_max]``.
+
+    Tacx & Oomen, Sec. V. ``E`` may be singular (descriptor and polynomial models).
+
+    Parameters
+    ----------
+    E, A : (..., n, n) arrays (complex allowed)
+    B : (..., n, q); C : (..., p, n); D : (..., p, q)
+    r_min, r_max : float or (...) arrays
+        The segment (13) of the real variable ``xi``.
+    method : {"fast", "grid", "lmi", "bisection"}
+        See the module docstring. The LMI methods solve one model at a time (through
+        ``executor``) and also run the fast path for the lower bound.
+    rtol : float, optional
+        ``"fast"``: relative tolerance of the final level test (default 1e-10);
+        ``"bisection"``: the stopping width of Algorithm 1 (default 1e-7).
+    n_grid, n_refine, max_iter : int
+        First-estimate samples, golden-section steps, level-set steps.
+    executor : "auto", "serial", None or concurrent.futures.Executor
+        Where the LMIs run (``"auto"``: a process pool for more than two models).
+
+    Returns
+    -------
+    LinfResult
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import jaxhinf as jh
+    >>> # G(xi) = 1 / (xi - (0.2 + 0.01j)): peak 1 / 0.01 = 100 at xi = 0.2
+    >>> E, A = np.eye(1), np.array([[0.2 + 0.01j]])
+    >>> B, C, D = np.ones((1, 1)), np.ones((1, 1)), np.zeros((1, 1))
+    >>> r = jh.finite_frequency_linf(E, A, B, C, D, -1.0, 1.0)
+    >>> bool(abs(r.gamma - 100) < 1e-8), bool(abs(r.xi - 0.2) < 1e-6), str(r.status)
+    (True, True, 'converged')
+    >>> r = jh.finite_frequency_linf(E, A, B, C, D, -1.0, 1.0, method="lmi")
+    >>> bool(r.certified), bool(100 <= r.gamma <= 100 * (1 + 1e-6))
+    (True, True)
+    """
+    check_choice("method", method, ("fast", "grid", "lmi", "bisection"))
+    check_positive_int("n_grid", n_grid)
+    check_positive_int("max_iter", max_iter)
+    if n_refine < 0:
+        raise ValueError(f"n_refine must be >= 0, got {n_refine}")
+    start = time.perf_counter()
+    E, A, B, C, D, lo, hi, batch = _as_models(E, A, B, C, D, r_min, r_max)
+    zeros_i = np.zeros(batch, int)
+    nan = np.full(batch, np.nan)
+    if method == "grid":
+        gamma, xi, st = _grid(E, A, B, C, D, lo, hi, max(n_grid, 64), n_refine)
+        status = np.vectorize(_STATUS.get, otypes=[object])(st).astype(str)
+        status = np.where(status == "converged", "sampled", status)
+        res = LinfResult(gamma, gamma, nan, xi, np.zeros(batch, bool), status,
+                         np.full(batch, ""), zeros_i, nan.copy(), method, 0.0)  # fmt: skip
+        return _finish(res, start)
+    r_fast = 1e-10 if (rtol is None or method != "fast") else float(rtol)
+    gamma, xi, upper, st = _fast(E, A, B, C, D, lo, hi, r_fast, n_grid, n_refine, max_iter)
+    status = np.vectorize(_STATUS.get, otypes=[object])(st).astype(str)
+    if method == "fast":
+        res = LinfResult(gamma, gamma, upper, xi, np.zeros(batch, bool), status,
+                         np.full(batch, ""), zeros_i, nan.copy(), method, 0.0)  # fmt: skip
+        return _finish(res, start)
+    # LMI methods: one job per model with a finite lower bound
+    mode = "direct" if method == "lmi" else "bisection"
+    flat = [X.reshape((-1, *X.shape[len(batch) :])) for X in (E, A, B, C, D)]
+    lo_f, hi_f, low_f = lo.reshape(-1), hi.reshape(-1), gamma.reshape(-1)
+    st_f = status.reshape(-1)
+    idx = [i for i in range(low_f.size) if st_f[i] in ("converged", "max_iter")]
+    jobs = [tuple(X[i] for X in flat) + (lo_f[i], hi_f[i], low_f[i]) for i in idx]
+    solves = run_lmis(jobs, mode, 1e-7 if rtol is None else float(rtol), executor)
+    up = np.full(low_f.size, np.nan)
+    cert = np.zeros(low_f.size, bool)
+    st_out = st_f.astype(object)
+    real = np.full(low_f.size, "", dtype=object)
+    ns = np.zeros(low_f.size, int)
+    stime = np.zeros(low_f.size)
+    for i, s in zip(idx, solves):
+        up[i], cert[i], st_out[i], real[i], ns[i], stime[i] = (
+            s.gamma, s.certified, s.status, s.realization, s.n_solves, s.solve_time,
+        )  # fmt: skip
+    gamma_out = np.where(st_f == "pole", np.inf, up)
+    res = LinfResult(gamma_out.reshape(batch), gamma, up.reshape(batch), xi,
+                     cert.reshape(batch), st_out.astype(str).reshape(batch),
+                     real.astype(str).reshape(batch), ns.reshape(batch),
+                     stime.reshape(batch), method, 0.0)  # fmt: skip
+    return _finish(res, start)
+
+
+def _finish(res: LinfResult, start: float) -> LinfResult:
+    st = np.atleast_1d(res.status)
+    if np.any(st == "pole"):
+        warnings.warn(
+            f"{int(np.sum(st == 'pole'))} model(s) have a pole on the segment: their "
+            "finite-frequency norm is infinite",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+    if np.any(st == "infeasible"):
+        warnings.warn(
+            f"{int(np.sum(st == 'infeasible'))} LMI(s) are infeasible at every gamma (the "
+            "norm is not finite on the segment, or the model is ill-posed)",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+    bad = [s for s in st if s.startswith("failed") or s in ("nonfinite", "max_iter")]
+    if bad:
+        warnings.warn(f"{len(bad)} model(s) not solved: {bad[0]}", RuntimeWarning, stacklevel=3)
+    return res._replace(time=time.perf_counter() - start)
