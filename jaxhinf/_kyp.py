@@ -46,7 +46,9 @@ from ._errors import SolverError
 # off the boundary. Q >= 0 is imposed as is; a Q on the boundary to solver accuracy is shifted
 # by twice its smallest eigenvalue before the check (and F re-checked with it).
 MARGINS = (1e-10, 1e-8)
-_BUMPS = (0.0, 1e-10, 1e-9, 1e-8, 1e-7, 1e-6)
+# F(t) decreases with t: the smallest of these raises that makes F(t) < 0 is the answer
+_BUMPS = (0.0, *np.geomspace(1e-10, 1e-6, 14))
+_RAISES = (1e-8, 1e-7, 1e-6)  # gamma^2 raises for the interior-certificate retry
 _SOLVERS = ("CLARABEL", "SCS")
 
 
@@ -181,16 +183,22 @@ def _problem(n: int, p: int, q: int, mode: str):
     g = np.zeros((m, m))
     g[n:, n:] = np.eye(q)
     lin = cp.reshape(KP @ cp.vec(P, order="F") + KQ @ cp.vec(Q, order="F") + f0, (m, m), order="F")
-    if mode == "direct":
-        t = cp.Variable()
-        objective = cp.Minimize(t)
-    else:
-        t = cp.Parameter(nonneg=True)
-        objective = cp.Minimize(0)
     eps = cp.Parameter(nonneg=True)
+    if mode == "direct":  # min gamma^2
+        t = cp.Variable()
+        objective, margin = cp.Minimize(t), eps
+    elif mode == "margin":  # at a fixed gamma, the most negative F (an interior certificate)
+        t = cp.Parameter(nonneg=True)
+        margin = cp.Variable()
+        objective = cp.Maximize(margin)
+    else:  # Algorithm 1's feasibility problem at a fixed gamma
+        t = cp.Parameter(nonneg=True)
+        objective, margin = cp.Minimize(0), eps
     F = lin - t * g
     F = (F + F.H) / 2
-    constraints = [Q >> 0, F << -eps * np.eye(m)]
+    constraints = [Q >> 0, F << -margin * np.eye(m)]
+    if mode == "margin":
+        constraints.append(margin <= 1)
     prob = cp.Problem(objective, constraints)
     _PROBLEMS[key] = (prob, KP, KQ, f0, P, Q, t, eps)
     return _PROBLEMS[key]
@@ -252,9 +260,10 @@ def _solve(R: Realization, mode: str, t_fixed: float | None, solver: str, margin
     p = R.C.shape[0]
     prob, KP, KQ, f0, P, Q, t, eps = _problem(n, p, q, mode)
     KP.value, KQ.value, f0.value = lmi_data(R.E, R.A, R.B, R.C, R.D)
-    eps.value = margin
     if mode != "direct":
         t.value = t_fixed
+    if mode != "margin":
+        eps.value = margin
     start = time.perf_counter()
     try:
         with warnings.catch_warnings():  # "may be inaccurate": we verify every answer ourselves
@@ -295,6 +304,16 @@ def _with_retries(reals, mode, t_fixed=None):
                             time=spent, tried=tried, fmax=np.nan, qmin=np.nan)  # fmt: skip
             continue
         tv, fmax, qmin = _verify(R, P, Q, t) if status.startswith("optimal") else (None,) * 3
+        if tv is None and mode == "direct" and status.startswith("optimal") and t is not None:
+            # the optimum sits on the boundary: look for an interior certificate just above it
+            for delta in _RAISES:
+                st2, P, Q, _, dt = _solve(R, "margin", t * (1 + delta), solver, margin)
+                n_solves += 1
+                spent += dt
+                if st2.startswith("optimal"):
+                    tv, fmax, qmin = _verify(R, P, Q, t * (1 + delta))
+                    if tv is not None:
+                        break
         if tv is not None:
             return dict(ok=True, t=tv, R=R, solver=solver, n=n_solves, time=spent,
                         fmax=fmax, qmin=qmin, tried=tried)  # fmt: skip
@@ -329,6 +348,17 @@ def lmi_peak(E, A, B, C, D, lo, hi, lower, *, mode="direct", rtol=1e-7) -> LmiSo
     reals = [R for R in reals if R.error <= 1e-8] or reals[-1:]
     if mode == "direct":
         r = _with_retries(reals, "direct")
+        if r["ok"] and r["t"] > (1 + 1e-6) ** 2 and np.isfinite(lower) and lower > 0:
+            # an inaccurate optimum: certify the lower bound itself, raised a little (the lemma
+            # is lossless, so an interior certificate exists just above the peak)
+            for delta in (1e-7, 3e-7, 6e-7):
+                st, P, Q, _, dt = _solve(r["R"], "margin", (1 + delta) ** 2, r["solver"], 0.0)
+                r["n"] += 1
+                r["time"] += dt
+                tv = _verify(r["R"], P, Q, (1 + delta) ** 2) if st.startswith("optimal") else None
+                if tv is not None and tv[0] is not None and tv[0] < r["t"]:
+                    r.update(t=tv[0], fmax=tv[1], qmin=tv[2])
+                    break
         return _result(r, scale, r["n"], r["time"])
     # Algorithm 1
     lo_g, hi_g, n, spent, best = 1.0, 2.0, 0, 0.0, None

@@ -290,7 +290,7 @@ def finite_frequency_linf(
 
 
 def _finish(res: LinfResult, start: float) -> LinfResult:
-    st = np.atleast_1d(res.status)
+    st = np.atleast_1d(res.status).reshape(-1)
     if np.any(st == "pole"):
         warnings.warn(
             f"{int(np.sum(st == 'pole'))} model(s) have a pole on the segment: their "

@@ -1,0 +1,336 @@
+"""Finite-frequency L-infinity norms: level sets, the KYP LMI (Theorem 1), Algorithm 1, and the
+global estimate (5) from local models (issue 5).
+
+References: a 1e5-point grid of the modal form ``sum_i c_i b_i^T / (xi - lambda_i) + D``
+(evaluated without any linear solve) refined by ``scipy.optimize.minimize_scalar``; the models
+handed to jaxhinf are the same transfer functions in a random non-modal descriptor basis. SLICOT
+(``hinf_norm``) for the global estimate of a known system.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import functools
+import dataclasses
+import multiprocessing
+import warnings
+
+import jax
+import numpy as np
+import pytest
+import scipy.optimize
+from _reference import CompileCounter
+
+import jaxhinf as jh
+from jaxhinf import _kyp, kernels
+
+
+def _random_model(rng, n, p, q, where="inside"):
+    """A lightly damped model in a random descriptor basis and its modal data."""
+    lam = rng.uniform(-1.4, 1.4, n) + 1j * rng.choice([-1, 1], n) * 10 ** rng.uniform(-3, -0.7, n)
+    if where == "end":  # the dominant resonance just outside the right end: peak at xi = 1
+        lam[0] = 1.02 + 2e-3j
+    elif where == "left":
+        lam[0] = -1.0 + 3e-3j
+    b = rng.normal(size=(n, q)) + 1j * rng.normal(size=(n, q))
+    c = rng.normal(size=(p, n)) + 1j * rng.normal(size=(p, n))
+    D = 0.05 * (rng.normal(size=(p, q)) + 1j * rng.normal(size=(p, q)))
+    T = rng.normal(size=(n, n)) + 1j * rng.normal(size=(n, n))
+    S = rng.normal(size=(n, n)) + 1j * rng.normal(size=(n, n))
+    # c (xi - Lambda)^{-1} b = (c T) (xi S T - S Lambda T)^{-1} (S b): a random descriptor basis
+    E = S @ T
+    A = S @ np.diag(lam) @ T
+    B = S @ b
+    C = c @ T
+    return (E, A, B, C, D), (lam, b, c, D)
+
+
+def _reference_peak(modal, lo=-1.0, hi=1.0, n=100_000):
+    lam, b, c, D = modal
+
+    def G(x):
+        x = np.atleast_1d(x)
+        return np.einsum("pi,ki,iq->kpq", c, 1 / (x[:, None] - lam[None, :]), b) + D
+
+    def s(x):
+        return np.linalg.svd(G(x), compute_uv=False)[:, 0]
+
+    x = np.linspace(lo, hi, n)
+    f = np.concatenate([s(chunk) for chunk in np.array_split(x, 20)])
+    i = int(np.argmax(f))
+    a, b_ = x[max(i - 1, 0)], x[min(i + 1, n - 1)]
+    r = scipy.optimize.minimize_scalar(
+        lambda t: -s(t)[0], bounds=(a, b_), method="bounded", options=dict(xatol=1e-15)
+    )
+    return max(f[i], -r.fun)
+
+
+SHAPES = {2: (2, 2), 5: (1, 2), 9: (2, 1), 16: (2, 2)}
+
+
+def _suite(seed, per_dim):
+    rng = np.random.default_rng(seed)
+    return {
+        n: [_random_model(rng, n, p, q, ("inside", "end", "left")[j % 3]) for j in range(per_dim)]
+        for n, (p, q) in SHAPES.items()
+    }
+
+
+# 52 models, state dimension 2-16, peaks inside and at both ends
+FAST_SUITE = _suite(5, 13)
+
+
+@pytest.mark.parametrize("n", sorted(FAST_SUITE))
+def test_fast_path_matches_refined_grid(n):
+    group = FAST_SUITE[n]
+    stacked = [np.stack(x) for x in zip(*(m for m, _ in group))]
+    r = jh.finite_frequency_linf(*stacked, -1.0, 1.0)  # one batched call per shape
+    ref = np.array([_reference_peak(modal) for _, modal in group])
+    assert np.all(r.status == "converged")
+    np.testing.assert_allclose(r.gamma, ref, rtol=1e-9)
+    assert np.all(r.upper >= ref * (1 - 1e-12))  # the level test is an upper bound
+    assert sum(len(g) for g in FAST_SUITE.values()) >= 50
+
+
+def test_fast_path_batched_equals_loop_and_compiles_once():
+    rng = np.random.default_rng(1)
+    batch = [_random_model(rng, 2, 2, 2, w)[0] for w in ("inside", "end", "left")]
+    stacked = [np.stack(x) for x in zip(*batch)]
+    lo, hi = np.array([-1.0, -0.5, 0.0]), np.array([1.0, 0.5, 2.0])
+    r = jh.finite_frequency_linf(*stacked, lo, hi)
+    for i, m in enumerate(batch):
+        ri = jh.finite_frequency_linf(*m, lo[i], hi[i])
+        np.testing.assert_allclose(r.gamma[i], ri.gamma, rtol=1e-12)
+        assert lo[i] <= r.xi[i] <= hi[i]
+    args = [np.asarray(x) * 1.01 for x in stacked]
+    kernels.segment_peak(*args, lo, hi)
+    with CompileCounter() as counter:
+        kernels.segment_peak(*[x * 1.02 for x in args], lo, hi)
+    assert counter.count == 0
+
+
+def test_fast_kernel_pure_path_agrees_with_driver():
+    model, modal = FAST_SUITE[5][1]
+    g, _, upper, n_iter, status = kernels.segment_peak(*model, -1.0, 1.0)
+    r = jh.finite_frequency_linf(*model, -1.0, 1.0)
+    assert int(status) == 0 and int(n_iter) >= 1
+    np.testing.assert_allclose(g, r.gamma, rtol=1e-12)
+    assert float(upper) >= float(g)
+    # grid method: an attained value, never above the true peak
+    rg = jh.finite_frequency_linf(*model, -1.0, 1.0, method="grid")
+    assert float(rg.gamma) <= _reference_peak(modal) * (1 + 1e-12)
+    assert str(rg.status) == "sampled" and np.isnan(rg.upper)
+
+
+# LMIs for n = 2, 5, 9 (n = 16 takes ~5 s per solve: bench/kyp.py runs all 52)
+LMI_SUITE = [m for n in (2, 5, 9) for m in FAST_SUITE[n][:7]]
+
+
+def test_lmi_certified_within_1e6_of_refined_grid():
+    for model, modal in LMI_SUITE:
+        r = jh.finite_frequency_linf(*model, -1.0, 1.0, method="lmi", executor="serial")
+        ref = _reference_peak(modal)
+        assert bool(r.certified), r.status
+        assert str(r.status) == "certified"
+        assert float(r.lower) <= float(r.gamma) <= float(r.lower) * (1 + 1e-6)
+        assert abs(float(r.gamma) - ref) <= 1e-6 * ref
+        assert int(r.n_solves) >= 1 and float(r.solve_time) > 0
+    assert len(LMI_SUITE) >= 20
+
+
+def test_verification_rejects_a_bound_below_the_peak():
+    (model, modal) = LMI_SUITE[4]
+    ref = _reference_peak(modal)
+    R = _kyp.realizations(*model, -1.0, 1.0, ref)[0]
+    status, P, Q, t, _ = _kyp._solve(R, "direct", None, "CLARABEL", 1e-10)
+    assert status.startswith("optimal")
+    tv, fmax, qmin = _kyp._verify(R, P, Q, t)
+    assert tv is not None and fmax < 0 and qmin > 0 and tv >= 1.0
+    # the same P, Q cannot prove gamma = 0.999 * peak: F has a positive eigenvalue there
+    F = _kyp.lmi_matrix(R, P, Q, 0.999**2)
+    assert np.linalg.eigvalsh(F)[-1] > 0
+    # and Algorithm 1's feasibility problem at 0.999 * peak gives no certificate (Lemma 1):
+    # Clarabel says infeasible (or fails); nothing verifies
+    st, P2, Q2, t2, _ = _kyp._solve(R, "feasibility", 0.999**2, "CLARABEL", 1e-10)
+    assert not st.startswith("optimal") or _kyp._verify(R, P2, Q2, t2)[0] is None
+    r = _kyp._with_retries([R], "feasibility", 0.999**2)
+    assert not r["ok"]
+
+
+def test_bisection_agrees_with_direct_sdp_and_costs_more_solves():
+    for model, _ in LMI_SUITE[::7]:
+        direct = jh.finite_frequency_linf(*model, -1.0, 1.0, method="lmi", executor="serial")
+        bis = jh.finite_frequency_linf(*model, -1.0, 1.0, method="bisection", executor="serial")
+        assert bool(bis.certified) and bool(direct.certified)
+        np.testing.assert_allclose(bis.gamma, direct.gamma, rtol=1e-6)  # both tolerances
+        assert float(bis.gamma) >= float(bis.lower)
+        assert int(bis.n_solves) >= 10 * int(direct.n_solves)
+
+
+def test_descriptor_with_singular_E_and_polynomial_models():
+    # polynomial model G(xi) = N0 + N1 xi + N2 xi^2 (an LPM): E nilpotent, no finite pole
+    rng = np.random.default_rng(3)
+    num = rng.normal(size=(3, 2, 2)) + 1j * rng.normal(size=(3, 2, 2))
+    den = np.eye(2)[None].astype(complex)
+    E, A, B, C, D = (np.asarray(x) for x in kernels.local_descriptor(num, den))
+    assert np.linalg.matrix_rank(E) < E.shape[0]
+    x = np.linspace(-1, 1, 100_001)
+    G = num[0] + num[1] * x[:, None, None] + num[2] * x[:, None, None] ** 2
+    ref = np.linalg.svd(G, compute_uv=False)[:, 0].max()
+    fast = jh.finite_frequency_linf(E, A, B, C, D, -1.0, 1.0)
+    lmi = jh.finite_frequency_linf(E, A, B, C, D, -1.0, 1.0, method="lmi", executor="serial")
+    np.testing.assert_allclose(fast.gamma, ref, rtol=1e-9)
+    assert bool(lmi.certified) and str(lmi.realization) == "descriptor"
+    assert float(fast.gamma) <= float(lmi.gamma) <= float(fast.gamma) * (1 + 1e-6)
+
+
+# ------------------------------------------------------------------ global estimate (5)
+
+
+@functools.cache
+def _resonance_models(variable="auto"):
+    w0, zeta, N = 2 * np.pi * 27.5 / 256, 0.01, 256
+    csys = jh.StateSpace(
+        [[0.0, 1.0], [-(w0**2), -2 * zeta * w0]], [[0.0], [w0**2]], [[1.0, 0.0]], [[0.0]], dt=None
+    )
+    sys = jh.c2d(csys, 1.0)
+    ms = jh.multisine(N, np.arange(1, N // 2), key=jax.random.key(0))
+    y = jh.simulate(sys, ms.u)
+    w = 2 * np.pi * ms.bins / N
+    models = jh.lrm(jh.dft(ms.u, ms.bins), jh.dft(y, ms.bins), 4, (2, 2, 2), frequency=w,
+                    variable=variable)  # fmt: skip
+    return sys, models
+
+
+def test_global_estimate_fast_lmi_grid_against_slicot():
+    sys, models = _resonance_models()
+    true = float(jh.hinf_norm(sys).gamma)
+    fast = jh.hinf_from_local_models(models)
+    lmi = jh.hinf_from_local_models(models, method="lmi", executor="serial")
+    grid = jh.hinf_from_local_models(models, method="grid")
+    assert abs(fast.gamma / true - 1) < 1e-8
+    assert abs(lmi.gamma / true - 1) < 1e-6 and lmi.gamma >= fast.gamma
+    assert abs(grid.gamma / true - 1) < 1e-4
+    for r in (fast, lmi, grid):
+        assert 20 * np.log10(true / r.gamma_at_grid) > 1.0  # the at-grid value misses
+        assert r.gamma_k.shape == models.frequency.shape
+    # the peak frequency: between bins 27 and 28 of 256
+    f_true = float(jh.hinf_norm(sys).frequency)
+    assert abs(float(fast.frequency) - f_true) < 1e-6
+    assert 27 < float(fast.frequency) * 256 / (2 * np.pi) < 28
+    assert lmi.n_certified >= 1 and lmi.stats["n_lmi"] >= lmi.n_certified
+    assert "pruned" in set(lmi.status) and all(lmi.status[lmi.certified] == "certified")
+    assert lmi.gamma_lower <= lmi.gamma
+
+
+def test_global_estimate_certify_all_and_executors():
+    _, models = _resonance_models()
+    serial = jh.hinf_from_local_models(models, method="lmi", certify_all=True, executor="serial")
+    assert serial.n_certified == models.frequency.shape[0]
+    with concurrent.futures.ThreadPoolExecutor(2) as ex:
+        threaded = jh.hinf_from_local_models(models, method="lmi", prune_rtol=0.5, executor=ex)
+    np.testing.assert_allclose(threaded.gamma, serial.gamma, rtol=1e-6)
+    assert threaded.stats["n_lmi"] >= 2
+
+
+def test_global_estimate_process_pool():
+    _, models = _resonance_models()
+    ref = jh.hinf_from_local_models(models, method="lmi", prune_rtol=0.3, executor="serial")
+    with concurrent.futures.ProcessPoolExecutor(
+        2, mp_context=multiprocessing.get_context("spawn")
+    ) as ex:
+        pooled = jh.hinf_from_local_models(models, method="lmi", prune_rtol=0.3, executor=ex)
+    np.testing.assert_allclose(pooled.gamma_k, ref.gamma_k, rtol=1e-9)
+    np.testing.assert_array_equal(pooled.certified, ref.certified)
+
+
+def test_global_estimate_dask_local_cluster():
+    distributed = pytest.importorskip("distributed")
+    _, models = _resonance_models()
+    ref = jh.hinf_from_local_models(models, method="lmi", prune_rtol=0.3, executor="serial")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                                  dashboard_address=None) as cluster:  # fmt: skip
+        with distributed.Client(cluster) as client:
+            out = jh.hinf_from_local_models(
+                models, method="lmi", prune_rtol=0.3, executor=client.get_executor()
+            )
+    np.testing.assert_allclose(out.gamma_k, ref.gamma_k, rtol=1e-9)
+
+
+def test_global_estimate_batched_fast():
+    _, models = _resonance_models()
+    # two Monte Carlo "runs": the same models scaled by 1 and 2 (the norm scales with them)
+    two = dataclasses.replace(
+        models,
+        frf=np.stack([models.frf, 2 * models.frf]),
+        num=np.stack([models.num, 2 * models.num]),
+        den=np.stack([models.den, models.den]),
+        trans=np.stack([models.trans, models.trans]),
+    )
+    r = jh.hinf_from_local_models(two)
+    one = jh.hinf_from_local_models(models)
+    np.testing.assert_allclose(r.gamma, [one.gamma, 2 * one.gamma], rtol=1e-9)
+    assert r.gamma_k.shape == (2, models.frequency.shape[0])
+    with pytest.raises(jh.ShapeError, match="no batch dimensions"):
+        jh.hinf_from_local_models(two, method="lmi")
+
+
+# ------------------------------------------------------------------ bad input
+
+
+def _simple():
+    return np.eye(1), np.array([[0.2 + 0.01j]]), np.ones((1, 1)), np.ones((1, 1)), np.zeros((1, 1))
+
+
+def test_bad_input_errors():
+    E, A, B, C, D = _simple()
+    with pytest.raises(ValueError, match="r_min must be below r_max"):
+        jh.finite_frequency_linf(E, A, B, C, D, 1.0, 1.0)
+    with pytest.raises(ValueError, match="r_min must be below r_max"):
+        jh.finite_frequency_linf(E, A, B, C, D, 0.5, -0.5)
+    with pytest.raises(jh.NonFiniteError, match="A has non-finite"):
+        jh.finite_frequency_linf(E, np.array([[np.nan]]), B, C, D, -1.0, 1.0)
+    with pytest.raises(jh.NonFiniteError, match="r_min and r_max"):
+        jh.finite_frequency_linf(E, A, B, C, D, -np.inf, 1.0)
+    with pytest.raises(jh.ShapeError, match="expected B"):
+        jh.finite_frequency_linf(E, A, np.ones((2, 1)), C, D, -1.0, 1.0)
+    with pytest.raises(jh.ShapeError, match="E and A"):
+        jh.finite_frequency_linf(np.eye(2), A, B, C, D, -1.0, 1.0)
+    with pytest.raises(jh.ShapeError, match="matrix"):
+        jh.finite_frequency_linf(E, A, np.ones(1), C, D, -1.0, 1.0)
+    with pytest.raises(ValueError, match="method"):
+        jh.finite_frequency_linf(E, A, B, C, D, -1.0, 1.0, method="kyp")
+    with pytest.raises(TypeError, match="executor"):
+        jh.finite_frequency_linf(E, A, B, C, D, -1.0, 1.0, method="lmi", executor=3)
+    with pytest.raises(TypeError, match="LocalModels"):
+        jh.hinf_from_local_models((E, A, B, C, D))
+    _, models = _resonance_models()
+    with pytest.raises(ValueError, match="prune_rtol"):
+        jh.hinf_from_local_models(models, method="lmi", prune_rtol=1.5)
+    with pytest.raises(ValueError, match="method"):
+        jh.hinf_from_local_models(models, method="slicot")
+
+
+def test_pole_on_the_segment_is_infinite():
+    E, A, B, C, D = _simple()
+    A = np.array([[0.3 + 0.0j]])  # a real pole inside [-1, 1]
+    with pytest.warns(RuntimeWarning, match="pole on the segment"):
+        r = jh.finite_frequency_linf(E, A, B, C, D, -1.0, 1.0)
+    assert np.isinf(r.gamma) and str(r.status) == "pole"
+    with pytest.warns(RuntimeWarning, match="pole on the segment"):
+        r = jh.finite_frequency_linf(E, A, B, C, D, -1.0, 1.0, method="lmi")
+    assert np.isinf(r.gamma) and str(r.status) == "pole" and not bool(r.certified)
+    # outside the segment the same model is fine
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = jh.finite_frequency_linf(E, A, B, C, D, 0.5, 1.0)
+    np.testing.assert_allclose(r.gamma, 1 / 0.2, rtol=1e-10)
+
+
+def test_lmi_infeasible_at_every_gamma_is_reported():
+    E, A, B, C, D = _simple()
+    A = np.array([[0.3 + 0.0j]])
+    s = _kyp.lmi_peak(E, A, B, C, D, -1.0, 1.0, 10.0)
+    assert s.status == "infeasible" and not s.certified and np.isnan(s.gamma)
+    b = _kyp.lmi_peak(E, A, B, C, D, -1.0, 1.0, 10.0, mode="bisection")
+    assert not b.certified and np.isnan(b.gamma)
