@@ -10,8 +10,8 @@ handed to jaxhinf are the same transfer functions in a random non-modal descript
 from __future__ import annotations
 
 import concurrent.futures
-import functools
 import dataclasses
+import functools
 import multiprocessing
 import warnings
 
