@@ -18,7 +18,7 @@ import numpy as np
 
 from ._checks import check_choice
 from ._errors import ShapeError
-from ._linf import finite_frequency_linf
+from ._linf import finite_frequency_linf, run_lmis
 from ._local_models import LocalModels, from_variable, local_peak
 
 
@@ -161,9 +161,13 @@ def hinf_from_local_models(
         top = np.max(np.where(finite, gk, -np.inf))
         pick = np.flatnonzero(finite & ((gk >= (1 - prune_rtol) * top) | certify_all))
         pick = pick[np.argsort(-gk[pick])]
-        sub = [np.asarray(X)[pick] for X in (d.E, d.A, d.B, d.C, d.D)]
-        lmi = finite_frequency_linf(*sub, np.asarray(d.lower)[pick], np.asarray(d.upper)[pick],
-                                    method, rtol=rtol, executor=executor)  # fmt: skip
+        # the fast path's values are the lower bounds: no second fast pass on the subset
+        Xs = [np.asarray(X) for X in (d.E, d.A, d.B, d.C, d.D)]
+        lo, hi = np.asarray(d.lower), np.asarray(d.upper)
+        jobs = [tuple(X[i] for X in Xs) + (lo[i], hi[i], gk[i]) for i in pick]
+        mode = "direct" if method == "lmi" else "bisection"
+        solves = run_lmis(jobs, mode, 1e-7 if rtol is None else float(rtol), executor)
+        lmi = _stack_solves(solves)
         status[finite] = "pruned"
         status[pick] = lmi.status
         certified[pick] = lmi.certified
@@ -179,6 +183,25 @@ def hinf_from_local_models(
         gk = np.where(certified, upper_k, gk)
     return _result(models, gk, np.asarray(fast.gamma), wk, certified, status.astype(str),
                    at_grid, kg, method, stats, start)  # fmt: skip
+
+
+def _stack_solves(solves):
+    class _S(NamedTuple):
+        status: np.ndarray
+        certified: np.ndarray
+        upper: np.ndarray
+        n_solves: np.ndarray
+        solve_time: np.ndarray
+        realization: np.ndarray
+
+    return _S(
+        np.array([s.status for s in solves], dtype=object),
+        np.array([s.certified for s in solves], bool),
+        np.array([s.gamma for s in solves], float),
+        np.array([s.n_solves for s in solves], int),
+        np.array([s.solve_time for s in solves], float),
+        np.array([s.realization for s in solves], dtype=object),
+    )
 
 
 def _result(models, gk, lower_k, wk, certified, status, at_grid, kg, method, stats, start):
