@@ -13,8 +13,10 @@ from jaxhinf import (
     _freqresp,
     _frf,
     _hinf,
+    _hinf_local,
     _interconnect,
     _lifted,
+    _linf,
     _local_models,
     _signals,
     _system,
@@ -31,7 +33,19 @@ PUBLIC = [
 
 
 @pytest.mark.parametrize(
-    "module", [_system, _interconnect, _freqresp, _lifted, _hinf, _signals, _frf, _local_models]
+    "module",
+    [
+        _system,
+        _interconnect,
+        _freqresp,
+        _lifted,
+        _hinf,
+        _signals,
+        _frf,
+        _local_models,
+        _linf,
+        _hinf_local,
+    ],
 )
 def test_docstring_examples_run(module):
     result = doctest.testmod(module, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
