@@ -101,7 +101,7 @@ def hinf_from_local_models(
     rtol : float, optional
         Passed to :func:`jaxhinf.finite_frequency_linf`.
     executor : "auto", "serial", None or concurrent.futures.Executor
-        Where the LMIs run.
+        Where the LMIs run (``"auto"``: a spawn process pool for more than 8 LMIs).
 
     Returns
     -------

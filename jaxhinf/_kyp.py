@@ -32,6 +32,7 @@ conditioned, and a bare solver status is not a proof):
 
 from __future__ import annotations
 
+import threading
 import time
 import warnings
 from typing import NamedTuple
@@ -164,14 +165,17 @@ def realizations(E, A, B, C, D, lo, hi, scale):
 # the SDP, built once per shape
 
 
-_PROBLEMS: dict = {}
+# One cache per thread: a problem's parameters are set, then solved; threads of an executor
+# (a thread pool, dask's in-process workers) must not share them.
+_LOCAL = threading.local()
 
 
 def _problem(n: int, p: int, q: int, mode: str):
-    """The DPP problem of (22)-(23) for state dimension ``n`` (cached per process)."""
+    """The DPP problem of (22)-(23) for state dimension ``n`` (cached per thread)."""
     key = (n, p, q, mode)
-    if key in _PROBLEMS:
-        return _PROBLEMS[key]
+    cache = _LOCAL.__dict__.setdefault("problems", {})
+    if key in cache:
+        return cache[key]
     import cvxpy as cp
 
     m = n + q
@@ -200,8 +204,8 @@ def _problem(n: int, p: int, q: int, mode: str):
     if mode == "margin":
         constraints.append(margin <= 1)
     prob = cp.Problem(objective, constraints)
-    _PROBLEMS[key] = (prob, KP, KQ, f0, P, Q, t, eps)
-    return _PROBLEMS[key]
+    cache[key] = (prob, KP, KQ, f0, P, Q, t, eps)
+    return cache[key]
 
 
 def lmi_data(E, A, B, C, D):

@@ -11,8 +11,8 @@ D)`` over real ``xi`` in ``[r_min, r_max]``, for one model or a batch:
   upper bound), the fast path's value as the lower bound;
 * ``"bisection"``: the paper's Algorithm 1 on the same LMI.
 
-LMIs run through any ``concurrent.futures.Executor`` (a process pool by default when there is
-more than one; a ``dask.distributed`` client's ``get_executor()`` works too).
+LMIs run through any ``concurrent.futures.Executor`` (a spawn process pool by default for more
+than 8 of them; a ``dask.distributed`` client's ``get_executor()`` works too).
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ from __future__ import annotations
 import concurrent.futures
 import multiprocessing
 import os
+import sys
 import time
 import warnings
 from typing import NamedTuple
@@ -31,6 +32,7 @@ from . import _kyp, kernels
 from ._checks import check_choice, check_positive_int
 from ._errors import NonFiniteError, ShapeError
 
+AUTO_POOL_MIN_JOBS = 8  # executor="auto" uses a process pool above this many LMIs
 _STATUS = {0: "converged", 1: "max_iter", 2: "pole", 3: "nonfinite"}
 
 
@@ -146,12 +148,30 @@ def _grid(E, A, B, C, D, lo, hi, n_grid, n_refine):
 
 
 def default_executor(n_jobs: int):
-    """A spawn-context process pool (JAX is multithreaded: never fork it) or ``None``."""
+    """A spawn-context process pool (JAX is multithreaded: never fork it) or ``None``.
+
+    The workers are started at once with the ``__main__`` module's file hidden: they only need
+    ``jaxhinf._kyp``, and so a script without an ``if __name__ == "__main__"`` guard is not
+    re-run by every worker (what spawn would otherwise do).
+    """
     workers = min(os.cpu_count() or 1, n_jobs)
     if workers <= 1:
         return None
     ctx = multiprocessing.get_context("spawn")
-    return concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+    pool = concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+    main = sys.modules.get("__main__")
+    hidden = {k: getattr(main, k) for k in ("__file__", "__spec__") if hasattr(main, k)}
+    try:
+        if "__file__" in hidden:
+            del main.__file__
+        if "__spec__" in hidden:
+            main.__spec__ = None
+        for f in [pool.submit(os.getpid) for _ in range(workers)]:
+            f.result()
+    finally:
+        for k, v in hidden.items():
+            setattr(main, k, v)
+    return pool
 
 
 def run_lmis(jobs, mode, rtol, executor="auto"):
@@ -160,7 +180,8 @@ def run_lmis(jobs, mode, rtol, executor="auto"):
         return []
     own = None
     if executor == "auto":
-        executor = own = default_executor(len(jobs)) if len(jobs) > 2 else None
+        # starting spawned workers (each imports JAX) costs seconds: worth it for many LMIs
+        executor = own = default_executor(len(jobs)) if len(jobs) > AUTO_POOL_MIN_JOBS else None
     elif executor == "serial":
         executor = None
     elif executor is not None and not hasattr(executor, "map"):
@@ -220,7 +241,8 @@ def finite_frequency_linf(
     n_grid, n_refine, max_iter : int
         First-estimate samples, golden-section steps, level-set steps.
     executor : "auto", "serial", None or concurrent.futures.Executor
-        Where the LMIs run (``"auto"``: a process pool for more than two models).
+        Where the LMIs run (``"auto"``: a spawn process pool for more than 8 models, else in
+        this process).
 
     Returns
     -------

@@ -12,7 +12,8 @@ from __future__ import annotations
 import concurrent.futures
 import dataclasses
 import functools
-import multiprocessing
+import subprocess
+import sys
 import warnings
 
 import jax
@@ -188,8 +189,8 @@ def test_descriptor_with_singular_E_and_polynomial_models():
 
 
 @functools.cache
-def _resonance_models(variable="auto"):
-    w0, zeta, N = 2 * np.pi * 27.5 / 256, 0.01, 256
+def _resonance_models(N=256):
+    w0, zeta = 2 * np.pi * 27.5 / 256, 0.01
     csys = jh.StateSpace(
         [[0.0, 1.0], [-(w0**2), -2 * zeta * w0]], [[0.0], [w0**2]], [[1.0, 0.0]], [[0.0]], dt=None
     )
@@ -197,8 +198,7 @@ def _resonance_models(variable="auto"):
     ms = jh.multisine(N, np.arange(1, N // 2), key=jax.random.key(0))
     y = jh.simulate(sys, ms.u)
     w = 2 * np.pi * ms.bins / N
-    models = jh.lrm(jh.dft(ms.u, ms.bins), jh.dft(y, ms.bins), 4, (2, 2, 2), frequency=w,
-                    variable=variable)  # fmt: skip
+    models = jh.lrm(jh.dft(ms.u, ms.bins), jh.dft(y, ms.bins), 4, (2, 2, 2), frequency=w)
     return sys, models
 
 
@@ -224,24 +224,41 @@ def test_global_estimate_fast_lmi_grid_against_slicot():
 
 
 def test_global_estimate_certify_all_and_executors():
-    _, models = _resonance_models()
+    _, models = _resonance_models(64)
     serial = jh.hinf_from_local_models(models, method="lmi", certify_all=True, executor="serial")
     assert serial.n_certified == models.frequency.shape[0]
     with concurrent.futures.ThreadPoolExecutor(2) as ex:
-        threaded = jh.hinf_from_local_models(models, method="lmi", prune_rtol=0.5, executor=ex)
-    np.testing.assert_allclose(threaded.gamma, serial.gamma, rtol=1e-6)
-    assert threaded.stats["n_lmi"] >= 2
+        threaded = jh.hinf_from_local_models(models, method="lmi", prune_rtol=0.9, executor=ex)
+    assert threaded.stats["n_lmi"] >= 3
+    # one CVXPY problem per thread: the threads do not overwrite each other's parameters
+    pick = threaded.certified
+    np.testing.assert_allclose(threaded.gamma_k[pick], serial.gamma_k[pick], rtol=1e-9)
 
 
-def test_global_estimate_process_pool():
-    _, models = _resonance_models()
-    ref = jh.hinf_from_local_models(models, method="lmi", prune_rtol=0.3, executor="serial")
-    with concurrent.futures.ProcessPoolExecutor(
-        2, mp_context=multiprocessing.get_context("spawn")
-    ) as ex:
-        pooled = jh.hinf_from_local_models(models, method="lmi", prune_rtol=0.3, executor=ex)
-    np.testing.assert_allclose(pooled.gamma_k, ref.gamma_k, rtol=1e-9)
-    np.testing.assert_array_equal(pooled.certified, ref.certified)
+SCRIPT = """
+import numpy as np
+import jaxhinf as jh
+# no `if __name__ == "__main__"` guard: the spawned workers must not re-run this file
+E = np.ones((10, 1, 1)); A = (0.1 * np.arange(10) + 0.01j * (1 + np.arange(10)))[:, None, None]
+B = C = np.ones((10, 1, 1)); D = np.zeros((10, 1, 1))
+r = jh.finite_frequency_linf(E, A, B, C, D, -1.0, 1.0, method="lmi", executor="auto")
+print("RESULT", ",".join(f"{g:.12g}" for g in r.gamma), int(r.certified.sum()))
+"""
+
+
+def test_default_process_pool_from_a_script_without_main_guard(tmp_path):
+    path = tmp_path / "unguarded.py"
+    path.write_text(SCRIPT)
+    out = subprocess.run([sys.executable, str(path)], capture_output=True, text=True,
+                         timeout=600, cwd=tmp_path)  # fmt: skip
+    assert out.returncode == 0, out.stderr[-2000:]
+    lines = [ln for ln in out.stdout.splitlines() if ln.startswith("RESULT")]
+    assert len(lines) == 1  # printed once: the workers did not run the script
+    gammas, n_cert = lines[0].split()[1:]
+    gammas = np.array([float(g) for g in gammas.split(",")])
+    expected = 1 / (0.01 * (1 + np.arange(10)))  # 1 / distance of the pole from the segment
+    np.testing.assert_allclose(gammas, expected, rtol=1e-6)
+    assert int(n_cert) == 10 and np.all(gammas >= expected * (1 - 1e-12))
 
 
 def test_global_estimate_dask_local_cluster():
