@@ -147,17 +147,26 @@ def realizations(E, A, B, C, D, lo, hi, scale):
         if np.linalg.cond(V) < 1e8:
             Bm = np.linalg.solve(V, Bs)
             Cm = Cs @ V
-            # balance each mode: |row of B| = |column of C|
+            # Scale row i of the diagonal pencil by rho_i and state i by sigma_i so that
+            # max(|E_ii|, |A_ii|) = 1 (far poles of local models reach |lambda| ~ 1e4 in the
+            # scaled variable and break the solver otherwise) and |rho b_i| = |sigma c_i|.
             nb = np.linalg.norm(Bm, axis=1)
             nc = np.linalg.norm(Cm, axis=0)
-            s = np.sqrt(np.where((nb > 0) & (nc > 0), nc / np.where(nb > 0, nb, 1), 1.0))
-            add("modal", np.eye(n), np.diag(lam), Bm * s[:, None], Cm / s, Ds)
+            ratio = np.where((nb > 0) & (nc > 0), nc / np.where(nb > 0, nb, 1), 1.0)
+            size = np.maximum(1.0, np.abs(lam))
+            rho = np.sqrt(ratio / size)
+            sigma = np.sqrt(1 / (size * ratio))
+            add("modal", np.diag(rho * sigma), np.diag(rho * sigma * lam), Bm * rho[:, None],
+                Cm * sigma, Ds)  # fmt: skip
         import scipy.linalg
 
         T, Z = scipy.linalg.schur(As, output="complex")
-        add("schur", np.eye(n), T, Z.conj().T @ Bs, Cs @ Z, Ds)
+        Et, At, Bt, Ct, _ = _equilibrate(np.eye(n, dtype=complex), T, Z.conj().T @ Bs, Cs @ Z)
+        schur = (Et, At, Bt, Ct, Ds)
     Ee, Ae, Be, Ce, _ = _equilibrate(E1, A1, B, C1)
     add("descriptor", Ee, Ae, Be, Ce, D1)
+    if std is not None:
+        add("schur", *schur)
     return out
 
 

@@ -351,3 +351,19 @@ def test_lmi_infeasible_at_every_gamma_is_reported():
     assert s.status == "infeasible" and not s.certified and np.isnan(s.gamma)
     b = _kyp.lmi_peak(E, A, B, C, D, -1.0, 1.0, 10.0, mode="bisection")
     assert not b.certified and np.isnan(b.gamma)
+
+
+def test_lmi_with_far_poles_is_certified_in_one_solve():
+    # local models have poles far outside their range (|lambda| ~ 1e3-1e4 in the scaled
+    # variable); the row-scaled modal realization keeps the SDP well posed
+    rng = np.random.default_rng(8)
+    _, modal = _random_model(rng, 4, 2, 2)
+    lam = modal[0].copy()
+    lam[2:] = [3.8e3 + 50j, -2.0e2 + 3j]
+    b, c = modal[1], modal[2] * np.array([1.0, 1.0, 60.0, 8.0])
+    T = np.eye(4) + 0.3 * rng.normal(size=(4, 4))
+    E, A, B, C = T, T @ np.diag(lam), T @ b, c
+    ref = _reference_peak((lam, b, c, modal[3]))
+    r = jh.finite_frequency_linf(E, A, B, C, modal[3], -1.0, 1.0, method="lmi", executor="serial")
+    assert bool(r.certified) and str(r.realization) == "modal" and int(r.n_solves) == 1
+    assert abs(float(r.gamma) - ref) <= 1e-6 * ref
