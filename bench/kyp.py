@@ -215,7 +215,8 @@ def _global(K, orders):
         "columns": ["path", "time [s]", "gamma", "certified / LMIs", "ratio"],
         "rows": rows,
         "notes": [
-            f"System: random stable 2x2 of order 10, true H-infinity norm (SLICOT) {true:.6g}; "
+            f"System: 2x2 with 5 lightly damped resonances between bins (order 10), true "
+            f"H-infinity norm (SLICOT) {true:.6g}; "
             f"at-grid estimate {float(fast.gamma_at_grid):.6g}. Targets (issue 5): fast < 5 s, "
             "certified < 60 s for 1000 bins. The bisection row is the measured bisection time "
             f"of the peak bin ({t_bis:.2f} s, {int(rb.n_solves)} SDPs) times {K}.",
