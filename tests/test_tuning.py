@@ -16,7 +16,7 @@ from _reference import CompileCounter
 import jaxhinf as jh
 from jaxhinf import plants, tuning
 from jaxhinf.plants import _trms
-from jaxhinf.tuning import _baselines, _closed_loop, _gradient, _idda, _nn
+from jaxhinf.tuning import _arx, _baselines, _closed_loop, _gradient, _idda, _nn
 
 
 # ----------------------------------------------------------------------------- a linear plant
@@ -396,7 +396,7 @@ def test_non_finite_measurements_are_rejected(short):
 
 
 # ----------------------------------------------------------------------------- documentation
-MODULES = [_trms, _closed_loop, _nn, _gradient, _idda, _baselines]
+MODULES = [_trms, _closed_loop, _nn, _arx, _gradient, _idda, _baselines]
 
 
 @pytest.mark.parametrize("module", MODULES, ids=lambda m: m.__name__)

@@ -8,6 +8,7 @@ the IDDA steps S1–S5 with steepest descent (33) or BFGS; IFT, SPSA and the exa
 gradient as baselines.
 """
 
+from ._arx import ARXModel as ARXModel
 from ._baselines import BaselineResult as BaselineResult
 from ._baselines import exact_cost as exact_cost
 from ._baselines import ift as ift

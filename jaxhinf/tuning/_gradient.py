@@ -9,6 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._arx import ARXModel, simulate_arx
 from ._closed_loop import ClosedLoopData
 from ._nn import PAD, NNModel, simulate_model
 
@@ -214,6 +215,8 @@ def _controller_du(rho, e, dy):
 def _as_filter(model, r, rest_out, rest_r):
     if isinstance(model, NNModel):
         return _model_filter(model, r, rest_out, rest_r)
+    if isinstance(model, ARXModel):
+        return lambda dr: simulate_arx(model, r + dr)
     return lambda dr: model(r + dr, rest_out)
 
 

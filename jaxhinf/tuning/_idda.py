@@ -11,6 +11,7 @@ import numpy as np
 
 from .._checks import check_choice, check_finite, check_positive_int
 from .._errors import NonFiniteError, ShapeError, UnstableSystemError
+from ._arx import butter_lowpass, fit_arx, lfilter, simulate_arx
 from ._baselines import exact_cost
 from ._closed_loop import (
     ClosedLoopData,
@@ -23,11 +24,15 @@ from ._gradient import active_set as _active_set
 from ._gradient import cost_and_gradient, estimate_sensitivities
 from ._nn import PAD, STRUCTURES, NNModel, train_narx
 
+ARX_PREFILTER = 0.05  # x Nyquist; see idda's prefilter
+
 STATUS = {
     "converged": "the gradient estimate fell below the tolerance (S5)",
     "max_iter": "the iteration limit was reached",
     "unstable": "an iterate destabilized the loop and halving the step did not help; the "
     "last stabilizing iterate is returned",
+    "no_decrease": "with safeguard='cost', halving the step did not lower the measured "
+    "augmented cost; the last accepted iterate is returned",
     "filter": "an iterate left |rho2 / rho1| < 1, where the perturbed-reference filter (5) "
     "is unstable, and halving the step did not help",
 }
@@ -38,8 +43,8 @@ class ClosedLoopModels(NamedTuple):
 
     Attributes
     ----------
-    model_y : ``M_ry`` (6), an :class:`NNModel`.
-    model_u : ``M_ru`` (7), an :class:`NNModel`.
+    model_y : ``M_ry`` (6), an :class:`NNModel` (or :class:`ARXModel`).
+    model_u : ``M_ru`` (7), the same kind.
     error_y : (n_iter + 1,) ILC training-error norms of ``M_ry`` (Fig. 2).
     error_u : (n_iter + 1,) the same for ``M_ru``.
     """
@@ -48,6 +53,27 @@ class ClosedLoopModels(NamedTuple):
     model_u: NNModel
     error_y: jax.Array
     error_u: jax.Array
+
+
+def _structure(structure) -> tuple:
+    """``(n_out, r_lags of M_ry, r_lags of M_ru)`` from a name of ``STRUCTURES`` or a tuple."""
+    if isinstance(structure, str):
+        if structure not in STRUCTURES:
+            raise ValueError(
+                f"structure must be one of {sorted(STRUCTURES)} or a tuple, got {structure!r}"
+            )
+        return STRUCTURES[structure]
+    try:
+        n_out, ry, ru = structure
+        out = (int(n_out), tuple(int(v) for v in ry), tuple(int(v) for v in ru))
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"structure must be a name or (n_out, r_lags_y, r_lags_u), got {structure!r}"
+        ) from None
+    if not (0 < out[0] <= PAD and all(0 <= v <= PAD for v in out[1] + out[2]) and out[1]
+            and out[2]):  # fmt: skip
+        raise ValueError(f"structure lags must lie in 0..{PAD} (n_out >= 1), got {structure!r}")
+    return out
 
 
 def _padded(x, rest):
@@ -62,10 +88,18 @@ def identify_closed_loop(
     n_iter: int = 4,
     Q: float = 0.0005,
     mode: str = "series",
-    structure: str = "paper",
+    structure: str | tuple = "paper",
     scaling: str = "none",
+    model: str = "nn",
+    prefilter: float | None = None,
 ) -> ClosedLoopModels:
     """Train ``M_ry`` and ``M_ru`` on one normal experiment (S3, Sec. III-B, V-A).
+
+    ``model="nn"`` (the paper's) trains the NARX networks (9) by norm-optimal ILC;
+    ``model="arx"`` (beyond the paper) fits linear ARX models with the same regressors by
+    least squares, optionally on data prefiltered by a Butterworth low-pass (see
+    :mod:`jaxhinf.tuning._arx`): deterministic, and on the twin rotor its gradient stays right
+    near the optimum where the NN's does not.
 
     The loop is at rest before ``k = 0`` (``y = y(0)``, ``r = y(0)``, ``u = u_init``); these rest
     values pad the regressors.
@@ -80,14 +114,19 @@ def identify_closed_loop(
     mode : ``"series"`` (the paper's) or ``"parallel"`` (free-run training), see
         :func:`train_narx`.
     structure : regressors, ``"paper"`` (Sec. V-A: 2 past outputs, ``M_ry`` one reference
-        lag, ``M_ru`` two) or ``"extended"`` (4 past outputs and 4 reference lags, the order
-        of the twin-rotor loop).
+        lag, ``M_ru`` two), ``"extended"`` (4 past outputs and 4 reference lags, the order
+        of the twin-rotor loop) or a tuple ``(n_out, r_lags of M_ry, r_lags of M_ru)``.
     scaling : ``"none"`` (physical units, the paper's) or ``"standard"``, see
         :func:`train_narx`.
+    model : ``"nn"`` or ``"arx"``.
+    prefilter : ``None`` or the cutoff (fraction of the Nyquist frequency) of the 4th-order
+        Butterworth low-pass applied to ``r``, ``y`` and ``u`` before the fit (``"arx"``;
+        for ``"nn"`` it filters the training data the same way).
 
     Returns
     -------
     ClosedLoopModels
+        For ``"arx"`` the error fields hold one entry, the free-run (simulation) error norm.
 
     Examples
     --------
@@ -101,10 +140,24 @@ def identify_closed_loop(
     """
     ky, ku = jax.random.split(key)
     y0 = data.y[0]
+    structure = _structure(structure)
+    if model not in ("nn", "arx"):
+        raise ValueError(f"model must be 'nn' or 'arx', got {model!r}")
+    n_out, ry, ru = structure
+    filt = None if prefilter is None else butter_lowpass(prefilter)
+    if model == "arx":
+        my = fit_arx(data.y, data.r, y0, y0, r_lags=ry, n_out=n_out, prefilter=filt)
+        mu = fit_arx(data.u, data.r, data.u_init, y0, r_lags=ru, n_out=n_out, prefilter=filt)
+        ey = jnp.linalg.norm(simulate_arx(my, data.r) - data.y)[None]
+        eu = jnp.linalg.norm(simulate_arx(mu, data.r) - data.u)[None]
+        return ClosedLoopModels(my, mu, ey, eu)
+    if filt is not None:
+        data = data._replace(
+            r=y0 + lfilter(*filt, data.r - y0),
+            y=y0 + lfilter(*filt, data.y - y0),
+            u=data.u_init + lfilter(*filt, data.u - data.u_init),
+        )
     r = _padded(data.r, y0)
-    if structure not in STRUCTURES:
-        raise ValueError(f"structure must be one of {sorted(STRUCTURES)}, got {structure!r}")
-    n_out, ry, ru = STRUCTURES[structure]
     opts = {
         "n_out": n_out,
         "n_hidden": n_hidden,
@@ -123,7 +176,7 @@ class _Config(NamedTuple):
     n_ilc: int
     Q: float
     nn_mode: str
-    nn_structure: str
+    nn_structure: tuple
     nn_scaling: str
     mu_rel: float
     second_order: str
@@ -135,6 +188,8 @@ class _Config(NamedTuple):
     du_bounds: tuple | None
     relative_step: float | None
     u_sensitivity: str
+    model: str
+    prefilter: float | None
 
 
 @partial(jax.jit, static_argnames=("cfg",))
@@ -149,6 +204,8 @@ def _step3(rho, data, key, penalty, cfg):
         mode=cfg.nn_mode,
         structure=cfg.nn_structure,
         scaling=cfg.nn_scaling,
+        model=cfg.model,
+        prefilter=cfg.prefilter,
     )
     sens = estimate_sensitivities(
         rho,
@@ -284,8 +341,10 @@ def idda(
     n_ilc: int = 4,
     Q: float = 0.0005,
     nn_mode: str = "series",
-    nn_structure: str = "paper",
+    nn_structure: str | None = None,
     nn_scaling: str = "none",
+    model: str = "nn",
+    prefilter="auto",
     mu_rel: float = 0.01,
     second_order: str = "model",
     epsilon: float = 3.0,
@@ -295,6 +354,8 @@ def idda(
     experiment=None,
     y_limit: float = 1.0,
     max_backtracks: int = 8,
+    safeguard: str = "none",
+    safeguard_tol: float = 0.02,
 ) -> IDDAResult:
     """Tune the PI controller ``(rho1 + rho2 q^-1) / (1 - q^-1)`` by IDDA, steps S1–S5 (Sec. IV).
 
@@ -348,10 +409,18 @@ def idda(
     n_ilc : ILC training iterations per model.
     Q : increment penalty of the ILC (12) (paper: 0.0005).
     nn_mode : NN training mode, ``"parallel"`` or ``"series"`` (see :func:`train_narx`).
-    nn_structure : NN regressors, ``"paper"`` or ``"extended"`` (see
-        :func:`identify_closed_loop`).
+    nn_structure : regressors of the models, ``"paper"``, ``"extended"`` or a tuple (see
+        :func:`identify_closed_loop`); ``None``: ``"paper"`` for ``model="nn"``,
+        ``"extended"`` (the twin-rotor loop's order) for ``model="arx"``.
     nn_scaling : NN input scaling, ``"none"`` (the paper's) or ``"standard"`` (see
         :func:`train_narx`).
+    model : closed-loop models of S3, ``"nn"`` (the paper's NARX networks (9)) or ``"arx"``
+        (beyond the paper: linear ARX models on prefiltered data, see
+        :func:`identify_closed_loop`).
+    prefilter : low-pass cutoff (fraction of Nyquist) of the data the models are fitted to,
+        ``None``, or ``"auto"``: none for ``"nn"``, ``0.05`` for ``"arx"`` (0.25 Hz at
+        ``Ts = 0.1`` s, above the twin-rotor loop's bandwidth; it removes most of the noise
+        bias of the least-squares fit, see ``examples/idda_trms.py``).
     mu_rel : reference change of (8) relative to ``max|r|``.
     second_order : ``"model"``, ``"paper"`` or ``"none"`` (see
         :func:`estimate_sensitivities`).
@@ -363,8 +432,18 @@ def idda(
     experiment : optional callable ``(rho, r, key) -> ClosedLoopData`` replacing the
         simulated experiment (e.g. a real rig); then ``exact`` is ignored.
     y_limit : ``|y|`` beyond which an experiment counts as unstable.
-    max_backtracks : step halvings tried after an unstable experiment, and before the
-        experiment for a step that leaves ``|rho2| < |rho1|``.
+    max_backtracks : step halvings tried after an unstable experiment (or a rejected one,
+        see ``safeguard``), and before the experiment for a step that leaves
+        ``|rho2| < |rho1|``.
+    safeguard : ``"none"`` (the paper's: every step is taken) or ``"cost"`` (beyond the
+        paper): a step whose measured augmented cost ``J + p_j phi`` exceeds the previous
+        iterate's (at the same ``p_j``) by more than ``safeguard_tol`` (relative) is halved,
+        one experiment per trial. The paper's step sequences overshoot on our plant when
+        the gradient is accurate (the exact gradient of the constrained case destabilizes
+        the loop without it).
+    safeguard_tol : relative cost increase tolerated by the safeguard (the measured cost
+        varies with the noise; 2 % is about 3 standard deviations of the difference of two
+        experiments at 1 mrad on the twin rotor near the J1 optimum).
 
     Returns
     -------
@@ -400,7 +479,19 @@ def idda(
     check_choice("second_order", second_order, {"model", "paper", "none"})
     check_choice("gradient", gradient, {"nn", "exact"})
     check_choice("nn_mode", nn_mode, {"parallel", "series"})
-    check_choice("nn_structure", nn_structure, set(STRUCTURES))
+    check_choice("model", model, {"nn", "arx"})
+    check_choice("safeguard", safeguard, {"none", "cost"})
+    if not (np.isfinite(safeguard_tol) and safeguard_tol >= 0):
+        raise ValueError(f"safeguard_tol must be a finite float >= 0, got {safeguard_tol!r}")
+    if nn_structure is None:
+        nn_structure = "paper" if model == "nn" else "extended"
+    nn_structure = _structure(nn_structure)
+    if isinstance(prefilter, str):
+        check_choice("prefilter", prefilter, {"auto"})
+        prefilter = None if model == "nn" else ARX_PREFILTER
+    if prefilter is not None:
+        butter_lowpass(prefilter)  # validates the cutoff
+        prefilter = float(prefilter)
     check_choice("nn_scaling", nn_scaling, {"none", "standard"})
     if not (np.isfinite(Q) and Q > 0):
         raise ValueError(f"Q must be a positive finite float, got {Q!r}")
@@ -442,7 +533,7 @@ def idda(
     sens_on = gy != (0.0, 0.0) or gu != (0.0, 0.0)
     rel = None if (sensitivity_step is None or not sens_on) else float(sensitivity_step)
     cfg = _Config(n_hidden, n_ilc, float(Q), nn_mode, nn_structure, nn_scaling, float(mu_rel), second_order, float(epsilon), Ts,
-                  gy, gu, u_bounds, du_bounds, rel, u_sensitivity)  # fmt: skip
+                  gy, gu, u_bounds, du_bounds, rel, u_sensitivity, model, prefilter)  # fmt: skip
     use_exact = (exact or gradient == "exact") and experiment is None
     p_on = method == "bfgs" and (u_bounds is not None or du_bounds is not None)
     if gradient == "exact" and experiment is not None:
@@ -463,38 +554,58 @@ def idda(
             )
         )  # fmt: skip
 
+    def measured_cost(rho, j, p, est):
+        # the cost the safeguard compares: the estimate's, or with the exact gradient the
+        # exact cost of the same simulated experiment (J2's term then exact as well)
+        if gradient != "exact":
+            return float(est.J_tilde)
+        k = jax.random.fold_in(key, j)
+        return float(exact_cost(plant, rho, r, k, noise_std, gamma_y=gy, gamma_u=gu, penalty=p,
+                                u_bounds=u_bounds, du_bounds=du_bounds, relative_step=rel))  # fmt: skip
+
     rows = {k: [] for k in ("rho", "Jt", "J", "phi", "p", "g", "gx", "mdu", "mu", "nn", "reset")}
     n_exp, status = 0, "max_iter"
     H, prev, data_last = np.eye(2), None, None
     j = 0
     while True:
-        # S2: the normal experiment (an unstable one is retried with half the step)
-        data = run(rho, j)
-        n_exp += 1
-        _check_data(data, r.shape[0])
-        if looks_unstable(data, y_limit):
-            if j == 0:
-                raise UnstableSystemError(
-                    f"the initial controller rho0={np.asarray(rho).tolist()} does not stabilize "
-                    f"the loop: the first experiment diverged or did not settle"
-                )
-            rho_prev = jnp.asarray(rows["rho"][-1])
-            for _ in range(max_backtracks):
+        # S2: the normal experiment; an unstable one (or, with the cost safeguard, one whose
+        # augmented cost rose) is retried with half the step, each trial one experiment
+        p = penalty_scale * j**penalty_growth
+        rho_prev = None if j == 0 else jnp.asarray(rows["rho"][-1])
+        # the previous iterate's augmented cost at the current penalty parameter p_j
+        J_ref = None
+        if j > 0 and safeguard == "cost":
+            J_ref = (measured_cost(rho_prev, j - 1, p, None) if gradient == "exact"
+                     else rows["J"][-1] + p * rows["phi"][-1])  # fmt: skip
+        why = None
+        for attempt in range(max_backtracks + 1):
+            if attempt > 0:
                 rho = rho_prev + 0.5 * (rho - rho_prev)
-                data = run(rho, j)
-                n_exp += 1
-                _check_data(data, r.shape[0])
-                if not looks_unstable(data, y_limit):
-                    break
-            else:
-                status = "unstable"
-                break
+            data = run(rho, j)
+            n_exp += 1
+            _check_data(data, r.shape[0])
+            if looks_unstable(data, y_limit):
+                if j == 0:
+                    raise UnstableSystemError(
+                        f"the initial controller rho0={np.asarray(rho).tolist()} does not "
+                        f"stabilize the loop: the first experiment diverged or did not settle"
+                    )
+                why = "unstable"
+                continue
+            # S3
+            models, _, est = _step3(rho, data, jax.random.fold_in(nn_key, j), p, cfg)
+            if safeguard == "cost" and J_ref is not None:
+                if measured_cost(rho, j, p, est) > J_ref * (1 + safeguard_tol):
+                    why = "no_decrease"
+                    continue
+            why = None
+            break
+        if why is not None:
+            status = why
+            break
         if not abs(float(rho[1])) < abs(float(rho[0])):
             status = "filter"
             break
-        # S3
-        p = penalty_scale * j**penalty_growth
-        models, _, est = _step3(rho, data, jax.random.fold_in(nn_key, j), p, cfg)
         g_nn = np.asarray(est.grad)
         if not np.all(np.isfinite(g_nn)):
             raise NonFiniteError(f"the gradient estimate at iteration {j} is not finite")
