@@ -18,6 +18,13 @@ Choices of ours, where the paper leaves room (see the printed notes):
   one penalty parameter. ``d u / d rho`` from ``M_ru`` (the paper's (8)) and from the known PI
   law with ``M_ry`` (``u_sensitivity="controller"``) are both shown.
 
+Beyond the paper, every case is also run with linear ARX closed-loop models fitted to
+prefiltered data (``model="arx"``) and with the measured-cost safeguard
+(``safeguard="cost"``). Near the J1 optimum the NN gradient points backwards (about 170 deg
+from the exact one on this plant): the paper's regressors are of lower order than the loop and
+the series-parallel fit is biased by the output noise. The ARX models of the loop's order on
+low-passed data keep it within a few degrees, and IDDA then ends where the exact gradient does.
+
     python examples/idda_trms.py [--quick] [--out DIR]
 """
 
@@ -223,15 +230,23 @@ def main(argv=None):
     # against J1 and the paper's alpha = 1e4 is a weight of the same size as J1 (~1e-4).
     runs = {}
     common = dict(key=key, nn_key=nn_key)
-    for grad in ("nn", "exact"):
+    # gradient sources: the paper's NN models, the exact jax.grad, and (beyond the paper) ARX
+    # models on prefiltered data; "+sg" adds the measured-cost safeguard (halve a step whose
+    # measured cost rose), without which the paper's J2 step sizes overshoot with an accurate
+    # gradient
+    sources = {"nn": {}, "exact": {"gradient": "exact"}, "arx": {"model": "arx"},
+               "exact+sg": {"gradient": "exact", "safeguard": "cost"},
+               "arx+sg": {"model": "arx", "safeguard": "cost"}}  # fmt: skip
+    for grad in ("nn", "exact", "arx"):
         runs["J1", grad] = tuning.idda(plant, RHO0, r, cost="J1", step_size=0.9,
-                                       max_iter=it["J1"], gradient=grad, **common)  # fmt: skip
+                                       max_iter=it["J1"], **sources[grad], **common)  # fmt: skip
+    for grad in ("nn", "exact", "exact+sg", "arx", "arx+sg"):
         runs["J2", grad] = tuning.idda(plant, RHO0, r, cost="J2", alpha=1e4, step_size=0.6,
-                                       max_iter=it["J2"], gradient=grad, **common)  # fmt: skip
-        if not q:  # (37) literally (raw d y / d rho1): unstable at the first step
-            runs["J2raw", grad] = tuning.idda(plant, RHO0, r, cost="J2", alpha=1e4,
-                                              sensitivity_step=None, step_size=0.6,
-                                              max_iter=it["J2"], gradient=grad, **common)  # fmt: skip
+                                       max_iter=it["J2"], **sources[grad], **common)  # fmt: skip
+    if not q:  # (37) literally (raw d y / d rho1): unstable at the first step
+        runs["J2raw", "nn"] = tuning.idda(plant, RHO0, r, cost="J2", alpha=1e4,
+                                          sensitivity_step=None, step_size=0.6,
+                                          max_iter=it["J2"], **common)  # fmt: skip
     print("\n## Table 1 analogue (criterion (38) noise-free; J1 noise-free at the final rho)")
     print(
         "| case | gradient | final rho | iterations | status | J1(final) | crit. (38) | paper rho | paper iters | paper (38) |"
@@ -244,20 +259,17 @@ def main(argv=None):
               f"{res.status} | {j1_clean(plant, res.rho, r):.4e} | "
               f"{criterion_38(plant, res.rho, r):.3e} | {pap['rho']} | {pap['iters']} | "
               f"{pap['crit']:.3g} |")  # fmt: skip
-    for grad in ("nn", "exact"):
-        c1 = criterion_38(plant, runs["J1", grad].rho, r)
-        c2 = criterion_38(plant, runs["J2", grad].rho, r)
+    for g1, g2 in (("nn", "nn"), ("exact", "exact"), ("exact", "exact+sg"), ("arx", "arx+sg")):
+        c1 = criterion_38(plant, runs["J1", g1].rho, r)
+        c2 = criterion_38(plant, runs["J2", g2].rho, r)
         verdict = "holds" if c2 < c1 else "does NOT hold"
-        print(f"[{verdict}] {grad} gradient: (38) for J2 ({c2:.3e}) < for J1 ({c1:.3e})")
+        print(f"[{verdict}] {g2} gradient: (38) for J2 ({c2:.3e}) < for J1 {g1} ({c1:.3e})")
     if not q:
         j2_landscape(plant, r)
-    per_iter = [("series (paper)", runs["J1", "nn"])]
-    if not q:
-        per_iter.append(("parallel (output error)", tuning.idda(
-            plant, RHO0, r, cost="J1", step_size=0.9, max_iter=it["J1"], nn_mode="parallel",
-            **common)))  # fmt: skip
+    per_iter = [("NN models (the paper's)", runs["J1", "nn"]),
+                ("ARX models, prefiltered (beyond the paper)", runs["J1", "arx"])]  # fmt: skip
     for label, res in per_iter:
-        print(f"\n## NN gradient error per iteration (J1 run, NN gradient, NN training {label})")
+        print(f"\n## Gradient error per iteration (J1 run, {label})")
         print("| j | rho | grad NN | grad exact | angle (deg) | rel. error |")
         print("|---|---|---|---|---|---|")
         for j in range(len(res.history_rho)):
@@ -266,9 +278,9 @@ def main(argv=None):
                   f"{res.grad_angle_deg[j]:.1f} | {res.grad_rel_error[j]:.2f} |")  # fmt: skip
         print(f"final J1 {j1_clean(plant, res.rho, r):.4e}")
     plot_run(args.out / "fig3_J1.png", "IDDA on J1 (36)",
-             [(f"J1 {g}", runs["J1", g]) for g in ("nn", "exact")], plant, r)  # fmt: skip
+             [(f"J1 {g}", runs["J1", g]) for g in ("nn", "exact", "arx")], plant, r)  # fmt: skip
     plot_run(args.out / "fig4_J2.png", "IDDA on J2 (37)",
-             [(f"J2 {g}", runs["J2", g]) for g in ("nn", "exact")], plant, r)  # fmt: skip
+             [(f"J2 {g}", runs["J2", g]) for g in ("nn", "exact+sg", "arx+sg")], plant, r)  # fmt: skip
 
     # ---- Fig. 5: constrained tuning, SD vs BFGS ------------------------------------------
     print("\n## Constrained J1, -0.02 <= Delta u <= 0.02, gamma_j = 0.3/(j+1)^0.6, p_j = 15 j^0.5")
@@ -277,56 +289,61 @@ def main(argv=None):
         "reset when one of the four constraints of (29) switches on/off)"
     )
     print(
-        "| method | gradient | d u / d rho | final rho | iterations | status | first violation | "
-        "met from | final max|du| | noise-free max|du| | J1(final) | paper rho | paper iters |"
+        "| method | gradient | d u / d rho | final rho | iterations | experiments | status | "
+        "first violation | met from | final max|du| | noise-free max|du| | J1(final) | "
+        "paper rho | paper iters |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     con = {}
-    con_cases = [("nn", "model"), ("nn", "controller")] + ([] if q else [("exact", "model")])
+    con_cases = [("nn", "model"), ("nn", "controller"), ("arx", "model"), ("arx+sg", "model")]
+    con_cases += [] if q else [("exact", "model"), ("exact+sg", "model")]
     for grad, usens in con_cases:
         for method in ("sd", "bfgs"):
             res = tuning.idda(plant, RHO0, r, du_bounds=(-0.02, 0.02), method=method,
-                              step_size=0.3, max_iter=it["con"], gradient=grad,
-                              u_sensitivity=usens, exact=grad == "exact", **common)  # fmt: skip
+                              step_size=0.3, max_iter=it["con"], **sources[grad],
+                              u_sensitivity=usens, exact=grad.startswith("exact"),
+                              **common)  # fmt: skip
             con[method, grad, usens] = res
             viol = np.flatnonzero(res.history_max_du > 0.02)
             first = int(viol[0]) if viol.size else None
             clean = float(jnp.max(jnp.abs(tuning.run_closed_loop(plant, res.rho, r).du)))
             pap = PAPER[method.upper()]
-            usens_txt = "-" if grad == "exact" else usens
+            usens_txt = "-" if grad.startswith("exact") else usens
             print(f"| {method} | {grad} | {usens_txt} | [{res.rho[0]:.4f} {res.rho[1]:.4f}] | "
-                  f"{res.n_iterations} | {res.status} | {first} | {met_at(res, 0.02)} | "
+                  f"{res.n_iterations} | {res.n_experiments} | {res.status} | {first} | "
+                  f"{met_at(res, 0.02)} | "
                   f"{res.history_max_du[-1]:.4f} | {clean:.4f} | "
                   f"{j1_clean(plant, res.rho, r):.4e} | {pap['rho']} | {pap['iters']} |")  # fmt: skip
     plot_run(args.out / "fig5_constrained.png", "Constrained J1 (39)",
-             [(f"{m} nn {u}", con[m, "nn", u]) for m in ("sd", "bfgs")
-              for u in ("model", "controller")], plant, r)  # fmt: skip
+             [(f"{m} {g} {u}", con[m, g, u]) for m in ("sd", "bfgs")
+              for g, u in (("nn", "controller"), ("arx", "model"))], plant, r)  # fmt: skip
 
     # ---- Sec. V-B repeatability ---------------------------------------------------------------
     print(f"\n## Repeatability of J1 tuning ({n_rep} + {n_rep} runs, {rep_iter} iterations each)")
     rng = np.random.default_rng(3)
-    finals = {"NN init": [], "rho0 +-3%": []}
-    for i in range(n_rep):
-        res = tuning.idda(plant, RHO0, r, max_iter=rep_iter, key=key,
-                          nn_key=jax.random.PRNGKey(100 + i), exact=False)  # fmt: skip
-        finals["NN init"].append((res.rho, j1_clean(plant, res.rho, r)))
-        pert = RHO0 * (1 + np.clip(rng.normal(0, 0.01, 2), -0.03, 0.03))
-        res = tuning.idda(
-            plant,
-            pert,
-            r,
-            max_iter=rep_iter,
-            key=key,
-            nn_key=nn_key,
-            exact=False,
-        )
-        finals["rho0 +-3%"].append((res.rho, j1_clean(plant, res.rho, r)))
+    pert = [RHO0 * (1 + np.clip(rng.normal(0, 0.01, 2), -0.03, 0.03)) for _ in range(n_rep)]
+    # the paper's two scenarios with NN gradients, then the NN runs with the cost safeguard,
+    # and the +-3 % scenario with ARX models (no random initialization to vary)
+    scenarios = {
+        "NN init": lambda i: (RHO0, jax.random.PRNGKey(100 + i), {}),
+        "rho0 +-3%": lambda i: (pert[i], nn_key, {}),
+        "NN init, safeguard": lambda i: (RHO0, jax.random.PRNGKey(100 + i),
+                                         {"safeguard": "cost"}),
+        "rho0 +-3%, ARX": lambda i: (pert[i], nn_key, {"model": "arx"}),
+    }  # fmt: skip
+    finals = {name: [] for name in scenarios}
+    for name, make in scenarios.items():
+        for i in range(n_rep):
+            rho0, nk, kw = make(i)
+            res = tuning.idda(plant, rho0, r, max_iter=rep_iter, key=key, nn_key=nk,
+                              exact=False, **kw)  # fmt: skip
+            finals[name].append((res.rho, j1_clean(plant, res.rho, r)))
     print("| scenario | mean J1 | std J1 | std/mean | mean rho | std rho | paper std J1 |")
     print("|---|---|---|---|---|---|---|")
     for name, rows in finals.items():
         rh = np.array([a for a, _ in rows])
         J = np.array([b for _, b in rows])
-        pap = "6.5e-9 (0.0014 %)" if name == "NN init" else "25.27e-9 (0.0056 %)"
+        pap = {"NN init": "6.5e-9 (0.0014 %)", "rho0 +-3%": "25.27e-9 (0.0056 %)"}.get(name, "-")
         print(f"| {name} | {J.mean():.4e} | {J.std():.3e} | {100 * J.std() / J.mean():.3f} % | "
               f"{np.round(rh.mean(0), 5)} | {np.round(rh.std(0), 5)} | {pap} |")  # fmt: skip
 
@@ -338,7 +355,8 @@ def main(argv=None):
     b_ift = tuning.ift(plant, RHO0, r, n_iter=n_b, key=key)
     b_spsa = tuning.spsa(plant, RHO0, r, n_iter=2 * n_b, key=key, a=0.002, c=5e-4)
     print(f"| initial | 0 | {RHO0} | {j1_clean(plant, RHO0, r):.4e} |")
-    for name, res in (("IDDA (NN)", runs["J1", "nn"]), ("SD exact grad", runs["J1", "exact"])):
+    for name, res in (("IDDA (NN)", runs["J1", "nn"]), ("IDDA (ARX)", runs["J1", "arx"]),
+                      ("SD exact grad", runs["J1", "exact"])):  # fmt: skip
         print(f"| {name} | {res.n_experiments} | {np.round(res.rho, 5)} | "
               f"{j1_clean(plant, res.rho, r):.4e} |")  # fmt: skip
     for res in (b_ift, b_spsa):
