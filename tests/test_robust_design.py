@@ -258,3 +258,28 @@ def test_robust_bad_input(siso):
         rb.robust_synthesis(dy, -1.0)
     with pytest.raises(ValueError, match="C must have shape"):
         rb.worst_case_performance(dy, static(np.ones((2, 1))), 0.1)
+
+
+def test_beta_per_frequency_is_the_smallest_feasible_beta():
+    # closed form beta = sigma_max(B (I - T^H T)^{-1/2}) against the definition: at beta the
+    # scaled norm is 1, just below it it exceeds 1; inf exactly where ||T|| >= 1
+    from jaxhinf.robust._synthesis import _beta_per_freq
+
+    rng = np.random.default_rng(0)
+    K, q, p = 300, 2, 2
+    Mf = 0.3 * (rng.normal(size=(K, 4, 4)) + 1j * rng.normal(size=(K, 4, 4)))
+    gamma, d = 0.8, rng.uniform(0.5, 2.0, K)
+    beta = _beta_per_freq(Mf, p, q, gamma, d)
+    dd = d[:, None, None]
+    T = np.concatenate([gamma * Mf[:, :q, :p], gamma * dd * Mf[:, :q, p:]], axis=2)
+    B = np.concatenate([Mf[:, q:, :p] / dd, Mf[:, q:, p:]], axis=2)
+    ok = np.isfinite(beta)
+    assert 50 < ok.sum() < K  # both cases occur
+    np.testing.assert_array_equal(ok, np.linalg.svd(T, compute_uv=False)[:, 0] < 1)
+
+    def scaled_norm(b):
+        N = np.concatenate([T[ok], B[ok] / b[:, None, None]], axis=1)
+        return np.linalg.svd(N, compute_uv=False)[:, 0]
+
+    np.testing.assert_allclose(scaled_norm(beta[ok]), 1.0, atol=1e-12)
+    assert np.all(scaled_norm(beta[ok] * (1 - 1e-8)) > 1)

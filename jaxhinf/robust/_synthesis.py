@@ -494,32 +494,24 @@ def _beta_per_freq(Mf, p, q, gamma, d):
     """Per frequency, the smallest ``beta`` with ``||diag(gamma d, 1/beta) M diag(1/d, 1)|| <= 1``.
 
     ``d`` is a scalar or one D-scale per frequency; ``inf`` where even ``beta = inf`` fails
-    (the robust-stability row ``[gamma M11, gamma d M12]`` has norm ``>= 1``). The norm
-    decreases in ``beta``, so a bisection per frequency (all frequencies at once) finds it.
+    (the robust-stability row ``T = [gamma M11, gamma d M12]`` has norm ``>= 1``). With the
+    performance row ``B = [M21 / d, M22]``, ``||[T; B / beta]|| <= 1`` is
+    ``B^H B / beta^2 <= I - T^H T``, so ``beta = sigma_max(B (I - T^H T)^{-1/2})`` in closed
+    form (one Hermitian eigendecomposition and one norm per frequency, all frequencies at
+    once; a bisection on ``beta`` took about a hundred SVD passes).
     """
     d = np.broadcast_to(np.asarray(d, np.float64), Mf.shape[:1])[:, None, None]
-    top = np.concatenate([gamma * Mf[:, :q, :p], gamma * d * Mf[:, :q, p:]], axis=2)
-    bot = np.concatenate([Mf[:, q:, :p] / d, Mf[:, q:, p:]], axis=2)
-
-    def norm(beta):
-        N = np.concatenate([top, bot / beta[:, None, None]], axis=1)
-        return np.linalg.svd(N, compute_uv=False)[:, 0]
-
-    K = Mf.shape[0]
-    out = np.full(K, np.inf)
-    ok = norm(np.full(K, np.inf)) < 1
-    lo, hi = np.zeros(K), np.ones(K)
-    for _ in range(60):  # bracket: double hi until feasible
-        bad = ok & (norm(hi) > 1)
-        if not np.any(bad):
-            break
-        lo, hi = np.where(bad, hi, lo), np.where(bad, 2 * hi, hi)
-    for _ in range(45):
-        mid = 0.5 * (lo + hi)
-        big = norm(mid) > 1
-        lo, hi = np.where(big, mid, lo), np.where(big, hi, mid)
-    out[ok] = hi[ok]
-    return out
+    T = np.concatenate([gamma * Mf[:, :q, :p], gamma * d * Mf[:, :q, p:]], axis=2)
+    B = np.concatenate([Mf[:, q:, :p] / d, Mf[:, q:, p:]], axis=2)
+    n = T.shape[2]
+    A = np.eye(n) - np.conj(np.swapaxes(T, 1, 2)) @ T
+    w, V = np.linalg.eigh(A)
+    ok = w[:, 0] > 0
+    # (I - T^H T)^{-1/2} on the frequencies where it exists
+    root = np.where(ok[:, None], 1.0 / np.sqrt(np.where(ok[:, None], w, 1.0)), 0.0)
+    L = (V * root[:, None, :]) @ np.conj(np.swapaxes(V, 1, 2))
+    beta = np.linalg.svd(B @ L, compute_uv=False)[:, 0]
+    return np.where(ok, beta, np.inf)
 
 
 def _golden(f, a, b, n=30):
