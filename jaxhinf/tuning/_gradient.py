@@ -378,11 +378,13 @@ def cost_and_gradient(
     if relative_step is not None:
         if rho is None:
             raise ValueError("relative_step needs rho, the controller of the experiment")
-        kappa = float(relative_step)
-        if not (np.isfinite(kappa) and kappa > 0):
-            raise ValueError(
-                f"relative_step must be a positive finite float, got {relative_step!r}"
-            )
+        kappa = relative_step
+        if not isinstance(kappa, jax.core.Tracer):  # checked where it is a number
+            kappa = float(kappa)
+            if not (np.isfinite(kappa) and kappa > 0):
+                raise ValueError(
+                    f"relative_step must be a positive finite float, got {relative_step!r}"
+                )
         rho = jnp.asarray(rho, float)
         w = (kappa * rho) ** 2
         # d/d rho_h of Gamma_h kappa^2 rho_h^2 / (2N) sum dy_h^2

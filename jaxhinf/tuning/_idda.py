@@ -171,30 +171,27 @@ def identify_closed_loop(
     return ClosedLoopModels(ty.model, tu.model, ty.error_history, tu.error_history)
 
 
-class _Config(NamedTuple):
+class _Config(NamedTuple):  # the static options of S3 (one compile per distinct value)
     n_hidden: int
     n_ilc: int
     Q: float
     nn_mode: str
     nn_structure: tuple
     nn_scaling: str
-    mu_rel: float
     second_order: str
-    epsilon: float
-    Ts: float
-    gamma_y: tuple
-    gamma_u: tuple
-    u_bounds: tuple | None
-    du_bounds: tuple | None
-    relative_step: float | None
     u_sensitivity: str
     model: str
     prefilter: float | None
+    relative: bool
 
 
 @partial(jax.jit, static_argnames=("cfg",))
-def _step3(rho, data, key, penalty, cfg):
-    """S3: identify the models, estimate the sensitivities and the gradient (one compile)."""
+def _step3(rho, data, key, penalty, nums, cfg):
+    """S3: identify the models, estimate the sensitivities and the gradient (one compile).
+
+    ``nums`` holds the numeric options as arrays (traced: the weights of J1, J2 and (24), the
+    bounds, with ``+-inf`` for an absent one, and the steps share one executable).
+    """
     models = identify_closed_loop(
         data,
         key,
@@ -212,22 +209,22 @@ def _step3(rho, data, key, penalty, cfg):
         data,
         models.model_y,
         models.model_u,
-        mu_rel=cfg.mu_rel,
+        mu_rel=nums["mu_rel"],
         second_order=cfg.second_order,
-        epsilon=cfg.epsilon,
-        Ts=cfg.Ts,
+        epsilon=nums["epsilon"],
+        Ts=nums["Ts"],
         u_sensitivity=cfg.u_sensitivity,
     )
     est = cost_and_gradient(
         data,
         sens,
-        gamma_y=cfg.gamma_y,
-        gamma_u=cfg.gamma_u,
-        u_bounds=cfg.u_bounds,
-        du_bounds=cfg.du_bounds,
+        gamma_y=nums["gamma_y"],
+        gamma_u=nums["gamma_u"],
+        u_bounds=nums["u_bounds"],
+        du_bounds=nums["du_bounds"],
         penalty=penalty,
         rho=rho,
-        relative_step=cfg.relative_step,
+        relative_step=nums["relative_step"] if cfg.relative else None,
     )
     return models, sens, est
 
@@ -532,8 +529,16 @@ def idda(
     nn_key = jax.random.PRNGKey(1) if nn_key is None else nn_key
     sens_on = gy != (0.0, 0.0) or gu != (0.0, 0.0)
     rel = None if (sensitivity_step is None or not sens_on) else float(sensitivity_step)
-    cfg = _Config(n_hidden, n_ilc, float(Q), nn_mode, nn_structure, nn_scaling, float(mu_rel), second_order, float(epsilon), Ts,
-                  gy, gu, u_bounds, du_bounds, rel, u_sensitivity, model, prefilter)  # fmt: skip
+    cfg = _Config(n_hidden, n_ilc, float(Q), nn_mode, nn_structure, nn_scaling, second_order,
+                  u_sensitivity, model, prefilter, sensitivity_step is not None)  # fmt: skip
+    unbounded = (-np.inf, np.inf)
+    nums = {
+        "mu_rel": float(mu_rel), "epsilon": float(epsilon), "Ts": Ts, "gamma_y": gy,
+        "gamma_u": gu, "u_bounds": u_bounds or unbounded, "du_bounds": du_bounds or unbounded,
+        # with zero weights the relative step changes nothing: J1 shares J2's executable
+        "relative_step": float(sensitivity_step) if sensitivity_step is not None else 1.0,
+    }  # fmt: skip
+    nums = jax.tree.map(lambda v: jnp.asarray(v, float), nums)
     use_exact = (exact or gradient == "exact") and experiment is None
     p_on = method == "bfgs" and (u_bounds is not None or du_bounds is not None)
     if gradient == "exact" and experiment is not None:
@@ -593,7 +598,7 @@ def idda(
                 why = "unstable"
                 continue
             # S3
-            models, _, est = _step3(rho, data, jax.random.fold_in(nn_key, j), p, cfg)
+            models, _, est = _step3(rho, data, jax.random.fold_in(nn_key, j), p, nums, cfg)
             if safeguard == "cost" and J_ref is not None:
                 if measured_cost(rho, j, p, est) > J_ref * (1 + safeguard_tol):
                     why = "no_decrease"
