@@ -124,3 +124,16 @@ def test_bad_options():
     d = tuning.run_closed_loop(plant, [0.012, 0.001], r)
     with pytest.raises(ValueError, match="model"):
         tuning.identify_closed_loop(d, jax.random.PRNGKey(0), model="gp")
+
+
+def test_j1_j2_and_the_constrained_case_share_one_executable():
+    # the weights, bounds and steps of S3 are traced: only the structural options compile
+    from _reference import CompileCounter
+
+    plant, r = plants.trms_vertical(), tuning.paper_reference()[:300]
+    kw = dict(max_iter=1, exact=False, key=jax.random.PRNGKey(0))
+    tuning.idda(plant, [0.012, 0.001], r, **kw)
+    with CompileCounter() as cc:
+        tuning.idda(plant, [0.012, 0.001], r, cost="J2", alpha=3e3, **kw)
+        tuning.idda(plant, [0.012, 0.001], r, du_bounds=(-0.03, 0.02), mu_rel=0.02, **kw)
+    assert cc.count == 0
