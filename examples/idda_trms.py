@@ -270,7 +270,7 @@ def main(argv=None):
                 ("ARX models, prefiltered (beyond the paper)", runs["J1", "arx"])]  # fmt: skip
     for label, res in per_iter:
         print(f"\n## Gradient error per iteration (J1 run, {label})")
-        print("| j | rho | grad NN | grad exact | angle (deg) | rel. error |")
+        print("| j | rho | grad estimate | grad exact | angle (deg) | rel. error |")
         print("|---|---|---|---|---|---|")
         for j in range(len(res.history_rho)):
             print(f"| {j} | {np.round(res.history_rho[j], 5)} | {np.array2string(res.history_grad[j], precision=3)} | "
