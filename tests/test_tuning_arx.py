@@ -137,3 +137,16 @@ def test_j1_j2_and_the_constrained_case_share_one_executable():
         tuning.idda(plant, [0.012, 0.001], r, cost="J2", alpha=3e3, **kw)
         tuning.idda(plant, [0.012, 0.001], r, du_bounds=(-0.03, 0.02), mu_rel=0.02, **kw)
     assert cc.count == 0
+
+
+def test_nn_prefilter_trains_on_the_low_passed_record():
+    # model="nn" with a prefilter trains on r, y, u filtered alike (deviations from rest):
+    # its training error is then the error against the filtered y, which has no noise left
+    # above the cutoff, so it ends below the unfiltered run's noise floor sigma sqrt(N)
+    plant, r = plants.trms_vertical(), tuning.paper_reference()[:300]
+    d = tuning.run_closed_loop(plant, [0.012, 0.001], r, jax.random.PRNGKey(0), 1e-3)
+    plain = tuning.identify_closed_loop(d, jax.random.PRNGKey(1))
+    low = tuning.identify_closed_loop(d, jax.random.PRNGKey(1), prefilter=0.1)
+    floor = 1e-3 * np.sqrt(len(r))
+    assert float(plain.error_y[-1]) > floor > 2 * float(low.error_y[-1])
+    assert np.all(np.isfinite(np.asarray(low.model_y.W)))
