@@ -351,11 +351,15 @@ def _fit(U, Y, n_window, n_num, n_den, n_trans, *, method, frequency, dt, denomi
     lower = center + r_min * np.where(r_min < 0, left, right)
     upper = center + r_max * np.where(r_max > 0, right, left)
 
-    Uw = kernels.gather_windows(U, index)
-    Yw = kernels.gather_windows(Y, index)
+    # Windows whose x agree to the rounding of x itself (about eps |w| / spacing, x being a
+    # difference of frequencies over the spacing) share one x: the interior of a uniform grid.
+    # Only the shared-regressor QR fit makes use of it.
+    x = xi / scale[:, None]
+    tol = 16 * np.finfo(float).eps * np.max(np.abs(w)) / np.min(spacing)
     fit = kernels.local_fit(
-        Uw, Yw, jnp.asarray(xi / scale[:, None]), n_num=n_num, n_den=n_den, n_trans=n_trans,
-        denominator=denominator, sk_iterations=sk_iterations, solver=solver,
+        kernels.gather_windows(U, index), kernels.gather_windows(Y, index), jnp.asarray(x),
+        n_num=n_num, n_den=n_den, n_trans=n_trans, denominator=denominator,
+        sk_iterations=sk_iterations, solver=solver, shared_run=kernels.shared_window_run(x, tol),
     )  # fmt: skip
     if solver == "qr" and is_concrete(fit["full_rank"]) and not bool(jnp.all(fit["full_rank"])):
         bad = np.asarray(at)[~np.asarray(fit["full_rank"]).reshape(-1, len(at)).all(axis=0)]

@@ -34,6 +34,27 @@ def window_starts(n_lines: int, n_window: int, at: np.ndarray) -> np.ndarray:
     return np.clip(np.asarray(at) - n_window, 0, n_lines - width)
 
 
+def shared_window_run(x: np.ndarray, tol: float, min_length: int = 64) -> tuple | None:
+    """The longest run of consecutive windows that share one local variable, or ``None``.
+
+    ``x (K, W)``: rows that differ from the middle row by at most ``tol`` (everywhere) count as
+    the same. On a uniform grid every window away from the band edges has the same ``x``; given
+    as ``local_fit``'s ``shared_run``, the run's projections are one product, not one per bin.
+    Returns ``(start, stop)`` when the run has at least ``min_length`` windows.
+    """
+    x = np.asarray(x)
+    same = np.all(np.abs(x - x[x.shape[0] // 2]) <= tol, axis=1)
+    # run boundaries: +1 where a run of `same` starts, -1 after it ends
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], same.astype(np.int8), [0]])))
+    if edges.size == 0:
+        return None
+    starts, stops = edges[::2], edges[1::2]
+    i = int(np.argmax(stops - starts))
+    if stops[i] - starts[i] < min_length:
+        return None
+    return int(starts[i]), int(stops[i])
+
+
 def gather_windows(X: jax.Array, index: np.ndarray) -> jax.Array:
     """``X (..., E, c, L)`` -> ``(..., K, E, W, c)`` with ``index (K, W)`` lines per window."""
     return _gather_windows(jnp.asarray(X), jnp.asarray(index))
@@ -206,7 +227,7 @@ def _shared_columns(q, p, n_num, n_den):
     return blocks, cols
 
 
-def _fit_shared(U, Y, x, n_num, n_den, n_trans):
+def _fit_shared(U, Y, x, n_num, n_den, n_trans, run=None):
     """Levy fit with the matrix denominator: every output row shares one regressor.
 
     The columns are ``U_j x^s`` (numerator), ``delta_e x^s`` (transient) and ``-Y_l x^s``
@@ -234,61 +255,95 @@ def _fit_shared(U, Y, x, n_num, n_den, n_trans):
     ``N_0`` columns ``(..., K, q, q)``, the residual covariance sum ``E^T conj(E)``
     ``(..., K, p, p)`` and the full-rank flags.
     """
-    M, aux = _shared_pre(U, Y, x, n_num, n_den, n_trans)
+    M, aux = _shared_pre(U, Y, x, n_num, n_den, n_trans, run)
     # materialized once: fused into every consumer, each re-read the QR's 44-row work array
     R = jax.lax.optimization_barrier(jnp.linalg.qr(M, mode="r"))
     return _shared_post(R, aux, Y.shape[-1], U.shape[-1], n_num, n_den, n_trans, *U.shape[-3:-1])
 
 
-def _shared_pre(U, Y, x, n_num, n_den, n_trans):
+def _shared_pre(U, Y, x, n_num, n_den, n_trans, run=None):
     """``_fit_shared`` up to the QR: its input ``(..., K, E (W - N_M - 1), n_cols)`` and what
     ``_shared_post`` needs besides ``R`` (the rows in ``span(V)``, ``R_V``, its scaled diagonal).
+
+    ``run = (a, b)``: the bins ``a .. b-1`` share the ``x`` of bin ``a`` (``local_fit``'s
+    ``shared_run``); their transient basis is factored once and their projections ``c`` are one
+    product instead of one per bin.
     """
     p, q, n_exp, width = Y.shape[-1], U.shape[-1], U.shape[-3], U.shape[-2]
     s_hi = max(n_num, n_den)
     nt = n_trans + 1
-    xp = jnp.moveaxis(_powers(x, max(s_hi, n_trans)), -1, -2)  # (K, powers, W)
+    K = x.shape[0]
+    # segments of bins (k0, k1) and their rows of the per-window arrays below: with a run
+    # (a, b), only the bins outside it and the run's first have rows of their own
+    if run is None:
+        sel, segments = np.arange(K), [(0, K, slice(None))]
+    else:
+        a, b = run
+        sel = np.r_[0 : a + 1, b:K]
+        segments = [(0, a, slice(0, a)), (a, b, slice(a, a + 1)), (b, K, slice(a + 1, None))]
+        segments = [seg for seg in segments if seg[1] > seg[0]]
+
+    def per_bin(v):  # rows of sel -> one row per bin (the run repeats its row)
+        if run is None:
+            return v
+        parts = [v[rows] if k1 - k0 == v[rows].shape[0] else jnp.broadcast_to(
+            v[rows], (k1 - k0, *v.shape[1:])) for k0, k1, rows in segments]  # fmt: skip
+        return jnp.concatenate(parts, axis=0) if len(parts) > 1 else parts[0]
+
+    xp = jnp.moveaxis(_powers(x[sel], max(s_hi, n_trans)), -1, -2)  # (K_sel, powers, W)
     xs, xt = xp[:, : s_hi + 1], xp[:, :nt]
     blocks, _ = _shared_columns(q, p, n_num, n_den)
     sig = {"U": U, "Y": Y}
-    c = {}
+    c = {}  # c[g][segment] = (real, imag), each (..., k1 - k0, s, f, E, t)
     aux = {}
+    G = None
     if nt > 0:
-        Vh, G, Rv = _householder_rows(xt)  # (K, nt, W), (K, nt, W), (K, nt, nt)
-        aux["Rv"] = Rv
-        aux["dv"] = jnp.abs(jnp.diagonal(Rv, axis1=-2, axis2=-1)) / jnp.sqrt(jnp.sum(xt * xt, -1))
+        Vh, G, Rv = _householder_rows(xt)  # (K_sel, nt, W), (K_sel, nt, W), (K_sel, nt, nt)
+        aux["Rv"] = per_bin(Rv)
+        dv = jnp.abs(jnp.diagonal(Rv, axis1=-2, axis2=-1)) / jnp.sqrt(jnp.sum(xt * xt, -1))
+        aux["dv"] = per_bin(dv)
         # Q^T (X_f x^s) = X_f x^s - Vh^T T^T c = X_f x^s - sum_t c_t G_t with c = Vh (X_f x^s)
         # per experiment and G = T Vh. c is one real product per signal group (real and
         # imaginary parts side by side): a product batched over the bins is the cheapest
-        # reduction XLA:CPU has for it.
-        B = xs[:, :, None, :] * Vh[:, None, :, :]  # (K, s, t, W)
+        # reduction XLA:CPU has for it, and over a shared run a plain product is cheaper still.
+        B = xs[:, :, None, :] * Vh[:, None, :, :]  # (K_sel, s, t, W)
         for g, X in sig.items():
             nf = X.shape[-1]
-            cri = jnp.einsum(
-                "...kewf,kstw->...ksfet", jnp.concatenate([jnp.real(X), jnp.imag(X)], -1), B
-            )
-            c[g] = (cri[..., :nf, :, :], cri[..., nf:, :, :])  # (..., K, s, f, E, t) re, im
+            Xri = jnp.concatenate([jnp.real(X), jnp.imag(X)], -1)  # (..., K, E, W, 2f)
+            c[g] = []
+            for k0, k1, rows in segments:
+                Bs, Xs = B[rows], Xri[..., k0:k1, :, :, :]
+                if Bs.shape[0] == k1 - k0:
+                    cri = jnp.einsum("...kewf,kstw->...ksfet", Xs, Bs)
+                else:
+                    cri = jnp.einsum("...kewf,stw->...ksfet", Xs, Bs[0])
+                c[g].append((cri[..., :nf, :, :], cri[..., nf:, :, :]))
         # Materialized: fused into the QR input below they were recomputed for every element.
         xs, G, c = jax.lax.optimization_barrier((xs, G, c))
 
-    def block(g, s0, s1, r0, r1):  # rows r0..r1-1 of Q^T (X_f x^s): (..., K, s, f, E, r)
+    def block(g, s0, s1, r0, r1, seg):  # rows r0..r1-1 of Q^T (X_f x^s): (..., k, s, f, E, r)
         # real arithmetic on the real and imaginary parts (x, G and c's parts are real)
-        X = jnp.moveaxis(sig[g][..., r0:r1, :], -1, -3)[..., None, :, :, :]  # (.., K, 1, f, E, r)
-        xr = xs[:, s0:s1, None, None, r0:r1]
+        k0, k1, rows = segments[seg]
+        X = jnp.moveaxis(sig[g][..., k0:k1, :, r0:r1, :], -1, -3)[..., None, :, :, :]
+        xr = xs[rows][:, s0:s1, None, None, r0:r1]  # one row per bin, or one for the run
         parts = []
         for k, Xp in enumerate((jnp.real(X), jnp.imag(X))):
             out = Xp * xr
             if nt > 0:  # unrolled: a reduction here would become a batched product
-                cs = c[g][k][..., s0:s1, :, :, :]  # (..., K, s, f, E, t)
+                cs = c[g][seg][k][..., s0:s1, :, :, :]  # (..., k, s, f, E, t)
+                Gs = G[rows]
                 for i in range(nt):
-                    out = out - cs[..., i, None] * G[:, None, None, None, i, r0:r1]
+                    out = out - cs[..., i, None] * Gs[:, None, None, None, i, r0:r1]
             parts.append(out)
         return jax.lax.complex(*parts)
 
     def assemble(r0, r1):  # (..., K, n_cols, E, r1 - r0)
-        parts = [block(*b, r0, r1) for b in blocks]
-        parts = [a.reshape(*a.shape[:-4], -1, *a.shape[-2:]) for a in parts]
-        return jnp.concatenate(parts, axis=-3) if len(parts) > 1 else parts[0]
+        pieces = []
+        for seg in range(len(segments)):
+            parts = [block(*bl, r0, r1, seg) for bl in blocks]
+            parts = [v.reshape(*v.shape[:-4], -1, *v.shape[-2:]) for v in parts]
+            pieces.append(jnp.concatenate(parts, axis=-3) if len(parts) > 1 else parts[0])
+        return jnp.concatenate(pieces, axis=-4) if len(pieces) > 1 else pieces[0]
 
     if nt > 0:
         aux["top"] = assemble(0, nt)  # the rows in span(V): (..., K, n_cols, E, nt)
@@ -418,6 +473,7 @@ def local_fit(
     denominator: str = "matrix",
     sk_iterations: int = 0,
     solver: str = "qr",
+    shared_run: tuple | None = None,
 ) -> dict:
     """Fit a local model at every bin (Tacx & Oomen (8)-(12); polynomial when ``n_den = 0``).
 
@@ -429,6 +485,9 @@ def local_fit(
     denominator : ``"matrix"`` (``D`` is ``p x p``, as in (10)) or ``"scalar"`` (common ``d I``).
     sk_iterations : Sanathanan-Koerner re-weightings after the linearized (Levy) solution.
     solver : ``"qr"`` or ``"svd"``.
+    shared_run : ``(a, b)`` or ``None``: the bins ``a .. b-1`` have the same ``x`` (to rounding,
+        see ``shared_window_run``) and are fitted with the ``x`` of bin ``a``, which makes the
+        shared-regressor QR fit quicker. Ignored by the other fits.
 
     Returns
     -------
@@ -444,6 +503,14 @@ def local_fit(
     opts = dict(n_num=n_num, n_den=n_den, n_trans=n_trans)
     opts.update(denominator=denominator, sk_iterations=sk_iterations, solver=solver)
     shared = (denominator == "matrix" or n_den == 0) and sk_iterations == 0 and solver == "qr"
+    run = None
+    if shared and shared_run is not None:
+        a, b = (int(v) for v in shared_run)
+        if not 0 <= a < b <= x.shape[0]:
+            raise ValueError(
+                f"shared_run must be (a, b) with 0 <= a < b <= {x.shape[0]}, got {shared_run!r}"
+            )
+        run = (a, b) if b - a > 1 else None
     if shared and _geqrf is not None:
         arrays = [a for a in (U, Y, x) if isinstance(a, jax.Array)]
         if (
@@ -452,8 +519,8 @@ def local_fit(
             and all(len(a.devices()) == 1 and a.devices() == U.devices() for a in arrays)
             and next(iter(U.devices())).platform == "cpu"
         ):
-            return _fit_split(U, Y, x, n_num, n_den, n_trans)
-    return _local_fit(U, Y, x, **opts)
+            return _fit_split(U, Y, x, n_num, n_den, n_trans, run)
+    return _local_fit(U, Y, x, **opts, run=run)
 
 
 def _promote(U, Y, x):
@@ -461,7 +528,7 @@ def _promote(U, Y, x):
     return U, Y.astype(U.dtype), x.astype(jnp.real(U).dtype)
 
 
-def _fit_split(U, Y, x, n_num, n_den, n_trans):
+def _fit_split(U, Y, x, n_num, n_den, n_trans, run=None):
     """``_fit_shared`` as three executables: before the QR, the QR alone, after it.
 
     Inside one executable the batched LAPACK QR runs on an XLA:CPU intra-op thread (after the
@@ -477,14 +544,15 @@ def _fit_split(U, Y, x, n_num, n_den, n_trans):
     """
     p, q, n_exp, width = Y.shape[-1], U.shape[-1], U.shape[-3], U.shape[-2]
     device = next(iter(U.devices()))
-    pre, qr, post = _split_stages(p, q, n_num, n_den, n_trans, n_exp, width, U.ndim, device)
+    stages = _split_stages(p, q, n_num, n_den, n_trans, n_exp, width, U.ndim, device, run)
+    pre, qr, post = stages
     M, aux = pre(U, Y, x)
     a = qr(M)  # M is donated: the QR works in its buffer
     return post(a, aux)
 
 
 @lru_cache(maxsize=64)
-def _split_stages(p, q, n_num, n_den, n_trans, n_exp, width, ndim, device):
+def _split_stages(p, q, n_num, n_den, n_trans, n_exp, width, ndim, device, run):
     nd = ndim - 1  # M (..., K, rows, n_cols)
     fmt = _Format(
         _Layout(major_to_minor=(*range(nd - 2), nd - 1, nd - 2)),
@@ -492,7 +560,7 @@ def _split_stages(p, q, n_num, n_den, n_trans, n_exp, width, ndim, device):
     )
 
     def pre(U, Y, x):
-        return _shared_pre(*_promote(U, Y, x), n_num, n_den, n_trans)
+        return _shared_pre(*_promote(U, Y, x), n_num, n_den, n_trans, run)
 
     def qr(M):
         # the work array only: R is its upper triangle, read by post (a copy of R here would
@@ -527,7 +595,7 @@ def _shared_result(coeffs, g0, gram_resid, full_rank, q, n_num, n_den, n_trans, 
 
 @partial(
     jax.jit,
-    static_argnames=("n_num", "n_den", "n_trans", "denominator", "sk_iterations", "solver"),
+    static_argnames=("n_num", "n_den", "n_trans", "denominator", "sk_iterations", "solver", "run"),
 )
 def _local_fit(
     U: jax.Array,
@@ -540,6 +608,7 @@ def _local_fit(
     denominator: str = "matrix",
     sk_iterations: int = 0,
     solver: str = "qr",
+    run: tuple | None = None,
 ) -> dict:
     """``local_fit`` as one jitted function."""
     p, q, n_exp, width = Y.shape[-1], U.shape[-1], U.shape[-3], U.shape[-2]
@@ -551,7 +620,7 @@ def _local_fit(
     if matrix_den and sk_iterations == 0:
         # Every output row shares one regressor: one QR with p right-hand sides.
         if solver == "qr":
-            shared = _fit_shared(U, Y, x, n_num, n_den, n_trans)
+            shared = _fit_shared(U, Y, x, n_num, n_den, n_trans, run)
             return _shared_result(*shared, q, n_num, n_den, n_trans, n_exp, width)
         A = _regressor(U, Y, x, n_num, n_den, n_trans, True)
         b = Y.reshape(*Y.shape[:-3], m, p)

@@ -236,6 +236,63 @@ def test_local_fit_matches_a_per_bin_numpy_lstsq(rng, orders, denominator, varia
     np.testing.assert_allclose(svd.frf, ref_frf, rtol=1e-9, atol=1e-9)
 
 
+@pytest.mark.parametrize("orders", [(2, 2, 2), (3, 0, 1)])
+def test_uniform_grid_shares_the_interior_x_and_matches_a_per_bin_lstsq(rng, orders):
+    """On a uniform grid the interior windows are fitted with one x (``shared_run``); edges and
+    interior must still agree with the per-bin reference, with every other output as well."""
+    E, q, p, K, nw = 2, 2, 2, 160, 6
+    U = rng.standard_normal((E, q, K)) + 1j * rng.standard_normal((E, q, K))
+    Y = rng.standard_normal((E, p, K)) + 1j * rng.standard_normal((E, p, K))
+    w = 2 * np.pi * np.arange(1, K + 1) / 1024
+    m = jh.lrm(U, Y, nw, orders, frequency=w)
+    ref_frf, ref_num = lrm_numpy(U, Y, w, nw, orders)
+    np.testing.assert_allclose(m.frf, ref_frf, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(m.num, ref_num, rtol=1e-9, atol=1e-9)
+    # the same fit without the shared run (every window its own x), on the split CPU path and
+    # traced under jit (one executable): all outputs agree
+    index = kernels.window_starts(K, nw, np.arange(K))[:, None] + np.arange(2 * nw + 1)
+    xi = np.tan((w[index] - w[:, None]) / 2)
+    x = jnp.asarray(xi / np.max(abs(xi), axis=1, keepdims=True))
+    run = kernels.shared_window_run(np.asarray(x), 1e-12)
+    assert run == (nw, K - nw)
+    Uw, Yw = kernels.gather_windows(U, index), kernels.gather_windows(Y, index)
+    opts = dict(n_num=orders[0], n_den=orders[1], n_trans=orders[2])
+    plain = kernels.local_fit(Uw, Yw, x, **opts)
+    fits = [
+        kernels.local_fit(Uw, Yw, x, **opts, shared_run=run),
+        jax.jit(lambda a, b, c: kernels.local_fit(a, b, c, **opts, shared_run=run))(Uw, Yw, x),
+    ]
+    for fit in fits:
+        for key, val in plain.items():
+            scale = float(np.max(abs(np.asarray(val, complex))))
+            np.testing.assert_allclose(fit[key], val, rtol=1e-8, atol=1e-10 * max(scale, 1.0))
+    # a batch of data sets shares the run too
+    Yb = jnp.stack([Yw, 2 * Yw])
+    batched = kernels.local_fit(jnp.stack([Uw, Uw]), Yb, x, **opts, shared_run=run)
+    np.testing.assert_allclose(batched["num"][0], plain["num"], rtol=1e-8, atol=1e-10)
+    with pytest.raises(ValueError, match="shared_run"):
+        kernels.local_fit(Uw, Yw, x, **opts, shared_run=(10, K + 1))
+
+
+def test_shared_window_run_finds_the_interior_of_uniform_grids_only():
+    K, nw = 300, 5
+    width = 2 * nw + 1
+
+    def x_of(w):
+        index = kernels.window_starts(K, nw, np.arange(K))[:, None] + np.arange(width)
+        xi = np.tan((w[index] - w[:, None]) / 2)
+        return xi / np.max(abs(xi), axis=1, keepdims=True)
+
+    uniform = np.linspace(0.01, 3.0, K)
+    assert kernels.shared_window_run(x_of(uniform), 1e-12) == (nw, K - nw)
+    assert kernels.shared_window_run(x_of(np.geomspace(0.01, 3.0, K)), 1e-12) is None
+    assert kernels.shared_window_run(x_of(uniform), 1e-12, min_length=K) is None
+    # a grid that changes spacing half way: the longer uniform stretch is the run
+    two = np.concatenate([np.linspace(0.01, 1.0, 200), 1.0 + 0.02 * np.arange(1, 101)])
+    a, b = kernels.shared_window_run(x_of(two), 1e-12)
+    assert (a, b) == (nw, 200 - nw)  # bin 194: lines 189..199, all of the first spacing
+
+
 def test_descriptor_realization_equals_the_model():
     _sys, U, Y, w = _mimo_data()
     for m in (jh.lrm(U, Y, 8, (2, 2, 2), frequency=w), jh.lpm(U, Y, 8, 3, frequency=w)):
