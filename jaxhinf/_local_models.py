@@ -289,6 +289,14 @@ def _check_at(at, K):
     return a
 
 
+@partial(jax.jit, static_argnames="variable")
+def _scaled_variable(w, index, center, spacing, variable):
+    """``x = xi / max |xi|`` of every window ``(K, W)`` and the scale ``(K,)``, on the device."""
+    xi = to_variable(w[index], center[:, None], spacing[:, None], variable, xp=jnp)
+    scale = jnp.max(jnp.abs(xi), axis=1)
+    return xi / scale[:, None], scale
+
+
 def _fit(U, Y, n_window, n_num, n_den, n_trans, *, method, frequency, dt, denominator,
          sk_iterations, variable, validity, at, solver):  # fmt: skip
     check_choice("variable", variable, ("auto", "linear", "bilinear"))
@@ -344,22 +352,21 @@ def _fit(U, Y, n_window, n_num, n_den, n_trans, *, method, frequency, dt, denomi
     right = np.concatenate([gaps, gaps[-1:]])[at]
     spacing = 0.5 * (left + right)
     center = w[at]
-    if variable == "bilinear" and np.any(np.abs(w[index] - center[:, None]) >= np.pi):
+    # the window's ends are its farthest lines (w increases)
+    reach = np.maximum(center - w[index[:, 0]], w[index[:, -1]] - center)
+    if variable == "bilinear" and np.any(reach >= np.pi):
         raise ValueError("a window spans pi rad/sample or more; the bilinear variable needs less")
-    xi = to_variable(w[index], center[:, None], spacing[:, None], variable, xp=np)
-    scale = np.max(np.abs(xi), axis=1)
+    x, scale = _scaled_variable(w, index, center, spacing, variable)
     lower = center + r_min * np.where(r_min < 0, left, right)
     upper = center + r_max * np.where(r_max > 0, right, left)
 
-    # Windows whose x agree to the rounding of x itself (about eps |w| / spacing, x being a
-    # difference of frequencies over the spacing) share one x: the interior of a uniform grid.
-    # Only the shared-regressor QR fit makes use of it.
-    x = xi / scale[:, None]
-    tol = 16 * np.finfo(float).eps * np.max(np.abs(w)) / np.min(spacing)
+    # Windows of equal gaps (to the rounding of the frequencies) share one x: the interior of a
+    # uniform grid. Only the shared-regressor QR fit makes use of it.
+    run = kernels.shared_window_run(w, index, at, 16 * np.finfo(float).eps * np.max(np.abs(w)))
     fit = kernels.local_fit(
-        kernels.gather_windows(U, index), kernels.gather_windows(Y, index), jnp.asarray(x),
+        kernels.gather_windows(U, index), kernels.gather_windows(Y, index), x,
         n_num=n_num, n_den=n_den, n_trans=n_trans, denominator=denominator,
-        sk_iterations=sk_iterations, solver=solver, shared_run=kernels.shared_window_run(x, tol),
+        sk_iterations=sk_iterations, solver=solver, shared_run=run,
     )  # fmt: skip
     if solver == "qr" and is_concrete(fit["full_rank"]) and not bool(jnp.all(fit["full_rank"])):
         bad = np.asarray(at)[~np.asarray(fit["full_rank"]).reshape(-1, len(at)).all(axis=0)]

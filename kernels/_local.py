@@ -34,25 +34,38 @@ def window_starts(n_lines: int, n_window: int, at: np.ndarray) -> np.ndarray:
     return np.clip(np.asarray(at) - n_window, 0, n_lines - width)
 
 
-def shared_window_run(x: np.ndarray, tol: float, min_length: int = 64) -> tuple | None:
+def shared_window_run(
+    frequency: np.ndarray, index: np.ndarray, at: np.ndarray, tol: float, min_length: int = 64
+) -> tuple | None:
     """The longest run of consecutive windows that share one local variable, or ``None``.
 
-    ``x (K, W)``: rows that differ from the middle row by at most ``tol`` (everywhere) count as
-    the same. On a uniform grid every window away from the band edges has the same ``x``; given
-    as ``local_fit``'s ``shared_run``, the run's projections are one product, not one per bin.
-    Returns ``(start, stop)`` when the run has at least ``min_length`` windows.
+    ``index (K, W)``: the lines of the window of each bin ``at (K,)`` on the grid ``frequency``.
+    A window shares the middle window's variable when its line gaps all equal the middle
+    window's first gap to ``tol`` and its bin sits at the same place in it: the interior of a
+    uniform stretch of the grid (a multisine's DFT lines). Given as ``local_fit``'s
+    ``shared_run``, the run is fitted with one variable. O(K) on the host: the gaps are
+    compared through a running count, not window by window. Returns ``(start, stop)`` when
+    the run has at least ``min_length`` windows.
     """
-    x = np.asarray(x)
-    same = np.all(np.abs(x - x[x.shape[0] // 2]) <= tol, axis=1)
+    w, index, at = np.asarray(frequency, float), np.asarray(index), np.asarray(at)
+    K, width = index.shape
+    if K < min_length or width < 2:
+        return None
+    gaps = np.diff(w)
+    mid = K // 2
+    ok = np.abs(gaps - gaps[index[mid, 0]]) <= tol
+    n_bad = np.concatenate([[0], np.cumsum(~ok)])  # gaps not like the reference, up to a line
+    first = index[:, 0]
+    same = (n_bad[first + width - 1] == n_bad[first]) & (at - first == at[mid] - first[mid])
     # run boundaries: +1 where a run of `same` starts, -1 after it ends
     edges = np.flatnonzero(np.diff(np.concatenate([[0], same.astype(np.int8), [0]])))
     if edges.size == 0:
         return None
     starts, stops = edges[::2], edges[1::2]
-    i = int(np.argmax(stops - starts))
-    if stops[i] - starts[i] < min_length:
+    longest = int(np.argmax(stops - starts))
+    if stops[longest] - starts[longest] < min_length:
         return None
-    return int(starts[i]), int(stops[i])
+    return int(starts[longest]), int(stops[longest])
 
 
 def gather_windows(X: jax.Array, index: np.ndarray) -> jax.Array:

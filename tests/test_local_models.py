@@ -253,7 +253,7 @@ def test_uniform_grid_shares_the_interior_x_and_matches_a_per_bin_lstsq(rng, ord
     index = kernels.window_starts(K, nw, np.arange(K))[:, None] + np.arange(2 * nw + 1)
     xi = np.tan((w[index] - w[:, None]) / 2)
     x = jnp.asarray(xi / np.max(abs(xi), axis=1, keepdims=True))
-    run = kernels.shared_window_run(np.asarray(x), 1e-12)
+    run = kernels.shared_window_run(w, index, np.arange(K), 1e-14)
     assert run == (nw, K - nw)
     Uw, Yw = kernels.gather_windows(U, index), kernels.gather_windows(Y, index)
     opts = dict(n_num=orders[0], n_den=orders[1], n_trans=orders[2])
@@ -277,20 +277,33 @@ def test_uniform_grid_shares_the_interior_x_and_matches_a_per_bin_lstsq(rng, ord
 def test_shared_window_run_finds_the_interior_of_uniform_grids_only():
     K, nw = 300, 5
     width = 2 * nw + 1
+    at = np.arange(K)
+    index = kernels.window_starts(K, nw, at)[:, None] + np.arange(width)
 
     def x_of(w):
-        index = kernels.window_starts(K, nw, np.arange(K))[:, None] + np.arange(width)
         xi = np.tan((w[index] - w[:, None]) / 2)
         return xi / np.max(abs(xi), axis=1, keepdims=True)
 
+    def run(w, **kw):
+        return kernels.shared_window_run(w, index, at, 1e-14, **kw)
+
     uniform = np.linspace(0.01, 3.0, K)
-    assert kernels.shared_window_run(x_of(uniform), 1e-12) == (nw, K - nw)
-    assert kernels.shared_window_run(x_of(np.geomspace(0.01, 3.0, K)), 1e-12) is None
-    assert kernels.shared_window_run(x_of(uniform), 1e-12, min_length=K) is None
-    # a grid that changes spacing half way: the longer uniform stretch is the run
+    a, b = run(uniform)
+    assert (a, b) == (nw, K - nw)
+    # the windows of the run do share x (to rounding), the edge windows do not
+    x = x_of(uniform)
+    assert np.max(abs(x[a:b] - x[a])) < 1e-11
+    assert np.min(np.max(abs(x[:a] - x[a]), axis=1)) > 0.01
+    assert run(np.geomspace(0.01, 3.0, K)) is None
+    assert run(uniform, min_length=K) is None
+    # a grid that changes spacing: the longer uniform stretch is the run; bin 194 still has
+    # lines 189..199, all of the first spacing
     two = np.concatenate([np.linspace(0.01, 1.0, 200), 1.0 + 0.02 * np.arange(1, 101)])
-    a, b = kernels.shared_window_run(x_of(two), 1e-12)
-    assert (a, b) == (nw, 200 - nw)  # bin 194: lines 189..199, all of the first spacing
+    assert run(two) == (nw, 200 - nw)
+    # a subset of the bins (every other line): the windows are still uniform
+    sub = np.arange(0, K, 2)
+    idx = kernels.window_starts(K, nw, sub)[:, None] + np.arange(width)
+    assert kernels.shared_window_run(uniform, idx, sub, 1e-14) == (3, 148)  # lines 6..294
 
 
 def test_descriptor_realization_equals_the_model():
