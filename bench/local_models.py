@@ -4,7 +4,7 @@ Tacx & Oomen, Sec. IV, (8)-(12): a 2x2 local rational model with a 2x2 matrix de
 (``N_W = 12``, orders ``N_N = N_D = N_M = 2``) from 2 experiments (an orthogonal multisine,
 one period from rest with noise) at ``K = 10 000`` bins. jaxhinf: ``jaxhinf.lrm`` end to end
 (argument checks, windowing, the batched column-scaled QR of ``kernels.local_fit``, noise and
-FRF covariances). Peer: the straightforward numpy implementation: a Python loop over bins that
+FRF covariances; the DFT grid is uniform, so the interior windows share one local variable). Peer: the straightforward numpy implementation: a Python loop over bins that
 builds each bin's 50 x 16 complex regressor with vectorized numpy and calls
 ``numpy.linalg.lstsq`` (2 right-hand sides). Both give the same FRF (checked to 1e-10 before
 timing). ``--quick`` uses 1000 bins.
