@@ -248,6 +248,8 @@ def test_uniform_grid_shares_the_interior_x_and_matches_a_per_bin_lstsq(rng, ord
     ref_frf, ref_num = lrm_numpy(U, Y, w, nw, orders)
     np.testing.assert_allclose(m.frf, ref_frf, rtol=1e-10, atol=1e-10)
     np.testing.assert_allclose(m.num, ref_num, rtol=1e-9, atol=1e-9)
+    every_other = jh.lrm(U, Y, nw, orders, frequency=w, at=np.arange(0, K, 2))  # a run of 74
+    np.testing.assert_allclose(every_other.frf, ref_frf[::2], rtol=1e-10, atol=1e-10)
     # the same fit without the shared run (every window its own x), on the split CPU path and
     # traced under jit (one executable): all outputs agree
     index = kernels.window_starts(K, nw, np.arange(K))[:, None] + np.arange(2 * nw + 1)
