@@ -18,6 +18,10 @@ Choices of ours, where the paper leaves room (see the printed notes):
   one penalty parameter. ``d u / d rho`` from ``M_ru`` (the paper's (8)) and from the known PI
   law with ``M_ry`` (``u_sensitivity="controller"``) are both shown.
 
+Fig. 2 is not reproduced: the least-squares start of the NN is already close to the best that
+the paper's regressors reach on this plant (the noise floor with 1 mrad of noise; about 6e-4 rad
+noise-free), so the ILC has no x1000 to gain; the full run prints the evidence.
+
 Beyond the paper, every case is also run with linear ARX closed-loop models fitted to
 prefiltered data (``model="arx"``) and with the measured-cost safeguard
 (``safeguard="cost"``). Near the J1 optimum the NN gradient points backwards (about 170 deg
@@ -191,6 +195,21 @@ def main(argv=None):
             print(f"{name:12s} {scaling:8s} {mode:8s}: " + " ".join(f"{v:.3g}" for v in h)
                   + f"  (fall after 4: x{h[0] / h[4]:.3g}; paper: ~x1000)")  # fmt: skip
     print(f"noise floor of one-step prediction sigma sqrt(N) = {1e-3 * np.sqrt(len(r)):.3g} rad")
+    if not q:
+        # Why not x1000: the least-squares start is already near what the network can reach.
+        # Noise-free, 300 ILC iterations from the plain LS start (Q -> 0) or the Q-regularized
+        # one end at about the same level, the floor of 2nd-order regressors on this loop.
+        for Q in (1e-9, 0.0005):
+            h = np.asarray(tuning.identify_closed_loop(d_clean, nn_key, n_iter=300, Q=Q).error_y)
+            print(f"noise-free, Q = {Q:g}: start {h[0]:.3g}, after 4 {h[4]:.3g}, after 300 "
+                  f"{h[-1]:.3g} rad (x{h[0] / h[-1]:.3g})")  # fmt: skip
+        # in degrees the N(0, 1) neurons start saturated: a poor start, and still no x1000
+        deg = 180 / np.pi
+        for name, d in cases:
+            dd = d._replace(y=d.y * deg, r=d.r * deg, e=d.e * deg)
+            h = np.asarray(tuning.identify_closed_loop(dd, nn_key, n_iter=40).error_y)
+            print(f"{name:12s} in degrees: start {h[0]:.3g}, after 4 {h[4]:.3g} (x{h[0] / h[4]:.3g})"
+                  f", after 40 {h[-1]:.3g} (x{h[0] / h[-1]:.3g}) deg")  # fmt: skip
     fig(args.out / "fig2_nn_training.png", lambda f: (
         [f.gca().semilogy(h, "o-", label=k) for k, h in hist.items()],
         f.gca().set_xlabel("ILC iteration"), f.gca().set_ylabel("||E_j|| (rad)"),

@@ -172,6 +172,10 @@ def train_narx(
 ) -> TrainingResult:
     """Identify a closed-loop map ``r -> out`` by the NN (9) trained with norm-optimal ILC (12)–(18).
 
+    The paper lists the constant 1 among the inputs as well as a hidden bias (5 parameters per
+    neuron, 37 in all); here the bias alone carries it (4 per neuron, 31 in all), the same
+    model with an initial bias of variance 1 instead of 2.
+
     Hidden weights are drawn from ``N(0, 1)`` (Sec. V-A) and act on the regressors in their
     physical units (``scaling="none"``, the paper's setting: with signals of ~0.1 rad the
     neurons start in their near-linear range). ``W`` is initialized by least squares (Sec.
