@@ -309,7 +309,6 @@ def _shared_pre(U, Y, x, n_num, n_den, n_trans, run=None):
     sig = {"U": U, "Y": Y}
     c = {}  # c[g][segment] = (real, imag), each (..., k1 - k0, s, f, E, t)
     aux = {}
-    G = None
     if nt > 0:
         Vh, G, Rv = _householder_rows(xt)  # (K_sel, nt, W), (K_sel, nt, W), (K_sel, nt, nt)
         aux["Rv"] = per_bin(Rv)
