@@ -47,37 +47,38 @@ def weights(C, dt):
 
 
 def nominal_model(P_o, C, W, V, order=8, fit="control_relevant"):
-    """``(P^, description)``: the control-relevant fit (25), or AB09AD balanced truncation."""
+    """``(P^, description, status)``: the control-relevant fit (25), or AB09AD truncation."""
     from . import robust
 
     if fit == "control_relevant":
-        # a 200-point grid and a short refinement: 4 s instead of about 2 minutes for the
-        # default settings, with a weighted error of 2.24 (default 2.58 after 111 s: the
-        # Lawson rounds trade the least-squares error for the peak)
+        # a 200-point grid and a short refinement: a few seconds instead of about 2 minutes
+        # for the default settings (the Lawson rounds trade the least-squares error for the
+        # peak)
         res = robust.control_relevant_fit(P_o, C, W, V, order, n_grid=200, max_nfev=4,
                                           n_lawson=1)  # fmt: skip
         return res.P_hat, (f"control-relevant fit (25), order {res.order}, weighted grid error "
-                           f"{res.weighted_error:.3g}")  # fmt: skip
+                           f"{res.weighted_error:.4g}"), res.status  # fmt: skip
     if fit == "balanced":
-        from .robust._nominal import _balanced_truncation
+        from .robust import balanced_truncation
 
-        return _balanced_truncation(P_o, order), f"balanced truncation (AB09AD), order {order}"
+        return balanced_truncation(P_o, order), f"balanced truncation (AB09AD), order {order}", "ok"
     raise ValueError(f"fit must be 'control_relevant' or 'balanced', got {fit!r}")
 
 
-def setup(order=8, fit="control_relevant"):
-    """Everything model-based of the study (no data yet)."""
+def setup(order=8, fit="control_relevant", params=None):
+    """Everything model-based of the study (no data yet); ``params`` as for ``plants.avis``."""
     from . import plants, robust
 
-    P_o = plants.avis(output="zphi")
+    P_o = plants.avis(params, output="zphi")
     C = plants.avis_controller("zphi")
     W, V = weights(C, P_o.dt)
-    P_hat, fit = nominal_model(P_o, C, W, V, order, fit)
+    P_hat, fit, fit_status = nominal_model(P_o, C, W, V, order, fit)
     model_set = robust.dual_youla(P_hat, C, W, V)
     delta = model_set.delta_from_plant(P_o)
     truth = hinf_norm(delta)
     return {
-        "P_o": P_o, "C": C, "W": W, "V": V, "P_hat": P_hat, "fit": fit, "model_set": model_set,
+        "P_o": P_o, "C": C, "W": W, "V": V, "P_hat": P_hat, "fit": fit,
+        "fit_status": fit_status, "model_set": model_set,
         "delta": delta, "truth": truth,
         "J_true": float(robust.criterion(P_o, C, W, V).value),
         "J_nominal": float(model_set.nominal.value),

@@ -113,7 +113,7 @@ def test_avis_main_job_quick_writes_the_report_table_one_and_figures(tmp_path, c
     doc = json.loads((tmp_path / "avis.json").read_text())
     gamma = doc["gamma"]
     rows = {r["method"].split(" ")[0]: r for r in doc["rows"]}
-    assert abs(gamma - 2.24565) < 1e-4 * 2.24565  # SLICOT's ||Delta_o|| for the default model
+    assert abs(gamma - 2.24502) < 1e-4 * 2.24502  # SLICOT's ||Delta_o|| for the default model
     assert doc["J_true"] <= doc["bound_28"]  # (28) for Delta_o itself
     assert abs(rows["LRM"]["error"]) < 0.01  # local models + certified KYP peak: within 1 %
     assert -0.05 < rows["FRF"]["error"] < 0.001  # the grid misses the peak between lines

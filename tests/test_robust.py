@@ -373,7 +373,9 @@ def test_public_names_have_examples_and_document_arguments(obj):
             assert name in doc, f"{obj.__name__}: argument {name!r} is not documented"
 
 
-@pytest.mark.parametrize("module", ["_coprime", "_dual_youla", "_four_block", "_procedure4"])
+@pytest.mark.parametrize(
+    "module", ["_coprime", "_dual_youla", "_four_block", "_procedure4", "_nominal"]
+)
 def test_docstring_examples_run(module):
     mod = importlib.import_module(f"jaxhinf.robust.{module}")
     result = doctest.testmod(mod, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)

@@ -30,6 +30,7 @@ from ._procedure4 import closed_loop_experiment as closed_loop_experiment
 
 # isort: split
 from ._nominal import NominalFit as NominalFit
+from ._nominal import balanced_truncation as balanced_truncation
 from ._nominal import control_relevant_fit as control_relevant_fit
 from ._synthesis import RobustPerformance as RobustPerformance
 from ._synthesis import RobustSynthesisResult as RobustSynthesisResult

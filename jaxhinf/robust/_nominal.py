@@ -5,7 +5,8 @@ a frequency grid from the frequency response of the true plant (or of measured F
 
 Method (three steps, each documented in :func:`control_relevant_fit`):
 
-1. a common-denominator Sanathanan-Koerner fit [SK63] of ``P^ = B(z) / a(z)`` to the plant FRF,
+1. a common-denominator Sanathanan-Koerner fit [SK63] of ``P^ = B(z) / a(z)`` to the plant FRF
+   (iterated in the partial-fraction basis of vector fitting [GS99, HD06]),
    with the control-relevant weighting of the linearized criterion: to first order
    ``T(P_o, C) - T(P^, C) = [S_o; -C S_o] (P_o - P^) S_i [C, I]`` (``S_o = (I + P C)^{-1}``,
    ``S_i = (I + C P)^{-1}``), the frequency-weighted error of Schrama's control-relevant
@@ -25,6 +26,13 @@ References
     scheme", IEEE Trans. Autom. Control 37(7):991-994, 1992.
 [OB12] T. Oomen, O. Bosgra, "System identification for achieving robust performance",
     Automatica 48(9):1975-1987, 2012.
+[GS99] B. Gustavsen, A. Semlyen, "Rational approximation of frequency domain responses by
+    vector fitting", IEEE Trans. Power Delivery 14(3):1052-1061, 1999.
+[Gus06] B. Gustavsen, "Improving the pole relocating properties of vector fitting", IEEE
+    Trans. Power Delivery 21(3):1587-1592, 2006 (the relaxed normalization).
+[HD06] W. Hendrickx, T. Dhaene, "A discussion of 'Rational approximation of frequency domain
+    responses by vector fitting'", IEEE Trans. Power Systems 21(1):441-443, 2006 (vector
+    fitting is the Sanathanan-Koerner iteration in a partial-fraction basis).
 [Law61] C. L. Lawson, "Contributions to the theory of linear least maximum approximation",
     PhD thesis, UCLA, 1961 (iteratively reweighted least squares toward the max-norm).
 """
@@ -37,7 +45,7 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
-from .._errors import NonFiniteError, ShapeError, SolverError
+from .._errors import NonFiniteError, ShapeError, SolverError, UnstableSystemError
 from .._hinf import _frequency_grid
 from .._system import StateSpace
 from ._four_block import CriterionResult, criterion
@@ -60,8 +68,13 @@ class NominalFit(NamedTuple):
     criterion : ``J(P^, C)`` of (7) by SLICOT (:func:`jaxhinf.robust.criterion`).
     criterion_data : ``max_k sigma_max(W T(P_o, C) V)``, the grid value of ``J(P_o, C)``.
     n_reflected : denominator roots reflected into the unit disc during step 1.
+    n_clamped : denominator roots moved radially inside ``|z| = RADIUS_MAX`` (``1 - 1e-8``).
     sk_iterations : Sanathanan-Koerner iterations run.
-    status : ``"ok"``, or why the refinement was skipped or the result is doubtful.
+    sk_converged : whether the denominator's relative change fell below ``tol`` (else the
+        iterate with the smallest linearized weighted error is used, which is usual: SK has
+        no convergence guarantee for a model of lower order than the data).
+    status : ``"ok"``, or ``"; "``-separated reasons why a step was rejected, the refinement
+        was skipped or stopped, or the result is doubtful.
     """
 
     P_hat: StateSpace
@@ -73,7 +86,9 @@ class NominalFit(NamedTuple):
     criterion: CriterionResult
     criterion_data: float
     n_reflected: int
+    n_clamped: int
     sk_iterations: int
+    sk_converged: bool
     status: str
 
 
@@ -99,100 +114,240 @@ def _four_block_frf(P: np.ndarray, Cf: np.ndarray) -> np.ndarray:
 
 def _default_grid(P_o: StateSpace, C: StateSpace, n_grid: int) -> np.ndarray:
     poles = np.concatenate([np.linalg.eigvals(mats(s)[0]) for s in (P_o, C) if s.n_states] or [[]])
-    w = _frequency_grid(np.asarray(poles, complex), True, n_grid)
-    return np.unique(np.clip(w, 1e-6, np.pi))
+    w = np.sort(np.clip(_frequency_grid(np.asarray(poles, complex), True, n_grid), 1e-6, np.pi))
+    # merge points closer than 1e-9 rad/sample: nearly repeated poles (identical isolator
+    # modules) would otherwise give a grid point twice or once, and so a different
+    # least-squares weighting, depending on the last bit of their computed eigenvalues
+    return w[np.concatenate([[True], np.diff(w) > 1e-9])]
 
 
-def _sk_fit(P, z, L, R, n, n_iter, tol):
-    """Common-denominator Sanathanan-Koerner fit of ``P ~ B(z^-1) / a(z^-1)``, monic ``a``.
+#: Poles of the Sanathanan-Koerner iterates are kept in ``|z| <= RADIUS_MAX``: a pole on (or,
+#: to rounding, on) the unit circle would make a basis function ``1 / (z - p)`` unbounded on the
+#: grid. ``1 - 1e-8`` is below the damping of any plant these fits are for (the AVIS model's
+#: lightest pole has radius ``1 - 9.3e-5``) and keeps ``|z - p| >= 1e-8`` on the unit circle.
+RADIUS_MAX = 1.0 - 1e-8
 
-    Minimizes ``sum_k ||L_k (a_k P_k - B_k) R_k||_F^2 / |a_prev_k|^2`` (linear in the real
-    coefficients) and iterates on ``a_prev`` [SK63]; roots of ``a`` outside the unit disc are
-    reflected to ``1 / conj(root)`` after every iteration (a stable model of a stable plant).
+
+class _SKFit(NamedTuple):
+    """``N(z) = D + sum_i phi_i(z) R_i`` with the real pole basis ``phi = (zI - A)^-1 b``."""
+
+    A: np.ndarray  # (n, n) real block diagonal: the poles
+    b: np.ndarray  # (n,)
+    R: np.ndarray  # (n, p, q) coefficients
+    D: np.ndarray  # (p, q)
+    error: float  # sum_k ||L_k (P_k - N_k) R_k||_F^2, the linearized weighted error
+    n_reflected: int
+    n_clamped: int
+    iterations: int
+    converged: bool
+    status: str
+
+
+def _pole_basis(poles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Real ``(A, b)``: ``(zI - A)^{-1} b`` spans ``1 / (z - p)`` for the (conjugate-closed) poles.
+
+    A real pole ``p`` is the block ``[p]`` with ``b = 1``; a pair ``p, conj(p)`` the block
+    ``[[Re p, Im p], [-Im p, Re p]]`` with ``b = [2, 0]`` (the real and imaginary parts of
+    ``2 / (z - p)``), so every coefficient of the fit is real.
+    """
+    blocks, bs = [], []
+    for p in poles[poles.imag == 0].real:
+        blocks.append(np.array([[p]]))
+        bs.append([1.0])
+    for p in poles[poles.imag > 0]:
+        blocks.append(np.array([[p.real, p.imag], [-p.imag, p.real]]))
+        bs.append([2.0, 0.0])
+    if not blocks:
+        return np.zeros((0, 0)), np.zeros(0)
+    return scipy.linalg.block_diag(*blocks), np.concatenate(bs)
+
+
+def _basis(A: np.ndarray, b: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """``phi(z_k) = (z_k I - A)^{-1} b`` at every grid point, ``(K, n)``."""
+    n = A.shape[0]
+    if n == 0:
+        return np.zeros((z.size, 0), complex)
+    rhs = np.broadcast_to(b.astype(complex), (z.size, n))[..., None]
+    return np.linalg.solve(z[:, None, None] * np.eye(n) - A, rhs)[..., 0]
+
+
+def _inside(poles: np.ndarray) -> tuple[np.ndarray, int, int]:
+    """Reflect poles outside the unit disc to ``1 / conj(p)``, clamp radii to ``RADIUS_MAX``.
+
+    Reflection keeps ``|a(e^{jw})|`` up to a constant, so it leaves the next iteration's weights
+    unchanged; the clamp moves a pole at most ``1e-8`` radially. Conjugate pairs stay exact.
+    """
+    r = np.abs(poles)
+    out = r > 1.0
+    poles = np.where(out, 1.0 / np.conj(np.where(out, poles, 1.0)), poles)
+    r = np.abs(poles)
+    clamp = r > RADIUS_MAX
+    poles = np.where(clamp, poles * (RADIUS_MAX / np.where(clamp, r, 1.0)), poles)
+    return poles, int(np.sum(out)), int(np.sum(clamp))
+
+
+def _start_poles(w: np.ndarray, n: int) -> np.ndarray:
+    """Lightly damped pairs at log-spaced angles across the grid (one real pole if n is odd)."""
+    beta = np.geomspace(max(np.min(w), 1e-6), np.max(w), max(n // 2, 1))[: n // 2]
+    pairs = np.exp(-beta / 100) * np.exp(1j * beta)
+    real = [np.exp(-np.sqrt(max(np.min(w), 1e-6) * np.max(w)))] * (n % 2)
+    return np.concatenate([np.asarray(real, complex), pairs, np.conj(pairs)])
+
+
+def _real_lstsq(M: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray, float]:
+    """Column-scaled real least squares of the complex system ``M x = rhs`` (``x`` real)."""
+    Mr = np.concatenate([M.real, M.imag])
+    br = np.concatenate([rhs.real, rhs.imag])
+    scale = np.linalg.norm(Mr, axis=0)
+    scale[~(scale > 0)] = 1.0
+    x = scipy.linalg.lstsq(Mr / scale, br, lapack_driver="gelsy", check_finite=False)[0] / scale
+    return x, float(np.sum((Mr @ x - br) ** 2))
+
+
+def _denominator_step(Phi, GP, num_cols, rhs):
+    """``c`` of the next denominator ``a / a_prev = 1 + c^T phi``, relaxed as in [Gus06].
+
+    The relaxed iteration fits ``sigma = d0 + c^T phi`` with ``d0`` free and the normalization
+    ``Re sum_k sigma_k = K`` (one more row) instead of ``d0 = 1``, which converges faster and
+    to a better fit; ``c / d0`` is the monic step. Where the solution has ``|d0| < 1e-8`` the
+    normalization is degenerate and the plain step (``d0 = 1``) is used.
+    """
+    K, n = Phi.shape
+    Phi1 = np.concatenate([np.ones((K, 1)), Phi], axis=1)
+    cols = (Phi1[:, :, None] * GP[:, None, :]).transpose(0, 2, 1).reshape(rhs.size, n + 1)
+    row = np.zeros((1, cols.shape[1] + num_cols.shape[1]))
+    row[0, : n + 1] = np.sum(Phi1, axis=0).real
+    wgt = np.linalg.norm(GP) / K  # the row weighs like one frequency's data
+    M = np.concatenate([np.concatenate([cols, num_cols], axis=1), wgt * row])
+    theta, _ = _real_lstsq(M, np.concatenate([np.zeros(rhs.size), [wgt * K]]))
+    if abs(theta[0]) >= 1e-8:
+        return theta[1 : n + 1] / theta[0]
+    theta, _ = _real_lstsq(np.concatenate([cols[:, 1:], num_cols], axis=1), rhs)
+    return theta[:n]
+
+
+def _sk_fit(P, z, L, R, n, n_iter, tol) -> _SKFit:
+    """Common-denominator Sanathanan-Koerner fit [SK63] of ``P ~ N(z) / a(z)`` in pole form.
+
+    Iteration ``j`` minimizes ``sum_k ||L_k (a_k P_k - N_k) R_k||_F^2 / |a_prev,k|^2`` over the
+    denominator ``a`` (monic, degree ``n``) and the numerator. In the basis ``1 / (z - p_i)``
+    at the poles ``p_i`` of ``a_prev`` (the barycentric form of SK, which is vector fitting
+    [GS99], [HD06]), ``a / a_prev = 1 + sum_i c_i phi_i(z)`` and ``N / a_prev`` are linear in
+    the real unknowns, and the weight ``1 / |a_prev|`` is never evaluated. (The monomial form
+    ``1 + sum_j alpha_j z^-j`` with roots clustered near ``z = 1``, as a wide log grid gives,
+    lost every digit to cancellation: ``|a_prev|`` came out as rounding noise or exactly 0, and
+    the outcome depended on the CPU.) The denominator step is relaxed [Gus06]
+    (:func:`_denominator_step`). The zeros of ``1 + c^T (zI - A)^{-1} b`` are the eigenvalues
+    of ``A - b c^T``, the next poles, reflected into the unit disc and clamped to
+    ``RADIUS_MAX`` (:func:`_inside`). The poles of every iterate get their least-squares
+    numerator and the iterate with the smallest weighted error is returned (SK is not a
+    descent method); a step whose solve or eigenvalues are not finite is rejected, the
+    iteration stops and ``status`` says so.
     """
     K, p, q = P.shape
     # vec(L X R) = (R^T kron L) vec(X), vec column-major
     G = np.einsum("kji,kab->kiajb", R, L).reshape(K, -1, p * q)  # (K, m*m, p*q)
     vecP = np.swapaxes(P, 1, 2).reshape(K, p * q)
     GP = np.einsum("krl,kl->kr", G, vecP)  # (K, m*m)
-    zi = z[:, None] ** -np.arange(n + 1)[None, :]  # (K, n+1): z^{-j}
-    alpha = np.zeros(n)
-    n_reflected = 0
-    it = 0
-    for _ in range(n_iter):
-        it += 1
-        a_prev = 1.0 + zi[:, 1:] @ alpha
-        s = 1.0 / np.abs(a_prev)
-        cols_a = (zi[:, 1:, None] * GP[:, None, :]) * s[:, None, None]  # (K, n, m*m)
-        cols_b = -(zi[:, :, None, None] * G[:, None, :, :]) * s[:, None, None, None]
-        cols_b = np.swapaxes(cols_b.reshape(K, (n + 1), -1, p * q), 2, 3)  # (K, n+1, pq, mm)
-        M = np.concatenate([cols_a, cols_b.reshape(K, (n + 1) * p * q, -1)], axis=1)
-        M = np.swapaxes(M, 1, 2).reshape(-1, n + (n + 1) * p * q)
-        rhs = -(GP * s[:, None]).reshape(-1)
-        Mr = np.concatenate([M.real, M.imag])
-        br = np.concatenate([rhs.real, rhs.imag])
-        # column scaling: the monomials are orthogonal on the circle, the weights are not
-        scale = np.linalg.norm(Mr, axis=0)
-        scale[scale == 0] = 1.0
-        theta = (
-            scipy.linalg.lstsq(Mr / scale, br, lapack_driver="gelsy", check_finite=False)[0] / scale
-        )
-        new = theta[:n]
-        roots = np.roots(np.concatenate([[1.0], new])) if n else np.zeros(0)
-        out = np.abs(roots) >= 1.0
-        if np.any(out):
-            n_reflected += int(np.sum(out))
-            roots = np.where(out, 1.0 / np.conj(roots), roots)
-            new = np.real(np.poly(roots))[1:]
-        change = np.linalg.norm(new - alpha) / max(np.linalg.norm(new), 1e-300)
-        alpha = new
-        if change < tol:
+    rhs = -GP.reshape(-1)
+
+    def numerator_columns(Phi):  # -Psi_kj G_k for Psi = [1, Phi]: (K m*m, (n + 1) p q)
+        Psi = np.concatenate([np.ones((K, 1)), Phi], axis=1)
+        cols = -(Psi[:, :, None, None] * G[:, None, :, :])  # (K, n + 1, mm, pq)
+        return np.swapaxes(cols, 1, 2).reshape(rhs.size, -1)
+
+    poles, n_reflected, n_clamped = _inside(_start_poles(np.angle(z), n))
+    best, status, converged, it = None, "ok", n == 0, 0
+    while True:
+        A, b = _pole_basis(poles)
+        Phi = _basis(A, b, z)
+        theta, err = _real_lstsq(numerator_columns(Phi), rhs)
+        if not np.all(np.isfinite(theta)):
+            status = f"Sanathanan-Koerner iteration {it}: non-finite numerator, step rejected"
             break
-    # final numerator with the denominator fixed: linear least squares in beta only
-    a = 1.0 + zi[:, 1:] @ alpha
-    cols_b = (zi[:, :, None, None] * G[:, None, :, :]) / a[:, None, None, None]
-    cols_b = np.swapaxes(cols_b, 2, 3).reshape(K, (n + 1) * p * q, -1)
-    Mb = np.swapaxes(cols_b, 1, 2).reshape(-1, (n + 1) * p * q)
-    rhs = GP.reshape(-1)
-    Mr = np.concatenate([Mb.real, Mb.imag])
-    br = np.concatenate([rhs.real, rhs.imag])
-    scale = np.linalg.norm(Mr, axis=0)
-    scale[scale == 0] = 1.0
-    beta = (
-        scipy.linalg.lstsq(Mr / scale, br, lapack_driver="gelsy", check_finite=False)[0] / scale
-    ).reshape(n + 1, q, p)
-    beta = np.swapaxes(beta, 1, 2)  # (n+1, p, q): vec was column-major
-    return alpha, beta, n_reflected, it
+        if best is None or err < best.error:
+            coef = np.swapaxes(theta.reshape(n + 1, q, p), 1, 2)  # vec was column-major
+            best = _SKFit(A, b, coef[1:], coef[0], err, 0, 0, it, False, "ok")
+        if converged or it == n_iter:
+            break
+        it += 1
+        c = _denominator_step(Phi, GP, numerator_columns(Phi), rhs)
+        try:
+            new = np.linalg.eigvals(A - np.outer(b, c)) if np.all(np.isfinite(c)) else None
+        except np.linalg.LinAlgError:
+            new = None
+        if new is None or not np.all(np.isfinite(new)):
+            status = f"Sanathanan-Koerner iteration {it}: non-finite denominator, step rejected"
+            break
+        # the relative change of the denominator on the grid: |a / a_prev - 1| = |c^T phi|
+        converged = float(np.max(np.abs(Phi @ c))) < tol
+        poles, nr, nc = _inside(new)  # LAPACK returns exact conjugate pairs of a real matrix
+        n_reflected, n_clamped = n_reflected + nr, n_clamped + nc
+    if best is None:
+        raise SolverError(f"the Sanathanan-Koerner fit failed: {status}")
+    return best._replace(n_reflected=n_reflected, n_clamped=n_clamped, iterations=it,
+                         converged=converged, status=status)  # fmt: skip
 
 
-def _common_denominator_ss(alpha, beta, dt) -> StateSpace:
-    """Block controllable-canonical realization of ``sum_j beta_j z^-j / (1 + sum_j alpha_j z^-j)``."""
-    n = alpha.size
-    _, p, q = beta.shape
-    if p < q:  # realize the transpose with fewer inputs, then transpose back
-        T = _common_denominator_ss(alpha, np.swapaxes(beta, 1, 2), dt)
-        A, B, C, D = mats(T)
-        return ss(A.T, C.T, B.T, D.T, dt)
-    D = beta[0]
+def _pole_form_ss(fit: _SKFit, dt) -> StateSpace:
+    """``D + sum_i phi_i(z) R_i`` as ``(A kron I_q, b kron I_q, [R_1 ... R_n], D)``.
+
+    ``(zI - A kron I_q)^{-1} (b kron I_q) = phi(z) kron I_q``; for ``p < q`` the transpose is
+    realized (``n p`` states instead of ``n q``) and transposed back.
+    """
+    n = fit.A.shape[0]
+    p, q = fit.D.shape
     if n == 0:
-        return ss(np.zeros((0, 0)), np.zeros((0, q)), np.zeros((p, 0)), D, dt)
-    A = np.zeros((n * q, n * q))
-    A[:q] = np.kron(-alpha[None, :], np.eye(q))
-    A[q:, :-q] = np.eye((n - 1) * q)
-    B = np.zeros((n * q, q))
-    B[:q] = np.eye(q)
-    C = np.hstack([beta[j] - alpha[j - 1] * beta[0] for j in range(1, n + 1)])
-    return ss(A, B, C, D, dt)
+        return ss(np.zeros((0, 0)), np.zeros((0, q)), np.zeros((p, 0)), fit.D, dt)
+    if p < q:
+        A, B, C, D = mats(_pole_form_ss(fit._replace(R=np.swapaxes(fit.R, 1, 2), D=fit.D.T), dt))
+        return ss(A.T, C.T, B.T, D.T, dt)
+    A = np.kron(fit.A, np.eye(q))
+    B = np.kron(fit.b[:, None], np.eye(q))
+    return ss(A, B, np.hstack(list(fit.R)), fit.D, dt)
 
 
-def _balanced_truncation(sys: StateSpace, order: int) -> StateSpace:
-    """SLICOT AB09AD (discrete, square-root balance & truncate) of a stable system."""
+def balanced_truncation(sys, order: int) -> StateSpace:
+    """Balanced truncation of a stable discrete-time system (SLICOT AB09AD, square-root method).
+
+    Parameters
+    ----------
+    sys : a stable discrete-time system (anything :func:`jaxhinf.as_statespace` takes).
+    order : the largest state dimension of the result; fewer states are kept where the
+        Hankel singular values beyond them are zero to machine precision.
+
+    Returns
+    -------
+    StateSpace
+        The truncated system (``sys`` itself when it has at most ``order`` states); its
+        H-infinity error is at most twice the sum of the discarded Hankel singular values.
+
+    Raises
+    ------
+    UnstableSystemError
+        If ``sys`` has a pole on or outside the unit circle.
+    SolverError
+        If AB09AD fails.
+
+    Examples
+    --------
+    >>> import numpy as np, jaxhinf as jh, jaxhinf.robust as rb
+    >>> A = np.diag([0.9, 0.5, -0.2])
+    >>> G = jh.StateSpace(A, np.ones((3, 1)), np.array([[1.0, 1e-9, 1e-9]]), np.zeros((1, 1)))
+    >>> rb.balanced_truncation(G, 1).n_states
+    1
+    """
     from slycot import ab09ad
 
+    sys = check_system("sys", sys)
+    if not isinstance(order, int | np.integer) or isinstance(order, bool) or order < 0:
+        raise ValueError(f"order must be an integer >= 0, got {order!r}")
     A, B, C, D = mats(sys)
     n, m, p = A.shape[0], B.shape[1], C.shape[0]
     if n <= order:
         return sys
+    if np.max(np.abs(np.linalg.eigvals(A))) >= 1.0:
+        raise UnstableSystemError("sys must be stable for balanced truncation")
     try:
         nr, Ar, Br, Cr, _ = ab09ad("D", "B", "N", n, m, p, A, B, C, nr=order, tol=0.0)[:5]
     except Exception as err:  # slycot raises its own SlycotArithmeticError/ValueError types
@@ -312,13 +467,16 @@ def control_relevant_fit(
 
     Notes
     -----
-    Step 1 [SK63]: ``P^ = B(z^-1)/a(z^-1)``, ``a`` monic of degree ``order``, ``B`` a real
+    Step 1 [SK63]: ``P^ = B(z)/a(z)``, ``a`` monic of degree ``order``, ``B`` a real
     ``p x q`` matrix polynomial of the same degree, fitted with the first-order
     control-relevant weights ``L = W [S_o; -C S_o]`` and ``R = S_i [C, I] V`` computed from the
     data (the linearization of ``T(P, C)`` around ``P_o``, [Sch92]): the iteration minimizes
-    ``sum_k ||L_k (a_k P_k - B_k) R_k||_F^2 / |a_prev,k|^2``. Denominator roots on or outside
-    the unit circle are reflected (``z -> 1/conj(z)``, same magnitude response up to a
-    scalar all-pass) and counted in ``n_reflected``. A common-denominator model of degree
+    ``sum_k ||L_k (a_k P_k - B_k) R_k||_F^2 / |a_prev,k|^2``, solved in the partial-fraction
+    basis at the previous roots (vector fitting [GS99, HD06]), never dividing by ``a_prev``.
+    Denominator roots outside the unit circle are reflected (``z -> 1/conj(z)``, same
+    magnitude response up to a scalar all-pass) and counted in ``n_reflected``; roots on or
+    within ``1e-8`` of it are moved to radius ``1 - 1e-8`` (``n_clamped``); a step with a
+    non-finite solution is rejected (``status``). A common-denominator model of degree
     ``n`` has McMillan degree up to ``n min(p, q)``; step 2 realizes it and reduces it to
     ``order`` states by balanced truncation (SLICOT AB09AD, which also removes
     non-minimal states). Step 3 minimizes the exact weighted error
@@ -391,14 +549,15 @@ def control_relevant_fit(
     R = Si @ np.concatenate([Cf, np.broadcast_to(np.eye(q), (K, q, q))], axis=2) @ Vf
 
     # steps 1-2: Sanathanan-Koerner, realization, balanced truncation to `order`
-    alpha, beta, n_reflected, n_sk = _sk_fit(P_frf, z, L, R, order, n_iter, tol)
-    P0 = _balanced_truncation(_common_denominator_ss(alpha, beta, dt), order)
+    sk = _sk_fit(P_frf, z, L, R, order, n_iter, tol)
+    P0 = balanced_truncation(_pole_form_ss(sk, dt), order)
 
     def max_err(P_hat):
         return _sigma(_weighted_error(_fr(P_hat, z), Cf, Wf, Vf, T_o))
 
     e0 = max_err(P0)
-    best, best_e, status = P0, e0, "ok"
+    best, best_e = P0, e0
+    notes = [] if sk.status == "ok" else [sk.status]
     if (
         refine
         and P0.n_states + p * q > 0
@@ -407,7 +566,8 @@ def control_relevant_fit(
         try:
             par = _Modal(P0)
         except SolverError as err:
-            par, status = None, f"refinement skipped: {err}"
+            par = None
+            notes.append(f"refinement skipped: {err}")
         if par is not None:
             zI = z[:, None, None]
 
@@ -419,11 +579,15 @@ def control_relevant_fit(
 
             weights = np.ones(K) / K
             theta = par.theta0
-            for _ in range(n_lawson + 1):
-                sol = scipy.optimize.least_squares(
-                    residual, theta, args=(weights,), method="lm", x_scale="jac",
-                    max_nfev=max_nfev * (theta.size + 1), xtol=1e-12, ftol=1e-12, gtol=1e-12,
-                )  # fmt: skip
+            for rnd in range(n_lawson + 1):
+                try:
+                    sol = scipy.optimize.least_squares(
+                        residual, theta, args=(weights,), method="lm", x_scale="jac",
+                        max_nfev=max_nfev * (theta.size + 1), xtol=1e-12, ftol=1e-12, gtol=1e-12,
+                    )  # fmt: skip
+                except (ValueError, np.linalg.LinAlgError) as err:  # non-finite residuals
+                    notes.append(f"refinement stopped in round {rnd + 1}: {err}")
+                    break
                 theta = sol.x
                 cand = ss(*par.unpack(theta), dt)
                 e = max_err(cand)
@@ -436,7 +600,7 @@ def control_relevant_fit(
                 weights = np.maximum(weights / np.sum(weights), 1e-8 / K)
     J = criterion(best, C, W, V)
     if not J.stable:
-        status = "C does not stabilize the fitted model (J(P_hat, C) = inf)"
+        notes.append("C does not stabilize the fitted model (J(P_hat, C) = inf)")
     return NominalFit(
         P_hat=best,
         order=best.n_states,
@@ -446,7 +610,9 @@ def control_relevant_fit(
         error_per_frequency=best_e,
         criterion=J,
         criterion_data=float(np.max(_sigma(Wf @ T_o @ Vf))),
-        n_reflected=n_reflected,
-        sk_iterations=n_sk,
-        status=status,
+        n_reflected=sk.n_reflected,
+        n_clamped=sk.n_clamped,
+        sk_iterations=sk.iterations,
+        sk_converged=sk.converged,
+        status="; ".join(notes) or "ok",
     )
