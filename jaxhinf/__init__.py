@@ -33,8 +33,11 @@ from . import plants as plants
 from . import robust as robust
 from . import tuning as tuning
 from ._errors import IllPosedError as IllPosedError
+from ._errors import InputError as InputError
+from ._errors import InputTypeError as InputTypeError
 from ._errors import JaxhinfError as JaxhinfError
 from ._errors import NonFiniteError as NonFiniteError
+from ._errors import NumericalError as NumericalError
 from ._errors import SampleTimeError as SampleTimeError
 from ._errors import ShapeError as ShapeError
 from ._errors import SolverError as SolverError

@@ -22,6 +22,7 @@ import time
 import jax
 import numpy as np
 
+from ._errors import InputError, stage
 from ._freqresp import freqresp
 from ._hinf import hinf_norm
 from ._interconnect import append, series
@@ -62,20 +63,24 @@ def nominal_model(P_o, C, W, V, order=8, fit="control_relevant"):
         from .robust import balanced_truncation
 
         return balanced_truncation(P_o, order), f"balanced truncation (AB09AD), order {order}", "ok"
-    raise ValueError(f"fit must be 'control_relevant' or 'balanced', got {fit!r}")
+    raise InputError(f"fit must be 'control_relevant' or 'balanced', got {fit!r}")
 
 
 def setup(order=8, fit="control_relevant", params=None):
     """Everything model-based of the study (no data yet); ``params`` as for ``plants.avis``."""
     from . import plants, robust
 
-    P_o = plants.avis(params, output="zphi")
-    C = plants.avis_controller("zphi")
-    W, V = weights(C, P_o.dt)
-    P_hat, fit, fit_status = nominal_model(P_o, C, W, V, order, fit)
-    model_set = robust.dual_youla(P_hat, C, W, V)
-    delta = model_set.delta_from_plant(P_o)
-    truth = hinf_norm(delta)
+    with stage("the AVIS model P_o and C_exp"):
+        P_o = plants.avis(params, output="zphi")
+        C = plants.avis_controller("zphi")
+        W, V = weights(C, P_o.dt)
+    with stage("nominal model P^ (25)"):
+        P_hat, fit, fit_status = nominal_model(P_o, C, W, V, order, fit)
+    with stage("dual-Youla set (27) and Delta_o (29)"):
+        model_set = robust.dual_youla(P_hat, C, W, V)
+        delta = model_set.delta_from_plant(P_o)
+    with stage("||Delta_o||_inf by SLICOT AB13DD"):
+        truth = hinf_norm(delta)
     return {
         "P_o": P_o, "C": C, "W": W, "V": V, "P_hat": P_hat, "fit": fit,
         "fit_status": fit_status, "model_set": model_set,
@@ -125,6 +130,8 @@ def run_study(
     dt = s["P_o"].dt
     gamma = float(s["truth"].gamma)
     log(f"P_o: {s['P_o'].n_states} states; P^: {s['fit']}; Delta_o: {s['delta'].n_states} states")
+    if s["fit_status"] != "ok":
+        log(f"note: the nominal fit reports: {s['fit_status']}")
     log(f"||Delta_o||_inf = {gamma:.6g} at {float(s['truth'].frequency_hz):.2f} Hz (SLICOT AB13DD)")
     log(f"J(P_o, C^exp) = {s['J_true']:.4g}, J(P^, C^exp) = {s['J_nominal']:.4g}, bound (28): "
         f"{s['J_nominal'] + gamma:.4g}")  # fmt: skip
@@ -140,13 +147,14 @@ def run_study(
 
     # FRF grid: periodic orthogonal multisine through Procedure 4, H1 over periods
     t = time.perf_counter()
-    exp = _experiment(s, noise_std, seed + 1)
-    ms = multisine(n_ms, np.arange(1, n_ms // 2), n_inputs=2, n_periods=periods,
-                   key=jax.random.key(seed + 2))  # fmt: skip
-    y = exp(ms.u)  # (2 experiments, 2, periods n_ms)
-    U = dft(split_periods(ms.u, periods)[:, 1:], ms.bins)
-    Y = dft(split_periods(y, periods)[:, 1:], ms.bins)
-    frf = h1(U, Y)
+    with stage("FRF grid (multisine through Procedure 4, H1)"):
+        exp = _experiment(s, noise_std, seed + 1)
+        ms = multisine(n_ms, np.arange(1, n_ms // 2), n_inputs=2, n_periods=periods,
+                       key=jax.random.key(seed + 2))  # fmt: skip
+        y = exp(ms.u)  # (2 experiments, 2, periods n_ms)
+        U = dft(split_periods(ms.u, periods)[:, 1:], ms.bins)
+        Y = dft(split_periods(y, periods)[:, 1:], ms.bins)
+        frf = h1(U, Y)
     grid = np.linalg.svd(np.asarray(frf.frf), compute_uv=False)[..., 0]  # sigma_max per line
     k = int(np.argmax(grid))
     f_grid = ms.bins[k] / (n_ms * dt)
@@ -159,8 +167,9 @@ def run_study(
     # local rational models of the same data (one period) and the certified peak
     t = time.perf_counter()
     w = 2 * np.pi * ms.bins / n_ms
-    models = lrm(U[:, 1], Y[:, 1], 8, (2, 2, 2), frequency=w, dt=dt)
-    est = hinf_from_local_models(models, method="lmi" if lmi else "fast")
+    with stage("local rational models and the KYP peak (5)"):
+        models = lrm(U[:, 1], Y[:, 1], 8, (2, 2, 2), frequency=w, dt=dt)
+        est = hinf_from_local_models(models, method="lmi" if lmi else "fast")
     rows.append({"method": "LRM (N_W 8, orders 2/2/2, one period) + KYP peak (5)",
                  "estimate": float(est.gamma), "error": float(est.gamma) / gamma - 1,
                  "experiments": n_exp_ms, "samples": n_exp_ms * 2 * n_ms,
@@ -171,9 +180,10 @@ def run_study(
     runs = {}
     for method in ("paper", "lanczos"):
         t = time.perf_counter()
-        exp = _experiment(s, noise_std, seed + 3)
-        res = power_iteration(exp, u0, n_iter=n_iter, method=method, n_outputs=2, dt=dt,
-                              throw=False)  # fmt: skip
+        with stage(f"Procedure 2 ({method}) through Procedure 4"):
+            exp = _experiment(s, noise_std, seed + 3)
+            res = power_iteration(exp, u0, n_iter=n_iter, method=method, n_outputs=2, dt=dt,
+                                  throw=False)  # fmt: skip
         runs[method] = res
         rows.append({"method": f"Procedure 2 ({method}), {n_iter} iterations, N = {N}",
                      "estimate": float(res.gamma), "error": float(res.gamma) / gamma - 1,
@@ -209,24 +219,28 @@ def table_one(r, n_samples, log=print, rp_options=None):
     ms, gamma = s["model_set"], r["gamma"]
     deltas = _robust().random_delta(gamma, 2, 2, s["P_o"].dt, n_samples, seed=1)
     rows = []
-    wc = ms.worst_case(gamma, n_samples=n_samples, seed=1)
+    with stage("Table I: worst case of C_exp"):
+        wc = ms.worst_case(gamma, n_samples=n_samples, seed=1)
     rows.append({"controller": "C_exp", "J_nominal": wc.nominal, "J_wc_sampled": wc.sampled,
                  "J_wc_bound": wc.lft_bound, "J_true": s["J_true"], "destabilized": 0})  # fmt: skip
     controllers = {}
     t = time.perf_counter()
-    controllers["C_NP"] = _robust().hinf_synthesis(s["P_hat"], s["W"], s["V"]).controller
+    with stage("Table I: C_NP by H-infinity synthesis"):
+        controllers["C_NP"] = _robust().hinf_synthesis(s["P_hat"], s["W"], s["V"]).controller
     log(f"C_NP: H-infinity synthesis for P^ in {time.perf_counter() - t:.1f} s")
     t = time.perf_counter()
     rp = {"n_iter": 3, **(rp_options or {})}
-    controllers["C_RP"] = _robust().robust_synthesis(ms, gamma, **rp).controller
+    with stage("Table I: C_RP by D-K iterations"):
+        controllers["C_RP"] = _robust().robust_synthesis(ms, gamma, **rp).controller
     log(f"C_RP: robust synthesis in {time.perf_counter() - t:.1f} s")
     for name, C in controllers.items():
-        nominal = _robust().criterion(s["P_hat"], C, s["W"], s["V"]).value
-        true = _robust().criterion(s["P_o"], C, s["W"], s["V"]).value
-        sampled, unstable = worst_case(ms, C, gamma, deltas)
-        # the upper side: the D-scaled skewed-mu bound on a grid (inf: not robustly stable)
-        grid = rp.get("n_grid", 200)
-        bound = _robust().worst_case_performance(ms, C, gamma, n_samples=1, n_grid=grid)
+        with stage(f"Table I: J and J_WC of {name}"):
+            nominal = _robust().criterion(s["P_hat"], C, s["W"], s["V"]).value
+            true = _robust().criterion(s["P_o"], C, s["W"], s["V"]).value
+            sampled, unstable = worst_case(ms, C, gamma, deltas)
+            # the upper side: the D-scaled skewed-mu bound on a grid (inf: not robustly stable)
+            grid = rp.get("n_grid", 200)
+            bound = _robust().worst_case_performance(ms, C, gamma, n_samples=1, n_grid=grid)
         rows.append({"controller": name, "J_nominal": float(nominal), "J_wc_sampled": sampled,
                      "J_wc_bound": float(bound.mu_bound), "J_true": float(true),
                      "destabilized": unstable})  # fmt: skip
@@ -331,7 +345,8 @@ def report_markdown(r, t1, n_samples) -> str:
     lines = [
         "# AVIS uncertainty modelling (Oomen et al. 2014) on the jaxhinf AVIS model", "",
         f"- true plant: `jaxhinf.plants.avis(output='zphi')`, {s['P_o'].n_states} states; "
-        f"nominal model: {s['fit']}; Delta_o (29): {s['delta'].n_states} states",
+        f"nominal model: {s['fit']} (status: {s['fit_status']}); Delta_o (29): "
+        f"{s['delta'].n_states} states",
         f"- ||Delta_o||_inf = {r['gamma']:.6g} at {float(s['truth'].frequency_hz):.2f} Hz "
         "(SLICOT AB13DD); the paper's set-up: FRF peak 1.95 at 296 Hz, power iterations 1.997",
         f"- J(P_o, C_exp) = {s['J_true']:.4g} <= J(P^, C_exp) + gamma = "
@@ -364,7 +379,8 @@ def write_report(r, out, n_samples=100, log=print, rp_options=None) -> dict:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t1 = table_one(r, n_samples, log=log, rp_options=rp_options)
-    figures(r, out)
+    with stage("figures"):
+        figures(r, out)
     text = report_markdown(r, t1, n_samples)
     (out / "avis.md").write_text(text)
     s = r["setup"]

@@ -6,7 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._errors import NonFiniteError, ShapeError
+from ._errors import InputError, NonFiniteError, ShapeError
 
 
 def is_concrete(x) -> bool:
@@ -45,11 +45,11 @@ def check_ndim(name: str, x, ndim: int, what: str) -> None:
 
 def check_positive_int(name: str, value, minimum: int = 1) -> int:
     if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+        raise InputError(f"{name} must be an integer >= {minimum}, got {value!r}")
     return int(value)
 
 
 def check_choice(name: str, value, choices) -> str:
     if value not in choices:
-        raise ValueError(f"{name} must be one of {sorted(choices)}, got {value!r}")
+        raise InputError(f"{name} must be one of {sorted(choices)}, got {value!r}")
     return value

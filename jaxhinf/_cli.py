@@ -15,9 +15,12 @@ Errors
 A user mistake is reported as one line ``jaxhinf <name>: error: <message>`` on stderr with exit
 status 2, both by the parser (unknown options, bad option values: raise
 ``argparse.ArgumentTypeError`` in a ``type=`` function) and while running: ``run_<name>`` lets
-``ValueError``, ``TypeError``, :class:`jaxhinf.JaxhinfError` (what the library raises at its
-boundary for bad input) and ``OSError`` propagate, and :func:`main` turns them into that line.
-Any other exception is a bug and keeps its traceback.
+:class:`jaxhinf.InputError` (what the library and the commands raise when an argument or a file
+is not what was expected) and ``OSError`` (a file that cannot be opened or written) propagate,
+and :func:`main` turns them into that line. Anything else, a :class:`jaxhinf.NumericalError`
+or any other exception, is an internal failure: one line that names the stage (the innermost
+``with jaxhinf._errors.stage(...)`` it was raised in) and the reason, the versions for a bug
+report, a pointer to ``--debug`` (which shows the traceback), and exit status 1.
 """
 
 from __future__ import annotations
@@ -31,10 +34,10 @@ from pathlib import Path
 
 from ._cli_estimate import add_estimate, run_estimate
 from ._cli_montecarlo import add_avis, add_montecarlo, run_avis, run_montecarlo
-from ._errors import JaxhinfError
+from ._errors import InputError, stage_of
 
 
-class UsageError(ValueError):
+class UsageError(InputError):
     """A command-line request that cannot be carried out as given."""
 
 
@@ -166,6 +169,9 @@ def build_parser() -> argparse.ArgumentParser:
         p = add(sub)
         if not (isinstance(p, argparse.ArgumentParser) and p.prog.endswith(f" {name}")):
             raise RuntimeError(f"add function of {name!r} must return the subparser {name!r}")
+        p.add_argument(
+            "--debug", action="store_true", help="show the traceback of any error (for reports)"
+        )
         p.set_defaults(_run=run, _parser=p)
     return parser
 
@@ -173,11 +179,27 @@ def build_parser() -> argparse.ArgumentParser:
 def _message(err: BaseException) -> str:
     if isinstance(err, OSError) and err.filename is not None:
         return f"{err.filename}: {err.strerror or err}"
-    return str(err) or type(err).__name__
+    return " ".join(str(err).split()) or type(err).__name__
+
+
+def _versions() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    from . import __version__
+
+    parts = [f"jaxhinf {__version__}", f"python {sys.version.split()[0]}"]
+    for name in ("jax", "numpy", "scipy", "control", "slycot", "cvxpy", "clarabel"):
+        try:
+            parts.append(f"{name} {version(name)}")
+        except PackageNotFoundError:
+            parts.append(f"{name} missing")
+    return ", ".join(parts)
 
 
 def main(argv=None) -> int:
-    """Run the command line; returns the exit status (0 success, 2 user mistake).
+    """Run the command line; returns the exit status.
+
+    0 success, 2 a user mistake (a bad option, argument or file), 1 an internal failure.
 
     Parameters
     ----------
@@ -193,7 +215,23 @@ def main(argv=None) -> int:
         return stop.code if isinstance(stop.code, int) else int(stop.code is not None)
     try:
         return args._run(args)
-    except (JaxhinfError, ValueError, TypeError, OSError) as err:
-        # the library's verdict on its input (it raises these at its boundary), or a file
+    except (InputError, OSError) as err:
+        if args.debug:
+            raise
+        # the verdict of an argument or file check: the user's to fix
         print(f"jaxhinf {args.command}: error: {_message(err)}", file=sys.stderr)
         return 2
+    except Exception as err:
+        if args.debug:
+            raise
+        where = stage_of(err)
+        print(
+            f"jaxhinf {args.command}: internal failure"
+            + (f" in stage '{where}'" if where else "")
+            + f": {type(err).__name__}: {_message(err)}\n"
+            f"  This is not a mistake in your input; please report it with this message and "
+            f"the versions ({_versions()}).\n"
+            f"  Run 'jaxhinf {args.command} ... --debug' for the traceback.",
+            file=sys.stderr,
+        )
+        return 1

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ._data_io import FORMATS, DataError, load_io_data
+from ._errors import InputError
 
 
 def _int_list(text: str) -> tuple[int, ...]:
@@ -277,7 +278,7 @@ def estimate(args) -> tuple[dict, object, object]:
             models = jh.lpm(
                 U, Y, args.window, orders[0], transient_order=orders[1], frequency=w, dt=d.dt
             )
-    except ValueError as err:  # name the command-line knobs, not the library's arguments
+    except InputError as err:  # name the command-line knobs, not the library's arguments
         raise DataError(f"the local {args.method} models cannot be fitted: {err}") from err
     t_peak = time.perf_counter()
     est = jh.hinf_from_local_models(models, method=args.peak)

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from ._cli_estimate import _positive_int
+from ._errors import InputError
 
 
 def add_montecarlo(subparsers):
@@ -110,7 +111,13 @@ def add_avis(subparsers):
         default=100,
         help="boundary Delta sampled for J_WC in Table I (default 100)",
     )
-    p.add_argument("--out", help="directory for the report (avis.md, avis.json, Table I, figures)")
+    p.add_argument(
+        "--out",
+        default="avis-report",
+        help="directory for the report: avis.md, avis.json (Table I) and the figures "
+        "(default: ./avis-report)",
+    )
+    p.add_argument("--no-report", action="store_true", help="print the table only, write nothing")
     return p
 
 
@@ -118,7 +125,12 @@ def run_avis(args) -> int:
     from ._avis_study import run_study, write_report
 
     if not args.snr > 0:
-        raise ValueError(f"--snr must be > 0, got {args.snr}")
+        raise InputError(f"--snr must be > 0, got {args.snr}")
+    out = None if args.no_report else Path(args.out)
+    if out is not None:
+        if out.exists() and not out.is_dir():
+            raise InputError(f"--out {out}: exists and is not a directory")
+        print(f"jaxhinf avis: the report goes to {out.resolve()}", flush=True)
     quick = dict(N=1024, n_iter=10, n_ms=512, periods=3) if args.quick else {}
     opts = {**dict(N=4096, n_iter=40, n_ms=2048, periods=4), **quick}
     if args.N:
@@ -135,9 +147,11 @@ def run_avis(args) -> int:
               f"{'' if f is None else f'{f:.2f}'} | {row['experiments']} | {row['samples']} | "
               f"{row['seconds']:.1f} |")  # fmt: skip
     print(f"total {r['seconds']:.1f} s")
-    if args.out:
-        doc = write_report(r, args.out, n_samples=args.samples, rp_options=dict(n_iter=1, n_grid=80, n_samples=10) if args.quick else None,
-                           log=lambda m: print(m, flush=True))  # fmt: skip
-        print("\n" + doc["markdown"].split("## Table I", 1)[1])
-        print(f"wrote {args.out}/avis.md, avis.json and figures (Figs. 4, 10-13)")
+    if out is None:
+        return 0
+    rp = dict(n_iter=1, n_grid=80, n_samples=10) if args.quick else None
+    doc = write_report(r, out, n_samples=args.samples, rp_options=rp,
+                       log=lambda m: print(m, flush=True))  # fmt: skip
+    print("\n" + doc["markdown"].split("## Table I", 1)[1])
+    print(f"wrote {out}/avis.md, avis.json and figures (Figs. 4, 10-13)")
     return 0

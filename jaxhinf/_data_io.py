@@ -23,12 +23,12 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ._errors import JaxhinfError, ShapeError
+from ._errors import InputError, ShapeError
 
 FORMATS = (".npz", ".mat", ".csv")
 
 
-class DataError(JaxhinfError, ValueError):
+class DataError(InputError):
     """A data file cannot be read, or lacks what was asked of it."""
 
 

@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._checks import check_finite, check_positive_int
-from ._errors import ShapeError
+from ._errors import InputError, InputTypeError, ShapeError
 from ._lifted import simulate
 from ._system import StateSpace, as_statespace
 
@@ -131,7 +131,7 @@ class Experiment:
         N = check_positive_int("N", N)
         p = sys.n_outputs
         if noise_std is not None and snr is not None:
-            raise ValueError("give either noise_std or snr, not both")
+            raise InputError("give either noise_std or snr, not both")
 
         def per_output(name, value):
             shape = np.shape(value)
@@ -140,7 +140,7 @@ class Experiment:
             arr = jnp.broadcast_to(jnp.asarray(value, sys.A.dtype), (p,))
             check_finite(name, arr)
             if bool(jnp.any(arr < 0)):
-                raise ValueError(f"{name} must be >= 0, got {value!r}")
+                raise InputError(f"{name} must be >= 0, got {value!r}")
             return arr
 
         if noise_std is not None:
@@ -151,7 +151,7 @@ class Experiment:
         if snr is not None:
             snr = per_output("snr", snr)
             if bool(jnp.any(snr == 0)):
-                raise ValueError(f"snr must be > 0, got {snr!r}")
+                raise InputError(f"snr must be > 0, got {snr!r}")
         if noise_filter is not None:
             noise_filter = as_statespace(noise_filter)
             if noise_filter.shape != (p, p) or noise_filter.dt is None:
@@ -160,9 +160,9 @@ class Experiment:
                     f"got shape {noise_filter.shape}, dt={noise_filter.dt}"
                 )
             if noise_std is None and snr is None:
-                raise ValueError("noise_filter needs noise_std or snr to set the noise level")
+                raise InputError("noise_filter needs noise_std or snr to set the noise level")
         if (noise_std is not None or snr is not None) and key is None:
-            raise ValueError("a noisy experiment needs an explicit key (jax.random.PRNGKey)")
+            raise InputError("a noisy experiment needs an explicit key (jax.random.PRNGKey)")
         if x0 is not None:
             x0 = jnp.asarray(x0, sys.A.dtype)
             if x0.shape != (sys.n_states,):
@@ -171,7 +171,7 @@ class Experiment:
         burn_in = N if burn_in is None else check_positive_int("burn_in", burn_in, minimum=0)
         noise_dtype = jnp.dtype(noise_dtype)
         if not jnp.issubdtype(noise_dtype, jnp.floating):
-            raise TypeError(f"noise_dtype must be a floating dtype, got {noise_dtype}")
+            raise InputTypeError(f"noise_dtype must be a floating dtype, got {noise_dtype}")
         return cls(sys, N, noise_std, snr, noise_filter, key, x0, burn_in, noise_dtype.name)
 
     def noise(self, key: jax.Array, y_clean: jax.Array) -> jax.Array:

@@ -8,6 +8,7 @@ import numpy as np
 
 from . import kernels
 from ._checks import check_choice
+from ._errors import InputError
 from ._system import StateSpace, as_statespace
 
 _UNITS = ("rad/sample", "rad/s", "Hz")
@@ -21,7 +22,7 @@ def _to_native(sys: StateSpace, w, unit: str | None) -> jax.Array:
     check_choice("unit", unit, _UNITS)
     if sys.dt is None:
         if unit == "rad/sample":
-            raise ValueError("unit='rad/sample' needs a discrete-time system; this one has dt=None")
+            raise InputError("unit='rad/sample' needs a discrete-time system; this one has dt=None")
         return w * (2 * np.pi) if unit == "Hz" else w
     scale = {"rad/sample": 1.0, "rad/s": sys.dt, "Hz": 2 * np.pi * sys.dt}[unit]
     return w * scale

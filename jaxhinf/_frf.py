@@ -9,7 +9,7 @@ import jax.numpy as jnp
 
 from . import kernels
 from ._checks import check_finite
-from ._errors import ShapeError
+from ._errors import InputError, ShapeError
 
 
 class FrfEstimate(NamedTuple):
@@ -89,13 +89,13 @@ def etfe(U, Y) -> FrfEstimate:
     U, Y = _check_pair(U, Y, "..., n_experiments")
     n_exp, q = U.shape[-3], U.shape[-2]
     if n_exp < q:
-        raise ValueError(
+        raise InputError(
             f"a {Y.shape[-2]}x{q} ETFE needs at least q = {q} experiments with independent "
             f"inputs, got {n_exp}; use an orthogonal multisine design or lpm/lrm"
         )
     G, C, cov, full_rank = _solve(U, Y, n_exp)
     if bool(jnp.any(~full_rank)):
-        raise ValueError(
+        raise InputError(
             "the input matrix of some bin is singular: the experiments' inputs are not independent"
         )
     return FrfEstimate(G, C, cov, n_exp)
@@ -136,9 +136,9 @@ def h1(U, Y) -> FrfEstimate:
     q = U.shape[-2]
     n_rec = U.shape[-4] * U.shape[-3]
     if n_rec < q:
-        raise ValueError(f"H1 of a system with q = {q} inputs needs >= {q} records, got {n_rec}")
+        raise InputError(f"H1 of a system with q = {q} inputs needs >= {q} records, got {n_rec}")
     flat = lambda X: X.reshape(*X.shape[:-4], n_rec, *X.shape[-2:])  # noqa: E731
     G, C, cov, full_rank = _solve(flat(U), flat(Y), n_rec)
     if bool(jnp.any(~full_rank)):
-        raise ValueError("S_UU is singular at some bin: the records do not excite every input")
+        raise InputError("S_UU is singular at some bin: the records do not excite every input")
     return FrfEstimate(G, C, cov, n_rec)

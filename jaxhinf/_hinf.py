@@ -9,7 +9,7 @@ import numpy as np
 
 from . import kernels
 from ._checks import check_choice, check_positive_int, is_concrete
-from ._errors import SolverError
+from ._errors import InputTypeError, SolverError
 from ._system import StateSpace, as_statespace, is_stable
 
 
@@ -124,7 +124,7 @@ def hinf_norm(
     check_choice("method", method, ("auto", "slicot", "grid"))
     n_grid = check_positive_int("n_grid", n_grid, minimum=8)
     if not is_concrete(sys.A):
-        raise TypeError(
+        raise InputTypeError(
             "hinf_norm needs concrete matrices; call jaxhinf.kernels.peak_gain inside jit"
         )
     batch = sys.batch_shape

@@ -17,7 +17,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ._checks import check_choice
-from ._errors import ShapeError
+from ._errors import InputError, InputTypeError, ShapeError
 from ._linf import finite_frequency_linf, run_lmis
 from ._local_models import LocalModels, from_variable, local_peak
 
@@ -128,9 +128,11 @@ def hinf_from_local_models(
     """
     check_choice("method", method, ("fast", "grid", "lmi", "bisection"))
     if not isinstance(models, LocalModels):
-        raise TypeError(f"models must be jaxhinf.LocalModels (from lrm/lpm), got {type(models)}")
+        raise InputTypeError(
+            f"models must be jaxhinf.LocalModels (from lrm/lpm), got {type(models)}"
+        )
     if not (0 <= prune_rtol < 1):
-        raise ValueError(f"prune_rtol must be in [0, 1), got {prune_rtol}")
+        raise InputError(f"prune_rtol must be in [0, 1), got {prune_rtol}")
     start = time.perf_counter()
     frf = np.asarray(models.frf)
     batch = frf.shape[:-3]
@@ -166,7 +168,7 @@ def hinf_from_local_models(
         lo, hi = np.asarray(d.lower), np.asarray(d.upper)
         jobs = [tuple(X[i] for X in Xs) + (lo[i], hi[i], gk[i]) for i in pick]
         mode = "direct" if method == "lmi" else "bisection"
-        solves = run_lmis(jobs, mode, 1e-7 if rtol is None else float(rtol), executor)
+        solves = run_lmis(jobs, mode, None if rtol is None else float(rtol), executor)
         lmi = _stack_solves(solves)
         status[finite] = "pruned"
         status[pick] = lmi.status

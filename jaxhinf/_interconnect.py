@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._checks import is_concrete
-from ._errors import IllPosedError, ShapeError
+from ._errors import IllPosedError, InputError, ShapeError
 from ._system import StateSpace, as_statespace, common_dt
 
 
@@ -134,7 +134,7 @@ def feedback(sys1: StateSpace, sys2: StateSpace | None = None, sign: int = -1) -
     """
     sys1 = as_statespace(sys1)
     if sign not in (-1, 1):
-        raise ValueError(f"sign must be -1 (negative) or +1 (positive feedback), got {sign!r}")
+        raise InputError(f"sign must be -1 (negative) or +1 (positive feedback), got {sign!r}")
     if sys2 is None:
         p = sys1.n_outputs
         dtype = sys1.A.dtype

@@ -71,7 +71,7 @@ class LmiSolve(NamedTuple):
 
     gamma: float  # certified upper bound (nan if not certified)
     certified: bool
-    status: str  # "certified", "infeasible", "failed: ...", "pole"
+    status: str  # "certified", "certified-wide", "infeasible", "failed: ...", "pole"
     realization: str
     solver: str
     n_solves: int
@@ -266,7 +266,13 @@ def _verify(R, P, Q, t):
     return None, fmax, qmin
 
 
-def _solve(R: Realization, mode: str, t_fixed: float | None, solver: str, margin: float):
+# Clarabel's accuracy for the tightening solves near the peak, where the certificate's margin
+# is of the order of the bracket width asked for (its defaults are 1e-8)
+_TIGHT = {"CLARABEL": dict(tol_gap_abs=1e-11, tol_gap_rel=1e-11, tol_feas=1e-11)}
+
+
+def _solve(R: Realization, mode: str, t_fixed: float | None, solver: str, margin: float,
+           tight: bool = False):  # fmt: skip
     import cvxpy as cp
 
     n, q = R.B.shape
@@ -281,7 +287,7 @@ def _solve(R: Realization, mode: str, t_fixed: float | None, solver: str, margin
     try:
         with warnings.catch_warnings():  # "may be inaccurate": we verify every answer ourselves
             warnings.simplefilter("ignore", UserWarning)
-            prob.solve(solver=solver)
+            prob.solve(solver=solver, **(_TIGHT.get(solver, {}) if tight else {}))
         status = prob.status
     except cp.error.SolverError as err:
         status = f"solver_error ({err})"
@@ -346,7 +352,13 @@ def _installed_solvers():
     return _SOLVER_CACHE
 
 
-def lmi_peak(E, A, B, C, D, lo, hi, lower, *, mode="direct", rtol=1e-7) -> LmiSolve:
+#: Default relative width of the certified bracket ``[lower, gamma]`` for ``mode="direct"``.
+WIDTH_RTOL = 1e-6
+#: Default stopping width of Algorithm 1 (``mode="bisection"``).
+BISECTION_RTOL = 1e-7
+
+
+def lmi_peak(E, A, B, C, D, lo, hi, lower, *, mode="direct", rtol=None) -> LmiSolve:
     """Certified upper bound of the peak of one model on ``[lo, hi]`` by Theorem 1.
 
     ``lower`` is a lower bound of the peak (an attained value, e.g. from the level-set or grid
@@ -355,24 +367,25 @@ def lmi_peak(E, A, B, C, D, lo, hi, lower, *, mode="direct", rtol=1e-7) -> LmiSo
     ``[lower, 2 lower]`` (``lower`` is infeasible by Lemma 1; the upper end doubles until
     feasible), stopped when ``(gamma_u - gamma_l) <= rtol gamma_l``; the answer is the
     verified ``gamma_u``.
+
+    ``rtol`` (default :data:`WIDTH_RTOL` for ``"direct"``, :data:`BISECTION_RTOL` for
+    ``"bisection"``) is the relative width of ``[lower, gamma]`` worked to: a certified
+    ``gamma`` above ``lower (1 + rtol)`` is tightened by interior certificates at
+    ``lower (1 + f rtol)``, ``f = 0.25, 0.5, 0.9``, solved at Clarabel tolerances of 1e-11
+    (:func:`_tighten`). What is guaranteed is the certificate (``lower <= peak <= gamma``); the
+    width is reached when the solver's accuracy allows it, and the status says which:
+    ``"certified"`` (width within ``rtol``) or ``"certified-wide"`` (a verified bound, wider).
     """
+    rtol = (WIDTH_RTOL if mode == "direct" else BISECTION_RTOL) if rtol is None else float(rtol)
     scale = float(lower) if np.isfinite(lower) and lower > 0 else 1.0
     reals = realizations(E, A, B, C, D, lo, hi, scale)
     reals = [R for R in reals if R.error <= 1e-8] or reals[-1:]
+    normalized = np.isfinite(lower) and lower > 0  # then the lower bound is 1
     if mode == "direct":
         r = _with_retries(reals, "direct")
-        if r["ok"] and r["t"] > (1 + 1e-6) ** 2 and np.isfinite(lower) and lower > 0:
-            # an inaccurate optimum: certify the lower bound itself, raised a little (the lemma
-            # is lossless, so an interior certificate exists just above the peak)
-            for delta in (1e-7, 3e-7, 6e-7):
-                st, P, Q, _, dt = _solve(r["R"], "margin", (1 + delta) ** 2, r["solver"], 0.0)
-                r["n"] += 1
-                r["time"] += dt
-                tv = _verify(r["R"], P, Q, (1 + delta) ** 2) if st.startswith("optimal") else None
-                if tv is not None and tv[0] is not None and tv[0] < r["t"]:
-                    r.update(t=tv[0], fmax=tv[1], qmin=tv[2])
-                    break
-        return _result(r, scale, r["n"], r["time"])
+        if r["ok"] and normalized:
+            r = _tighten(r, rtol)
+        return _result(r, scale, r["n"], r["time"], rtol if normalized else None)
     # Algorithm 1
     lo_g, hi_g, n, spent, best = 1.0, 2.0, 0, 0.0, None
     for _ in range(60):  # find a feasible upper end
@@ -392,21 +405,47 @@ def lmi_peak(E, A, B, C, D, lo, hi, lower, *, mode="direct", rtol=1e-7) -> LmiSo
             hi_g, best = mid, r
         else:
             lo_g = mid
-    return _result(best, scale, n, spent)
+    if normalized:
+        best = _tighten(dict(best, n=0, time=0.0), rtol)
+        n, spent = n + best["n"], spent + best["time"]
+    return _result(best, scale, n, spent, rtol if normalized else None)
 
 
-def _result(r, scale, n_solves, spent) -> LmiSolve:
+def _tighten(r: dict, rtol: float) -> dict:
+    """Lower a certified ``t = gamma^2`` (normalized: the lower bound is 1) toward ``(1 + rtol)^2``.
+
+    The lemma is lossless, so interior certificates exist at any ``gamma`` above the peak; at
+    ``1 + f rtol`` their margin is about ``f rtol``, which the default solver tolerances may not
+    resolve, hence the tighter ones. Every candidate is verified in numpy (:func:`_verify`).
+    """
+    if r["t"] <= (1 + rtol) ** 2:
+        return r
+    for f in (0.25, 0.5, 0.9):
+        target = (1 + f * rtol) ** 2
+        st, P, Q, _, dt = _solve(r["R"], "margin", target, r["solver"], 0.0, tight=True)
+        r = dict(r, n=r["n"] + 1, time=r["time"] + dt)
+        tv = _verify(r["R"], P, Q, target) if st.startswith("optimal") else None
+        if tv is not None and tv[0] is not None and tv[0] < r["t"]:
+            r.update(t=tv[0], fmax=tv[1], qmin=tv[2])
+            if r["t"] <= (1 + rtol) ** 2:
+                break
+    return r
+
+
+def _result(r, scale, n_solves, spent, rtol=None) -> LmiSolve:
     R = r["R"]
     kind, err = (R.kind, R.error) if R is not None else ("", np.nan)
     if r["ok"]:
-        return LmiSolve(float(np.sqrt(r["t"]) * scale), True, "certified", kind, r["solver"],
+        wide = rtol is not None and r["t"] > (1 + rtol) ** 2 * (1 + 1e-15)
+        return LmiSolve(float(np.sqrt(r["t"]) * scale), True,
+                        "certified-wide" if wide else "certified", kind, r["solver"],
                         n_solves, spent, r["fmax"], r["qmin"], err)  # fmt: skip
     status = "infeasible" if r.get("infeasible") else "failed: " + "; ".join(r["tried"])
     return LmiSolve(np.nan, False, status, kind, r["solver"], n_solves, spent, r["fmax"],
                     r["qmin"], err)  # fmt: skip
 
 
-def lmi_peak_batch(jobs, mode="direct", rtol=1e-7):
+def lmi_peak_batch(jobs, mode="direct", rtol=None):
     """:func:`lmi_peak` for a list of ``(E, A, B, C, D, lo, hi, lower)`` (an executor's unit)."""
     return [lmi_peak(*job, mode=mode, rtol=rtol) for job in jobs]
 

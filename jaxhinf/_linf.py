@@ -30,7 +30,7 @@ import numpy as np
 
 from . import _kyp, kernels
 from ._checks import check_choice, check_positive_int
-from ._errors import NonFiniteError, ShapeError
+from ._errors import InputError, InputTypeError, NonFiniteError, ShapeError
 
 AUTO_POOL_MIN_JOBS = 8  # executor="auto" uses a process pool above this many LMIs
 _STATUS = {0: "converged", 1: "max_iter", 2: "pole", 3: "nonfinite"}
@@ -56,7 +56,8 @@ class LinfResult(NamedTuple):
     certified : (...) bool array
         Whether ``upper`` comes from a verified LMI certificate.
     status : (...) array of str
-        ``"converged"`` / ``"certified"``; ``"pole"`` (a pole on the segment: the norm is
+        ``"converged"`` / ``"certified"`` (``"certified-wide"``: certified, but the bracket
+        ``[lower, gamma]`` is wider than ``rtol``); ``"pole"`` (a pole on the segment: the norm is
         infinite), ``"infeasible"`` (the LMI has no solution at any ``gamma``), ``"max_iter"``,
         ``"nonfinite"``, or ``"failed: ..."`` with every realization and solver tried.
     realization : (...) array of str
@@ -102,7 +103,7 @@ def _as_models(E, A, B, C, D, r_min, r_max):
     if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
         raise NonFiniteError("r_min and r_max must be finite")
     if np.any(lo >= hi):
-        raise ValueError(f"r_min must be below r_max, got r_min={lo} and r_max={hi}")
+        raise InputError(f"r_min must be below r_max, got r_min={lo} and r_max={hi}")
     for name, X in zip("EABCD", arrs):
         if not np.all(np.isfinite(X)):
             raise NonFiniteError(f"{name} has non-finite entries (nan or inf)")
@@ -185,7 +186,7 @@ def run_lmis(jobs, mode, rtol, executor="auto"):
     elif executor == "serial":
         executor = None
     elif executor is not None and not hasattr(executor, "map"):
-        raise TypeError(
+        raise InputTypeError(
             "executor must be 'auto', 'serial', None or a concurrent.futures.Executor, "
             f"got {executor!r}"
         )
@@ -237,7 +238,11 @@ def finite_frequency_linf(
         ``executor``) and also run the fast path for the lower bound.
     rtol : float, optional
         ``"fast"``: relative tolerance of the final level test (default 1e-10);
-        ``"bisection"``: the stopping width of Algorithm 1 (default 1e-7).
+        ``"lmi"``: the relative width of the certified bracket ``[lower, gamma]`` worked to
+        (default 1e-6); ``"bisection"``: the stopping width of Algorithm 1 (default 1e-7),
+        also worked to afterwards. The certificate is guaranteed, the width is not (it is
+        reached when the SDP solver's accuracy allows): ``status`` is ``"certified"`` within
+        ``rtol`` and ``"certified-wide"`` for a verified but wider bracket.
     n_grid, n_refine, max_iter : int
         First-estimate samples, golden-section steps, level-set steps.
     executor : "auto", "serial", None or concurrent.futures.Executor
@@ -266,7 +271,7 @@ def finite_frequency_linf(
     check_positive_int("n_grid", n_grid)
     check_positive_int("max_iter", max_iter)
     if n_refine < 0:
-        raise ValueError(f"n_refine must be >= 0, got {n_refine}")
+        raise InputError(f"n_refine must be >= 0, got {n_refine}")
     start = time.perf_counter()
     E, A, B, C, D, lo, hi, batch = _as_models(E, A, B, C, D, r_min, r_max)
     zeros_i = np.zeros(batch, int)
@@ -292,7 +297,7 @@ def finite_frequency_linf(
     st_f = status.reshape(-1)
     idx = [i for i in range(low_f.size) if st_f[i] in ("converged", "max_iter")]
     jobs = [tuple(X[i] for X in flat) + (lo_f[i], hi_f[i], low_f[i]) for i in idx]
-    solves = run_lmis(jobs, mode, 1e-7 if rtol is None else float(rtol), executor)
+    solves = run_lmis(jobs, mode, None if rtol is None else float(rtol), executor)
     up = np.full(low_f.size, np.nan)
     cert = np.zeros(low_f.size, bool)
     st_out = st_f.astype(object)

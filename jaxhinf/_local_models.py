@@ -29,7 +29,7 @@ import numpy as np
 
 from . import kernels
 from ._checks import check_choice, check_finite, check_positive_int, is_concrete
-from ._errors import ShapeError
+from ._errors import InputError, InputTypeError, ShapeError
 
 
 def to_variable(omega, center, spacing, variable, xp=jnp):
@@ -262,16 +262,16 @@ def _check_data(U, Y):
 def _check_frequency(frequency, K, variable):
     if frequency is None:
         if variable == "bilinear":
-            raise ValueError("variable='bilinear' needs frequency= (rad/sample of every line)")
+            raise InputError("variable='bilinear' needs frequency= (rad/sample of every line)")
         return np.arange(K, dtype=float), "linear"
     w = np.asarray(frequency, float)
     if w.shape != (K,):
         raise ShapeError(f"frequency must have shape ({K},) (one value per line), got {w.shape}")
     check_finite("frequency", w)
     if np.any(np.diff(w) <= 0):
-        raise ValueError("frequency must be strictly increasing")
+        raise InputError("frequency must be strictly increasing")
     if w[0] < 0 or w[-1] > np.pi:
-        raise ValueError(f"frequency must lie in [0, pi] rad/sample, got [{w[0]:.6g}, {w[-1]:.6g}]")
+        raise InputError(f"frequency must lie in [0, pi] rad/sample, got [{w[0]:.6g}, {w[-1]:.6g}]")
     return w, ("bilinear" if variable == "auto" else variable)
 
 
@@ -282,7 +282,7 @@ def _check_at(at, K):
     if a.ndim != 1 or a.size == 0 or not np.issubdtype(a.dtype, np.integer):
         raise ShapeError(f"at must be a non-empty 1-d array of line indices, got {at!r}")
     if a.min() < 0 or a.max() >= K:
-        raise ValueError(
+        raise InputError(
             f"at must index the K = {K} lines of the data (0 .. {K - 1}), got range "
             f"[{a.min()}, {a.max()}]: those bins are outside the measured band"
         )
@@ -309,7 +309,7 @@ def _fit(U, Y, n_window, n_num, n_den, n_trans, *, method, frequency, dt, denomi
     p = Y.shape[-2]
     width = 2 * n_window + 1
     if width > K:
-        raise ValueError(
+        raise InputError(
             f"the window of 2 n_window + 1 = {width} lines does not fit in the K = {K} lines "
             "of the data; lower n_window"
         )
@@ -319,9 +319,9 @@ def _fit(U, Y, n_window, n_num, n_den, n_trans, *, method, frequency, dt, denomi
     at = _check_at(at, K)
     r_min, r_max = (float(v) for v in validity)
     if not r_min < r_max:
-        raise ValueError(f"validity must be (r_min, r_max) with r_min < r_max, got {validity!r}")
+        raise InputError(f"validity must be (r_min, r_max) with r_min < r_max, got {validity!r}")
     if max(abs(r_min), abs(r_max)) > n_window:
-        raise ValueError(
+        raise InputError(
             f"validity {validity!r} reaches beyond the window of +-{n_window} lines: the model "
             "would extrapolate"
         )
@@ -337,7 +337,7 @@ def _fit(U, Y, n_window, n_num, n_den, n_trans, *, method, frequency, dt, denomi
         dof = m * p - (p * n_row + n_den)
         need = f"{p * n_row + n_den} parameters"
     if dof < 1:
-        raise ValueError(
+        raise InputError(
             f"no degrees of freedom left: a window of {width} lines x {n_exp} experiment(s) gives "
             f"{m} equations per output, the orders (numerator {n_num}, denominator {n_den}, "
             f"transient {n_trans}) for {q} input(s) need {need}; increase n_window, add "
@@ -355,7 +355,7 @@ def _fit(U, Y, n_window, n_num, n_den, n_trans, *, method, frequency, dt, denomi
     # the window's ends are its farthest lines (w increases)
     reach = np.maximum(center - w[index[:, 0]], w[index[:, -1]] - center)
     if variable == "bilinear" and np.any(reach >= np.pi):
-        raise ValueError("a window spans pi rad/sample or more; the bilinear variable needs less")
+        raise InputError("a window spans pi rad/sample or more; the bilinear variable needs less")
     x, scale = _scaled_variable(w, index, center, spacing, variable)
     lower = center + r_min * np.where(r_min < 0, left, right)
     upper = center + r_max * np.where(r_max > 0, right, left)
@@ -370,7 +370,7 @@ def _fit(U, Y, n_window, n_num, n_den, n_trans, *, method, frequency, dt, denomi
     )  # fmt: skip
     if solver == "qr" and is_concrete(fit["full_rank"]) and not bool(jnp.all(fit["full_rank"])):
         bad = np.asarray(at)[~np.asarray(fit["full_rank"]).reshape(-1, len(at)).all(axis=0)]
-        raise ValueError(
+        raise InputError(
             f"the local regression is rank deficient at {bad.size} bin(s) (first: line "
             f"{bad[0]}): the {q} input(s) are not excited independently inside the window. "
             f"With {n_exp} experiment(s) a {p}x{q} estimate needs inputs that differ between "
@@ -480,7 +480,7 @@ def lrm(
     ((127, 1, 1), 1)
     """
     if len(orders) != 3:
-        raise ValueError(f"orders must be (numerator, denominator, transient), got {orders!r}")
+        raise InputError(f"orders must be (numerator, denominator, transient), got {orders!r}")
     n_num, n_den, n_trans = (check_positive_int(f"orders[{i}]", v, 0) for i, v in enumerate(orders))
     if not transient:
         n_trans = -1  # no transient columns
@@ -680,7 +680,7 @@ def local_peak(models: LocalModels, n_grid: int = 32, n_refine: int = 40) -> Loc
     (True, True)
     """
     if not isinstance(models, LocalModels):
-        raise TypeError(
+        raise InputTypeError(
             f"models must be LocalModels (from lpm or lrm), got {type(models).__name__}"
         )
     n_grid = check_positive_int("n_grid", n_grid, 2)

@@ -12,7 +12,7 @@ import numpy as np
 
 from . import _power as core
 from ._checks import check_positive_int
-from ._errors import NonFiniteError, ShapeError
+from ._errors import InputError, NonFiniteError, ShapeError
 from ._power_iteration import PowerIterationResult, check_resolution, make_config, result_from_state
 
 _FORMAT = "jaxhinf.PowerIteration/1"
@@ -90,7 +90,7 @@ class PowerIteration:
         )
         if u0 is None:
             if key is None:
-                raise ValueError("give an initial input u0 or a key to draw white noise from")
+                raise InputError("give an initial input u0 or a key to draw white noise from")
             u0 = jax.random.normal(key, (q, N))
         u0 = jnp.asarray(u0, jnp.result_type(float))
         if u0.shape != (q, N):
@@ -99,10 +99,10 @@ class PowerIteration:
             raise NonFiniteError("u0 must be finite; it contains NaN or Inf")
         measure = core.constraint_measure(u0, constraint)
         if not float(measure) > 0:
-            raise ValueError("u0 must be nonzero (a zero input excites nothing)")
+            raise InputError("u0 must be nonzero (a zero input excites nothing)")
         level = measure if level is None else jnp.asarray(level, u0.dtype)
         if not float(level) > 0:
-            raise ValueError(f"level must be > 0, got {level!r}")
+            raise InputError(f"level must be > 0, got {level!r}")
         self._dt = dt
         self._state = core.init(u0, level, self._cfg)
         self._phase = 0
@@ -184,7 +184,7 @@ class PowerIteration:
         with np.load(os.fspath(path), allow_pickle=False) as data:
             header = json.loads(str(data["header"]))
             if header.get("format") != _FORMAT:
-                raise ValueError(
+                raise InputError(
                     f"{path} is not a saved PowerIteration (format {header.get('format')!r})"
                 )
             cfg = core.Config(**header["config"])

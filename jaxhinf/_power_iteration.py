@@ -13,7 +13,7 @@ import numpy as np
 
 from . import _power as core
 from ._checks import check_choice, check_finite, check_positive_int, is_concrete
-from ._errors import NonFiniteError, ShapeError
+from ._errors import InputError, InputTypeError, NonFiniteError, ShapeError
 from ._experiment import Experiment
 
 
@@ -241,7 +241,7 @@ def make_config(
     n_iter = check_positive_int("n_iter", n_iter)
     krylov_dim = check_positive_int("krylov_dim", krylov_dim, minimum=2)
     if not (isinstance(rtol, int | float) and rtol >= 0):
-        raise ValueError(f"rtol must be a float >= 0, got {rtol!r}")
+        raise InputError(f"rtol must be a float >= 0, got {rtol!r}")
     max_experiments = (
         2**31 - 1
         if max_experiments is None
@@ -273,10 +273,10 @@ def check_resolution(N: int, resolution, dt) -> None:
     bin_width = 1.0 / (N * dt) if dt else 2 * np.pi / N
     unit = "Hz" if dt else "rad/sample"
     if not resolution > 0:
-        raise ValueError(f"resolution must be > 0, got {resolution!r}")
+        raise InputError(f"resolution must be > 0, got {resolution!r}")
     if bin_width > resolution:
         need = math.ceil((1.0 / (resolution * dt)) if dt else 2 * np.pi / resolution)
-        raise ValueError(
+        raise InputError(
             f"N = {N} samples give a frequency resolution of {bin_width:.4g} {unit}, coarser than "
             f"the requested resolution {resolution:.4g} {unit}; use N >= {need}"
         )
@@ -372,11 +372,11 @@ def power_iteration(
         dt = experiment.system.dt if dt is None else dt
     else:
         if not callable(experiment):
-            raise TypeError(
+            raise InputTypeError(
                 f"experiment must be an Experiment or a callable u -> y, got {type(experiment).__name__}"
             )
         if n_outputs is None:
-            raise ValueError("n_outputs is required for a plain callable experiment")
+            raise InputError("n_outputs is required for a plain callable experiment")
         p = check_positive_int("n_outputs", n_outputs)
     check_resolution(N, resolution, dt)
     cfg = make_config(
@@ -385,13 +385,13 @@ def power_iteration(
     flat = u0.reshape((-1, q, N))
     measure = jax.vmap(lambda u: core.constraint_measure(u, constraint))(flat)
     if is_concrete(measure) and bool(jnp.any(measure == 0)):
-        raise ValueError("u0 must be nonzero in every realization (a zero input excites nothing)")
+        raise InputError("u0 must be nonzero in every realization (a zero input excites nothing)")
     if level is None:
         level = measure
     else:
         level = jnp.broadcast_to(jnp.asarray(level, u0.dtype), batch).reshape(-1)
         if is_concrete(level) and not bool(jnp.all(level > 0)):
-            raise ValueError(f"level must be > 0, got {level}")
+            raise InputError(f"level must be > 0, got {level}")
     if pure:
         base = (
             key

@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._checks import check_choice, check_finite, check_positive_int
-from ._errors import ShapeError
+from ._errors import InputError, ShapeError
 
 
 class Multisine(NamedTuple):
@@ -79,13 +79,13 @@ def _check_bins(name, bins, N, allow_dc=False):
     lo = 0 if allow_dc else 1
     hi = N if allow_dc else (N - 1) // 2 + 1
     if b.min() < lo or b.max() >= hi:
-        raise ValueError(
+        raise InputError(
             f"{name} must lie in [{lo}, {hi - 1}] for N = {N}"
             + ("" if allow_dc else " (no DC, below Nyquist)")
             + f", got range [{b.min()}, {b.max()}]"
         )
     if np.unique(b).size != b.size:
-        raise ValueError(f"{name} contains repeated lines")
+        raise InputError(f"{name} contains repeated lines")
     return b
 
 
@@ -123,11 +123,11 @@ def excited_bins(N, f_min, f_max, *, dt=None, grid="linear", n_lines=None) -> np
     check_choice("grid", grid, ("linear", "log"))
     scale = N * dt if dt is not None else N / (2 * np.pi)  # frequency -> line number
     if not 0 <= f_min < f_max:
-        raise ValueError(f"need 0 <= f_min < f_max, got f_min={f_min!r}, f_max={f_max!r}")
+        raise InputError(f"need 0 <= f_min < f_max, got f_min={f_min!r}, f_max={f_max!r}")
     lo = max(1, int(np.ceil(f_min * scale - 1e-9)))
     hi = min((N - 1) // 2, int(np.floor(f_max * scale + 1e-9)))
     if hi < lo:
-        raise ValueError(
+        raise InputError(
             f"no DFT line of N={N} lies in [{f_min}, {f_max}]"
             + (f" Hz (resolution {1 / (N * dt):g} Hz)" if dt is not None else " rad/sample")
         )
@@ -137,7 +137,7 @@ def excited_bins(N, f_min, f_max, *, dt=None, grid="linear", n_lines=None) -> np
         n_lines = check_positive_int("n_lines", n_lines)
         return np.unique(np.round(np.linspace(lo, hi, n_lines)).astype(int))
     if n_lines is None:
-        raise ValueError("grid='log' needs n_lines")
+        raise InputError("grid='log' needs n_lines")
     n_lines = check_positive_int("n_lines", n_lines)
     return np.unique(np.round(np.geomspace(lo, hi, n_lines)).astype(int))
 
@@ -220,14 +220,14 @@ def multisine(
         raise ShapeError(f"amplitude must be a scalar or have shape ({K},), got {amp.shape}")
     check_finite("amplitude", amp)
     if design != "independent" and n_experiments is not None:
-        raise ValueError("n_experiments is only used with design='independent'")
+        raise InputError("n_experiments is only used with design='independent'")
     n_exp = {"orthogonal": q, "zippered": 1}.get(design) or (
         check_positive_int("n_experiments", n_experiments) if n_experiments is not None else q
     )
     if design == "independent" and phases != "random":
-        raise ValueError("design='independent' needs phases='random' (Schroeder phases repeat)")
+        raise InputError("design='independent' needs phases='random' (Schroeder phases repeat)")
     if phases == "random" and key is None:
-        raise ValueError("phases='random' needs key=jax.random.key(...)")
+        raise InputError("phases='random' needs key=jax.random.key(...)")
 
     n_sets = n_exp if design == "independent" else 1
     if phases == "random":
@@ -248,7 +248,7 @@ def multisine(
     u = jnp.fft.ifft(full, axis=-1).real * 2 * np.sqrt(N)  # conjugate lines double the sum
     if rms is not None:
         if not rms > 0:
-            raise ValueError(f"rms must be positive, got {rms!r}")
+            raise InputError(f"rms must be positive, got {rms!r}")
         level = jnp.sqrt(jnp.mean(u**2, axis=-1, keepdims=True))
         gain = rms / jnp.where(level > 0, level, 1.0)
         u = u * gain

@@ -10,7 +10,7 @@ import numpy as np
 
 from . import kernels
 from ._checks import check_finite, is_concrete
-from ._errors import SampleTimeError, ShapeError
+from ._errors import InputTypeError, SampleTimeError, ShapeError
 
 
 def _check_dt(dt):
@@ -19,7 +19,7 @@ def _check_dt(dt):
     if dt is True:  # python-control's "discrete, unspecified sample time"
         return 1.0
     if isinstance(dt, bool) or not isinstance(dt, int | float | np.floating | np.integer):
-        raise TypeError(f"dt must be a positive float or None (continuous time), got {dt!r}")
+        raise InputTypeError(f"dt must be a positive float or None (continuous time), got {dt!r}")
     if not dt > 0 or not np.isfinite(dt):
         raise SampleTimeError(f"dt must be a positive finite float or None, got {dt!r}")
     return float(dt)
@@ -188,7 +188,7 @@ def as_statespace(obj: Any, dt: float | None = None) -> StateSpace:
         s = obj.to_ss()
         sys_dt = getattr(obj, "dt", None)
         return StateSpace(s.A, s.B, s.C, s.D, dt=sys_dt if dt is None else dt)
-    raise TypeError(
+    raise InputTypeError(
         "expected a jaxhinf.StateSpace, control.StateSpace/TransferFunction, scipy.signal "
         f"lti/dlti or an (A, B, C, D[, dt]) tuple, got {type(obj).__name__}"
     )
@@ -234,7 +234,7 @@ def is_stable(sys: StateSpace, margin: float = 0.0) -> np.ndarray | bool:
     """
     sys = as_statespace(sys)
     if not is_concrete(sys.A):
-        raise TypeError("is_stable needs concrete matrices; call it outside jit")
+        raise InputTypeError("is_stable needs concrete matrices; call it outside jit")
     p = sys.poles()
     if sys.n_states == 0:
         out = np.ones(sys.A.shape[:-2], bool)

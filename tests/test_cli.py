@@ -110,13 +110,45 @@ def test_parse_errors_are_one_line(capsys):
                "bench", "--fast")  # fmt: skip
 
 
-def test_internal_errors_keep_their_traceback(monkeypatch):
+def test_internal_failures_are_bug_reports_not_user_errors(monkeypatch, capsys):
+    """Exit 1 with the stage, the reason and the versions; ``--debug`` gives the traceback."""
+    from jaxhinf._errors import stage
+
     def bug(args):
-        raise KeyError("an internal bug")
+        with stage("local models"):
+            np.roots([np.nan, 1.0])  # numpy's LinAlgError is a ValueError, not a user mistake
 
     monkeypatch.setattr(_cli_estimate, "estimate", bug)
-    with pytest.raises(KeyError, match="an internal bug"):
-        main(["estimate", "--data", str(DATA)])
+    assert main(["estimate", "--data", str(DATA)]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("jaxhinf estimate: internal failure in stage 'local models': LinAlgError")
+    assert "not a mistake in your input" in err and "numpy " in err and "--debug" in err
+    with pytest.raises(np.linalg.LinAlgError):
+        main(["estimate", "--data", str(DATA), "--debug"])
+
+    def numeric(args):
+        raise jh.SolverError("SLICOT AB13DD failed")
+
+    monkeypatch.setattr(_cli_estimate, "estimate", numeric)
+    assert main(["estimate", "--data", str(DATA)]) == 1
+    assert "internal failure: SolverError: SLICOT AB13DD failed" in capsys.readouterr().err
+
+    def user(args):
+        raise jh.ShapeError("u must have 2 channels")
+
+    monkeypatch.setattr(_cli_estimate, "estimate", user)
+    assert main(["estimate", "--data", str(DATA)]) == 2
+    assert capsys.readouterr().err == "jaxhinf estimate: error: u must have 2 channels\n"
+
+
+def test_stage_keeps_the_innermost_label():
+    from jaxhinf._errors import stage, stage_of
+
+    with pytest.raises(KeyError) as info:
+        with stage("outer"), stage("inner"):
+            raise KeyError("x")
+    assert stage_of(info.value) == "inner"
+    assert stage_of(KeyError("y")) is None
 
 
 # ----------------------------------------------------------------------------- estimate

@@ -93,12 +93,15 @@ FIGURES = ("fig04_plant.png", "fig10_delta.png", "fig11_signals.png", "fig12_psd
 
 
 @pytest.mark.slow
-def test_avis_main_job_quick_writes_the_report_table_one_and_figures(tmp_path, capsys):
+def test_avis_main_job_quick_writes_the_report_table_one_and_figures(tmp_path, capsys, monkeypatch):
     """``jaxhinf avis --quick --out DIR``: the study of examples/avis_uncertainty.py (a thin
     wrapper of the same ``jaxhinf._avis_study.run_study`` and ``write_report``)."""
-    args = ["avis", "--quick", "--samples", "20", "--out", str(tmp_path)]
-    assert main(args) == 0
+    monkeypatch.chdir(tmp_path)  # no --out: the report goes to ./avis-report, and it says so
+    assert main(["avis", "--quick", "--samples", "20"]) == 0
     text = capsys.readouterr().out
+    out = tmp_path / "avis-report"
+    assert f"the report goes to {out}" in text
+    tmp_path = out
     for method in (
         "SLICOT AB13DD",
         "FRF grid",
@@ -141,6 +144,15 @@ def test_avis_user_errors(capsys):
     assert "invalid choice" in capsys.readouterr().err
     assert main(["avis", "--samples", "0"]) == 2
     assert "expected a positive integer" in capsys.readouterr().err
+
+
+def test_avis_out_must_be_a_directory(tmp_path, capsys):
+    (tmp_path / "file").write_text("x")
+    assert main(["avis", "--out", str(tmp_path / "file")]) == 2
+    assert (
+        capsys.readouterr().err
+        == f"jaxhinf avis: error: --out {tmp_path / 'file'}: exists and is not a directory\n"
+    )
 
 
 @pytest.mark.parametrize("command", ["montecarlo", "avis"])

@@ -126,16 +126,55 @@ def test_fast_kernel_pure_path_agrees_with_driver():
 LMI_SUITE = [m for n in (2, 5, 9) for m in FAST_SUITE[n][:5]]
 
 
-def test_lmi_certified_within_1e6_of_refined_grid():
+def _check_certified_bracket(r, ref, rtol=1e-6):
+    """The guarantee (the certified bracket holds the peak) and a status that tells the width."""
+    assert bool(r.certified), r.status
+    assert float(r.lower) <= ref * (1 + 1e-10) and ref <= float(r.gamma) * (1 + 1e-10)
+    width = float(r.gamma) / float(r.lower) - 1
+    assert width >= 0 and str(r.status) == ("certified" if width <= rtol else "certified-wide")
+    return width
+
+
+def test_lmi_certified_bracket_holds_the_refined_grid_peak():
+    """``lower <= peak <= gamma`` always; the bracket is worked to ``rtol`` = 1e-6 by interior
+    certificates at Clarabel tolerances of 1e-11, which this suite reaches in every case."""
+    widths = []
     for model, modal in LMI_SUITE:
         r = jh.finite_frequency_linf(*model, -1.0, 1.0, method="lmi", executor="serial")
-        ref = _reference_peak(modal)
-        assert bool(r.certified), r.status
-        assert str(r.status) == "certified"
-        assert float(r.lower) <= float(r.gamma) <= float(r.lower) * (1 + 1e-6)
-        assert abs(float(r.gamma) - ref) <= 1e-6 * ref
+        widths.append(_check_certified_bracket(r, _reference_peak(modal)))
         assert int(r.n_solves) >= 1 and float(r.solve_time) > 0
-    assert len(LMI_SUITE) >= 15
+    assert len(LMI_SUITE) >= 15 and max(widths) <= 1e-6, widths
+
+
+def _descriptor_peak(model, lo=-1.0, hi=1.0, n=20_000):
+    """The peak of ``C (xi E - A)^{-1} B + D`` by dense solves on a grid, refined."""
+    E, A, B, C, D = model
+
+    def s(x):
+        x = np.atleast_1d(x)
+        G = C @ np.linalg.solve(x[:, None, None] * E - A, np.broadcast_to(B, (x.size, *B.shape)))
+        return np.linalg.svd(G + D, compute_uv=False)[:, 0]
+
+    x = np.linspace(lo, hi, n)
+    f = s(x)
+    i = int(np.argmax(f))
+    r = scipy.optimize.minimize_scalar(lambda t: -s(t)[0], bounds=(x[max(i - 1, 0)],
+                                       x[min(i + 1, n - 1)]), method="bounded",
+                                       options=dict(xatol=1e-15))  # fmt: skip
+    return max(f[i], -r.fun)
+
+
+@pytest.mark.parametrize("index", [1, 8, 14])
+def test_lmi_certificates_are_insensitive_to_rounding(index):
+    """The models perturbed by 1e-12 relative in 10 random directions: each is certified with
+    a bracket that holds its own peak and meets the width asked for."""
+    model, _ = LMI_SUITE[index]
+    rng = np.random.default_rng(index)
+    for _ in range(10):
+        pert = [X * (1 + 1e-12 * (rng.standard_normal(X.shape) + 1j * rng.standard_normal(X.shape)))
+                for X in model]  # fmt: skip
+        r = jh.finite_frequency_linf(*pert, -1.0, 1.0, method="lmi", executor="serial")
+        assert _check_certified_bracket(r, _descriptor_peak(pert)) <= 1e-6
 
 
 def test_verification_rejects_a_bound_below_the_peak():

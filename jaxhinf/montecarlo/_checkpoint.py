@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .._errors import InputError
+
 FORMAT = "jaxhinf-montecarlo/1"
 MANIFEST = "manifest.json"
 
@@ -43,7 +45,7 @@ class Checkpoint:
     def __init__(self, directory, header: dict, resume: bool):
         self.dir = Path(directory)
         if self.dir.exists() and not self.dir.is_dir():
-            raise ValueError(f"checkpoint must be a directory, got the file {str(self.dir)!r}")
+            raise InputError(f"checkpoint must be a directory, got the file {str(self.dir)!r}")
         self.dir.mkdir(parents=True, exist_ok=True)
         self.header = {"format": FORMAT, **header}
         self.chunks: list[dict] = []
@@ -52,15 +54,15 @@ class Checkpoint:
             try:
                 old = json.loads(path.read_text())
             except (OSError, json.JSONDecodeError) as err:
-                raise ValueError(f"checkpoint manifest {str(path)!r} is unreadable: {err}") from err
+                raise InputError(f"checkpoint manifest {str(path)!r} is unreadable: {err}") from err
             if not resume:
-                raise ValueError(
+                raise InputError(
                     f"checkpoint directory {str(self.dir)!r} already holds a run; pass "
                     "resume=True to continue it or choose an empty directory"
                 )
             for name, value in self.header.items():
                 if old.get(name) != value:
-                    raise ValueError(
+                    raise InputError(
                         f"checkpoint {str(self.dir)!r} belongs to another run: its {name} is "
                         f"{old.get(name)!r}, this run's is {value!r}"
                     )

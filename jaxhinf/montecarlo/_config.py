@@ -23,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .._errors import InputError
+
 COMMON = {"study", "system", "n", "seed", "N", "noise_std", "truth", "batch_size", "chunk_size",
           "checkpoint"}  # fmt: skip
 STUDY_KEYS = {
@@ -57,13 +59,13 @@ def load_config(path) -> dict:
         elif path.suffix == ".toml":
             config = tomllib.loads(text)
         else:
-            raise ValueError(f"config must be a .json or .toml file, got {path.name!r}")
+            raise InputError(f"config must be a .json or .toml file, got {path.name!r}")
     except (json.JSONDecodeError, tomllib.TOMLDecodeError) as err:
-        raise ValueError(
+        raise InputError(
             f"config {str(path)!r} is not valid {path.suffix[1:].upper()}: {err}"
         ) from err
     if not isinstance(config, dict):
-        raise ValueError(
+        raise InputError(
             f"config {str(path)!r} must hold a table of settings, got {type(config).__name__}"
         )
     return config
@@ -83,11 +85,11 @@ def _system(spec, base: Path):
         with np.load(f) as z:
             missing = {"A", "B", "C", "D", "dt"} - set(z.files)
             if missing:
-                raise ValueError(f"system file {str(f)!r} lacks {sorted(missing)} (has {z.files})")
+                raise InputError(f"system file {str(f)!r} lacks {sorted(missing)} (has {z.files})")
             return StateSpace(z["A"], z["B"], z["C"], z["D"], dt=float(z["dt"]))
     if isinstance(spec, dict) and set(spec) == {"A", "B", "C", "D", "dt"}:
         return StateSpace(spec["A"], spec["B"], spec["C"], spec["D"], dt=spec["dt"])
-    raise ValueError(
+    raise InputError(
         f'system must be "two_mass", {{A, B, C, D, dt}} or {{file = "sys.npz"}}, got {spec!r}'
     )
 
@@ -101,16 +103,16 @@ def study_from_config(config: dict, base_dir=".") -> tuple:
 
     kind = config.get("study")
     if kind not in STUDY_KEYS:
-        raise ValueError(f"study must be one of {sorted(STUDY_KEYS)}, got {kind!r}")
+        raise InputError(f"study must be one of {sorted(STUDY_KEYS)}, got {kind!r}")
     unknown = set(config) - STUDY_KEYS[kind]
     if unknown:
-        raise ValueError(
+        raise InputError(
             f"unknown setting(s) {sorted(unknown)} for study {kind!r}; allowed: "
             f"{sorted(STUDY_KEYS[kind])}"
         )
     for name in ("system", "n", "N"):
         if name not in config:
-            raise ValueError(f"config lacks {name!r}")
+            raise InputError(f"config lacks {name!r}")
     base = Path(base_dir)
     sys = _system(config["system"], base)
     N, n = config["N"], config["n"]
@@ -121,7 +123,7 @@ def study_from_config(config: dict, base_dir=".") -> tuple:
         )
     else:
         if "noise_std" not in config:
-            raise ValueError("study 'lrm_peak' needs noise_std")
+            raise InputError("study 'lrm_peak' needs noise_std")
         opts = {k: config[k] for k in ("n_window",) if k in config}
         if "orders" in config:
             opts["orders"] = tuple(config["orders"])
@@ -132,7 +134,7 @@ def study_from_config(config: dict, base_dir=".") -> tuple:
     elif truth == "none":
         truth = None
     elif not isinstance(truth, (int, float)) or isinstance(truth, bool):
-        raise ValueError(f'truth must be "hinf", "none" or a number, got {truth!r}')
+        raise InputError(f'truth must be "hinf", "none" or a number, got {truth!r}')
     harness = {k: config[k] for k in ("batch_size", "chunk_size") if config.get(k) is not None}
     if config.get("checkpoint"):
         c = Path(config["checkpoint"])

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._errors import ShapeError
+from .._errors import InputError, InputTypeError, ShapeError
 
 _MAX_POINTS = 2000  # points drawn of a running-mean curve (log-spaced), whatever n is
 
@@ -18,13 +18,13 @@ def _finite_sample(x, name: str = "x") -> tuple[np.ndarray, int]:
     """The finite values of a 1-d real ``x`` in their order, and how many were dropped."""
     arr = np.asarray(x)
     if arr.dtype.kind not in "biuf":
-        raise TypeError(f"{name} must hold real numbers, got an array of dtype {arr.dtype}")
+        raise InputTypeError(f"{name} must hold real numbers, got an array of dtype {arr.dtype}")
     if arr.ndim != 1:
         raise ShapeError(f"{name} must be a 1-d sample, got shape {arr.shape}")
     arr = arr.astype(np.float64, copy=False)
     finite = arr[np.isfinite(arr)]
     if finite.size == 0:
-        raise ValueError(f"{name} must hold at least one finite value, got {arr.size} value(s)")
+        raise InputError(f"{name} must hold at least one finite value, got {arr.size} value(s)")
     return finite, arr.size - finite.size
 
 
@@ -32,7 +32,7 @@ def _check_truth(truth) -> float | None:
     if truth is None:
         return None
     if isinstance(truth, bool) or not np.isscalar(truth) or not np.isfinite(truth):
-        raise ValueError(f"truth must be a finite real number or None, got {truth!r}")
+        raise InputError(f"truth must be a finite real number or None, got {truth!r}")
     return float(truth)
 
 

@@ -33,6 +33,7 @@ from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
 from .._checks import check_positive_int
+from .._errors import InputError, InputTypeError
 from ._checkpoint import Checkpoint
 
 DEFAULT_MEMORY_LIMIT = 1 << 30  # bytes per device and block on the CPU
@@ -83,38 +84,38 @@ def _keys(n_or_keys, key):
     if isinstance(n_or_keys, (int, np.integer)) and not isinstance(n_or_keys, bool):
         n = check_positive_int("n", int(n_or_keys))
         if key is None:
-            raise ValueError("run(study, n) needs key= (a jax.random key); or pass the keys")
+            raise InputError("run(study, n) needs key= (a jax.random key); or pass the keys")
         typed = jax.dtypes.issubdtype(jnp.asarray(key).dtype, jax.dtypes.prng_key)
         if not typed and (jnp.asarray(key).dtype != jnp.uint32 or jnp.ndim(key) != 1):
-            raise TypeError(
+            raise InputTypeError(
                 f"key must be a jax.random key (jax.random.key or PRNGKey), got {key!r}"
             )
         if typed and jnp.ndim(key) != 0:
-            raise ValueError(f"key must be a single key, got shape {jnp.shape(key)}")
+            raise InputError(f"key must be a single key, got shape {jnp.shape(key)}")
         return n, key, None, typed
     if key is not None:
-        raise ValueError("give either n and key= or an array of keys, not both")
+        raise InputError("give either n and key= or an array of keys, not both")
     keys = n_or_keys
     try:
         dtype = jnp.asarray(keys).dtype
     except TypeError as err:
-        raise TypeError(
+        raise InputTypeError(
             f"the second argument must be n (int) or an array of keys, got {keys!r}"
         ) from err
     typed = jax.dtypes.issubdtype(dtype, jax.dtypes.prng_key)
     if typed:
         if jnp.ndim(keys) != 1:
-            raise ValueError(f"keys must be a 1-d array of keys, got shape {jnp.shape(keys)}")
+            raise InputError(f"keys must be a 1-d array of keys, got shape {jnp.shape(keys)}")
         data = np.asarray(jax.random.key_data(keys))
     else:
         data = np.asarray(keys)
         if data.dtype != np.uint32 or data.ndim != 2:
-            raise TypeError(
+            raise InputTypeError(
                 "keys must be typed keys of shape (n,) (jax.random.split(key, n)) or raw "
                 f"uint32 key data of shape (n, k), got dtype {data.dtype} and shape {data.shape}"
             )
     if data.shape[0] == 0:
-        raise ValueError("keys is empty: nothing to run")
+        raise InputError("keys is empty: nothing to run")
     return data.shape[0], (keys[0] if typed else None), data, typed
 
 
@@ -202,12 +203,12 @@ def run(
     True
     """
     if not callable(study):
-        raise TypeError(f"study must be a callable key -> pytree, got {study!r}")
+        raise InputTypeError(f"study must be a callable key -> pytree, got {study!r}")
     n, base, data, typed = _keys(n_or_keys, key)
     t_start = time.perf_counter()
     devices = list(jax.devices() if devices is None else devices)
     if not devices:
-        raise ValueError("devices is empty")
+        raise InputError("devices is empty")
     n_dev = len(devices)
     impl = jax.random.key_impl(base) if typed else None
 
@@ -223,7 +224,7 @@ def run(
         raise
     leaves_spec, treedef = jax.tree_util.tree_flatten(shapes)
     if not leaves_spec:
-        raise ValueError("study(key) returned no arrays")
+        raise InputError("study(key) returned no arrays")
     names = [f"leaf{i}" for i in range(len(leaves_spec))]  # the arrays' names in a chunk file
 
     in_sharding = NamedSharding(Mesh(np.array(devices), ("mc",)), P("mc"))

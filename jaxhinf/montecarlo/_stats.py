@@ -58,7 +58,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from scipy import special
 
-from .._errors import NonFiniteError, ShapeError
+from .._errors import InputError, InputTypeError, NonFiniteError, ShapeError
 
 _METHODS = ("percentile", "bca")
 _NAMED_STATISTICS = ("mean", "std", "var", "median")
@@ -82,31 +82,31 @@ class ConfidenceInterval(NamedTuple):
 
 def _check_confidence(confidence) -> float:
     if isinstance(confidence, bool) or not isinstance(confidence, int | float | np.floating):
-        raise TypeError(f"confidence must be a number in (0, 1), got {confidence!r}")
+        raise InputTypeError(f"confidence must be a number in (0, 1), got {confidence!r}")
     if not 0.0 < float(confidence) < 1.0:
-        raise ValueError(f"confidence must be in (0, 1) (e.g. 0.95), got {confidence!r}")
+        raise InputError(f"confidence must be in (0, 1) (e.g. 0.95), got {confidence!r}")
     return float(confidence)
 
 
 def _check_n_bootstrap(n_bootstrap) -> int:
     if isinstance(n_bootstrap, bool) or not isinstance(n_bootstrap, int | np.integer):
-        raise TypeError(f"n_bootstrap must be an integer >= 1, got {n_bootstrap!r}")
+        raise InputTypeError(f"n_bootstrap must be an integer >= 1, got {n_bootstrap!r}")
     if n_bootstrap < 1:
-        raise ValueError(f"n_bootstrap must be an integer >= 1, got {n_bootstrap!r}")
+        raise InputError(f"n_bootstrap must be an integer >= 1, got {n_bootstrap!r}")
     return int(n_bootstrap)
 
 
 def _check_method(method) -> str:
     if method not in _METHODS:
-        raise ValueError(f"method must be one of {list(_METHODS)}, got {method!r}")
+        raise InputError(f"method must be one of {list(_METHODS)}, got {method!r}")
     return method
 
 
 def _check_level(name: str, q) -> float:
     if isinstance(q, bool) or not isinstance(q, int | float | np.integer | np.floating):
-        raise TypeError(f"{name} must be a number in [0, 1], got {q!r}")
+        raise InputTypeError(f"{name} must be a number in [0, 1], got {q!r}")
     if not 0.0 <= float(q) <= 1.0:
-        raise ValueError(f"{name} must be in [0, 1], got {q!r}")
+        raise InputError(f"{name} must be in [0, 1], got {q!r}")
     return float(q)
 
 
@@ -114,11 +114,11 @@ def _as_sample(x, name: str = "x") -> np.ndarray:
     """``x`` as a non-empty, finite, 1-d float64 array (the contract of :func:`bootstrap_ci`)."""
     arr = np.asarray(x)
     if arr.dtype.kind not in "biuf":
-        raise TypeError(f"{name} must hold real numbers, got an array of dtype {arr.dtype}")
+        raise InputTypeError(f"{name} must hold real numbers, got an array of dtype {arr.dtype}")
     if arr.ndim != 1:
         raise ShapeError(f"{name} must be a 1-d sample, got shape {arr.shape}")
     if arr.size == 0:
-        raise ValueError(f"{name} must hold at least one value, got an empty array")
+        raise InputError(f"{name} must hold at least one value, got an empty array")
     arr = arr.astype(np.float64, copy=False)
     bad = arr.size - np.count_nonzero(np.isfinite(arr))
     if bad:
@@ -143,7 +143,7 @@ class _Statistic:
 def _parse_statistic(statistic) -> _Statistic:
     if isinstance(statistic, str):
         if statistic not in _NAMED_STATISTICS:
-            raise ValueError(
+            raise InputError(
                 f"statistic must be one of {list(_NAMED_STATISTICS)}, a quantile level in "
                 f"[0, 1] or a callable f(samples, axis=-1); got {statistic!r}"
             )
@@ -156,7 +156,7 @@ def _parse_statistic(statistic) -> _Statistic:
         return _Statistic("quantile", _check_level("statistic (a quantile level)", statistic))
     if callable(statistic):
         return _Statistic("callable", func=statistic)
-    raise TypeError(
+    raise InputTypeError(
         f"statistic must be 'mean', 'std', 'var', 'median', a quantile level in [0, 1] or a "
         f"callable f(samples, axis=-1); got {statistic!r}"
     )
@@ -180,7 +180,7 @@ def _call(func: Callable, samples: np.ndarray) -> np.ndarray:
     """One value of ``func`` per row of ``samples`` (checked, so a wrong contract is loud)."""
     out = np.asarray(func(samples, axis=-1), dtype=np.float64)
     if out.shape != samples.shape[:1]:
-        raise TypeError(
+        raise InputTypeError(
             f"statistic must reduce samples of shape {samples.shape} along axis=-1 to shape "
             f"{samples.shape[:1]}, it returned shape {out.shape}"
         )
@@ -454,7 +454,7 @@ def bootstrap_ci(
     stat = _parse_statistic(statistic)
     x = _as_sample(x)
     if stat.kind in ("std", "var") and x.size < 2:
-        raise ValueError(f"statistic {statistic!r} needs at least 2 values in x, got {x.size}")
+        raise InputError(f"statistic {statistic!r} needs at least 2 values in x, got {x.size}")
     rng = np.random.default_rng(seed)
     xs = np.sort(x) if stat.kind == "quantile" else x
     estimate = _estimate(x, xs, stat)
@@ -766,10 +766,10 @@ def _select(leaves: dict, fields) -> dict:
     chosen = {}
     for f in wanted:
         if not isinstance(f, str):
-            raise TypeError(f"fields must be field names (str), got {f!r}")
+            raise InputTypeError(f"fields must be field names (str), got {f!r}")
         hit = {k: v for k, v in leaves.items() if k == f or k.startswith(f + ".")}
         if not hit:
-            raise ValueError(
+            raise InputError(
                 f"fields names {f!r}, which is not in results; fields are {list(leaves)}"
             )
         chosen.update(hit)
@@ -782,7 +782,7 @@ def _truth_per_element(truth, floats: dict, integers: set, all_names: set) -> di
         return {}
     if not isinstance(truth, Mapping):
         if len(floats) != 1:
-            raise ValueError(
+            raise InputError(
                 f"truth is a single value but results have {len(floats)} floating fields "
                 f"{list(floats)}; pass a dict field -> value"
             )
@@ -792,15 +792,15 @@ def _truth_per_element(truth, floats: dict, integers: set, all_names: set) -> di
         try:
             value = np.asarray(value, dtype=np.float64)
         except (TypeError, ValueError):
-            raise TypeError(f"truth[{key!r}] must be a real number, got {value!r}") from None
+            raise InputTypeError(f"truth[{key!r}] must be a real number, got {value!r}") from None
         if not np.all(np.isfinite(value)):
-            raise ValueError(f"truth[{key!r}] must be finite, got {value}")
+            raise InputError(f"truth[{key!r}] must be finite, got {value}")
         if key in floats:
             trailing = floats[key]
             try:
                 value = np.broadcast_to(value, trailing)
             except ValueError:
-                raise ValueError(
+                raise InputError(
                     f"truth[{key!r}] has shape {value.shape}, which does not broadcast to the "
                     f"field's trailing shape {trailing}"
                 ) from None
@@ -808,12 +808,12 @@ def _truth_per_element(truth, floats: dict, integers: set, all_names: set) -> di
                 elem = _element_name(key, index) if trailing else key
                 elements[elem] = float(value[index])
         elif key in integers:
-            raise ValueError(f"truth names {key!r}, an integer field (it gets counts, no bias)")
+            raise InputError(f"truth names {key!r}, an integer field (it gets counts, no bias)")
         elif key in all_names:
             continue  # a field left out by `fields`, or skipped (too large): nothing to compare
         else:
             if value.ndim:
-                raise ValueError(f"truth[{key!r}] for an element must be a scalar, got {value}")
+                raise InputError(f"truth[{key!r}] for an element must be a scalar, got {value}")
             elements[key] = float(value)  # checked against the element names by the caller
     return elements
 
@@ -888,12 +888,12 @@ def summarize(
     if seed is not None and (
         isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0
     ):
-        raise TypeError(f"seed must be a non-negative integer or None, got {seed!r}")
+        raise InputTypeError(f"seed must be a non-negative integer or None, got {seed!r}")
 
     leaves = {}
     for name, leaf in _flatten(_unwrap(results)):
         if name in leaves:
-            raise ValueError(f"results has two leaves named {name!r}")
+            raise InputError(f"results has two leaves named {name!r}")
         leaves[name] = leaf
     all_names = set(leaves)
     leaves = _select(leaves, fields)
@@ -929,7 +929,7 @@ def summarize(
     }
     unknown = sorted(set(truths) - element_names)
     if unknown:
-        raise ValueError(
+        raise InputError(
             f"truth names {unknown}, not fields of results; floating fields are "
             f"{sorted(element_names)}"
         )

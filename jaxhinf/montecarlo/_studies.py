@@ -12,6 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._checks import check_choice, check_positive_int
+from .._errors import InputError
 from .._experiment import Experiment
 from .._power_iteration import power_iteration
 from .._system import as_statespace
@@ -63,13 +64,13 @@ def power_iteration_study(
     n_iter = check_positive_int("n_iter", n_iter)
     check_choice("method", method, ("paper", "lanczos"))
     if noise_std is None and snr is None:
-        raise ValueError("a Monte Carlo noise study needs noise_std= or snr=")
+        raise InputError("a Monte Carlo noise study needs noise_std= or snr=")
     exp = Experiment.from_system(sys, N, noise_std=noise_std, snr=snr, key=jax.random.key(0))
     if u0 is None:
         u0 = jax.random.normal(jax.random.key(seed), (sys.n_inputs, N), sys.A.dtype)
     u0 = jnp.asarray(u0)
     if u0.shape != (sys.n_inputs, N):
-        raise ValueError(f"u0 must have shape ({sys.n_inputs}, {N}), got {u0.shape}")
+        raise InputError(f"u0 must have shape ({sys.n_inputs}, {N}), got {u0.shape}")
 
     def study(key):
         r = power_iteration(exp, u0, n_iter=n_iter, method=method, key=key, throw=False, **kwargs)
@@ -144,7 +145,7 @@ def lrm_peak_study(
     U = dft(ms.u, ms.bins)
     w = 2 * np.pi * np.asarray(ms.bins) / N
     if not noise_std > 0:
-        raise ValueError(f"noise_std must be > 0, got {noise_std!r}")
+        raise InputError(f"noise_std must be > 0, got {noise_std!r}")
 
     def study(key):
         y = y0 + noise_std * jax.random.normal(key, y0.shape, y0.dtype)

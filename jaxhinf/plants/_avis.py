@@ -28,7 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._checks import check_choice, is_concrete
-from .._errors import NonFiniteError, SampleTimeError, ShapeError
+from .._errors import InputError, InputTypeError, NonFiniteError, SampleTimeError, ShapeError
 from .._system import StateSpace, c2d
 
 # ------------------------------------------------------------------ figures of avis_setup.json
@@ -308,12 +308,12 @@ _SHAPES = {
 def _check_params(p) -> AVISParams:
     """Shapes always (also under tracing); values only when the leaves are concrete."""
     if not isinstance(p, AVISParams):
-        raise TypeError(f"params must be an AVISParams (or None), got {type(p).__name__}")
+        raise InputTypeError(f"params must be an AVISParams (or None), got {type(p).__name__}")
     for name in AVISParams._fields:
         try:
             jnp.asarray(getattr(p, name))
         except TypeError as err:
-            raise TypeError(f"params.{name} must be an array of floats: {err}") from None
+            raise InputTypeError(f"params.{name} must be an array of floats: {err}") from None
     p = AVISParams(*(jnp.asarray(getattr(p, n), float) for n in AVISParams._fields))
     for name, want in _SHAPES.items():
         if getattr(p, name).shape != want:
@@ -345,19 +345,19 @@ def _check_values(p: AVISParams) -> None:
         bad = x <= 0 if strict else x < 0
         if np.any(bad):
             what = "positive" if strict else "non-negative"
-            raise ValueError(f"params.{name} must be {what}, got {x.tolist()}")
+            raise InputError(f"params.{name} must be {what}, got {x.tolist()}")
 
     positive("mass")
     J = p.inertia if p.inertia.ndim == 2 else np.diag(p.inertia)
     if not np.allclose(J, J.T, rtol=1e-12, atol=0.0):
-        raise ValueError(f"params.inertia must be symmetric, got {J.tolist()}")
+        raise InputError(f"params.inertia must be symmetric, got {J.tolist()}")
     eig = np.linalg.eigvalsh(J)
     if eig[0] <= 1e-12 * max(eig[-1], 0.0) or eig[0] <= 0:
-        raise ValueError(
+        raise InputError(
             f"params.inertia must be positive definite (non-singular), eigenvalues {eig.tolist()}"
         )
     if p.module_offsets[0] <= 0 or p.module_offsets[1] <= 0:
-        raise ValueError(
+        raise InputError(
             f"params.module_offsets px, py must be positive (the four modules distinct), got "
             f"{p.module_offsets.tolist()}"
         )
@@ -366,7 +366,7 @@ def _check_values(p: AVISParams) -> None:
     positive("actuator_gains")
     for name in ("actuator_polarity", "sensor_polarity"):
         if not np.all(np.abs(getattr(p, name)) == 1):
-            raise ValueError(f"params.{name} must hold signs +1/-1, got {getattr(p, name)}")
+            raise InputError(f"params.{name} must hold signs +1/-1, got {getattr(p, name)}")
     positive("amplifier_bandwidth_hz")
     positive("geophone_frequency_hz")
     positive("geophone_damping")
@@ -375,13 +375,13 @@ def _check_values(p: AVISParams) -> None:
     positive("mode_damping", strict=False)
     den = p.sensor_filter_den
     if den[0] == 0:
-        raise ValueError("params.sensor_filter_den must have a nonzero leading coefficient")
+        raise InputError("params.sensor_filter_den must have a nonzero leading coefficient")
     if np.any(np.roots(den).real >= 0):
-        raise ValueError(
+        raise InputError(
             f"params.sensor_filter_den must give a stable filter F(s), roots {np.roots(den)}"
         )
     if np.linalg.matrix_rank(p.K_act) < 6 or np.linalg.matrix_rank(p.K_sens) < 6:
-        raise ValueError("params.K_act and params.K_sens must have full rank 6")
+        raise InputError("params.K_act and params.K_sens must have full rank 6")
 
 
 # ----------------------------------------------------------------------------- the model

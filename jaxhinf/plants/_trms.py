@@ -16,6 +16,7 @@ import jax
 import jax.numpy as jnp
 
 from .._checks import check_positive_int
+from .._errors import InputError, InputTypeError
 
 _RPM = 2 * math.pi / 60  # rad/s per rpm
 
@@ -265,13 +266,13 @@ def trms_vertical(
     """
     n_substeps = check_positive_int("n_substeps", n_substeps)
     if not (isinstance(drag_share, int | float) and 0 <= drag_share < 1):
-        raise ValueError(f"drag_share must be a float in [0, 1), got {drag_share!r}")
+        raise InputError(f"drag_share must be a float in [0, 1), got {drag_share!r}")
     if not (isinstance(gain_scale, int | float) and math.isfinite(gain_scale) and gain_scale > 0):
-        raise ValueError(f"gain_scale must be a positive finite float, got {gain_scale!r}")
+        raise InputError(f"gain_scale must be a positive finite float, got {gain_scale!r}")
     if params is None:
         params = TRMSParams()
     if not isinstance(params, TRMSParams):
-        raise TypeError(f"params must be a TRMSParams, got {type(params).__name__}")
+        raise InputTypeError(f"params must be a TRMSParams, got {type(params).__name__}")
     derived = _derived_rotor(params.I_v, drag_share)
     derived["k_u"] *= gain_scale
     fill = {k: v for k, v in derived.items() if math.isnan(getattr(params, k))}
@@ -279,9 +280,9 @@ def trms_vertical(
     for name in ("J_v", "I_v", "l_m", "k_u", "k_F", "Ts"):
         value = getattr(params, name)
         if not (math.isfinite(value) and value > 0):
-            raise ValueError(f"params.{name} must be a positive finite float, got {value!r}")
+            raise InputError(f"params.{name} must be a positive finite float, got {value!r}")
     if not params.u_min < params.u_max:
-        raise ValueError(
+        raise InputError(
             f"params.u_min must be below params.u_max, got {params.u_min} >= {params.u_max}"
         )
     return TRMSVertical(params=params, alpha0=float(alpha0))

@@ -23,7 +23,7 @@ from typing import NamedTuple
 import numpy as np
 import scipy.linalg
 
-from .._errors import ShapeError, SolverError, UnstableSystemError
+from .._errors import InputError, ShapeError, SolverError, UnstableSystemError
 from .._system import StateSpace
 from ._util import (
     cascade,
@@ -259,7 +259,7 @@ def _weighted_rcf(K: StateSpace, S: StateSpace, what: str) -> CoprimeFactorizati
 def _weights(name_y, W_y, name_u, W_u, W, name, p, q, dt) -> StateSpace:
     if W is not None:
         if W_y is not None or W_u is not None:
-            raise ValueError(f"give either {name} or ({name_y}, {name_u}), not both")
+            raise InputError(f"give either {name} or ({name_y}, {name_u}), not both")
         return check_weight(name, W, p + q, dt)
     Wy = check_weight(name_y, W_y, p, dt)
     Wu = check_weight(name_u, W_u, q, dt)

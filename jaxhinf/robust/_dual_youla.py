@@ -10,7 +10,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._errors import ShapeError, UnstableSystemError
+from .._errors import InputError, ShapeError, UnstableSystemError
 from .._hinf import hinf_norm
 from .._system import StateSpace
 from ._coprime import (
@@ -350,7 +350,7 @@ class DualYoula:
         (True, 0.0)
         """
         if not (isinstance(gamma, int | float | np.floating) and gamma >= 0):
-            raise ValueError(f"gamma must be a float >= 0, got {gamma!r}")
+            raise InputError(f"gamma must be a float >= 0, got {gamma!r}")
         p, q = self.shape
         deltas = random_delta(float(gamma), p, q, self.dt, n_samples, seed)
         values = np.array([self.criterion(d).value for d in deltas])

@@ -45,7 +45,7 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
-from .._errors import NonFiniteError, ShapeError, SolverError, UnstableSystemError
+from .._errors import InputError, NonFiniteError, ShapeError, SolverError, UnstableSystemError
 from .._hinf import _frequency_grid
 from .._system import StateSpace
 from ._four_block import CriterionResult, criterion
@@ -341,7 +341,7 @@ def balanced_truncation(sys, order: int) -> StateSpace:
 
     sys = check_system("sys", sys)
     if not isinstance(order, int | np.integer) or isinstance(order, bool) or order < 0:
-        raise ValueError(f"order must be an integer >= 0, got {order!r}")
+        raise InputError(f"order must be an integer >= 0, got {order!r}")
     A, B, C, D = mats(sys)
     n, m, p = A.shape[0], B.shape[1], C.shape[0]
     if n <= order:
@@ -501,7 +501,7 @@ def control_relevant_fit(
     (2, True)
     """
     if not isinstance(order, int | np.integer) or isinstance(order, bool) or order < 0:
-        raise ValueError(f"order must be an integer >= 0, got {order!r}")
+        raise InputError(f"order must be an integer >= 0, got {order!r}")
     if isinstance(P_o_or_frf, np.ndarray | list) or (
         hasattr(P_o_or_frf, "__array__") and not hasattr(P_o_or_frf, "A")
     ):
@@ -509,7 +509,7 @@ def control_relevant_fit(
         if frf.ndim != 3:
             raise ShapeError(f"FRF data must be a complex (K, p, q) array, got shape {frf.shape}")
         if frequencies is None:
-            raise ValueError("frequencies (rad/sample) are required with FRF data")
+            raise InputError("frequencies (rad/sample) are required with FRF data")
         w = np.asarray(frequencies, np.float64)
         if w.shape != frf.shape[:1]:
             raise ShapeError(
@@ -535,7 +535,7 @@ def control_relevant_fit(
     if not (np.all(np.isfinite(w)) and np.all(np.isfinite(P_frf))):
         raise NonFiniteError("the frequencies and the FRF must be finite")
     if np.any(w <= 0) or np.any(w > np.pi):
-        raise ValueError("frequencies must lie in (0, pi] rad/sample")
+        raise InputError("frequencies must lie in (0, pi] rad/sample")
     K, p, q = P_frf.shape
     dt = C.dt
     z = np.exp(1j * w)

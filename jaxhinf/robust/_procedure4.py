@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._checks import check_choice
-from .._errors import ShapeError
+from .._errors import InputError, InputTypeError, ShapeError
 from .._lifted import SIMULATION_METHODS, simulate
 from ._dual_youla import DualYoula, dual_youla
 from ._four_block import _plant_and_controller, four_block
@@ -104,7 +104,7 @@ def closed_loop_experiment(
     p, q = P_o.shape
     std = np.broadcast_to(np.asarray(noise_std, np.float64), (p,)).copy()
     if np.any(std < 0) or not np.all(np.isfinite(std)):
-        raise ValueError(f"noise_std must be finite and >= 0, got {noise_std!r}")
+        raise InputError(f"noise_std must be finite and >= 0, got {noise_std!r}")
     T = four_block(P_o, C)  # [r2; r1] -> [y; u]
     # u = r + C (-(y + v)): the loop with r2 = -v, r1 = r; y_m = y + v
     E = np.zeros((p + q, q + p))
@@ -178,9 +178,9 @@ class DualYoulaExperiment:
         if model_set is None:
             model_set = dual_youla(P_hat, C, W, V)
         elif not isinstance(model_set, DualYoula):
-            raise TypeError(f"model_set must be a DualYoula, got {type(model_set).__name__}")
+            raise InputTypeError(f"model_set must be a DualYoula, got {type(model_set).__name__}")
         if not callable(experiment):
-            raise TypeError(
+            raise InputTypeError(
                 f"experiment must be a callable r -> (u, y), got {type(experiment).__name__}"
             )
         check_choice("method", method, SIMULATION_METHODS)

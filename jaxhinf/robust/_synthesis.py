@@ -36,7 +36,14 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._errors import IllPosedError, ShapeError, SolverError, UnstableSystemError
+from .._errors import (
+    IllPosedError,
+    InputError,
+    InputTypeError,
+    ShapeError,
+    SolverError,
+    UnstableSystemError,
+)
 from .._interconnect import lft
 from .._system import StateSpace
 from ._dual_youla import DualYoula, random_delta
@@ -196,7 +203,7 @@ def uncertain_generalized_plant(model_set: DualYoula) -> StateSpace:
     (4, 4)
     """
     if not isinstance(model_set, DualYoula):
-        raise TypeError(
+        raise InputTypeError(
             f"model_set must be a DualYoula (jaxhinf.robust.dual_youla), got {type(model_set).__name__}"
         )
     p, q = model_set.shape
@@ -413,7 +420,7 @@ def hinf_controller(G, n_meas: int, n_con: int, *, timeout: float = 60.0):
     """
     G = check_system("G", G)
     if not (isinstance(timeout, int | float) and timeout > 0):
-        raise ValueError(f"timeout must be a number of seconds > 0, got {timeout!r}")
+        raise InputError(f"timeout must be a number of seconds > 0, got {timeout!r}")
     check_hinf_assumptions(G, n_meas, n_con)
     A, B, C, D = mats(G)
     Ac, Bc, Cc, Dc = _d2c(A, B, C, D)
@@ -595,13 +602,13 @@ def worst_case_performance(
     True
     """
     if not isinstance(model_set, DualYoula):
-        raise TypeError(f"model_set must be a DualYoula, got {type(model_set).__name__}")
+        raise InputTypeError(f"model_set must be a DualYoula, got {type(model_set).__name__}")
     C = check_system("C", C, model_set.dt)
     p, q = model_set.shape
     if C.shape != (q, p):
         raise ShapeError(f"C must have shape {(q, p)}, got {C.shape}")
     if not (isinstance(gamma, int | float | np.floating) and gamma >= 0):
-        raise ValueError(f"gamma must be a float >= 0, got {gamma!r}")
+        raise InputError(f"gamma must be a float >= 0, got {gamma!r}")
     nominal = criterion(model_set.P_hat, C, model_set.W, model_set.V)
     if not nominal.stable:
         raise UnstableSystemError("C does not stabilize the nominal model P_hat")
@@ -674,11 +681,11 @@ def robust_synthesis(
     True
     """
     if not isinstance(model_set, DualYoula):
-        raise TypeError(f"model_set must be a DualYoula, got {type(model_set).__name__}")
+        raise InputTypeError(f"model_set must be a DualYoula, got {type(model_set).__name__}")
     if not (isinstance(gamma, int | float | np.floating) and gamma > 0):
-        raise ValueError(f"gamma must be a float > 0, got {gamma!r}")
+        raise InputError(f"gamma must be a float > 0, got {gamma!r}")
     if not (isinstance(n_iter, int) and n_iter >= 1):
-        raise ValueError(f"n_iter must be an integer >= 1, got {n_iter!r}")
+        raise InputError(f"n_iter must be an integer >= 1, got {n_iter!r}")
     p, q = model_set.shape
     m = p + q
     gamma = float(gamma)

@@ -10,7 +10,13 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .._errors import IllPosedError, SampleTimeError, ShapeError, UnstableSystemError
+from .._errors import (
+    IllPosedError,
+    InputTypeError,
+    SampleTimeError,
+    ShapeError,
+    UnstableSystemError,
+)
 from .._system import StateSpace, as_statespace
 
 
@@ -37,7 +43,7 @@ def check_system(name: str, sys, dt: float | None = None) -> StateSpace:
     try:
         sys = as_statespace(sys)
     except TypeError as err:
-        raise TypeError(f"{name}: {err}") from err
+        raise InputTypeError(f"{name}: {err}") from err
     if sys.batch_shape:
         raise ShapeError(
             f"{name} must be a single system, got one with batch_shape {sys.batch_shape}"

@@ -22,6 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 import scipy.signal
 
+from .._errors import InputError
 from ._nn import PAD, regressors
 
 
@@ -46,7 +47,7 @@ class ARXModel(NamedTuple):
 def butter_lowpass(cutoff: float, order: int = 4) -> tuple[np.ndarray, np.ndarray]:
     """Butterworth low-pass ``(b, a)``, ``cutoff`` as a fraction of the Nyquist frequency."""
     if not (isinstance(cutoff, int | float) and 0 < cutoff < 1):
-        raise ValueError(f"prefilter must be None or a cutoff in (0, 1) x Nyquist, got {cutoff!r}")
+        raise InputError(f"prefilter must be None or a cutoff in (0, 1) x Nyquist, got {cutoff!r}")
     b, a = scipy.signal.butter(order, cutoff)
     return np.asarray(b, float), np.asarray(a, float)
 

@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._checks import check_finite
-from .._errors import ShapeError
+from .._errors import InputError, ShapeError
 
 
 class ClosedLoopData(NamedTuple):
@@ -73,7 +73,7 @@ def paper_reference(
     ((900,), 0.1, 0.05, 0.0)
     """
     if not Ts > 0:
-        raise ValueError(f"Ts must be positive, got {Ts!r}")
+        raise InputError(f"Ts must be positive, got {Ts!r}")
     n1, n2, n3 = (round(d / Ts) for d in (step_duration, ramp_duration, zero_duration))
     ramp = amplitude * (1 - np.arange(1, n2 + 1) / n2)
     return jnp.asarray(np.concatenate([np.full(n1, amplitude), ramp, np.zeros(n3)]))
@@ -145,7 +145,7 @@ def run_closed_loop(plant, rho, r, key=None, noise_std: float = 0.0) -> ClosedLo
         raise ShapeError(f"r must have shape (N,) with N >= 3, got shape {r.shape}")
     check_finite("r", r)
     if not (noise_std >= 0 and np.isfinite(noise_std)):
-        raise ValueError(f"noise_std must be a finite float >= 0, got {noise_std!r}")
+        raise InputError(f"noise_std must be a finite float >= 0, got {noise_std!r}")
     if key is None:
         noise = jnp.zeros_like(r)
     else:

@@ -9,6 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._errors import InputError
 from ._arx import ARXModel, simulate_arx
 from ._closed_loop import ClosedLoopData
 from ._nn import PAD, NNModel, simulate_model
@@ -164,7 +165,7 @@ def estimate_sensitivities(
     ((2, 300), (2, 300))
     """
     if u_sensitivity not in ("model", "controller"):
-        raise ValueError(f"u_sensitivity must be 'model' or 'controller', got {u_sensitivity!r}")
+        raise InputError(f"u_sensitivity must be 'model' or 'controller', got {u_sensitivity!r}")
     rho = jnp.asarray(rho, float)
     r = data.r
     y_rest, u_rest = data.y[0], data.u_init
@@ -304,12 +305,12 @@ def active_set(active, definition: str = "block") -> tuple:
     """
     a = np.asarray(active, bool)
     if a.ndim != 2 or a.shape[0] != 4:
-        raise ValueError(f"active must be a (4, N) boolean mask, got shape {a.shape}")
+        raise InputError(f"active must be a (4, N) boolean mask, got shape {a.shape}")
     if definition == "block":
         return tuple(bool(v) for v in a.any(axis=1))
     if definition == "sample":
         return tuple(bool(v) for v in a.ravel())
-    raise ValueError(f"definition must be 'block' or 'sample', got {definition!r}")
+    raise InputError(f"definition must be 'block' or 'sample', got {definition!r}")
 
 
 def cost_and_gradient(
@@ -377,12 +378,12 @@ def cost_and_gradient(
     extra = jnp.zeros(2)
     if relative_step is not None:
         if rho is None:
-            raise ValueError("relative_step needs rho, the controller of the experiment")
+            raise InputError("relative_step needs rho, the controller of the experiment")
         kappa = relative_step
         if not isinstance(kappa, jax.core.Tracer):  # checked where it is a number
             kappa = float(kappa)
             if not (np.isfinite(kappa) and kappa > 0):
-                raise ValueError(
+                raise InputError(
                     f"relative_step must be a positive finite float, got {relative_step!r}"
                 )
         rho = jnp.asarray(rho, float)

@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._checks import check_choice, check_finite, check_positive_int
-from .._errors import NonFiniteError, ShapeError, UnstableSystemError
+from .._errors import InputError, InputTypeError, NonFiniteError, ShapeError, UnstableSystemError
 from ._arx import butter_lowpass, fit_arx, lfilter, simulate_arx
 from ._baselines import exact_cost
 from ._closed_loop import (
@@ -59,7 +59,7 @@ def _structure(structure) -> tuple:
     """``(n_out, r_lags of M_ry, r_lags of M_ru)`` from a name of ``STRUCTURES`` or a tuple."""
     if isinstance(structure, str):
         if structure not in STRUCTURES:
-            raise ValueError(
+            raise InputError(
                 f"structure must be one of {sorted(STRUCTURES)} or a tuple, got {structure!r}"
             )
         return STRUCTURES[structure]
@@ -67,12 +67,12 @@ def _structure(structure) -> tuple:
         n_out, ry, ru = structure
         out = (int(n_out), tuple(int(v) for v in ry), tuple(int(v) for v in ru))
     except (TypeError, ValueError):
-        raise ValueError(
+        raise InputError(
             f"structure must be a name or (n_out, r_lags_y, r_lags_u), got {structure!r}"
         ) from None
     if not (0 < out[0] <= PAD and all(0 <= v <= PAD for v in out[1] + out[2]) and out[1]
             and out[2]):  # fmt: skip
-        raise ValueError(f"structure lags must lie in 0..{PAD} (n_out >= 1), got {structure!r}")
+        raise InputError(f"structure lags must lie in 0..{PAD} (n_out >= 1), got {structure!r}")
     return out
 
 
@@ -142,7 +142,7 @@ def identify_closed_loop(
     y0 = data.y[0]
     structure = _structure(structure)
     if model not in ("nn", "arx"):
-        raise ValueError(f"model must be 'nn' or 'arx', got {model!r}")
+        raise InputError(f"model must be 'nn' or 'arx', got {model!r}")
     n_out, ry, ru = structure
     filt = None if prefilter is None else butter_lowpass(prefilter)
     if model == "arx":
@@ -288,15 +288,15 @@ def _bounds(name, b):
     if len(b) != 2:
         raise ShapeError(f"{name} must be a pair (lower, upper), got {b!r}")
     if not np.all(np.isfinite(b)):
-        raise ValueError(f"{name} must be finite, got {b!r}")
+        raise InputError(f"{name} must be finite, got {b!r}")
     if not b[0] < b[1]:
-        raise ValueError(f"{name} must satisfy lower < upper, got lower={b[0]}, upper={b[1]}")
+        raise InputError(f"{name} must satisfy lower < upper, got lower={b[0]}, upper={b[1]}")
     return b
 
 
 def _check_data(data, N):
     if not isinstance(data, ClosedLoopData):
-        raise TypeError(f"experiment must return ClosedLoopData, got {type(data).__name__}")
+        raise InputTypeError(f"experiment must return ClosedLoopData, got {type(data).__name__}")
     for name in ("y", "u", "du", "e"):
         x = getattr(data, name)
         if x.shape != (N,):
@@ -470,7 +470,7 @@ def idda(
     if sensitivity_step is not None and not (
         np.isfinite(sensitivity_step) and sensitivity_step > 0
     ):
-        raise ValueError(
+        raise InputError(
             f"sensitivity_step must be None or a positive finite float, got {sensitivity_step!r}"
         )
     check_choice("second_order", second_order, {"model", "paper", "none"})
@@ -479,7 +479,7 @@ def idda(
     check_choice("model", model, {"nn", "arx"})
     check_choice("safeguard", safeguard, {"none", "cost"})
     if not (np.isfinite(safeguard_tol) and safeguard_tol >= 0):
-        raise ValueError(f"safeguard_tol must be a finite float >= 0, got {safeguard_tol!r}")
+        raise InputError(f"safeguard_tol must be a finite float >= 0, got {safeguard_tol!r}")
     if nn_structure is None:
         nn_structure = "paper" if model == "nn" else "extended"
     nn_structure = _structure(nn_structure)
@@ -491,19 +491,19 @@ def idda(
         prefilter = float(prefilter)
     check_choice("nn_scaling", nn_scaling, {"none", "standard"})
     if not (np.isfinite(Q) and Q > 0):
-        raise ValueError(f"Q must be a positive finite float, got {Q!r}")
+        raise InputError(f"Q must be a positive finite float, got {Q!r}")
     max_iter = check_positive_int("max_iter", max_iter, minimum=0)
     max_backtracks = check_positive_int("max_backtracks", max_backtracks, minimum=0)
     check_positive_int("n_hidden", n_hidden)
     check_positive_int("n_ilc", n_ilc, minimum=0)
     for name, v in (("step_size", step_size), ("noise_std", noise_std + 1), ("y_limit", y_limit)):
         if not (np.isfinite(v) and v > 0):
-            raise ValueError(f"{name} must be a positive finite float, got {v!r}")
+            raise InputError(f"{name} must be a positive finite float, got {v!r}")
     if not (0 < mu_rel < 1):
-        raise ValueError(f"mu_rel must be in (0, 1), got {mu_rel!r}")
+        raise InputError(f"mu_rel must be in (0, 1), got {mu_rel!r}")
     rho = check_rho(rho0)
     if not abs(float(rho[1])) < abs(float(rho[0])):
-        raise ValueError(
+        raise InputError(
             f"rho0 must satisfy |rho2| < |rho1| (the perturbed-reference filter (5) is "
             f"1 / (rho1 + rho2 q^-1)), got rho0={np.asarray(rho).tolist()}"
         )
@@ -513,13 +513,13 @@ def idda(
         gy, gu = (float(alpha), 0.0), (0.0, 0.0)
     else:
         if gamma_y is None or gamma_u is None:
-            raise ValueError('cost="custom" needs gamma_y and gamma_u (diagonals, shape (2,))')
+            raise InputError('cost="custom" needs gamma_y and gamma_u (diagonals, shape (2,))')
         gy, gu = (tuple(float(g) for g in np.ravel(x)) for x in (gamma_y, gamma_u))
         if len(gy) != 2 or len(gu) != 2 or min(gy + gu) < 0:
             raise ShapeError(f"gamma_y and gamma_u must be two values >= 0, got {gy}, {gu}")
     u_bounds, du_bounds = _bounds("u_bounds", u_bounds), _bounds("du_bounds", du_bounds)
     if (gy != (0.0, 0.0) or gu != (0.0, 0.0)) and second_order == "none":
-        raise ValueError(f'cost={cost!r} needs second-order information; second_order="none"')
+        raise InputError(f'cost={cost!r} needs second-order information; second_order="none"')
     Ts = float(plant.Ts)
     r = paper_reference(Ts) if r is None else jnp.asarray(r, float)
     if r.ndim != 1 or r.shape[0] < 10:
@@ -542,7 +542,7 @@ def idda(
     use_exact = (exact or gradient == "exact") and experiment is None
     p_on = method == "bfgs" and (u_bounds is not None or du_bounds is not None)
     if gradient == "exact" and experiment is not None:
-        raise ValueError('gradient="exact" needs the simulated plant, not a custom experiment')
+        raise InputError('gradient="exact" needs the simulated plant, not a custom experiment')
 
     def run(rho, j):
         k = jax.random.fold_in(key, j)

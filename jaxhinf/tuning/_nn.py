@@ -14,6 +14,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from .._errors import InputError
+
 # Regressors of Sec. V-A, as lags of (output, reference) for the predicted sample k:
 # M_ry: x = [1, y(k-1), y(k-2), r(k-2)] (the paper's [1 y(k) y(k-1) r(k-1)] for y(k+1));
 # M_ru: x = [1, u(k-1), u(k-2), r(k), r(k-1)]. The paper lists r(k), r(k-1) for u(k+1); we
@@ -229,18 +231,18 @@ def train_narx(
     ((5,), True)
     """
     if mode not in ("parallel", "series"):
-        raise ValueError(f"mode must be 'parallel' or 'series', got {mode!r}")
+        raise InputError(f"mode must be 'parallel' or 'series', got {mode!r}")
     if scaling not in ("none", "standard"):
-        raise ValueError(f"scaling must be 'none' or 'standard', got {scaling!r}")
+        raise InputError(f"scaling must be 'none' or 'standard', got {scaling!r}")
     if not (isinstance(Q, int | float) and Q > 0 and Q < float("inf")):
-        raise ValueError(f"Q must be a positive finite float, got {Q!r}")
+        raise InputError(f"Q must be a positive finite float, got {Q!r}")
     out, r = jnp.asarray(out, float), jnp.asarray(r, float)
     if out.ndim != 1 or out.shape != r.shape or out.shape[0] <= PAD + 2:
-        raise ValueError(
+        raise InputError(
             f"out and r must be 1-D of the same length > {PAD + 2}, got {out.shape}, {r.shape}"
         )
     if not (0 < n_out <= PAD and all(0 <= lag <= PAD for lag in r_lags)):
-        raise ValueError(f"n_out and r_lags must lie in 1..{PAD}, got {n_out}, {r_lags}")
+        raise InputError(f"n_out and r_lags must lie in 1..{PAD}, got {n_out}, {r_lags}")
     model, hist = _train(out, r, key, Q, tuple(r_lags), n_out, n_hidden, n_iter, mode, scaling)
     return TrainingResult(model._replace(r_lags=tuple(r_lags), n_out=n_out), hist)
 
