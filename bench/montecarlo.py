@@ -23,10 +23,10 @@ from ._harness import time_fn
 
 def _configs():
     import jaxhinf as jh
-    from jaxhinf._demo import two_mass_system
+    from jaxhinf.plants import two_mass
 
     siso = jh.StateSpace([[1.6, -0.8], [1.0, 0.0]], [[1.0], [0.0]], [[0.1, 0.05]], [[0.0]], dt=1)
-    two = two_mass_system()
+    two = two_mass()
     return [
         ("SISO resonance, N = 128, lanczos", siso, 128, "lanczos", 0.01),
         ("2x2 two-mass, N = 128, paper", two, 128, "paper", 0.05),

@@ -1,6 +1,6 @@
 """Reference Monte Carlo study: bias and variance of the data-driven H-infinity estimates.
 
-Two estimators of the H-infinity norm of the 2x2 two-mass system (``jaxhinf._demo.two_mass_system``,
+Two estimators of the H-infinity norm of the 2x2 two-mass system (``jaxhinf.plants.two_mass``,
 1 kHz) are run over many output-noise realizations with the Monte Carlo harness
 (``jaxhinf.montecarlo.run``: vmapped blocks, checkpointed chunks, bootstrap summaries):
 
@@ -71,7 +71,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import jaxhinf as jh
-from jaxhinf._demo import two_mass_system
+from jaxhinf.plants import two_mass
 
 FS = 1000.0  # Hz
 SNRS = (10.0, 100.0, 1000.0)
@@ -543,7 +543,7 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
-    sys = two_mass_system(1 / FS)
+    sys = two_mass(1 / FS)
     q = sys.n_inputs
     hinf = jh.hinf_norm(sys)
     gamma_inf, f_peak = float(hinf.gamma), float(hinf.frequency_hz)

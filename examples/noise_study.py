@@ -3,7 +3,7 @@
 Oomen et al. (2014), Sec. III-C3, state for ``y = Delta u + e`` with white ``e`` of variance
 ``lambda_e``: once the input has converged to the worst-case eigenvector, estimator (17)/(22) is
 unbiased, its variance is proportional to ``lambda_e`` and decreases with ``N``. This study
-checks that on the 2x2 two-mass system (``jaxhinf._demo.two_mass_system``, 1 kHz) for
+checks that on the 2x2 two-mass system (``jaxhinf.plants.two_mass``, 1 kHz) for
 ``method="paper"`` (Procedure 2, (22)) and ``method="lanczos"``, with R noise realizations per
 setting in ONE batched ``jaxhinf.power_iteration`` call (``u0`` of shape (R, 2, N), one input
 record broadcast, noise from ``key=``):
@@ -45,7 +45,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import jaxhinf as jh
-from jaxhinf._demo import two_mass_system
+from jaxhinf.plants import two_mass
 
 METHODS = ("paper", "lanczos")
 KRYLOV_DIM = 8  # lanczos keeps 3 arrays of R x KRYLOV_DIM x 2 x N doubles
@@ -296,7 +296,7 @@ def main(argv=None) -> int:
         iters_a, iters_b = args.iters_converged, args.iters_cold
     os.makedirs(args.out, exist_ok=True)
     t_start = time.perf_counter()
-    sys = two_mass_system(1e-3)
+    sys = two_mass(1e-3)
     q = sys.n_inputs
     hinf = jh.hinf_norm(sys)
     gamma_inf = float(hinf.gamma)

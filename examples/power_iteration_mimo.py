@@ -1,6 +1,6 @@
 """Procedure 2 on a lightly damped 2x2 system: the AVIS study of Oomen et al. (2014), Figs. 11-13.
 
-The H-infinity norm of a two-mass motion system (``jaxhinf._demo.two_mass_system``, sampled at
+The H-infinity norm of a two-mass motion system (``jaxhinf.plants.two_mass``, sampled at
 1 kHz, outputs in mm) is estimated from noisy experiments only, starting from white noise as in
 Sec. V-C of the paper:
 
@@ -32,7 +32,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import jaxhinf as jh
-from jaxhinf._demo import finite_time_norm, two_mass_system
+from jaxhinf._demo import finite_time_norm
+from jaxhinf.plants import two_mass
 
 SHOWN = (1, 3, 40)  # iterations shown in Figs. 11 and 12 (as in the paper)
 
@@ -186,7 +187,7 @@ def main(argv=None) -> int:
     os.makedirs(args.out, exist_ok=True)
     t_start = time.perf_counter()
 
-    sys = two_mass_system(1e-3)
+    sys = two_mass(1e-3)
     dt = sys.dt
     truth = jh.hinf_norm(sys)
     gamma_inf, f_peak = float(truth.gamma), float(truth.frequency_hz)

@@ -18,21 +18,8 @@ from ._experiment import Experiment
 from ._hinf import hinf_norm
 from ._lifted import markov, toeplitz_matvec, toeplitz_rmatvec
 from ._power_iteration import power_iteration
-from ._system import StateSpace, c2d
-
-
-def two_mass_system(dt: float = 1e-3) -> StateSpace:
-    """Two masses (1 kg, 0.5 kg) coupled by a spring, both forced; ZOH at ``dt``."""
-    m1, m2, k1, k12, c1, c12 = 1.0, 0.5, 4.0e3, 2.0e4, 20.0, 4.0
-    M = np.diag([m1, m2])
-    K = np.array([[k1 + k12, -k12], [-k12, k12]])
-    Cd = np.array([[c1 + c12, -c12], [-c12, c12]])
-    A = np.block([[np.zeros((2, 2)), np.eye(2)], [-np.linalg.solve(M, K), -np.linalg.solve(M, Cd)]])
-    B = np.vstack([np.zeros((2, 2)), np.linalg.inv(M)])
-    # position of mass 1 and the spring elongation, in mm: non-collocated, so G(z) != G(z)^T
-    # and the transposed experiments of (21) matter.
-    C = np.hstack([np.array([[1.0, 0.0], [-1.0, 1.0]]), np.zeros((2, 2))]) * 1e3
-    return c2d(StateSpace(A, B, C, np.zeros((2, 2)), dt=None), dt)
+from ._system import StateSpace
+from .plants import two_mass
 
 
 def finite_time_norm(sys: StateSpace, N: int) -> float:
@@ -56,7 +43,7 @@ def finite_time_norm(sys: StateSpace, N: int) -> float:
 
 def run_demo(N: int = 4096, n_iter: int = 100, seed: int = 0) -> dict:
     """Run the study and return its numbers (also printed by ``python -m jaxhinf demo``)."""
-    sys = two_mass_system()
+    sys = two_mass()
     truth = hinf_norm(sys)
     grid = hinf_norm(sys, method="grid")
     experiment = Experiment.from_system(sys, N)

@@ -64,7 +64,9 @@ class SolverError(NumericalError):
 def stage(name: str):
     """Label any exception raised inside with ``name`` (a note ``"stage: name"``).
 
-    The command line reports the innermost stage of an internal failure. Examples
+    The command line reports the innermost stage of an internal failure.
+
+    Examples
     --------
     >>> try:
     ...     with stage("nominal model"):

@@ -10,6 +10,7 @@ import pytest
 import jaxhinf as jh
 from jaxhinf import (
     _demo,
+    _errors,
     _freqresp,
     _frf,
     _hinf,
@@ -21,6 +22,7 @@ from jaxhinf import (
     _signals,
     _system,
 )
+from jaxhinf.plants import _two_mass
 
 PUBLIC = [
     getattr(jh, name)
@@ -45,6 +47,8 @@ PUBLIC = [
         _local_models,
         _linf,
         _hinf_local,
+        _errors,
+        _two_mass,
     ],
 )
 def test_docstring_examples_run(module):

@@ -72,11 +72,11 @@ def load_config(path) -> dict:
 
 
 def _system(spec, base: Path):
-    from .._demo import two_mass_system
     from .._system import StateSpace
+    from ..plants import two_mass
 
     if spec == "two_mass":
-        return two_mass_system()
+        return two_mass()
     if isinstance(spec, dict) and set(spec) == {"file"}:
         f = Path(spec["file"])
         f = f if f.is_absolute() else base / f

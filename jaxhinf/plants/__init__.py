@@ -1,4 +1,4 @@
-"""Plant models of the case studies (pure JAX simulators)."""
+"""Plant models of the case studies (pure JAX simulators) and the two-mass demo system."""
 
 from ._avis import AVISParams as AVISParams
 from ._avis import avis as avis
@@ -9,3 +9,4 @@ from ._avis import avis_params as avis_params
 from ._trms import TRMSParams as TRMSParams
 from ._trms import TRMSVertical as TRMSVertical
 from ._trms import trms_vertical as trms_vertical
+from ._two_mass import two_mass as two_mass

@@ -14,8 +14,9 @@ def two_mass(dt: float = 1e-3) -> StateSpace:
     masses, dampers ``c1 = 20`` and ``c12 = 4`` N s/m. Inputs: the forces on the two masses (N);
     outputs: the position of mass 1 and the spring elongation (mm). The outputs are not
     collocated with the inputs, so ``G(z) != G(z)^T`` and the transposed experiments of (21) of
-    Oomen et al. matter. Its H-infinity norm (SLICOT) is about 0.268 mm/N at 9.8 Hz; the second
-    resonance is near 36 Hz, well below the Nyquist frequency at the default ``dt``.
+    Oomen et al. matter. At the default ``dt`` its H-infinity norm (SLICOT) is 1.4465 mm/N at
+    8.01 Hz; the second resonance peaks at 0.49 mm/N near 39 Hz, far below the Nyquist
+    frequency.
 
     Parameters
     ----------
