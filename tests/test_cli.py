@@ -154,6 +154,7 @@ def test_stage_keeps_the_innermost_label():
 # ----------------------------------------------------------------------------- estimate
 
 
+@pytest.mark.slow
 def test_estimate_on_real_data_with_json_and_plot(capsys, tmp_path):
     rc, out, err = run(capsys, "estimate", *REAL, "--json", tmp_path / "r.json",
                        "--plot", tmp_path / "r.png")  # fmt: skip

@@ -5,6 +5,7 @@ import re
 
 import numpy as np
 import pytest
+from check_avis_report import check as check_avis_report
 
 from jaxhinf._cli import main
 
@@ -88,11 +89,8 @@ def test_montecarlo_bad_options_and_system_file(tmp_path, capsys):
     assert "lacks ['B', 'C', 'D', 'dt']" in capsys.readouterr().err
 
 
-FIGURES = ("fig04_plant.png", "fig10_delta.png", "fig11_signals.png", "fig12_psd.png",
-           "fig13_estimate.png")  # fmt: skip
-
-
 @pytest.mark.slow
+@pytest.mark.mainjob
 def test_avis_main_job_quick_writes_the_report_table_one_and_figures(tmp_path, capsys, monkeypatch):
     """``jaxhinf avis --quick --out DIR``: the study of examples/avis_uncertainty.py (a thin
     wrapper of the same ``jaxhinf._avis_study.run_study`` and ``write_report``)."""
@@ -101,40 +99,11 @@ def test_avis_main_job_quick_writes_the_report_table_one_and_figures(tmp_path, c
     text = capsys.readouterr().out
     out = tmp_path / "avis-report"
     assert f"the report goes to {out}" in text
-    tmp_path = out
-    for method in (
-        "SLICOT AB13DD",
-        "FRF grid",
-        "LRM",
-        "Procedure 2 (paper)",
-        "Procedure 2 (lanczos)",
-    ):
+    for method in ("SLICOT AB13DD", "FRF grid", "LRM", "Procedure 2 (paper)",
+                   "Procedure 2 (lanczos)"):  # fmt: skip
         assert re.search(rf"^\| {re.escape(method)}", text, re.M), method
-    for png in FIGURES:
-        assert (tmp_path / png).stat().st_size > 10_000, png
-    assert "## Table I" in (tmp_path / "avis.md").read_text() and "| C_RP |" in text
-    doc = json.loads((tmp_path / "avis.json").read_text())
-    gamma = doc["gamma"]
-    rows = {r["method"].split(" ")[0]: r for r in doc["rows"]}
-    assert abs(gamma - 2.24502) < 1e-4 * 2.24502  # SLICOT's ||Delta_o|| for the default model
-    assert doc["J_true"] <= doc["bound_28"]  # (28) for Delta_o itself
-    assert abs(rows["LRM"]["error"]) < 0.01  # local models + certified KYP peak: within 1 %
-    assert -0.05 < rows["FRF"]["error"] < 0.001  # the grid misses the peak between lines
-    for r in doc["rows"]:
-        if r["method"].startswith("Procedure 2"):  # 10 iterations at N = 1024 (quick)
-            assert -0.05 < r["error"] < 0.01 and r["experiments"] == 10 * 5, r
-    t1 = {r["controller"]: r for r in doc["table_I"]}
-    exp, np_, rp = t1["C_exp"], t1["C_NP"], t1["C_RP"]
-    assert exp["J_wc_sampled"] <= exp["J_wc_bound"] * (1 + 1e-9)
-    assert abs(exp["J_wc_bound"] - (exp["J_nominal"] + gamma)) < 1e-6 * exp["J_wc_bound"]
-    # Table I's pattern: C_NP is best for the model but fragile, C_RP robust
-    assert np_["J_nominal"] < rp["J_nominal"] < exp["J_nominal"]
-    assert rp["J_wc_sampled"] < exp["J_wc_sampled"] and rp["destabilized"] == 0
-    assert np_["J_wc_sampled"] > rp["J_wc_sampled"]
-    # the mu upper bound (a grid value, 1 % slack) sits above the sampled lower bound; C_NP's
-    # set is not robustly stable, so its bound is infinite
-    assert rp["J_wc_sampled"] <= 1.01 * rp["J_wc_bound"] < 1.2 * rp["J_wc_sampled"]
-    assert np_["J_wc_bound"] == float("inf")
+    assert "| C_RP |" in text
+    check_avis_report(out)  # the checks CI runs on the full study's report
 
 
 def test_avis_user_errors(capsys):

@@ -72,6 +72,7 @@ def test_public_functions_have_examples_and_document_arguments(obj):
         assert name in doc, f"{obj.__name__}: argument {name!r} is not documented"
 
 
+@pytest.mark.slow
 def test_demo_numbers_are_consistent():
     r = _demo.run_demo(N=1024, n_iter=30)
     # power iteration estimates the finite-time norm from below, which is below the H-inf norm

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import re
 
+import pytest
 from test_examples import run_example  # one subprocess harness for every example
 
-# not marked slow: about 45-50 s on two cores (75 s when they are shared with other jobs)
+pytestmark = pytest.mark.slow  # 45-70 s on two cores
 
 
 def _row(out: str, name: str) -> list[str]:

@@ -284,6 +284,7 @@ print("RESULT", ",".join(f"{g:.12g}" for g in r.gamma), int(r.certified.sum()))
 """
 
 
+@pytest.mark.slow
 def test_default_process_pool_from_a_script_without_main_guard(tmp_path):
     path = tmp_path / "unguarded.py"
     path.write_text(SCRIPT)

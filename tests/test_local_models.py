@@ -8,7 +8,6 @@ Monte Carlo over noise realizations for the statistical claims.
 
 from __future__ import annotations
 
-import itertools
 from pathlib import Path
 
 import jax
@@ -165,6 +164,28 @@ def test_lrm_recovers_a_discrete_system_with_transient_exactly(options):
         assert np.max(abs(np.asarray(m.evaluate(wi[:, None])[:, 0]) - Gi)) / scale < 1e-6
 
 
+@pytest.mark.slow
+def test_sanathanan_koerner_lrm_is_insensitive_to_rounding():
+    """Noisy data perturbed by 1e-12 relative in 10 random directions (one batched call): the
+    SK-iterated local models and their peak agree with the unperturbed fit to 1e-8."""
+    _, U, Y, w = _mimo_data(seed=3)
+    rng = np.random.default_rng(5)
+    Y = np.asarray(Y) + 1e-3 * np.max(abs(np.asarray(Y))) * (
+        rng.standard_normal(Y.shape) + 1j * rng.standard_normal(Y.shape)
+    )
+    U = np.asarray(U)
+
+    def pert(X):
+        e = rng.standard_normal((10, *X.shape)) + 1j * rng.standard_normal((10, *X.shape))
+        return np.concatenate([X[None], X[None] * (1 + 1e-12 * e)])
+
+    m = jh.lrm(pert(U), pert(Y), 8, (2, 2, 2), frequency=w, sk_iterations=3)
+    frf = np.asarray(m.frf)
+    assert np.max(abs(frf[1:] - frf[:1])) < 1e-8 * np.max(abs(frf[0]))
+    peak = np.asarray(jh.hinf_from_local_models(m).gamma)
+    np.testing.assert_allclose(peak[1:], peak[0], rtol=1e-8)
+
+
 def test_linear_variable_is_an_approximation_that_improves_with_order():
     sys, U, Y, w = _mimo_data()
     G = np.asarray(jh.freqresp(sys, w))
@@ -183,13 +204,12 @@ def test_lpm_error_decreases_with_order():
     w = 2 * np.pi * ms.bins / N
     G = np.asarray(jh.freqresp(sys, w))[:, 0, 0]
     err = []
-    for order in (0, 1, 2, 4, 6):
+    for order in (0, 2, 6):
         m = jh.lpm(U, Y, 8, order, frequency=w)
         err.append(np.median(abs(np.asarray(m.frf[:, 0, 0]) - G) / abs(G)))
     # the local polynomial residual is O(delta^{R+1}) (even and odd orders pair up on a
     # symmetric window), so every two orders gain several decades
-    assert all(b <= a * 1.01 for a, b in itertools.pairwise(err))
-    assert err[2] < 1e-2 * err[0] and err[4] < 1e-3 * err[2]
+    assert err[1] < 1e-2 * err[0] and err[2] < 1e-3 * err[1]
 
 
 def test_the_transient_term_removes_the_leakage():

@@ -94,6 +94,7 @@ def test_default_batch_is_sized_to_the_memory_limit():
     assert np.allclose(small.results, large.results, rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_four_devices_give_the_bits_of_one(tmp_path):
     one = _worker(tmp_path / "one.npz", 1, 300, "--chunk", 50)
     four = _worker(tmp_path / "four.npz", 4, 300, "--chunk", 64)
@@ -102,6 +103,7 @@ def test_four_devices_give_the_bits_of_one(tmp_path):
     assert np.all(one["status"] >= 0) and np.all(np.isfinite(one["gamma"]))
 
 
+@pytest.mark.slow
 def test_sigkill_then_resume_computes_every_realization_once(tmp_path):
     ckpt, n = tmp_path / "ckpt", 1200
     proc = _worker(tmp_path / "killed.npz", 2, n, "--checkpoint", ckpt, "--chunk", 40, wait=False)

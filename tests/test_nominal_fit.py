@@ -1,6 +1,7 @@
 """The Sanathanan-Koerner step of the control-relevant fit (25): poles kept strictly inside the
 unit disc, rejected non-finite steps, a fit that once failed on another CPU's rounding, and the
-AVIS nominal model unchanged (to 1e-6) when the plant is perturbed by 1e-12 relative.
+AVIS nominal model and Table I unchanged (to 1e-6) when the plant is perturbed by 1e-12 relative
+(in the slow group: `python -m pytest -m slow`).
 
 References: exact recovery of a known model (dense numpy frequency responses), SLICOT
 (``criterion``) for J(P^, C), and the unperturbed fit for the perturbation test.
@@ -116,28 +117,45 @@ def perturbed_params(seed, size=1e-12):
     return type(p)(*(pert(name, x) for name, x in zip(p._fields, p)))
 
 
+def _table_one(seed):
+    """The model side of the AVIS study (quick mode): fit, Delta_o, SLICOT, Table I."""
+    from jaxhinf import _avis_study as study
+
+    s = study.setup(params=perturbed_params(seed))
+    r = {"setup": s, "gamma": float(s["truth"].gamma)}
+    quick = dict(n_iter=1, n_grid=80, n_samples=10)  # as 'jaxhinf avis --quick'
+    rows = study.table_one(r, 10, log=lambda m: None, rp_options=quick)
+    return s, {row["controller"]: row for row in rows}
+
+
 @pytest.fixture(scope="module")
-def avis_fit_reference():
-    return _avis_fit(0)
+def table_one_reference():
+    return _table_one(0)
 
 
-def _avis_fit(seed):
-    from jaxhinf import plants
-    from jaxhinf._avis_study import weights
-
-    P_o = plants.avis(perturbed_params(seed), output="zphi")
-    C = plants.avis_controller("zphi")
-    W, V = weights(C, P_o.dt)
-    return rb.control_relevant_fit(P_o, C, W, V, 8, n_grid=200, max_nfev=4, n_lawson=1)
-
-
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", range(1, 11))
-def test_avis_nominal_fit_is_insensitive_to_rounding(seed, avis_fit_reference):
-    ref, fit = avis_fit_reference, _avis_fit(seed)
-    assert fit.status == ref.status == "ok" and fit.order == ref.order == 8
-    assert fit.weighted_error == pytest.approx(ref.weighted_error, rel=1e-6)
-    assert fit.weighted_error_initial == pytest.approx(ref.weighted_error_initial, rel=1e-6)
-    assert fit.criterion.value == pytest.approx(ref.criterion.value, rel=1e-6)
-    z = np.exp(1j * ref.frequencies)
-    G, G_ref = nm._fr(fit.P_hat, z), nm._fr(ref.P_hat, z)
-    assert np.max(np.abs(G - G_ref)) < 1e-6 * np.max(np.abs(G_ref))
+def test_avis_fit_and_table_one_are_insensitive_to_rounding(seed, table_one_reference):
+    """The plant's figures times ``1 + 1e-12 N(0, 1)`` (the size of two CPUs' BLAS
+    differences): the same nominal model to 1e-6, the same ||Delta_o|| and the same Table I
+    (finite or infinite entries, destabilizing samples, values to 1e-6)."""
+    (s0, t0), (s, t) = table_one_reference, _table_one(seed)
+    assert s["fit_status"] == s0["fit_status"] == "ok"
+    assert s["P_hat"].n_states == s0["P_hat"].n_states == 8
+    z = np.exp(1j * np.geomspace(1e-4, np.pi, 400))
+    G, G0 = nm._fr(s["P_hat"], z), nm._fr(s0["P_hat"], z)
+    assert np.max(np.abs(G - G0)) < 1e-6 * np.max(np.abs(G0))
+    assert float(s["truth"].gamma) == pytest.approx(float(s0["truth"].gamma), rel=1e-6)
+    assert s["J_nominal"] == pytest.approx(s0["J_nominal"], rel=1e-6)
+    assert t.keys() == t0.keys() == {"C_exp", "C_NP", "C_RP"}
+    for name, row in t.items():
+        ref = t0[name]
+        assert row["destabilized"] == ref["destabilized"], name
+        for key in ("J_nominal", "J_wc_sampled", "J_wc_bound", "J_true"):
+            assert np.isinf(row[key]) == np.isinf(ref[key]), (name, key)
+            if np.isfinite(ref[key]):
+                assert row[key] == pytest.approx(ref[key], rel=1e-6), (name, key)
+    # and the structure of the paper's Table I
+    assert np.isinf(t["C_NP"]["J_wc_bound"]) and t["C_NP"]["destabilized"] > 0
+    assert t["C_RP"]["destabilized"] == 0 and np.isfinite(t["C_RP"]["J_wc_bound"])
+    assert t["C_NP"]["J_nominal"] < t["C_RP"]["J_nominal"] < t["C_exp"]["J_nominal"]

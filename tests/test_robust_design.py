@@ -283,3 +283,24 @@ def test_beta_per_frequency_is_the_smallest_feasible_beta():
 
     np.testing.assert_allclose(scaled_norm(beta[ok]), 1.0, atol=1e-12)
     assert np.all(scaled_norm(beta[ok] * (1 - 1e-8)) > 1)
+
+
+@pytest.mark.slow
+def test_dk_iteration_is_insensitive_to_rounding(siso):
+    """The plant perturbed by 1e-12 relative in 10 random directions: D-K lands on the same
+    controller (its worst case, mu bound and D-scale to 1e-6; the K-steps' gammas alike)."""
+    P, C, W, V = siso
+
+    def dk(plant):
+        res = rb.robust_synthesis(rb.dual_youla(plant, C, W, V), 0.3, n_iter=2, n_grid=100,
+                                  n_samples=10)  # fmt: skip
+        pf = res.performance
+        return np.array([pf.nominal, pf.sampled, pf.mu_bound, pf.static_bound, res.d_scale,
+                         *(g for h in res.history for g in h[1:])])  # fmt: skip
+
+    ref = dk(P)
+    rng = np.random.default_rng(16)
+    A, B, Cm, D = (np.asarray(X) for X in (P.A, P.B, P.C, P.D))
+    for _ in range(10):
+        pert = [X * (1 + 1e-12 * rng.standard_normal(X.shape)) for X in (A, B, Cm)]
+        np.testing.assert_allclose(dk(jh.StateSpace(*pert, D)), ref, rtol=1e-6)

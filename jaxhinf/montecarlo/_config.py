@@ -3,7 +3,7 @@
 Keys (unknown keys are an error, so a typo does not silently fall back to a default):
 
 ``study``         ``"power_iteration"`` or ``"lrm_peak"``
-``system``        ``"two_mass"`` (the 2x2 system of ``jaxhinf demo``), a table ``{A, B, C, D, dt}``
+``system``        ``"two_mass"`` (:func:`jaxhinf.plants.two_mass`), a table ``{A, B, C, D, dt}``
                   or ``{file = "sys.npz"}`` (arrays ``A, B, C, D`` and scalar ``dt``)
 ``n``             realizations; ``seed`` (default 0) gives ``key = jax.random.key(seed)``
 ``N``             samples per experiment
