@@ -9,6 +9,12 @@ from __future__ import annotations
 import jax
 import numpy as np
 
+#: Wall-clock limit of every test that runs a subprocess (an example, the README's blocks, a
+#: multi-process run): the slowest, examples/idda_trms.py --quick, takes about 80 s on a quiet
+#: 2-core machine, so 1200 s passes with 4x the load and more. A limit only catches a hang;
+#: no test fails for being slow.
+SUBPROCESS_TIMEOUT = 1200
+
 
 def random_stable_system(
     rng: np.random.Generator,

@@ -187,7 +187,7 @@ def test_estimate_npz_finds_a_resonance_between_the_lines(capsys, resonance, tmp
     assert ig["gamma"] == pytest.approx(truth.gamma, rel=0.02)
     assert ig["frequency"] == pytest.approx(truth.frequency * FS / (2 * np.pi), abs=0.2)
     assert ag["gamma"] < 0.95 * truth.gamma  # the lines miss the peak
-    assert r["certified"] and r["status"] == "certified" and r["n_certified"] >= 1
+    assert r["certified"] and r["status"].startswith("certified") and r["n_certified"] >= 1
     assert "certified  yes" in out
 
 

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from _reference import SUBPROCESS_TIMEOUT
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
@@ -21,7 +22,7 @@ def run_example(name: str, out: Path) -> str:
         [sys.executable, str(EXAMPLES / name), "--quick", "--out", str(out)],
         capture_output=True,
         text=True,
-        timeout=300,
+        timeout=SUBPROCESS_TIMEOUT,
         env=env,
         check=False,
     )

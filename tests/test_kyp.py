@@ -20,7 +20,7 @@ import jax
 import numpy as np
 import pytest
 import scipy.optimize
-from _reference import CompileCounter
+from _reference import SUBPROCESS_TIMEOUT, CompileCounter
 
 import jaxhinf as jh
 from jaxhinf import _kyp, kernels
@@ -257,7 +257,8 @@ def test_global_estimate_fast_lmi_grid_against_slicot():
     assert abs(float(fast.frequency) - f_true) < 1e-6
     assert 27 < float(fast.frequency) * 256 / (2 * np.pi) < 28
     assert lmi.n_certified >= 1 and lmi.stats["n_lmi"] >= lmi.n_certified
-    assert "pruned" in set(lmi.status) and all(lmi.status[lmi.certified] == "certified")
+    assert "pruned" in set(lmi.status)
+    assert all(np.isin(lmi.status[lmi.certified], ["certified", "certified-wide"]))
     assert lmi.gamma_lower <= lmi.gamma
 
 
@@ -289,7 +290,7 @@ def test_default_process_pool_from_a_script_without_main_guard(tmp_path):
     path = tmp_path / "unguarded.py"
     path.write_text(SCRIPT)
     out = subprocess.run([sys.executable, str(path)], capture_output=True, text=True,
-                         timeout=600, cwd=tmp_path)  # fmt: skip
+                         timeout=SUBPROCESS_TIMEOUT, cwd=tmp_path)  # fmt: skip
     assert out.returncode == 0, out.stderr[-2000:]
     lines = [ln for ln in out.stdout.splitlines() if ln.startswith("RESULT")]
     assert len(lines) == 1  # printed once: the workers did not run the script

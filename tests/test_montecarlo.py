@@ -16,6 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from _reference import SUBPROCESS_TIMEOUT
 
 import jaxhinf as jh
 
@@ -27,7 +28,7 @@ def _worker(out, devices, n, *extra, wait=True):
     env = {**os.environ, "JAX_PLATFORMS": "cpu"}
     if not wait:
         return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=SUBPROCESS_TIMEOUT)
     assert proc.returncode == 0, proc.stderr[-3000:]
     return dict(np.load(out))
 
@@ -146,7 +147,7 @@ def test_two_process_distributed_run_merges_like_one_process(tmp_path):
         _worker(tmp_path / "dist.npz", 2, n, *args[:1], i, *args[1:], wait=False) for i in range(2)
     ]
     for p in procs:
-        _, err = p.communicate(timeout=300)
+        _, err = p.communicate(timeout=SUBPROCESS_TIMEOUT)
         assert p.returncode == 0, err.decode()[-3000:]
     dist = dict(np.load(tmp_path / "dist.npz"))
     assert int(dist["n_processes"]) == 2 and int(dist["n_devices"]) == 4

@@ -14,12 +14,11 @@ import sys
 from pathlib import Path
 
 import pytest
+from _reference import SUBPROCESS_TIMEOUT
 
 ROOT = Path(__file__).resolve().parent.parent
 README = (ROOT / "README.md").read_text()
 BLOCKS = re.findall(r"^```(python|bash)\n(.*?)^```", README, re.M | re.S)
-# Generous: a block that takes a minute on a quiet 2-core machine passes at 4x the load.
-TIMEOUT = 900
 
 pytestmark = pytest.mark.slow
 
@@ -48,7 +47,7 @@ BASH = [ln.strip() for kind, code in BLOCKS[1:] if kind == "bash" for ln in code
 def test_python_block_runs_in_a_fresh_interpreter(index, tmp_path):
     env = dict(os.environ, MPLBACKEND="Agg")
     proc = subprocess.run([sys.executable, "-c", PYTHON[index]], cwd=_workdir(tmp_path), env=env,
-                          capture_output=True, text=True, timeout=TIMEOUT)  # fmt: skip
+                          capture_output=True, text=True, timeout=SUBPROCESS_TIMEOUT)  # fmt: skip
     assert proc.returncode == 0, f"block {index}:\n{PYTHON[index]}\n{proc.stderr[-3000:]}"
     assert proc.stdout.strip(), f"block {index} printed nothing"
 
@@ -60,7 +59,7 @@ def test_bash_line_runs(line, tmp_path):
     bindir = str(Path(sys.executable).parent)  # the venv's console scripts
     env["PATH"] = bindir + os.pathsep + env.get("PATH", "")
     proc = subprocess.run(line, shell=True, cwd=_workdir(tmp_path), env=env,
-                          capture_output=True, text=True, timeout=TIMEOUT)  # fmt: skip
+                          capture_output=True, text=True, timeout=SUBPROCESS_TIMEOUT)  # fmt: skip
     assert proc.returncode == 0, f"{line}\n{proc.stderr[-3000:]}"
 
 
