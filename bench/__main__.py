@@ -128,13 +128,20 @@ def main(argv: list[str] | None = None) -> int:
         result["quick"] = args.quick
         result["machine"] = machine
         out = results_dir / f"{name}.json"
-        out.write_text(json.dumps(result, indent=2, default=float) + "\n")
+        _write_atomic(out, json.dumps(result, indent=2, default=float) + "\n")
         print(f"wrote {out.relative_to(HERE.parent)}", flush=True)
-    report.write_text(render_markdown(results_dir))
+    _write_atomic(report, render_markdown(results_dir))
     print(
         f"wrote {report.relative_to(HERE.parent)}{'; FAILED: ' + ', '.join(failed) if failed else ''}"
     )
     return 1 if failed else 0
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    """Write then rename: a harness run beside this one never reads a half-written file."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
 
 
 if __name__ == "__main__":

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import scipy.signal
+from _reference import SUBPROCESS_TIMEOUT
 
 import jaxhinf as jh
 from jaxhinf import _cli, _cli_estimate
@@ -301,6 +302,18 @@ def test_bench_lists_and_rejects_unknown_names(capfd):
         f"jaxhinf bench: error: unknown benchmark(s) no_such_benchmark; available: "
         f"{', '.join(expected)}"
     )
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", _cli.bench_names(Path(__file__).resolve().parent.parent))
+def test_bench_harness_runs_at_quick_sizes(name):
+    """``python -m bench NAME --quick``: every benchmark runs, checks its answers and writes its
+    results (to bench/results/quick/, outside version control), so that the harness cannot rot."""
+    root = Path(__file__).resolve().parent.parent
+    proc = subprocess.run([sys.executable, "-m", "bench", name, "--quick"], cwd=root,
+                          capture_output=True, text=True, timeout=SUBPROCESS_TIMEOUT)  # fmt: skip
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    assert (root / "bench" / "results" / "quick" / f"{name}.json").stat().st_size > 0
 
 
 def test_bench_needs_a_source_checkout(capsys, monkeypatch, tmp_path):
