@@ -128,3 +128,21 @@ def test_avis_out_must_be_a_directory(tmp_path, capsys):
 def test_help(command, capsys):
     assert main([command, "--help"]) == 0
     assert f"usage: jaxhinf {command}" in capsys.readouterr().out
+
+
+def test_avis_numeric_failure_names_the_stage(monkeypatch, capsys, tmp_path):
+    """A failure inside the study is an internal failure (exit 1) naming the stage, never a
+    one-line 'user error' (numpy's LinAlgError is a ValueError)."""
+    import jaxhinf.robust as rb
+
+    def broken(*args, **kwargs):
+        raise np.linalg.LinAlgError("Array must not contain infs or NaNs")
+
+    monkeypatch.setattr(rb, "control_relevant_fit", broken)
+    assert main(["avis", "--quick", "--out", str(tmp_path / "r")]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith(
+        "jaxhinf avis: internal failure in stage 'nominal model P^ (25)': LinAlgError: Array "
+        "must not contain infs or NaNs\n"
+    )
+    assert "--debug" in err and "jax " in err
