@@ -12,8 +12,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._checks import check_finite, check_positive_int
-from ._errors import InputError, InputTypeError, ShapeError
+from ._checks import check_finite, check_positive_int, is_concrete
+from ._errors import InputError, InputTypeError, ShapeError, UnstableSystemError
 from ._lifted import simulate
 from ._system import StateSpace, as_statespace
 
@@ -87,6 +87,7 @@ class Experiment:
         x0=None,
         burn_in: int | None = None,
         noise_dtype=jnp.float32,
+        allow_unstable: bool = False,
     ) -> Experiment:
         """A pure experiment on a discrete-time model.
 
@@ -110,6 +111,9 @@ class Experiment:
             dominates the cost of a CPU Monte Carlo study, and float32 draws cost about half
             of float64 ones while their 24-bit resolution is immaterial for noise; pass
             ``jnp.float64`` for float64 draws.
+        allow_unstable : accept an unstable ``sys`` (its H-infinity norm is infinite; power
+            iterations then estimate the finite-time norm (12), which grows without bound
+            with ``N``). By default an unstable system is refused.
 
         Examples
         --------
@@ -128,6 +132,14 @@ class Experiment:
             )
         if sys.batch_shape:
             raise ShapeError(f"sys must be a single system, got batch_shape {sys.batch_shape}")
+        if not allow_unstable and sys.n_states and is_concrete(sys.A):
+            radius = float(np.max(np.abs(np.linalg.eigvals(np.asarray(sys.A)))))
+            if not radius < 1.0:
+                raise UnstableSystemError(
+                    f"sys is not stable (largest pole radius {radius:.6g}): its H-infinity norm "
+                    "is infinite and the experiments' outputs grow without bound; pass "
+                    "allow_unstable=True to estimate the finite-time norm (12) anyway"
+                )
         N = check_positive_int("N", N)
         p = sys.n_outputs
         if noise_std is not None and snr is not None:

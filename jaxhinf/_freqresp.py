@@ -34,6 +34,8 @@ def freqresp(sys: StateSpace, w, unit: str | None = None) -> jax.Array:
     Parameters
     ----------
     sys : StateSpace (or anything :func:`as_statespace` accepts); batch dimensions lead.
+        Complex coefficients are allowed; then ``G`` at ``-w`` is not ``conj(G)`` at ``w``,
+        so evaluate both signs (negative ``w`` are taken as given).
     w : (..., K) frequencies, in rad/sample for a discrete-time system and rad/s for a
         continuous-time one unless ``unit`` says otherwise.
     unit : ``"rad/sample"``, ``"rad/s"`` or ``"Hz"`` (the last two use ``sys.dt``).

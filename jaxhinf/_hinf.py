@@ -9,8 +9,8 @@ import numpy as np
 
 from . import kernels
 from ._checks import check_choice, check_positive_int, is_concrete
-from ._errors import InputTypeError, SolverError
-from ._system import StateSpace, as_statespace, is_stable
+from ._errors import InputError, InputTypeError, SolverError
+from ._system import StateSpace, as_statespace
 
 
 class HinfResult(NamedTuple):
@@ -47,6 +47,25 @@ def _slicot_one(A, B, C, D, discrete: bool, tol: float):
     except Exception as err:  # slycot raises its own arithmetic/value errors
         raise SolverError(f"SLICOT AB13DD failed: {err}") from err
     return float(gpeak), float(fpeak)
+
+
+def _stable_beyond_rounding(sys: StateSpace) -> np.ndarray:
+    """Stability with the boundary widened by the eigenvalues' rounding, ``64 eps max(1, |A|)``.
+
+    A pole computed at ``|z| = 1 - 1e-16`` is on the unit circle as far as float64 can tell
+    (a rotation matrix gives one): its peak is unbounded, and a grid only meets a large finite
+    number near it.
+    """
+    if sys.n_states == 0:
+        return np.ones(sys.batch_shape, bool)
+    A = np.asarray(sys.A)
+    p = np.linalg.eigvals(A)
+    margin = 64 * np.finfo(np.float64).eps * np.maximum(1.0, np.linalg.norm(A, 2, axis=(-2, -1)))
+    if sys.dt is None:
+        ok = np.all(p.real < -margin[..., None], axis=-1)
+    else:
+        ok = np.all(np.abs(p) < 1.0 - margin[..., None], axis=-1)
+    return np.broadcast_to(ok, sys.batch_shape)
 
 
 def _frequency_grid(poles: np.ndarray, discrete: bool, n_grid: int) -> np.ndarray:
@@ -105,8 +124,13 @@ def hinf_norm(
     Returns
     -------
     HinfResult
-        ``gamma`` is ``inf`` (and ``frequency`` ``nan``) for unstable systems: their
-        H-infinity norm is unbounded even when the L-infinity norm is finite.
+        ``gamma`` is ``inf`` (``frequency`` ``nan``, ``stable`` False) for unstable systems,
+        whose H-infinity norm is unbounded even when the L-infinity norm is finite, and for
+        poles on the stability boundary to rounding (where the peak is unbounded). For a
+        continuous-time system whose supremum is approached as ``w -> inf`` (biproper,
+        ``sigma_max(D)`` above every finite peak) ``frequency`` is ``inf``. Complex-coefficient
+        systems are supported by the grid path only, over both signs of the frequency
+        (``frequency`` keeps its sign); ``method="slicot"`` refuses them.
 
     Notes
     -----
@@ -128,10 +152,16 @@ def hinf_norm(
             "hinf_norm needs concrete matrices; call jaxhinf.kernels.peak_gain inside jit"
         )
     batch = sys.batch_shape
+    complex_ = any(jnp.iscomplexobj(X) for X in (sys.A, sys.B, sys.C, sys.D))
+    if method == "slicot" and complex_:
+        raise InputError(
+            "sys has complex coefficients: SLICOT AB13DD (method='slicot') takes real systems "
+            "only; method='grid' (or 'auto') searches both signs of the frequency"
+        )
     if method == "auto":
-        method = "grid" if batch else "slicot"
-    stable = np.asarray(is_stable(sys))
+        method = "grid" if batch or complex_ else "slicot"
     discrete = sys.dt is not None
+    stable = _stable_beyond_rounding(sys)
     if method == "slicot":
         mats = [
             np.broadcast_to(np.asarray(X, np.float64), batch + X.shape[-2:])
@@ -144,10 +174,19 @@ def hinf_norm(
     else:
         poles = np.asarray(sys.poles()) if sys.n_states else np.zeros(batch + (0,))
         w = _frequency_grid(np.broadcast_to(poles, batch + poles.shape[-1:]), discrete, n_grid)
+        if complex_:  # G(e^{-jw}) != conj(G(e^{jw})): both signs (the grid uses |angle|)
+            w = np.concatenate([-w[..., ::-1], w], axis=-1)
         g, f = kernels.peak_gain(sys.A, sys.B, sys.C, sys.D, jnp.asarray(w), discrete=discrete)
         gamma, freq = np.asarray(g, np.float64), np.asarray(f, np.float64)
+        if not discrete:  # a biproper system can have its supremum at w = infinity
+            d = np.linalg.svd(np.asarray(sys.D), compute_uv=False)
+            d = np.max(d, axis=-1, initial=0.0) if d.size else np.zeros(batch)
+            at_inf = np.broadcast_to(d, gamma.shape) > gamma
+            gamma, freq = np.where(at_inf, d, gamma), np.where(at_inf, np.inf, freq)
+    # a pole on the stability boundary (to rounding) shows as an unbounded or non-finite peak
+    stable = stable & np.isfinite(gamma)
     gamma = np.where(stable, gamma, np.inf)
-    freq = np.where(stable, np.abs(freq), np.nan)
+    freq = np.where(stable, freq if complex_ else np.abs(freq), np.nan)
     if discrete:
         freq_hz = freq / (2 * np.pi * sys.dt)
     else:

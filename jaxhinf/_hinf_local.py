@@ -12,12 +12,13 @@ the certified ``gamma_k`` and those.
 from __future__ import annotations
 
 import time
+import warnings
 from typing import NamedTuple
 
 import numpy as np
 
 from ._checks import check_choice
-from ._errors import InputError, InputTypeError, ShapeError
+from ._errors import InputError, InputTypeError, NonFiniteError, ShapeError
 from ._linf import finite_frequency_linf, run_lmis
 from ._local_models import LocalModels, from_variable, local_peak
 
@@ -29,6 +30,9 @@ class LocalHinfResult(NamedTuple):
     ----------
     gamma : (...) array
         The estimate ``max_k gamma_k`` (5); for the LMI methods the certified upper bound.
+        Models from a rank-deficient local regression (``models.full_rank`` False: a line the
+        input does not excite) are left out, with status ``"rank-deficient"`` and a warning;
+        ``nan`` when no model is left.
     gamma_lower : (...) array
         ``max_k`` of the attained peaks (a lower bound of (5)).
     bin : (...) int array
@@ -141,7 +145,11 @@ def hinf_from_local_models(
             f"method={method!r} takes one set of local models (no batch dimensions), got a "
             f"batch of shape {batch}; loop over it or use method='fast'"
         )
-    at_grid = np.linalg.svd(frf, compute_uv=False)[..., 0]
+    _check_models_finite(models)
+    # a rank-deficient local regression (e.g. a line the input does not excite) has no
+    # estimate: its model is excluded from both maxima and flagged (status "rank-deficient")
+    bad = ~np.broadcast_to(np.asarray(models.full_rank, bool), frf.shape[:-2])
+    at_grid = np.where(bad, -np.inf, np.linalg.svd(frf, compute_uv=False)[..., 0])
     kg = np.argmax(at_grid, axis=-1)
     freq = np.asarray(models.frequency)
     stats = dict(n_solves=0, solve_time=0.0, n_lmi=0, realizations={}, failures=0)
@@ -153,7 +161,7 @@ def hinf_from_local_models(
                        start)  # fmt: skip
     d = models.descriptor()
     fast = finite_frequency_linf(d.E, d.A, d.B, d.C, d.D, d.lower, d.upper, "fast", rtol=rtol)
-    gk = np.asarray(fast.gamma)
+    gk = np.where(bad, np.nan, np.asarray(fast.gamma))
     wk = np.asarray(from_variable(fast.xi, freq, np.asarray(models.spacing), models.variable))
     status = np.asarray(fast.status).astype(object)
     certified = np.zeros(gk.shape, bool)
@@ -206,22 +214,48 @@ def _stack_solves(solves):
     )
 
 
+def _check_models_finite(models):
+    frf = np.asarray(models.frf)
+    finite = np.all(np.isfinite(frf), axis=(-2, -1))
+    if not np.all(finite):
+        k = int(np.argwhere(~finite)[0][-1])
+        raise NonFiniteError(
+            f"models: {int(np.sum(~finite))} local model(s) are not finite (nan or inf), the "
+            f"first at bin {k}; the data given to lrm/lpm must be finite"
+        )
+
+
 def _result(models, gk, lower_k, wk, certified, status, at_grid, kg, method, stats, start):
+    bad = ~np.broadcast_to(np.asarray(models.full_rank, bool), gk.shape)
+    if np.any(bad):
+        gk, lower_k = np.where(bad, np.nan, gk), np.where(bad, np.nan, lower_k)
+        status = np.where(bad, "rank-deficient", status)
+        certified = certified & ~bad
+        warnings.warn(
+            f"{int(np.sum(bad))} of {bad.size} local model(s) come from a rank-deficient "
+            "regression (lines the input does not excite, or too few experiments): they are "
+            "left out of the estimate (status 'rank-deficient')",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+    none = np.all(bad, axis=-1)
+    at_grid = np.where(np.isfinite(at_grid), at_grid, np.nan)
     safe = np.where(np.isnan(gk), -np.inf, gk)
     k = np.argmax(safe, axis=-1)
     take = lambda X: np.take_along_axis(X, k[..., None], -1)[..., 0]  # noqa: E731
     freq = np.asarray(models.frequency)
     w = take(np.broadcast_to(wk, gk.shape))
     dt = models.dt
+    lower = np.max(np.where(np.isnan(lower_k), -np.inf, lower_k), axis=-1)
     return LocalHinfResult(
-        gamma=take(gk),
-        gamma_lower=np.max(np.where(np.isnan(lower_k), -np.inf, lower_k), axis=-1),
+        gamma=np.where(none, np.nan, take(gk)),
+        gamma_lower=np.where(none, np.nan, lower),
         bin=k,
         frequency=w,
         frequency_hz=None if dt is None else w / (2 * np.pi * dt),
         gamma_k=gk,
         frequency_k=wk,
-        gamma_at_grid=np.max(at_grid, axis=-1),
+        gamma_at_grid=np.where(none, np.nan, np.max(np.where(bad, -np.inf, at_grid), axis=-1)),
         frequency_at_grid=freq[kg],
         certified=certified,
         status=status,

@@ -363,11 +363,17 @@ def _fit(U, Y, n_window, n_num, n_den, n_trans, *, method, frequency, dt, denomi
     # Windows of equal gaps (to the rounding of the frequencies) share one x: the interior of a
     # uniform grid. Only the shared-regressor QR fit makes use of it.
     run = kernels.shared_window_run(w, index, at, 16 * np.finfo(float).eps * np.max(np.abs(w)))
+    Uw = kernels.gather_windows(U, index)
     fit = kernels.local_fit(
-        kernels.gather_windows(U, index), kernels.gather_windows(Y, index), x,
+        Uw, kernels.gather_windows(Y, index), x,
         n_num=n_num, n_den=n_den, n_trans=n_trans, denominator=denominator,
         sk_iterations=sk_iterations, solver=solver, shared_run=run,
     )  # fmt: skip
+    # the column-scaled rank test cannot see a window whose input is at rounding level (an
+    # unexcited band): its columns are scaled up to unit norm. Measure the excitation against
+    # the best-excited window instead, at the rank test's tolerance.
+    excited = kernels.window_excitation(Uw) > 1e3 * np.finfo(float).eps * max(m, q)
+    fit = dict(fit, full_rank=fit["full_rank"] & excited)
     if solver == "qr" and is_concrete(fit["full_rank"]) and not bool(jnp.all(fit["full_rank"])):
         bad = np.asarray(at)[~np.asarray(fit["full_rank"]).reshape(-1, len(at)).all(axis=0)]
         raise InputError(

@@ -10,7 +10,7 @@ import numpy as np
 
 from . import kernels
 from ._checks import check_finite, is_concrete
-from ._errors import InputTypeError, SampleTimeError, ShapeError
+from ._errors import InputError, InputTypeError, SampleTimeError, ShapeError
 
 
 def _check_dt(dt):
@@ -147,13 +147,19 @@ class StateSpace:
         return np.linalg.eigvals(np.asarray(self.A))
 
 
-def as_statespace(obj: Any, dt: float | None = None) -> StateSpace:
+def as_statespace(obj: Any, dt: Any = ...) -> StateSpace:
     """Convert a python-control, scipy or tuple description into a :class:`StateSpace`.
 
-    Accepts a ``StateSpace`` (returned as is), a ``control.StateSpace`` or
-    ``control.TransferFunction``, a ``scipy.signal`` ``dlti``/``lti`` object, or a tuple
-    ``(A, B, C, D)`` / ``(A, B, C, D, dt)``. ``dt`` overrides the sample time of a tuple
-    (default 1.0 for a 4-tuple).
+    Accepts a ``StateSpace``, a ``control.StateSpace`` or ``control.TransferFunction``, a
+    ``scipy.signal`` ``dlti``/``lti`` object, or a tuple ``(A, B, C, D)`` / ``(A, B, C, D, dt)``.
+
+    Parameters
+    ----------
+    obj : the system.
+    dt : float or None, optional
+        The sample time of the result, as for :class:`StateSpace`: a float is discrete time,
+        ``None`` continuous time. Left out, the object's own is kept (a 4-tuple has none of
+        its own and gets ``StateSpace``'s default 1.0).
 
     Examples
     --------
@@ -161,14 +167,20 @@ def as_statespace(obj: Any, dt: float | None = None) -> StateSpace:
     >>> sys = jh.as_statespace(control.tf([1.0], [1.0, -0.5], 0.1))
     >>> sys.n_states, sys.dt
     (1, 0.1)
+    >>> jh.as_statespace(([[-1.0]], [[1.0]], [[1.0]], [[0.0]]), dt=None).dt is None
+    True
     """
+
+    def pick(own):
+        return own if dt is ... else dt
+
     if isinstance(obj, StateSpace):
-        return obj
+        return obj if dt is ... or dt == obj.dt else StateSpace(obj.A, obj.B, obj.C, obj.D, dt)
     if isinstance(obj, tuple | list):
         if len(obj) == 4:
-            return StateSpace(*obj, dt=1.0 if dt is None else dt)
+            return StateSpace(*obj, dt=pick(1.0))
         if len(obj) == 5:
-            return StateSpace(*obj[:4], dt=obj[4] if dt is None else dt)
+            return StateSpace(*obj[:4], dt=pick(obj[4]))
         raise ShapeError(
             f"a tuple system must be (A, B, C, D) or (A, B, C, D, dt), got length {len(obj)}"
         )
@@ -176,18 +188,20 @@ def as_statespace(obj: Any, dt: float | None = None) -> StateSpace:
         import control
 
         if isinstance(obj, control.TransferFunction):
-            obj = control.ss(obj)
+            try:
+                obj = control.ss(obj)
+            except ValueError as err:  # an improper transfer function has no state space
+                raise InputError(f"sys: {err}") from None
         if isinstance(obj, control.StateSpace):
             sys_dt = None if obj.dt in (0, None) else obj.dt
-            return StateSpace(obj.A, obj.B, obj.C, obj.D, dt=sys_dt if dt is None else dt)
+            return StateSpace(obj.A, obj.B, obj.C, obj.D, dt=pick(sys_dt))
     except ImportError:  # pragma: no cover - control is a core dependency
         pass
     import scipy.signal as ss
 
     if isinstance(obj, ss.dlti | ss.lti):
         s = obj.to_ss()
-        sys_dt = getattr(obj, "dt", None)
-        return StateSpace(s.A, s.B, s.C, s.D, dt=sys_dt if dt is None else dt)
+        return StateSpace(s.A, s.B, s.C, s.D, dt=pick(getattr(obj, "dt", None)))
     raise InputTypeError(
         "expected a jaxhinf.StateSpace, control.StateSpace/TransferFunction, scipy.signal "
         f"lti/dlti or an (A, B, C, D[, dt]) tuple, got {type(obj).__name__}"

@@ -20,6 +20,7 @@ from ._local import local_fit as local_fit
 from ._local import local_frf as local_frf
 from ._local import lstsq as lstsq
 from ._local import shared_window_run as shared_window_run
+from ._local import window_excitation as window_excitation
 from ._local import window_starts as window_starts
 from ._markov import free_response_core as free_response_core
 from ._markov import markov as markov

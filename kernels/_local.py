@@ -80,6 +80,24 @@ def _gather_windows(X, index):
     return jnp.swapaxes(Xw, -3, -2)
 
 
+@jax.jit
+def window_excitation(Uw: jax.Array) -> jax.Array:
+    """How well each window excites the inputs, relative to the best-excited window.
+
+    ``Uw (..., K, E, W, q)`` (from :func:`gather_windows`) -> ``(..., K)``: the smallest
+    singular value of the window's ``(E W, q)`` input matrix over the largest singular value of
+    any window's. A window with input at rounding level only (an unexcited band) gives about
+    1e-16 even where the column-scaled regression has full rank (scaling blows its columns up).
+    """
+    M = Uw.reshape(*Uw.shape[:-3], -1, Uw.shape[-1])
+    if M.shape[-1] == 1:
+        s = jnp.sqrt(jnp.sum(jnp.abs(M[..., 0]) ** 2, axis=-1))[..., None]
+    else:
+        s = jnp.linalg.svd(M, compute_uv=False)
+    top = jnp.max(s[..., 0], axis=-1, keepdims=True)
+    return s[..., -1] / jnp.where(top > 0, top, 1.0)
+
+
 def _powers(x: jax.Array, order: int, first: int = 0) -> jax.Array:
     """``x (..., W) -> (..., W, order + 1 - first)`` with columns ``x**first .. x**order``."""
     if order < first:

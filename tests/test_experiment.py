@@ -140,3 +140,13 @@ def test_measure_reads_one_output_per_experiment(system, rng):
         clean.measure(u, read[:3])
     with pytest.raises(jh.ShapeError, match=r"u must have shape \(\.\.\., k, 3, 2048\)"):
         clean.measure(u[0], read)
+
+
+@pytest.mark.parametrize("pole", [1.2, 1.0, -1.0])
+def test_unstable_plant_is_refused_unless_allowed(pole):
+    sys = jh.StateSpace([[pole]], [[1.0]], [[1.0]], [[0.0]])
+    with pytest.raises(jh.UnstableSystemError, match=r"not stable \(largest pole radius"):
+        jh.Experiment.from_system(sys, 64)
+    exp = jh.Experiment.from_system(sys, 64, allow_unstable=True)  # the finite-time norm (12)
+    y = np.asarray(exp(np.ones((1, 64))))
+    assert np.allclose(y[0, -1], sum(pole**k for k in range(63)))

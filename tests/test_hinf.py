@@ -124,3 +124,66 @@ def test_peak_gain_kernel_no_recompile():
         if k == 0:
             size = jh.kernels.peak_gain._cache_size()
     assert jh.kernels.peak_gain._cache_size() == size
+
+
+def _two_sided_reference(A, B, C, D, n=200_001):
+    """max sigma_max over w in [-pi, pi] on a dense grid, refined by a bounded search."""
+    import scipy.optimize
+
+    w = np.linspace(-np.pi, np.pi, n)
+    f = np.concatenate([_sigma_numpy(A, B, C, D, chunk) for chunk in np.array_split(w, 40)])
+    i = int(np.argmax(f))
+    r = scipy.optimize.minimize_scalar(lambda x: -_sigma_numpy(A, B, C, D, np.array([x]))[0],
+                                       bounds=(w[i - 1], w[i + 1]), method="bounded",
+                                       options=dict(xatol=1e-14))  # fmt: skip
+    return max(f[i], -r.fun), (w[i] if f[i] >= -r.fun else r.x)
+
+
+def test_complex_systems_on_the_grid_path_search_both_signs_of_the_frequency():
+    # one pole at 0.8 e^{j}: |1 / (e^{jw} - p)| peaks at 1 / 0.2 = 5 at w = +1 only
+    B, C, D = np.ones((1, 1), complex), np.ones((1, 1), complex), np.zeros((1, 1), complex)
+    for angle in (1.0, -1.0):
+        r = jh.hinf_norm(jh.StateSpace([[0.8 * np.exp(1j * angle)]], B, C, D))
+        assert r.method == "grid" and bool(r.stable)
+        assert abs(float(r.gamma) - 5.0) < 1e-12 * 5 and abs(float(r.frequency) - angle) < 1e-6
+    # a 2x2 complex system with its peak at negative frequency, against a dense two-sided grid
+    rng = np.random.default_rng(3)
+    lam = np.array([0.97 * np.exp(-0.6j), 0.9 * np.exp(2.1j), 0.5 + 0.1j])
+    T = rng.standard_normal((3, 3)) + 1j * rng.standard_normal((3, 3))
+    A = T @ np.diag(lam) @ np.linalg.inv(T)
+    Bc = rng.standard_normal((3, 2)) + 1j * rng.standard_normal((3, 2))
+    Cc = rng.standard_normal((2, 3)) + 1j * rng.standard_normal((2, 3))
+    Dc = 0.1 * (rng.standard_normal((2, 2)) + 1j * rng.standard_normal((2, 2)))
+    ref, w_ref = _two_sided_reference(A, Bc, Cc, Dc)
+    r = jh.hinf_norm(jh.StateSpace(A, Bc, Cc, Dc))
+    assert abs(float(r.gamma) / ref - 1) < 1e-9 and abs(float(r.frequency) - w_ref) < 1e-5
+    assert float(r.frequency) < 0
+    with pytest.raises(jh.InputError, match="complex coefficients: SLICOT AB13DD"):
+        jh.hinf_norm(jh.StateSpace(A, Bc, Cc, Dc), method="slicot")
+
+
+def test_biproper_continuous_supremum_at_infinity():
+    """(s+2)(s+3) / ((s+4)(s+5)) rises to sigma_max(D) = 1 as w -> inf: no finite peak."""
+    sys = jh.as_statespace(control.tf([1, 5, 6], [1, 9, 20]))
+    for method in ("grid", "slicot"):
+        r = jh.hinf_norm(sys, method=method)
+        assert float(r.gamma) == pytest.approx(1.0, abs=1e-12) and np.isinf(float(r.frequency))
+    # a finite peak above sigma_max(D) still wins
+    peaked = jh.as_statespace(control.tf([1, 1, 100], [1, 0.1, 100]))  # 10 at w = 10
+    rg, rs = jh.hinf_norm(peaked, method="grid"), jh.hinf_norm(peaked, method="slicot")
+    assert float(rg.gamma) == pytest.approx(float(rs.gamma), rel=1e-9) and float(rg.gamma) > 9
+    assert np.isfinite(float(rg.frequency))
+
+
+@pytest.mark.parametrize("theta", [0.01, 0.3, 2.0])
+def test_poles_on_the_unit_circle_are_unbounded_on_both_paths(theta):
+    """A rotation's eigenvalues compute at |z| = 1 - 1e-16 or 1: not stable, gamma = inf."""
+    A = np.array([[np.cos(theta), np.sin(theta)], [-np.sin(theta), np.cos(theta)]])
+    sys = jh.StateSpace(A, [[1.0], [0.0]], [[1.0, 0.0]], [[0.0]])
+    for method in ("grid", "slicot"):
+        r = jh.hinf_norm(sys, method=method)
+        assert np.isinf(float(r.gamma)) and not bool(r.stable) and np.isnan(float(r.frequency))
+    # batched, beside a stable system: only the marginal one is flagged
+    both = jh.StateSpace(np.stack([A, 0.9 * A]), [[1.0], [0.0]], [[1.0, 0.0]], [[0.0]])
+    r = jh.hinf_norm(both)
+    assert r.stable.tolist() == [False, True] and np.isinf(r.gamma[0]) and np.isfinite(r.gamma[1])

@@ -407,3 +407,44 @@ def test_lmi_with_far_poles_is_certified_in_one_solve():
     r = jh.finite_frequency_linf(E, A, B, C, modal[3], -1.0, 1.0, method="lmi", executor="serial")
     assert bool(r.certified) and str(r.realization) == "modal" and int(r.n_solves) == 1
     assert abs(float(r.gamma) - ref) <= 1e-6 * ref
+
+
+def test_rank_deficient_local_models_are_flagged_and_left_out():
+    """Lines the input does not excite give rank-deficient regressions (solver='svd' returns
+    their minimum-norm fit): flagged, warned, left out of both maxima; none left: nan."""
+    r, t = 0.95, 0.5  # a resonance at line 0.5 N / (2 pi) = 10.2, below the unexcited lines
+    sys = jh.StateSpace([[2 * r * np.cos(t), -(r**2)], [1.0, 0.0]], [[1.0], [0.0]],
+                        [[0.0, 0.1]], [[0.0]])  # fmt: skip
+    N = 128
+    bins = np.arange(1, N // 2)
+    gap = (bins >= 25) & (bins < 46)  # wider than a window of 2 * 6 + 1 lines
+    ms = jh.multisine(N, bins[~gap], key=jax.random.key(0))  # lines 25..45 carry no input
+    U, Y = jh.dft(ms.u, bins), jh.dft(jh.simulate(sys, ms.u), bins)
+    w = 2 * np.pi * bins / N
+    with pytest.raises(jh.InputError, match="rank deficient"):
+        jh.lrm(U, Y, 6, (2, 2, 2), frequency=w)  # the default solver refuses
+    m = jh.lrm(U, Y, 6, (2, 2, 2), frequency=w, solver="svd")  # exact for this system
+    bad = ~np.asarray(m.full_rank)
+    assert bad.any()
+    truth = float(jh.hinf_norm(sys).gamma)
+    for method in ("fast", "grid"):
+        with pytest.warns(RuntimeWarning, match="rank-deficient regression"):
+            est = jh.hinf_from_local_models(m, method=method)
+        assert np.all(est.status[bad] == "rank-deficient") and np.all(np.isnan(est.gamma_k[bad]))
+        assert not bad[int(est.bin)] and abs(float(est.gamma) / truth - 1) < 1e-6
+    m0 = jh.lrm(np.zeros_like(np.asarray(U)), Y, 6, (2, 2, 2), frequency=w, solver="svd")
+    with pytest.warns(RuntimeWarning, match="rank-deficient"):
+        est = jh.hinf_from_local_models(m0)
+    assert np.isnan(est.gamma) and np.isnan(est.gamma_at_grid)
+    assert set(est.status) == {"rank-deficient"}
+
+
+def test_non_finite_local_models_are_refused_naming_the_argument():
+    sys = jh.StateSpace([[0.9]], [[1.0]], [[0.1]], [[0.0]])
+    ms = jh.multisine(128, np.arange(1, 64), key=jax.random.key(0))
+    w = 2 * np.pi * ms.bins / 128
+    m = jh.lrm(jh.dft(ms.u, ms.bins), jh.dft(jh.simulate(sys, ms.u), ms.bins), 3, (1, 1, 1),
+               frequency=w)  # fmt: skip
+    broken = dataclasses.replace(m, frf=m.frf.at[5, 0, 0].set(np.nan))
+    with pytest.raises(jh.NonFiniteError, match=r"models: 1 local model\(s\) are not finite"):
+        jh.hinf_from_local_models(broken)

@@ -212,7 +212,9 @@ def test_noise_unbiased_variance_proportional_to_lambda_e():
 
 def test_nonfinite_outputs():
     sys = jh.StateSpace([[10.0]], [[1.0]], [[1.0]], [[0.0]])  # overflows to inf within N samples
-    exp = jh.Experiment.from_system(sys, 400)
+    with pytest.raises(jh.UnstableSystemError, match=r"largest pole radius 10\b.*allow_unstable"):
+        jh.Experiment.from_system(sys, 400)
+    exp = jh.Experiment.from_system(sys, 400, allow_unstable=True)
     u0 = np.ones((1, 400))
     with pytest.raises(jh.NonFiniteError, match="NaN or Inf"):
         jh.power_iteration(exp, u0, n_iter=5)

@@ -301,3 +301,22 @@ def test_finite_check_survives_overflowing_sums():
         check_finite("x", jnp.full((10,), 1e308).at[3].set(jnp.nan))
     with pytest.raises(jh.NonFiniteError, match="y must be finite"):
         check_finite("y", np.array([1.0, -np.inf]))
+
+
+def test_dt_none_means_continuous_time_everywhere():
+    mats = ([[-1.0]], [[1.0]], [[1.0]], [[0.0]])
+    assert jh.StateSpace(*mats, dt=None).dt is None
+    assert jh.as_statespace(mats, dt=None).dt is None  # was 1.0: one meaning for None
+    assert jh.as_statespace(mats).dt == 1.0  # StateSpace's default when nothing is said
+    assert (
+        jh.as_statespace((*mats, 0.1)).dt == 0.1 and jh.as_statespace((*mats, 0.1), None).dt is None
+    )
+    d = jh.StateSpace(*mats, dt=0.5)
+    assert jh.as_statespace(d) is d and jh.as_statespace(d, dt=None).dt is None
+    assert jh.as_statespace(control.ss(*mats), dt=None).dt is None
+    assert jh.as_statespace(control.ss(*mats, 0.2)).dt == 0.2
+
+
+def test_improper_transfer_function_is_a_clear_error():
+    with pytest.raises(jh.InputError, match="non-proper"):
+        jh.as_statespace(control.tf([1.0, 2.0, 3.0], [1.0, 1.0]))
