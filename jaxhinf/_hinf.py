@@ -38,8 +38,10 @@ def _slicot_one(A, B, C, D, discrete: bool, tol: float):
     import slycot
 
     n, m, p = A.shape[0], B.shape[1], C.shape[0]
+    if m == 0 or p == 0:  # no inputs or no outputs: the zero operator
+        return 0.0, 0.0
     if n == 0:
-        return float(np.linalg.norm(D, 2)) if D.size else 0.0, 0.0
+        return float(np.linalg.norm(D, 2)), 0.0
     try:
         gpeak, fpeak = slycot.ab13dd(
             "D" if discrete else "C", "I", "S", "D", n, m, p, A, np.eye(n), B, C, D, tol
@@ -47,6 +49,36 @@ def _slicot_one(A, B, C, D, discrete: bool, tol: float):
     except Exception as err:  # slycot raises its own arithmetic/value errors
         raise SolverError(f"SLICOT AB13DD failed: {err}") from err
     return float(gpeak), float(fpeak)
+
+
+#: Bytes the grid path may hold at once for the frequency responses (the resolvents, their
+#: factors and solutions: about 48 n^2 bytes per system and frequency in complex128).
+GRID_MEMORY = 2**29
+
+
+def _grid_peaks(sys: StateSpace, w: np.ndarray, discrete: bool):
+    """:func:`kernels.peak_gain` within :data:`GRID_MEMORY`: the grid in chunks of frequencies
+    and, when even one chunk per system is too much for the batch, the batch in groups."""
+    batch, n = sys.batch_shape, sys.n_states
+    K = w.shape[-1]
+    per_point = 48 * max(n, 1) ** 2 + 16 * sys.n_outputs * sys.n_inputs
+    size = int(np.prod(batch)) if batch else 1
+    chunk = int(np.clip(GRID_MEMORY // (per_point * size), 16, K))
+    group = max(1, GRID_MEMORY // (per_point * chunk))
+    chunk = None if chunk >= K else chunk
+    if size <= group:
+        g, f = kernels.peak_gain(sys.A, sys.B, sys.C, sys.D, jnp.asarray(w), discrete=discrete,
+                                 chunk=chunk)  # fmt: skip
+        return np.asarray(g, np.float64), np.asarray(f, np.float64)
+    mats = [jnp.broadcast_to(X, batch + X.shape[-2:]).reshape(-1, *X.shape[-2:])
+            for X in (sys.A, sys.B, sys.C, sys.D)]  # fmt: skip
+    wf = np.broadcast_to(w, batch + (K,)).reshape(-1, K)
+    out = [kernels.peak_gain(*(M[i : i + group] for M in mats), jnp.asarray(wf[i : i + group]),
+                             discrete=discrete, chunk=chunk)
+           for i in range(0, size, group)]  # fmt: skip
+    g = np.concatenate([np.asarray(o[0], np.float64) for o in out]).reshape(batch)
+    f = np.concatenate([np.asarray(o[1], np.float64) for o in out]).reshape(batch)
+    return g, f
 
 
 def _stable_beyond_rounding(sys: StateSpace) -> np.ndarray:
@@ -176,8 +208,7 @@ def hinf_norm(
         w = _frequency_grid(np.broadcast_to(poles, batch + poles.shape[-1:]), discrete, n_grid)
         if complex_:  # G(e^{-jw}) != conj(G(e^{jw})): both signs (the grid uses |angle|)
             w = np.concatenate([-w[..., ::-1], w], axis=-1)
-        g, f = kernels.peak_gain(sys.A, sys.B, sys.C, sys.D, jnp.asarray(w), discrete=discrete)
-        gamma, freq = np.asarray(g, np.float64), np.asarray(f, np.float64)
+        gamma, freq = _grid_peaks(sys, w, discrete)
         if not discrete:  # a biproper system can have its supremum at w = infinity
             d = np.linalg.svd(np.asarray(sys.D), compute_uv=False)
             d = np.max(d, axis=-1, initial=0.0) if d.size else np.zeros(batch)

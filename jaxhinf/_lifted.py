@@ -101,6 +101,8 @@ def _signal_arg(name: str, x, channels: int, what: str) -> jax.Array:
         raise ShapeError(
             f"{name} must have {channels} {what} channels (shape (..., {channels}, N)), got {x.shape}"
         )
+    if x.shape[-1] == 0:
+        raise ShapeError(f"{name} must have at least one sample (N >= 1), got shape {x.shape}")
     check_finite(name, x)
     return x
 

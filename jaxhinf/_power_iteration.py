@@ -370,6 +370,8 @@ def power_iteration(
             )
         p = experiment.n_outputs
         dt = experiment.system.dt if dt is None else dt
+        # the iterates take the experiment's precision (a float32 u0 on a float64 plant)
+        u0 = u0.astype(jnp.result_type(u0.dtype, experiment.system.A.dtype))
     else:
         if not callable(experiment):
             raise InputTypeError(

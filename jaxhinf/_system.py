@@ -25,6 +25,19 @@ def _check_dt(dt):
     return float(dt)
 
 
+def _numeric(name: str, X):
+    """``X`` as an array of numbers, or an error naming the matrix (not numpy's or JAX's)."""
+    if isinstance(X, jax.Array):
+        return X
+    try:
+        arr = np.asarray(X)
+    except ValueError as err:  # ragged nested lists
+        raise ShapeError(f"{name} must be a rectangular matrix of numbers: {err}") from None
+    if arr.dtype.kind not in "biufc":
+        raise InputTypeError(f"{name} must hold numbers, got an array of dtype {arr.dtype}")
+    return arr
+
+
 @jax.tree_util.register_pytree_node_class
 class StateSpace:
     """Linear time-invariant system ``x+ = A x + B u, y = C x + D u``; a JAX pytree.
@@ -52,7 +65,8 @@ class StateSpace:
     """
 
     def __init__(self, A, B, C, D, dt: float | None = 1.0):
-        dtype = jnp.result_type(*(jnp.asarray(X) for X in (A, B, C, D)), float)
+        A, B, C, D = (_numeric(name, X) for name, X in zip("ABCD", (A, B, C, D)))
+        dtype = jnp.result_type(A, B, C, D, float)
         A, B, C, D = (jnp.asarray(X, dtype) for X in (A, B, C, D))
         for name, X in zip("ABCD", (A, B, C, D)):
             if X.ndim < 2:

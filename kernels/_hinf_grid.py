@@ -16,10 +16,15 @@ def _gain(A, B, C, D, w, discrete):
     return sigma_max(freqresp(A, B, C, D, s))
 
 
-def _peak_core(A, B, C, D, w, discrete, n_candidates, n_refine):
+def _peak_core(A, B, C, D, w, discrete, n_candidates, n_refine, chunk):
     w = jnp.sort(w)
-    f = _gain(A, B, C, D, w, discrete)
     K = w.shape[0]
+    if chunk is None or chunk >= K:
+        f = _gain(A, B, C, D, w, discrete)
+    else:  # one chunk of frequencies at a time: memory chunk n^2 instead of K n^2
+        pad = -K % chunk
+        wc = jnp.concatenate([w, jnp.broadcast_to(w[-1:], (pad,))]).reshape(-1, chunk)
+        f = jax.lax.map(lambda x: _gain(A, B, C, D, x, discrete), wc).reshape(-1)[:K]
     left = jnp.concatenate([f[:1], f[:-1]])
     right = jnp.concatenate([f[1:], f[-1:]])
     score = jnp.where((f >= left) & (f >= right), f, -jnp.inf)
@@ -36,7 +41,7 @@ def _peak_core(A, B, C, D, w, discrete, n_candidates, n_refine):
     return cand_f[best], cand_w[best]
 
 
-@partial(jax.jit, static_argnames=("discrete", "n_candidates", "n_refine"))
+@partial(jax.jit, static_argnames=("discrete", "n_candidates", "n_refine", "chunk"))
 def peak_gain(
     A: jax.Array,
     B: jax.Array,
@@ -46,17 +51,21 @@ def peak_gain(
     discrete: bool = True,
     n_candidates: int = 8,
     n_refine: int = 80,
+    chunk: int | None = None,
 ) -> tuple[jax.Array, jax.Array]:
     """Largest ``sigma_max(G)`` over frequency, starting from the grid ``w`` (..., K).
 
     The ``n_candidates`` largest local maxima of the sampled gain are refined by golden-section
     search between their neighbouring grid points (``n_refine`` steps shrink each bracket by
-    ``0.618^n_refine``). Returns ``(gamma, w_peak)`` with the batch shape of the inputs.
+    ``0.618^n_refine``). ``chunk`` evaluates the grid that many frequencies at a time (memory
+    ``chunk n^2`` per system instead of ``K n^2``; the result is the same). Returns
+    ``(gamma, w_peak)`` with the batch shape of the inputs.
     """
     batch = jnp.broadcast_shapes(
         A.shape[:-2], B.shape[:-2], C.shape[:-2], D.shape[:-2], w.shape[:-1]
     )
-    core = partial(_peak_core, discrete=discrete, n_candidates=n_candidates, n_refine=n_refine)
+    core = partial(_peak_core, discrete=discrete, n_candidates=n_candidates, n_refine=n_refine,
+                   chunk=chunk)  # fmt: skip
     args = [jnp.broadcast_to(M, batch + M.shape[-2:]) for M in (A, B, C, D)]
     args.append(jnp.broadcast_to(w, batch + w.shape[-1:]))
     for _ in batch:

@@ -187,3 +187,28 @@ def test_poles_on_the_unit_circle_are_unbounded_on_both_paths(theta):
     both = jh.StateSpace(np.stack([A, 0.9 * A]), [[1.0], [0.0]], [[1.0, 0.0]], [[0.0]])
     r = jh.hinf_norm(both)
     assert r.stable.tolist() == [False, True] and np.isinf(r.gamma[0]) and np.isfinite(r.gamma[1])
+
+
+@pytest.mark.parametrize("method", ["grid", "slicot"])
+def test_no_inputs_or_no_outputs_is_the_zero_operator(method):
+    A = 0.5 * np.eye(2)
+    for B, C, D in ((np.zeros((2, 0)), np.ones((1, 2)), np.zeros((1, 0))),
+                    (np.ones((2, 1)), np.zeros((0, 2)), np.zeros((0, 1)))):  # fmt: skip
+        assert float(jh.hinf_norm(jh.StateSpace(A, B, C, D), method=method).gamma) == 0.0
+
+
+def test_grid_path_in_memory_chunks_equals_the_whole_grid(monkeypatch):
+    """A memory limit splits the grid into chunks of frequencies and the batch into groups
+    (n = 400 asked for 29 GB at once): the same bits, and SLICOT's value."""
+    import jaxhinf._hinf as hinf_module
+
+    rng = np.random.default_rng(0)
+    A, B, C, D = random_stable_system(rng, 30, 2, 2, lightly_damped=2)
+    sys = jh.StateSpace(np.stack([A, 0.99 * A, 0.98 * A]), B, C, D)
+    whole = jh.hinf_norm(sys, method="grid")
+    monkeypatch.setattr(hinf_module, "GRID_MEMORY", 48 * 30 * 30 * 40)  # chunks of 40, groups of 1
+    chunked = jh.hinf_norm(sys, method="grid")
+    np.testing.assert_array_equal(chunked.gamma, whole.gamma)
+    np.testing.assert_array_equal(chunked.frequency, whole.frequency)
+    ref = [slicot_hinf(np.asarray(sys[i].A), B, C, D)[0] for i in range(3)]
+    np.testing.assert_allclose(chunked.gamma, ref, rtol=1e-9)

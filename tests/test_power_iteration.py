@@ -364,3 +364,13 @@ def test_lanczos_survives_an_indefinite_projected_matrix():
     res = jh.power_iteration(flipped, u0, n_iter=12, method="lanczos", n_outputs=2, krylov_dim=5)
     assert np.all(np.isfinite(np.asarray(res.history)))
     assert float(np.linalg.norm(res.u)) > 0  # the iteration did not collapse onto a zero input
+
+
+@pytest.mark.parametrize("method", ["paper", "lanczos"])
+def test_float32_initial_input_on_a_float64_plant_is_promoted(method):
+    g = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]])
+    exp = jh.Experiment.from_system(g, 64)
+    u0 = np.random.default_rng(0).standard_normal((1, 64)).astype(np.float32)
+    r32 = jh.power_iteration(exp, u0, n_iter=3, method=method)
+    r64 = jh.power_iteration(exp, u0.astype(np.float64), n_iter=3, method=method)
+    assert r32.u.dtype == np.float64 and float(r32.gamma) == float(r64.gamma)

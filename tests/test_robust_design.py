@@ -304,3 +304,8 @@ def test_dk_iteration_is_insensitive_to_rounding(siso):
     for _ in range(10):
         pert = [X * (1 + 1e-12 * rng.standard_normal(X.shape)) for X in (A, B, Cm)]
         np.testing.assert_allclose(dk(jh.StateSpace(*pert, D)), ref, rtol=1e-6)
+
+
+def test_static_plant_with_static_weights_is_refused_before_slicot():
+    with pytest.raises(jh.InputError, match="G has no states"):
+        rb.hinf_synthesis(static([[1.0]]), np.eye(2), np.eye(2))

@@ -394,6 +394,8 @@ def test_error_u_shape(sys3):
         jh.simulate(sys3, np.ones((3, 10)))
     with pytest.raises(jh.ShapeError, match=r"u must have shape \(\.\.\., input, N\)"):
         jh.simulate(sys3, np.ones(10))
+    with pytest.raises(jh.ShapeError, match=r"u must have at least one sample \(N >= 1\)"):
+        jh.simulate(sys3, np.ones((2, 0)))
 
 
 def test_error_x0_shape(sys3):

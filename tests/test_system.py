@@ -320,3 +320,10 @@ def test_dt_none_means_continuous_time_everywhere():
 def test_improper_transfer_function_is_a_clear_error():
     with pytest.raises(jh.InputError, match="non-proper"):
         jh.as_statespace(control.tf([1.0, 2.0, 3.0], [1.0, 1.0]))
+
+
+def test_string_and_ragged_matrices_are_errors_naming_the_matrix():
+    with pytest.raises(jh.InputTypeError, match="A must hold numbers, got an array of dtype <U1"):
+        jh.StateSpace([["a"]], [[1.0]], [[1.0]], [[0.0]])
+    with pytest.raises(jh.ShapeError, match="B must be a rectangular matrix of numbers"):
+        jh.StateSpace([[0.5]], [[1.0, 2.0], [1.0]], [[1.0]], [[0.0]])

@@ -421,6 +421,11 @@ def hinf_controller(G, n_meas: int, n_con: int, *, timeout: float = 60.0):
     G = check_system("G", G)
     if not (isinstance(timeout, int | float) and timeout > 0):
         raise InputError(f"timeout must be a number of seconds > 0, got {timeout!r}")
+    if G.n_states == 0:
+        raise InputError(
+            "G has no states (a static plant with static weights): SLICOT SB10AD needs a dynamic "
+            "generalized plant; give P_hat or the weights dynamics"
+        )
     check_hinf_assumptions(G, n_meas, n_con)
     A, B, C, D = mats(G)
     Ac, Bc, Cc, Dc = _d2c(A, B, C, D)
