@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import zipfile
 from functools import partial
 
 import jax
@@ -11,11 +12,17 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _power as core
+from ._atomic import atomic_write
 from ._checks import check_positive_int
-from ._errors import InputError, NonFiniteError, ShapeError
+from ._errors import InputError, InputTypeError, NonFiniteError, ShapeError
 from ._power_iteration import PowerIterationResult, check_resolution, make_config, result_from_state
 
 _FORMAT = "jaxhinf.PowerIteration/1"
+
+
+def _integral(x):
+    """``max_samples`` is kept as a float (it may be inf); a finite one is a whole number."""
+    return int(x) if isinstance(x, float) and x.is_integer() else x
 
 
 @partial(jax.jit, static_argnames=("phase", "cfg"))
@@ -137,7 +144,10 @@ class PowerIteration:
         if self._pending is None:
             raise RuntimeError("tell() before ask(): ask for the experiment's input first")
         p, N = self._cfg.n_outputs, self._cfg.N
-        y = np.asarray(y, dtype=np.result_type(float))
+        y = np.asarray(y)
+        if y.dtype.kind not in "biuf":
+            raise InputTypeError(f"y must be real numbers, got an array of dtype {y.dtype}")
+        y = y.astype(np.result_type(float))
         if y.shape != (p, N):
             raise ShapeError(f"y must have shape ({p}, {N}) (n_outputs, N), got {y.shape}")
         if not np.all(np.isfinite(y)):
@@ -157,7 +167,8 @@ class PowerIteration:
 
     # ------------------------------------------------------------------ persistence
     def save(self, path: str | os.PathLike) -> None:
-        """Write the whole state to ``path`` (``.npz``; written atomically)."""
+        """Write the whole state to ``path`` (``.npz`` with a JSON header; written atomically:
+        a fresh temporary file in the same directory, fsynced, then renamed over ``path``)."""
         header = {
             "format": _FORMAT,
             "config": self._cfg._asdict(),
@@ -172,26 +183,100 @@ class PowerIteration:
             else np.zeros((0, self._cfg.n_outputs, self._cfg.N))
         )
         arrays["header"] = np.array(json.dumps(header))
-        path = os.fspath(path)
-        tmp = path + ".tmp.npz"
-        with open(tmp, "wb") as fh:
-            np.savez(fh, **arrays)
-        os.replace(tmp, path)
+        atomic_write(os.fspath(path), lambda fh: np.savez(fh, **arrays))
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> PowerIteration:
-        """Resume a campaign saved with :meth:`save`."""
-        with np.load(os.fspath(path), allow_pickle=False) as data:
-            header = json.loads(str(data["header"]))
-            if header.get("format") != _FORMAT:
-                raise InputError(
-                    f"{path} is not a saved PowerIteration (format {header.get('format')!r})"
-                )
-            cfg = core.Config(**header["config"])
-            state = core.State(**{k: jnp.asarray(data[f"state_{k}"]) for k in core.State._fields})
-            received = [np.array(r) for r in data["received"]]
+        """Resume a campaign saved with :meth:`save`.
+
+        The file is untrusted: it must be a ``.npz`` (read without pickle) whose JSON header
+        has exactly the saved fields, a configuration the constructor would accept, a phase the
+        method has, and state arrays of exactly the shapes and dtypes that configuration gives
+        (checked before any is used); otherwise :class:`jaxhinf.InputError` names the file and
+        what is wrong.
+        """
+        name = os.fspath(path)
+        try:
+            with np.load(name, allow_pickle=False) as data:
+                arrays = {k: data[k] for k in data.files}
+        except FileNotFoundError:
+            raise
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
+            raise InputError(f"{name}: not a saved PowerIteration (.npz): {err}") from None
+        return cls._from_arrays(name, arrays)
+
+    @classmethod
+    def _from_arrays(cls, name: str, arrays: dict) -> PowerIteration:
+        def bad(what):
+            return InputError(f"{name}: not a valid saved PowerIteration: {what}")
+
+        if (
+            "header" not in arrays
+            or arrays["header"].shape != ()
+            or arrays["header"].dtype.kind != "U"
+        ):
+            raise bad("no JSON header")
+        try:
+            header = json.loads(str(arrays["header"]))
+        except json.JSONDecodeError as err:
+            raise bad(f"the header is not JSON ({err})") from None
+        if not isinstance(header, dict) or header.get("format") != _FORMAT:
+            fmt = header.get("format") if isinstance(header, dict) else None
+            raise InputError(f"{name}: not a saved PowerIteration (format {fmt!r})")
+        fields = {"format", "config", "dt", "phase", "n_received"}
+        if set(header) != fields:
+            raise bad(f"the header must have the fields {sorted(fields)}, got {sorted(header)}")
+        c = header["config"]
+        if not isinstance(c, dict) or set(c) != set(core.Config._fields):
+            raise bad(f"config must have the fields {list(core.Config._fields)}")
+        try:  # the constructor's own checks, then the exact configuration it builds
+            for k in ("n_inputs", "n_outputs", "N"):
+                check_positive_int(f"config.{k}", c[k])
+            cfg = make_config(
+                c["n_inputs"], c["n_outputs"], c["N"], c["method"], c["n_iter"], c["krylov_dim"],
+                c["constraint"], c["rtol"],
+                None if c["max_experiments"] == 2**31 - 1 else c["max_experiments"],
+                None if c["max_samples"] == float("inf") else _integral(c["max_samples"]),
+            )  # fmt: skip
+        except (InputError, TypeError) as err:
+            raise bad(f"config: {err}") from None
+        if cfg != core.Config(**c):
+            raise bad(f"config {c} is not one PowerIteration builds")
+        dt, phase, n_received = header["dt"], header["phase"], header["n_received"]
+        if dt is not None and not (isinstance(dt, int | float) and np.isfinite(dt) and dt > 0):
+            raise bad(f"dt must be a positive number or null, got {dt!r}")
+        if phase not in ((0,) if cfg.symmetric else (0, 1)) or isinstance(phase, bool):
+            raise bad(f"phase {phase!r} (a {'SISO' if cfg.symmetric else 'MIMO'} campaign has "
+                      f"phase {'0' if cfg.symmetric else '0 or 1'})")  # fmt: skip
+        # the state: exactly the arrays, shapes and dtypes this configuration gives
+        expected = jax.eval_shape(lambda: core.init(jnp.ones((cfg.n_inputs, cfg.N)), 1.0, cfg))
+        want = {f"state_{k}": v for k, v in expected._asdict().items()}
+        extra = set(arrays) - set(want) - {"header", "received"}
+        missing = set(want) - set(arrays) | ({"received"} - set(arrays))
+        if extra or missing:
+            raise bad(f"arrays {sorted(missing)} missing, {sorted(extra)} unexpected")
+        for k, spec in want.items():
+            a = arrays[k]
+            if a.shape != spec.shape or a.dtype != spec.dtype:
+                raise bad(f"{k} has shape {a.shape} and dtype {a.dtype}, the configuration "
+                          f"gives {spec.shape} and {spec.dtype}")  # fmt: skip
+        state = core.State(**{k: jnp.asarray(arrays[f"state_{k}"]) for k in core.State._fields})
+        if int(state.status) not in core.STATUS_MESSAGES:
+            raise bad(f"status {int(state.status)} is not a status code")
+        floats = [state.v, state.x, state.Q, state.Y, state.W, state.u_best, state.y_best]
+        if not all(bool(jnp.all(jnp.isfinite(x))) for x in floats):
+            raise bad("the state's signals are not finite")
+        k_pending = jax.eval_shape(lambda: _inputs(state, phase, cfg)).shape[0]
+        received = arrays["received"]
+        shape = (n_received, cfg.n_outputs, cfg.N)
+        if (not isinstance(n_received, int) or isinstance(n_received, bool)
+                or not 0 <= n_received < k_pending or received.shape != shape
+                or received.dtype.kind != "f" or not np.all(np.isfinite(received))):  # fmt: skip
+            raise bad(f"received must be {n_received} finite record(s) of shape "
+                      f"{shape[1:]} (fewer than the {k_pending} of this phase), got "
+                      f"{received.shape} {received.dtype}")  # fmt: skip
         obj = cls.__new__(cls)
-        obj._cfg, obj._dt, obj._state, obj._phase = cfg, header["dt"], state, header["phase"]
-        obj._received = received
-        obj._pending = _inputs(state, obj._phase, cfg) if received else None
+        obj._cfg, obj._dt, obj._state, obj._phase = cfg, dt, state, phase
+        obj._received = [np.array(r, np.result_type(float)) for r in received]
+        obj._pending = _inputs(state, phase, cfg) if obj._received else None
         return obj

@@ -1,6 +1,7 @@
 """Time-reversal power iterations (Procedures 1, 2) and Lanczos against the dense lifted matrix."""
 
 import itertools
+import json
 import warnings
 
 import jax
@@ -374,3 +375,109 @@ def test_float32_initial_input_on_a_float64_plant_is_promoted(method):
     r32 = jh.power_iteration(exp, u0, n_iter=3, method=method)
     r64 = jh.power_iteration(exp, u0.astype(np.float64), n_iter=3, method=method)
     assert r32.u.dtype == np.float64 and float(r32.gamma) == float(r64.gamma)
+
+
+# ----------------------------------------------------- saved campaigns are untrusted input
+
+
+@pytest.fixture
+def campaign(tmp_path):
+    """A 2x2 Lanczos campaign saved in the middle of a transposed phase."""
+    sys = jh.StateSpace(*random_stable_system(np.random.default_rng(4), 4, 2, 2))
+    est = jh.PowerIteration(2, 2, 64, method="lanczos", n_iter=10, key=jax.random.key(0))
+    for _ in range(3):  # the forward experiment, then two of the four transposed ones
+        est.tell(np.asarray(jh.simulate(sys, est.ask())))
+    path = tmp_path / "campaign.npz"
+    est.save(path)
+    with np.load(path) as z:
+        arrays = {k: z[k] for k in z.files}
+    return est, path, arrays, sys
+
+
+def _rewrite(path, arrays, header=None, **changes):
+    arrays = {**arrays, **changes}
+    if header is not None:
+        arrays["header"] = np.array(json.dumps(header))
+    arrays = {k: v for k, v in arrays.items() if v is not None}
+    np.savez(path, **arrays)
+    return path
+
+
+@pytest.mark.parametrize(
+    "edit, match",
+    [
+        (lambda h: h["config"].update(N=128), r"state_v has shape \(2, 64\)"),
+        (lambda h: h.update(phase=7), r"phase 7"),
+        (lambda h: h.update(extra=1), r"the header must have the fields"),
+        (lambda h: h["config"].update(method="magic"), r"config: method must be one of"),
+        (lambda h: h["config"].update(n_iter="ten"), r"config: n_iter"),
+        (lambda h: h.update(n_received=5), r"received must be 5 finite record"),
+        (lambda h: h.update(dt=-1), r"dt must be a positive number"),
+    ],
+)
+def test_load_refuses_a_tampered_header(campaign, tmp_path, edit, match):
+    _, _, arrays, _ = campaign
+    header = json.loads(str(arrays["header"]))
+    edit(header)
+    bad = _rewrite(tmp_path / "bad.npz", arrays, header)
+    with pytest.raises(jh.InputError, match=match):
+        jh.PowerIteration.load(bad)
+
+
+def test_load_refuses_bad_arrays_and_bad_files(campaign, tmp_path):
+    _, path, arrays, _ = campaign
+    cases = {
+        "missing": dict(state_v=None),
+        "shape": dict(state_v=np.zeros((2, 32))),
+        "dtype": dict(state_H=arrays["state_H"].astype(np.float32)),
+        "nan": dict(state_v=np.full_like(arrays["state_v"], np.nan)),
+        "received": dict(received=np.zeros((2, 2, 32))),
+        "status": dict(state_status=np.array(99, arrays["state_status"].dtype)),
+    }
+    for what, change in cases.items():
+        with pytest.raises(jh.InputError, match="not a valid saved PowerIteration"):
+            jh.PowerIteration.load(_rewrite(tmp_path / f"{what}.npz", arrays, **change))
+    (tmp_path / "text.npz").write_text("not a zip file")
+    (tmp_path / "trunc.npz").write_bytes(path.read_bytes()[:500])
+    for name in ("text.npz", "trunc.npz"):
+        with pytest.raises(jh.InputError, match=f"{name}: not a saved PowerIteration"):
+            jh.PowerIteration.load(tmp_path / name)
+    np.savez(tmp_path / "noheader.npz", x=np.zeros(3))
+    with pytest.raises(jh.InputError, match="no JSON header"):
+        jh.PowerIteration.load(tmp_path / "noheader.npz")
+    arrays2 = {**arrays, "header": np.array("{not json")}
+    np.savez(tmp_path / "json.npz", **arrays2)
+    with pytest.raises(jh.InputError, match="the header is not JSON"):
+        jh.PowerIteration.load(tmp_path / "json.npz")
+
+
+def test_a_loaded_campaign_refuses_bad_records_and_stays_unchanged(campaign):
+    est, path, _, sys = campaign
+    loaded = jh.PowerIteration.load(path)
+    u = loaded.ask()
+    np.testing.assert_array_equal(u, est.ask())
+    n = loaded.n_experiments
+    for y, error in ((np.zeros((2, 32)), jh.ShapeError), (np.zeros((2, 64), complex), jh.InputTypeError),
+                     (np.full((2, 64), np.nan), jh.NonFiniteError)):  # fmt: skip
+        with pytest.raises(error):
+            loaded.tell(y)
+        assert loaded.n_experiments == n
+    while not loaded.done:  # and it finishes like the original
+        loaded.tell(np.asarray(jh.simulate(sys, loaded.ask())))
+        est.tell(np.asarray(jh.simulate(sys, est.ask())))
+    assert float(loaded.result().gamma) == float(est.result().gamma)
+
+
+def test_save_never_writes_through_a_planted_symlink(campaign, tmp_path):
+    est, _, _, _ = campaign
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious")
+    target = tmp_path / "state.npz"
+    (tmp_path / "state.npz.tmp.npz").symlink_to(victim)  # the old predictable temporary name
+    est.save(target)
+    assert victim.read_text() == "precious" and jh.PowerIteration.load(target).n_experiments == 3
+    link = tmp_path / "link.npz"
+    link.symlink_to(victim)  # the target itself a symlink: replaced, not followed
+    est.save(link)
+    assert victim.read_text() == "precious" and not link.is_symlink()
+    assert not list(tmp_path.glob(".*.tmp"))  # no temporary file left behind

@@ -10,29 +10,15 @@ and is simply computed and written again.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from .._atomic import atomic_write
 from .._errors import InputError
 
 FORMAT = "jaxhinf-montecarlo/1"
 MANIFEST = "manifest.json"
-
-
-def _atomic_write(path: Path, write) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 class Checkpoint:
@@ -81,10 +67,10 @@ class Checkpoint:
     def save(self, start: int, stop: int, names: list[str], leaves: list[np.ndarray]) -> None:
         """Write one completed chunk, then the manifest that lists it."""
         name = f"chunk_{start:012d}_{stop:012d}.npz"
-        _atomic_write(
+        atomic_write(
             self.dir / name, lambda f: np.savez(f, **dict(zip(names, leaves, strict=True)))
         )
         self.chunks.append({"start": start, "stop": stop, "file": name})
         manifest = {**self.header, "chunks": sorted(self.chunks, key=lambda c: c["start"])}
         text = json.dumps(manifest, indent=1).encode()
-        _atomic_write(self.dir / MANIFEST, lambda f: f.write(text))
+        atomic_write(self.dir / MANIFEST, lambda f: f.write(text))
