@@ -146,3 +146,15 @@ def test_avis_numeric_failure_names_the_stage(monkeypatch, capsys, tmp_path):
         "must not contain infs or NaNs\n"
     )
     assert "--debug" in err and "jax " in err
+
+
+@pytest.mark.parametrize("change", [{"n_iter": 2}, {"snr": 10}, {"N": 64}])
+def test_montecarlo_resume_with_an_edited_config_is_refused(tmp_path, capsys, change):
+    cfg = _write(tmp_path / "s.json", {**SMALL, "checkpoint": "ck"})
+    assert main(["montecarlo", str(cfg), "--no-progress", "--bootstrap", "20"]) == 0
+    capsys.readouterr()
+    _write(tmp_path / "s.json", {**SMALL, "checkpoint": "ck", **change})
+    assert main(["montecarlo", str(cfg), "--no-progress", "--bootstrap", "20"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("jaxhinf montecarlo: error: checkpoint") and "another study" in err
+    assert err.count("\n") == 1

@@ -1,6 +1,7 @@
 """jaxhinf.montecarlo.run: bitwise reproducibility, sharding, checkpoints, kill and resume, hosts."""
 
 import doctest
+import hashlib
 import importlib
 import inspect
 import json
@@ -243,3 +244,121 @@ def test_montecarlo_functions_document_their_arguments(fn):
     for name in inspect.signature(fn).parameters:
         if name not in ("kwargs",):
             assert name in doc, f"{fn.__name__}: argument {name!r} is not documented"
+
+
+# ------------------------------------------------------- checkpoints are untrusted on resume
+
+
+def _run_to(ckpt, study=_gauss, n=24, **kw):
+    return jh.montecarlo.run(study, n, key=jax.random.key(0), batch_size=4, chunk_size=8,
+                             checkpoint=ckpt, progress=False, **kw)  # fmt: skip
+
+
+def _manifest(ckpt):
+    return json.loads((ckpt / "manifest.json").read_text())
+
+
+def _chunks(ckpt):
+    return sorted(ckpt.glob("chunk_*.npz"))
+
+
+def test_a_clean_resume_is_bitwise_and_every_tampering_is_refused(tmp_path):
+    clean = _run_to(tmp_path / "clean")
+    ckpt = tmp_path / "c"
+    _run_to(ckpt)
+    again = _run_to(ckpt)
+    assert again.n_resumed == 24 and all(
+        np.array_equal(a, b) for a, b in zip(jax.tree_util.tree_leaves(again.results),
+                                             jax.tree_util.tree_leaves(clean.results))
+    )  # fmt: skip
+    first, second, third = _chunks(ckpt)
+    good = {p: p.read_bytes() for p in (first, second, third)}
+    manifest = (ckpt / "manifest.json").read_text()
+
+    def restore():
+        for p, data in good.items():
+            p.write_bytes(data)
+        (ckpt / "manifest.json").write_text(manifest)
+
+    def refused(match):
+        with pytest.raises(jh.InputError, match=match):
+            _run_to(ckpt)
+        restore()
+
+    # an edited chunk, same shape
+    with np.load(first) as z:
+        leaves = {k: z[k].copy() for k in z.files}
+    leaves["leaf1"][0] += 1.0  # leaf1 is "mean" (leaves in key order: key, mean, sq)
+    np.savez(first, **leaves)
+    refused(rf"chunk '{first.name}' .* does not match its manifest \(SHA-256\)")
+    # two chunk files swapped
+    first.write_bytes(good[second])
+    second.write_bytes(good[first])
+    refused("does not match its manifest")
+    # another run's chunk copied in
+    other = tmp_path / "other"
+    jh.montecarlo.run(_gauss, 24, key=jax.random.key(5), batch_size=4, chunk_size=8,
+                      checkpoint=other, progress=False)  # fmt: skip
+    first.write_bytes(_chunks(other)[0].read_bytes())
+    refused("does not match its manifest")
+    # a changed leaf shape or dtype, with the manifest's hash made to match
+    for change in (lambda a: a[:, None], lambda a: a.astype(np.float32)):
+        leaves2 = dict(leaves)
+        leaves2["leaf1"] = change(leaves["leaf1"])
+        np.savez(first, **leaves2)
+        m = _manifest(ckpt)
+        m["chunks"][0]["sha256"] = hashlib.sha256(first.read_bytes()).hexdigest()
+        (ckpt / "manifest.json").write_text(json.dumps(m))
+        refused(rf"chunk '.*{first.name}' is not valid: leaf1 has shape")
+    # overlapping ranges, a file outside the directory, a malformed entry
+    for edit, match in (
+        (lambda m: m["chunks"][1].update(start=4), "overlaps another"),
+        (lambda m: m["chunks"][0].update(file=str(other / first.name)), "is not 'chunk_"),
+        (lambda m: m["chunks"][0].update(file="../x.npz"), "is not 'chunk_"),
+        (lambda m: m["chunks"][0].pop("sha256"), "not {start, stop, file, sha256}"),
+    ):
+        m = _manifest(ckpt)
+        edit(m)
+        (ckpt / "manifest.json").write_text(json.dumps(m))
+        refused(match)
+    # and after all that the directory resumes cleanly again
+    assert np.array_equal(_run_to(ckpt).results["mean"], clean.results["mean"])
+
+
+def test_a_checkpoint_of_a_different_study_is_refused(tmp_path):
+    """Same keys, same result structure, other closed-over constants or another program."""
+
+    def study_with(scale, shift=0.0):
+        c = jnp.asarray(np.linspace(0.0, 1.0, 50))
+
+        def study(key):
+            x = scale * jax.random.normal(key, (50,)) + shift * c
+            return {"mean": jnp.mean(x), "sq": {"m2": jnp.mean(x**2)},
+                    "key": jax.random.key_data(key)}  # fmt: skip
+
+        return study
+
+    _run_to(tmp_path / "c", study_with(1.0))
+    assert _run_to(tmp_path / "c", study_with(1.0)).n_resumed == 24  # the same study resumes
+    for other in (study_with(2.0), study_with(1.0, shift=1.0)):
+        with pytest.raises(jh.InputError, match="belongs to another study"):
+            _run_to(tmp_path / "c", other)
+
+
+def test_one_writer_at_a_time_and_stale_temporaries_are_removed(tmp_path):
+    from jaxhinf.montecarlo._checkpoint import Checkpoint
+
+    ckpt = tmp_path / "c"
+    _run_to(ckpt)
+    holder = Checkpoint(ckpt, {"n": 24}, resume=True, lock=True)
+    try:
+        with pytest.raises(
+            jh.InputError, match=rf"in use by another run \(process {os.getpid()}\)"
+        ):
+            _run_to(ckpt)
+    finally:
+        holder.close()
+    (ckpt / ".chunk_000000000000_000000000008.npz.abcd.tmp").write_bytes(b"torn")
+    (ckpt / ".manifest.json.efgh.tmp").write_bytes(b"torn")
+    assert _run_to(ckpt).n_resumed == 24
+    assert not list(ckpt.glob(".*.tmp"))

@@ -21,6 +21,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import math
+import re
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -270,87 +271,95 @@ def run(
         "batch_size": b,
         "structure": str(treedef),
         "leaves": [[list(s.shape), str(s.dtype)] for s in leaves_spec],
+        "study": None if checkpoint is None else _study_fingerprint(study, impl, key_dim),
     }
     multi = jax.process_count() > 1
     writer = jax.process_index() == 0
-    store = None if checkpoint is None else Checkpoint(checkpoint, header, resume)
-
-    out = [np.empty((n, *s.shape), s.dtype) for s in leaves_spec]
-    n_resumed = 0
-    if store is not None:
-        for a, bb, leaves in store.load(names):
-            for o, v in zip(out, leaves, strict=True):
-                o[a:bb] = v
-            n_resumed += bb - a
-    todo = _missing(n, store.done() if store is not None else [])
-
-    def raw_keys(a, bb):
-        if data is not None:
-            return data[a:bb]
-        return np.asarray(_fold_in_keys(impl, base_data, jnp.arange(a, bb, dtype=jnp.uint32)))
-
-    def step_program():
-        nonlocal compiled, compile_time
-        if compiled is None:
-            t = time.perf_counter()
-            compiled = compile_step(b)
-            compile_time += time.perf_counter() - t
-        return compiled
-
-    def compute(a, bb):  # realizations [a, bb) -> list of leaves
-        parts = []
-        for s in range(a, bb, step):
-            e = min(s + step, bb)
-            raw = raw_keys(s, e)
-            if e - s < step:  # pad with the last key; the copies are dropped below
-                raw = np.concatenate([raw, np.repeat(raw[-1:], step - (e - s), axis=0)])
-            arr = jax.make_array_from_callback(raw.shape, in_sharding, lambda idx, r=raw: r[idx])
-            res = step_program()(arr)
-            if multi:
-                from jax.experimental import multihost_utils
-
-                res = multihost_utils.process_allgather(res, tiled=True)
-            parts.append([np.asarray(leaf)[: e - s] for leaf in jax.tree_util.tree_leaves(res)])
-        return [np.concatenate(p, axis=0) for p in zip(*parts, strict=True)]
-
-    from tqdm.auto import tqdm
-
-    bar = tqdm(
-        total=n, initial=n_resumed, unit="real", unit_scale=True, desc=description or "monte carlo",
-        disable=not progress or not writer, dynamic_ncols=True,
-    )  # fmt: skip
-    n_computed = 0
-    t_work, compile_before = time.perf_counter(), compile_time
+    store = None if checkpoint is None else Checkpoint(checkpoint, header, resume, lock=writer)
     try:
-        for a0, b0 in todo:
-            for a in range(a0, b0, chunk_size):
-                bb = min(a + chunk_size, b0)
-                leaves = compute(a, bb)
+        out = [np.empty((n, *s.shape), s.dtype) for s in leaves_spec]
+        n_resumed = 0
+        if store is not None:
+            for a, bb, leaves in store.load(names):
                 for o, v in zip(out, leaves, strict=True):
                     o[a:bb] = v
-                if store is not None and writer:
-                    store.save(a, bb, names, leaves)
-                n_computed += bb - a
-                bar.update(bb - a)
+                n_resumed += bb - a
+        todo = _missing(n, store.done() if store is not None else [])
+
+        def raw_keys(a, bb):
+            if data is not None:
+                return data[a:bb]
+            return np.asarray(_fold_in_keys(impl, base_data, jnp.arange(a, bb, dtype=jnp.uint32)))
+
+        def step_program():
+            nonlocal compiled, compile_time
+            if compiled is None:
+                t = time.perf_counter()
+                compiled = compile_step(b)
+                compile_time += time.perf_counter() - t
+            return compiled
+
+        def compute(a, bb):  # realizations [a, bb) -> list of leaves
+            parts = []
+            for s in range(a, bb, step):
+                e = min(s + step, bb)
+                raw = raw_keys(s, e)
+                if e - s < step:  # pad with the last key; the copies are dropped below
+                    raw = np.concatenate([raw, np.repeat(raw[-1:], step - (e - s), axis=0)])
+                arr = jax.make_array_from_callback(
+                    raw.shape, in_sharding, lambda idx, r=raw: r[idx]
+                )
+                res = step_program()(arr)
+                if multi:
+                    from jax.experimental import multihost_utils
+
+                    res = multihost_utils.process_allgather(res, tiled=True)
+                parts.append([np.asarray(leaf)[: e - s] for leaf in jax.tree_util.tree_leaves(res)])
+            return [np.concatenate(p, axis=0) for p in zip(*parts, strict=True)]
+
+        from tqdm.auto import tqdm
+
+        bar = tqdm(
+            total=n, initial=n_resumed, unit="real", unit_scale=True, desc=description or "monte carlo",
+            disable=not progress or not writer, dynamic_ncols=True,
+        )  # fmt: skip
+        n_computed = 0
+        t_work, compile_before = time.perf_counter(), compile_time
+        try:
+            for a0, b0 in todo:
+                for a in range(a0, b0, chunk_size):
+                    bb = min(a + chunk_size, b0)
+                    leaves = compute(a, bb)
+                    for o, v in zip(out, leaves, strict=True):
+                        o[a:bb] = v
+                    if store is not None and writer:
+                        store.save(a, bb, names, leaves)
+                    n_computed += bb - a
+                    bar.update(bb - a)
+        finally:
+            bar.close()
+        work = (
+            time.perf_counter() - t_work - (compile_time - compile_before)
+        )  # compilation excluded
+        results = jax.tree_util.tree_unflatten(treedef, out)
+        return MonteCarloResult(
+            results=results,
+            n=n,
+            batch_size=b,
+            chunk_size=chunk_size,
+            n_devices=n_dev,
+            n_processes=jax.process_count(),
+            n_computed=n_computed,
+            n_resumed=n_resumed,
+            elapsed=time.perf_counter() - t_start,
+            compile_time=compile_time,
+            throughput=n_computed / work if work > 0 and n_computed else float("nan"),
+            checkpoint=None if checkpoint is None else str(checkpoint),
+            info={"platform": devices[0].platform, "keys": fingerprint},
+        )
     finally:
-        bar.close()
-    work = time.perf_counter() - t_work - (compile_time - compile_before)  # compilation excluded
-    results = jax.tree_util.tree_unflatten(treedef, out)
-    return MonteCarloResult(
-        results=results,
-        n=n,
-        batch_size=b,
-        chunk_size=chunk_size,
-        n_devices=n_dev,
-        n_processes=jax.process_count(),
-        n_computed=n_computed,
-        n_resumed=n_resumed,
-        elapsed=time.perf_counter() - t_start,
-        compile_time=compile_time,
-        throughput=n_computed / work if work > 0 and n_computed else float("nan"),
-        checkpoint=None if checkpoint is None else str(checkpoint),
-        info={"platform": devices[0].platform, "keys": fingerprint},
-    )
+        if store is not None:
+            store.close()  # the directory's lock
 
 
 @functools.partial(jax.jit, static_argnums=0)
@@ -362,6 +371,31 @@ def _fold_in_keys(impl, base_data, idx):
 
 
 @functools.lru_cache(maxsize=32)
+def _study_fingerprint(study, impl, key_dim) -> str:
+    """A hash of what ``study`` computes: its traced program and its closed-over constants.
+
+    A checkpoint of another study (another system, noise level, record length or iteration
+    count: another program or other constants) is then refused instead of resumed. Function
+    addresses that a program's text may print (``<function f at 0x...>``) are left out: they
+    differ between processes running the same program.
+    """
+
+    def one(raw):
+        return study(jax.random.wrap_key_data(raw, impl=impl) if impl is not None else raw)
+
+    closed = jax.make_jaxpr(one)(jax.ShapeDtypeStruct(key_dim, np.uint32))
+    h = hashlib.sha256(re.sub(r" at 0x[0-9a-fA-F]+", "", str(closed.jaxpr)).encode())
+    for c in closed.consts:
+        try:
+            if jax.dtypes.issubdtype(jnp.result_type(c), jax.dtypes.prng_key):
+                c = jax.random.key_data(c)
+            a = np.asarray(c)
+            h.update(f"{a.dtype}{a.shape}".encode() + np.ascontiguousarray(a).tobytes())
+        except TypeError:  # not an array: its text
+            h.update(re.sub(r" at 0x[0-9a-fA-F]+", "", repr(c)).encode())
+    return h.hexdigest()[:32]
+
+
 def _result_shapes(study, impl, key_dim):
     """``study``'s output structure, from one abstract evaluation (cached: tracing a jaxhinf
     estimator takes a good fraction of a second)."""
