@@ -247,6 +247,12 @@ def estimate(args) -> tuple[dict, object, object]:
     # (E, P, channels, N): average the steady-state periods in the frequency domain
     U = np.asarray(jh.dft(jh.split_periods(d.u, P)))[:, drop:]
     Y = np.asarray(jh.dft(jh.split_periods(d.y, P)))[:, drop:]
+    for what, X, x in (("input", U, d.u), ("output", Y, d.y)):
+        if not np.all(np.isfinite(X)):  # finite samples whose spectrum overflows float64
+            raise DataError(
+                f"{d.path}: the {what} spectrum overflows (the largest |sample| is "
+                f"{np.max(np.abs(x)):.3g}); rescale the records"
+            )
     top = (N - 1) // 2
     if args.bins is not None:
         a, b = args.bins

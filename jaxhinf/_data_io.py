@@ -16,6 +16,7 @@ variable ``dt`` or ``Ts`` (seconds) or ``fs`` (Hz) in the file.
 from __future__ import annotations
 
 import csv
+import io
 import warnings
 import zipfile
 from pathlib import Path
@@ -60,21 +61,129 @@ class IOData(NamedTuple):
     variables: tuple
 
 
+#: The most bytes a data file may declare for its arrays (checked before reading them).
+MAX_BYTES = 2**33
+
+
 def _read_npz(path):
-    with np.load(path, allow_pickle=False) as f:
-        return {k: f[k] for k in f.files}
+    """The arrays of a ``.npz`` archive, each header checked against its member's size first."""
+    with open(path, "rb") as f:
+        magic = f.read(6)
+    if magic == b"\x93NUMPY":
+        raise DataError(f"{path}: a .npy file (one unnamed array), not a .npz archive; save the "
+                        "records with numpy.savez(path, u=..., y=...)")  # fmt: skip
+    if not zipfile.is_zipfile(path):
+        raise DataError(f"{path}: cannot read it as a .npz file (not a zip archive)")
+    out, total = {}, 0
+    with zipfile.ZipFile(path) as z:
+        for info in z.infolist():
+            name = info.filename[:-4] if info.filename.endswith(".npy") else info.filename
+            total += info.file_size
+            if total > MAX_BYTES:
+                raise DataError(f"{path}: the arrays declare more than {MAX_BYTES} bytes")
+            with z.open(info) as fp:
+                try:
+                    version = np.lib.format.read_magic(fp)
+                    read = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                            else np.lib.format.read_array_header_2_0)  # fmt: skip
+                    shape, _, dtype = read(fp)
+                except ValueError as err:
+                    raise DataError(f"{path}: member {info.filename!r} is not a .npy array "
+                                    f"({err})") from None  # fmt: skip
+                if dtype.hasobject:
+                    raise DataError(f"{path}: array {name!r} holds Python objects (it would need "
+                                    "pickle, which is never used)")  # fmt: skip
+                size = int(np.prod(shape, dtype=object)) * dtype.itemsize
+                held = info.file_size - fp.tell()
+                if size != held:
+                    raise DataError(f"{path}: array {name!r} declares shape {shape} of {dtype} "
+                                    f"({size} bytes) but holds {held} bytes")  # fmt: skip
+            with z.open(info) as fp:
+                out[name] = np.lib.format.read_array(fp, allow_pickle=False)
+    return out
+
+
+# MATLAB v5 class codes -> bytes per element (mxDOUBLE ... mxUINT64)
+_MAT_CLASS_BYTES = {6: 8, 7: 4, 8: 1, 9: 1, 10: 2, 11: 2, 12: 4, 13: 4, 14: 8, 15: 8}
+
+
+def _check_mat5(path, data: bytes) -> None:
+    """Walk a MATLAB v5 file's top-level elements and check every declared size against the
+    bytes that hold it (and :data:`MAX_BYTES`) before scipy allocates anything."""
+    import struct
+    import zlib
+
+    order = "<" if data[126:128] == b"IM" else ">"
+    pos = 128
+    while pos + 8 <= len(data):
+        kind, nbytes = struct.unpack(order + "II", data[pos : pos + 8])
+        body = data[pos + 8 : pos + 8 + nbytes]
+        if nbytes > len(data) - pos - 8:
+            raise DataError(f"{path}: an element at byte {pos} declares {nbytes} bytes, beyond "
+                            "the end of the file")  # fmt: skip
+        if kind == 15:  # miCOMPRESSED: the matrix header is at the start of the stream
+            try:
+                head = zlib.decompressobj().decompress(body, 256)
+            except zlib.error as err:
+                raise DataError(f"{path}: a compressed element at byte {pos} is corrupt "
+                                f"({err})") from None  # fmt: skip
+            if len(head) >= 8:
+                inner, inner_bytes = struct.unpack(order + "II", head[:8])
+                if inner_bytes > MAX_BYTES:
+                    raise DataError(f"{path}: a compressed element at byte {pos} declares "
+                                    f"{inner_bytes} bytes (more than {MAX_BYTES})")  # fmt: skip
+                if inner == 14:
+                    _check_matrix(path, pos, head[8:], order, inner_bytes)
+        elif kind == 14:
+            _check_matrix(path, pos, body, order, nbytes)
+        pos += 8 + nbytes + (0 if kind == 15 else -nbytes % 8)  # compressed: no padding
+
+
+def _check_matrix(path, pos, body, order, nbytes):
+    """A miMATRIX: array flags, then the dimensions; their product times the class's element
+    size must fit in the element."""
+    import struct
+
+    if len(body) < 24:
+        return
+    _, _, flags, _ = struct.unpack(order + "IIII", body[:16])
+    dim_kind, dim_bytes = struct.unpack(order + "II", body[16:24])
+    if dim_kind != 5 or dim_bytes % 4 or len(body) < 24 + dim_bytes:
+        return  # not the layout scipy reads either; scipy's own error follows
+    dims = struct.unpack(order + f"{dim_bytes // 4}i", body[24 : 24 + dim_bytes])
+    item = _MAT_CLASS_BYTES.get(flags & 0xFF)
+    if item is None:
+        return  # cells, structs, chars, sparse: not records (left out after reading)
+    count = int(np.prod([max(d, 0) for d in dims], dtype=object))
+    # MATLAB may store a double matrix in a narrower type (int16, uint8, ...): at least one
+    # byte per element is stored; the class's size is what reading it allocates
+    if count > nbytes or count * item > MAX_BYTES:
+        raise DataError(f"{path}: a variable at byte {pos} declares dimensions {dims} "
+                        f"({count} elements) but its element holds {nbytes} bytes")  # fmt: skip
 
 
 def _read_mat(path):
     import scipy.io
 
-    d = scipy.io.loadmat(path)
+    data = Path(path).read_bytes()
+    if data[:10] == b"MATLAB 5.0" and len(data) >= 128:
+        _check_mat5(path, data)
+    try:
+        d = scipy.io.loadmat(io.BytesIO(data))
+    except MemoryError:
+        raise DataError(f"{path}: declares more data than fits in memory") from None
+    except Exception as err:  # scipy's parser on arbitrary bytes raises many kinds
+        raise DataError(f"{path}: cannot read it as a .mat file ({type(err).__name__}: "
+                        f"{err})") from None  # fmt: skip
     return {k: v for k, v in d.items() if not k.startswith("__")}
 
 
 def _read_csv(path):
-    with open(path, newline="") as f:
-        header = next(csv.reader(f), None)
+    try:
+        with open(path, newline="") as f:
+            header = next(csv.reader(f), None)
+    except (csv.Error, UnicodeDecodeError) as err:  # e.g. a line beyond csv's field limit
+        raise DataError(f"{path}: cannot read the header row as CSV ({err})") from None
     if not header:
         raise DataError(f"{path}: the file is empty; expected a header row of column names")
     names = [h.strip() for h in header]
@@ -152,7 +261,9 @@ def _read(path):
         if a.dtype.kind in "biuf" and a.size > 0:
             out[name] = a.astype(float)
         else:
-            other[name] = "empty" if a.size == 0 else str(a.dtype)
+            other[name] = "empty" if a.size == 0 else (
+                f"complex ({a.dtype}): records are real" if a.dtype.kind == "c" else str(a.dtype)
+            )  # fmt: skip
     return out, other
 
 
@@ -174,6 +285,11 @@ def _as_records(name, a):
 def _select(variables, other, names, role, default, path):
     available = ", ".join(sorted(variables)) or "(none)"
     if names is None:
+        if default in other:
+            raise DataError(
+                f"{path}: variable {default!r} (the default {role}) is not an array of real "
+                f"numbers ({other[default]}); the numeric variables are: {available}"
+            )
         if default not in variables:
             raise DataError(
                 f"{path}: no {role} named; the default {default!r} is not in the file; choose "

@@ -1,13 +1,17 @@
 """The ``jaxhinf`` command line: subcommands, reports, and one-line errors for user mistakes."""
 
+import io
 import json
 import re
+import struct
 import subprocess
 import sys
+import zipfile
 from pathlib import Path
 
 import numpy as np
 import pytest
+import scipy.io
 import scipy.signal
 from _reference import SUBPROCESS_TIMEOUT
 
@@ -240,6 +244,29 @@ def bad_files(tmp_path_factory, resonance):
     np.savez(d / "tiny.npz", u=u[:40], y=y[:40])
     np.savez(d / "zero.npz", u=np.zeros(64), y=np.zeros(64))
     np.savez(d / "rec.npz", u=u, y=y, fs=FS)
+    # files that lie about themselves (issue 17): each is refused before anything is allocated
+    with open(d / "bare.npz", "wb") as f:
+        np.save(f, u)  # a .npy under a .npz name
+    with zipfile.ZipFile(d / "huge.npz", "w") as z:  # a header claiming 10^12 elements
+        buf = io.BytesIO()
+        np.lib.format.write_array_header_1_0(
+            buf, {"descr": "<f8", "fortran_order": False, "shape": (10**12,)}
+        )
+        z.writestr("u.npy", buf.getvalue())
+        z.writestr("y.npy", b"")
+    np.savez(d / "complex.npz", u=u + 1j, y=y)
+    np.savez(d / "string.npz", u=np.array(["a"] * 64), y=y)
+    np.savez(d / "overflow.npz", u=np.full(3000, 1e308), y=y)
+    (d / "long.csv").write_text("u" * (2**17 + 10) + ",y\n1,2\n")  # past csv's field limit
+    (d / "text.mat").write_text("MATLAB 5.0 MAT-file, but only text after this\n" * 4)
+    scipy.io.savemat(d / "ok.mat", {"u": u, "y": y}, do_compression=False)
+    mat = bytearray((d / "ok.mat").read_bytes())
+    size_at, dims_at = 132, 128 + 8 + 16 + 8  # the first element's byte count and dimensions
+    huge_dims = bytearray(mat)
+    struct.pack_into("<ii", huge_dims, dims_at, 1, 10**9)
+    (d / "hugedims.mat").write_bytes(huge_dims)
+    struct.pack_into("<I", mat, size_at, 2**31)
+    (d / "hugesize.mat").write_bytes(mat)
     return d
 
 
@@ -263,6 +290,15 @@ def bad_files(tmp_path_factory, resonance):
         ("rec.npz", ["--periods", "3", "--bins", "5:500"], r"--bins 5:500 goes past .* 499"),
         ("tiny.npz", ["--window", "2"], r"cannot be fitted: no degrees of freedom"),
         ("zero.npz", [], r"is zero: no excited line"),
+        ("bare.npz", [], r"bare\.npz: a \.npy file \(one unnamed array\), not a \.npz archive"),
+        ("huge.npz", [], r"array 'u' declares shape \(1000000000000,\) .* but holds 0 bytes"),
+        ("complex.npz", [], r"variable 'u' \(the default input\) is not an array of real numbers \(complex"),
+        ("string.npz", [], r"variable 'u' \(the default input\) is not an array of real numbers \(<U1\)"),
+        ("overflow.npz", [], r"the input spectrum overflows \(the largest \|sample\| is 1e\+308\)"),
+        ("long.csv", [], r"cannot read the header row as CSV \(field larger than field limit"),
+        ("text.mat", [], r"text\.mat: an element at byte 128 declares \d+ bytes, beyond the end"),
+        ("hugedims.mat", [], r"declares dimensions \(1, 1000000000\) .* but its element holds"),
+        ("hugesize.mat", [], r"declares 2147483648 bytes, beyond the end of the file"),
     ],
 )  # fmt: skip
 def test_user_mistakes_give_one_clear_line(capsys, bad_files, name, args, pattern):
