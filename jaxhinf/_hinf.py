@@ -10,6 +10,7 @@ import numpy as np
 from . import kernels
 from ._checks import check_choice, check_positive_int, is_concrete
 from ._errors import InputError, InputTypeError, SolverError
+from ._serial import serialized
 from ._system import StateSpace, as_statespace
 
 
@@ -56,6 +57,7 @@ def _slicot_one(A, B, C, D, discrete: bool, tol: float):
 GRID_MEMORY = 2**29
 
 
+@serialized
 def _grid_peaks(sys: StateSpace, w: np.ndarray, discrete: bool):
     """:func:`kernels.peak_gain` within :data:`GRID_MEMORY`: the grid in chunks of frequencies
     and, when even one chunk per system is too much for the batch, the batch in groups."""

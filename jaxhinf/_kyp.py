@@ -51,6 +51,7 @@ MARGINS = (1e-10, 1e-8)
 _BUMPS = (0.0, *np.geomspace(1e-10, 1e-6, 14))
 _RAISES = (1e-8, 1e-7, 1e-6)  # gamma^2 raises for the interior-certificate retry
 _SOLVERS = ("CLARABEL", "SCS")
+_WARNINGS_LOCK = threading.Lock()
 
 
 class Realization(NamedTuple):
@@ -285,7 +286,10 @@ def _solve(R: Realization, mode: str, t_fixed: float | None, solver: str, margin
         eps.value = margin
     start = time.perf_counter()
     try:
-        with warnings.catch_warnings():  # "may be inaccurate": we verify every answer ourselves
+        # "may be inaccurate": every answer is verified here. catch_warnings swaps a
+        # process-wide filter list, so two threads inside it at once would restore each other's
+        # and let the warning through: one solve at a time holds it.
+        with _WARNINGS_LOCK, warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)
             prob.solve(solver=solver, **(_TIGHT.get(solver, {}) if tight else {}))
         status = prob.status

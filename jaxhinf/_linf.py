@@ -31,6 +31,7 @@ import numpy as np
 from . import _kyp, kernels
 from ._checks import check_choice, check_positive_int
 from ._errors import InputError, InputTypeError, NonFiniteError, ShapeError
+from ._serial import serialized
 
 AUTO_POOL_MIN_JOBS = 8  # executor="auto" uses a process pool above this many LMIs
 _STATUS = {0: "converged", 1: "max_iter", 2: "pole", 3: "nonfinite"}
@@ -115,6 +116,7 @@ def _as_models(E, A, B, C, D, r_min, r_max):
     return E, A, B, C, D, np.broadcast_to(lo, batch), np.broadcast_to(hi, batch), batch
 
 
+@serialized
 def _fast(E, A, B, C, D, lo, hi, rtol, n_grid, n_refine, max_iter):
     """Level sets for all models; only those that need more than one test go on."""
     model, g, x, scale, c, h, flag = kernels.segment_setup(E, A, B, C, D, lo, hi, n_grid, n_refine)

@@ -16,6 +16,7 @@ from ._atomic import atomic_write
 from ._checks import check_positive_int
 from ._errors import InputError, InputTypeError, NonFiniteError, ShapeError
 from ._power_iteration import PowerIterationResult, check_resolution, make_config, result_from_state
+from ._serial import serialized
 
 _FORMAT = "jaxhinf.PowerIteration/1"
 
@@ -127,6 +128,7 @@ class PowerIteration:
         """Experiments told so far."""
         return int(self._state.n_experiments) + len(self._received)
 
+    @serialized
     def ask(self) -> jax.Array:
         """Input ``(q, N)`` of the next experiment, scaled to the input constraint."""
         if self.done:
@@ -137,6 +139,7 @@ class PowerIteration:
             self._pending = _inputs(self._state, self._phase, self._cfg)
         return self._pending[len(self._received)]
 
+    @serialized
     def tell(self, y) -> None:
         """Report the measured output ``(p, N)`` of the experiment last asked for."""
         if self.done:
@@ -159,6 +162,7 @@ class PowerIteration:
             self._phase = 0 if (self._phase == 1 or self._cfg.symmetric) else 1
             self._pending, self._received = None, []
 
+    @serialized
     def result(self) -> PowerIterationResult:
         """The estimate so far (final once ``done``)."""
         batched = jax.tree_util.tree_map(lambda a: a[None], self._state)

@@ -15,6 +15,7 @@ from . import _power as core
 from ._checks import check_choice, check_finite, check_positive_int, is_concrete
 from ._errors import InputError, InputTypeError, NonFiniteError, ShapeError
 from ._experiment import Experiment
+from ._serial import serialized
 
 
 class PowerIterationResult(NamedTuple):
@@ -282,6 +283,7 @@ def check_resolution(N: int, resolution, dt) -> None:
         )
 
 
+@serialized
 def power_iteration(
     experiment,
     u0,

@@ -366,7 +366,9 @@ def _run_sb10ad(A, B, C, D, n_con, n_meas, timeout):
     np.savez(buf, A=A, B=B, C=C, D=D, ncon=n_con, nmeas=n_meas)
     try:
         proc = subprocess.run(
-            [sys.executable, "-c", _WORKER], input=buf.getvalue(), capture_output=True,
+            # -P: the current directory is not put on the worker's sys.path, so a slycot.py
+            # (or numpy.py) lying there is never imported and run
+            [sys.executable, "-P", "-c", _WORKER], input=buf.getvalue(), capture_output=True,
             timeout=timeout, check=False,
         )  # fmt: skip
     except subprocess.TimeoutExpired as err:  # subprocess.run has killed the child
