@@ -309,3 +309,14 @@ def test_dk_iteration_is_insensitive_to_rounding(siso):
 def test_static_plant_with_static_weights_is_refused_before_slicot():
     with pytest.raises(jh.InputError, match="G has no states"):
         rb.hinf_synthesis(static([[1.0]]), np.eye(2), np.eye(2))
+
+
+def test_the_solver_worker_ignores_modules_in_the_current_directory(siso, tmp_path, monkeypatch):
+    """A slycot.py where the user runs jaxhinf is never imported by the SB10AD subprocess."""
+    P, _, W, V = siso
+    (tmp_path / "slycot.py").write_text(
+        "import pathlib; pathlib.Path('planted-ran').write_text('x'); raise SystemExit(7)\n"
+    )
+    monkeypatch.chdir(tmp_path)
+    res = rb.hinf_synthesis(P, W, V)
+    assert np.isfinite(res.gamma) and not (tmp_path / "planted-ran").exists()
