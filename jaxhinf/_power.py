@@ -31,6 +31,9 @@ import jax.numpy as jnp
 
 # termination status codes (the ``status`` field of states and results)
 RUNNING, CONVERGED, MAX_ITERATIONS, MAX_EXPERIMENTS, MAX_SAMPLES, NONFINITE = range(6)
+STATUS_NAMES = {RUNNING: "running", CONVERGED: "converged", MAX_ITERATIONS: "max_iter",
+                MAX_EXPERIMENTS: "max_experiments", MAX_SAMPLES: "max_samples",
+                NONFINITE: "nonfinite"}  # fmt: skip
 STATUS_MESSAGES = {
     RUNNING: "running",
     CONVERGED: "converged: relative change of the estimate below rtol",

@@ -362,3 +362,12 @@ def test_one_writer_at_a_time_and_stale_temporaries_are_removed(tmp_path):
     (ckpt / ".manifest.json.efgh.tmp").write_bytes(b"torn")
     assert _run_to(ckpt).n_resumed == 24
     assert not list(ckpt.glob(".*.tmp"))
+
+
+def test_power_iteration_study_names_its_status_and_the_bar_shows_compilation(capsys):
+    g = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]])
+    study = jh.montecarlo.power_iteration_study(g, 64, n_iter=3, noise_std=0.01)
+    res = jh.montecarlo.run(study, 16, key=jax.random.key(0), progress=True, batch_size=4)
+    err = capsys.readouterr().err
+    assert "monte carlo (compiling)" in err and "4.00/16.0" in err and "16.0/16.0" in err
+    assert "2 (max_iter): 16" in res.summary(n_bootstrap=10).to_markdown()

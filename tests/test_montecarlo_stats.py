@@ -2,6 +2,7 @@
 
 import json
 import math
+import re
 import time
 
 import matplotlib
@@ -448,3 +449,21 @@ def test_plot_errors(plot):
         plot(np.full(3, np.nan))
     with pytest.raises(ValueError, match="truth must be a finite real number or None"):
         plot(np.ones(3), truth=np.nan)
+
+
+def test_markdown_prints_enough_digits_to_show_each_interval():
+    rng = np.random.default_rng(0)
+    x = 36.26 + 1e-6 * rng.standard_normal(2000)  # a spread far below four digits
+    line = summarize({"g": x}, n_bootstrap=200).to_markdown().splitlines()[4]
+    for cell in line.strip("|").split("|")[5:]:  # the quantile columns: value [lo, hi]
+        value, lo, hi = (float(v) for v in re.findall(r"[-0-9.e+]+", cell))
+        assert lo < hi and lo <= value <= hi, cell  # three different printed numbers
+    mean, half = re.search(r"\| ([0-9.]+) ± ([0-9.e-]+) \|", line).groups()
+    assert float(half) < 1e-6 and abs(float(mean) - x.mean()) < float(half)
+
+
+def test_counts_are_named_where_the_study_names_them():
+    s = summarize({"g": np.ones(4), "status": np.array([1, 2, 2, 2])},
+                  labels={"status": {1: "converged", 2: "max_iter"}}, n_bootstrap=10)  # fmt: skip
+    assert "- `status` (n=4) counts: 1 (converged): 1, 2 (max_iter): 3" in s.to_markdown()
+    assert s.to_dict()["counts"]["status"]["labels"] == {"1": "converged", "2": "max_iter"}

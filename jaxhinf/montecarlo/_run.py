@@ -57,6 +57,7 @@ class MonteCarloResult:
     elapsed : wall time of the call in seconds; ``compile_time`` of it went to compilation.
     throughput : computed realizations per second, compilation excluded.
     checkpoint : the checkpoint directory, or ``None``.
+    labels : names of the study's integer codes (its ``labels`` attribute), for the summary.
     """
 
     results: Any
@@ -72,11 +73,14 @@ class MonteCarloResult:
     throughput: float
     checkpoint: str | None = None
     info: dict = field(default_factory=dict)
+    labels: dict = field(default_factory=dict)
 
     def summary(self, truth=None, **kwargs):
-        """:func:`jaxhinf.montecarlo.summarize` of the results (keyword arguments pass on)."""
+        """:func:`jaxhinf.montecarlo.summarize` of the results (keyword arguments pass on; the
+        study's ``labels`` name its status codes)."""
         from ._stats import summarize
 
+        kwargs.setdefault("labels", self.labels)
         return summarize(self.results, truth=truth, **kwargs)
 
 
@@ -233,99 +237,109 @@ def run(
     def compile_step(b):
         return _compiled_step(study, tuple(devices), impl, key_dim, b)
 
-    t0 = time.perf_counter()
-    ckpt_batch = None
-    if checkpoint is not None:
-        import json
-        from pathlib import Path
+    from tqdm.auto import tqdm
 
-        man = Path(checkpoint) / "manifest.json"
-        if resume and man.exists() and batch_size is None:
-            try:
-                ckpt_batch = int(json.loads(man.read_text())["batch_size"])
-            except (ValueError, KeyError, TypeError, OSError):
-                ckpt_batch = None
-    compiled = None  # with a known batch size, compiled on first use (not at all on a full resume)
-    if batch_size is not None:
-        b = check_positive_int("batch_size", batch_size)
-    elif ckpt_batch is not None:
-        b = ckpt_batch
-    else:
-        limit = memory_limit if memory_limit is not None else _default_memory_limit(devices[0])
-        b = min(MAX_BATCH, _next_pow2(n))
-        while True:
-            compiled = compile_step(b)
-            if b == 1 or _step_bytes(compiled, n_dev) <= limit:
-                break
-            b //= 2
-    compile_time = time.perf_counter() - t0 if compiled is not None else 0.0
-    step = n_dev * b
-    if chunk_size is None:
-        chunk_size = max(8 * step, math.ceil(n / 64))
-    chunk_size = check_positive_int("chunk_size", chunk_size)
-
-    fingerprint = _fingerprint(base, data, typed)
-    header = {
-        "n": n,
-        "keys": fingerprint,
-        "batch_size": b,
-        "structure": str(treedef),
-        "leaves": [[list(s.shape), str(s.dtype)] for s in leaves_spec],
-        "study": None if checkpoint is None else _study_fingerprint(study, impl, key_dim),
-    }
-    multi = jax.process_count() > 1
-    writer = jax.process_index() == 0
-    store = None if checkpoint is None else Checkpoint(checkpoint, header, resume, lock=writer)
+    label = description or "monte carlo"
+    bar = tqdm(total=n, unit="real", unit_scale=True, desc=f"{label} (compiling)",
+               disable=not progress or jax.process_index() != 0, dynamic_ncols=True)  # fmt: skip
     try:
-        out = [np.empty((n, *s.shape), s.dtype) for s in leaves_spec]
-        n_resumed = 0
-        if store is not None:
-            for a, bb, leaves in store.load(names):
-                for o, v in zip(out, leaves, strict=True):
-                    o[a:bb] = v
-                n_resumed += bb - a
-        todo = _missing(n, store.done() if store is not None else [])
+        t0 = time.perf_counter()
+        ckpt_batch = None
+        if checkpoint is not None:
+            import json
+            from pathlib import Path
 
-        def raw_keys(a, bb):
-            if data is not None:
-                return data[a:bb]
-            return np.asarray(_fold_in_keys(impl, base_data, jnp.arange(a, bb, dtype=jnp.uint32)))
-
-        def step_program():
-            nonlocal compiled, compile_time
-            if compiled is None:
-                t = time.perf_counter()
+            man = Path(checkpoint) / "manifest.json"
+            if resume and man.exists() and batch_size is None:
+                try:
+                    ckpt_batch = int(json.loads(man.read_text())["batch_size"])
+                except (ValueError, KeyError, TypeError, OSError):
+                    ckpt_batch = None
+        compiled = (
+            None  # with a known batch size, compiled on first use (not at all on a full resume)
+        )
+        if batch_size is not None:
+            b = check_positive_int("batch_size", batch_size)
+        elif ckpt_batch is not None:
+            b = ckpt_batch
+        else:
+            limit = memory_limit if memory_limit is not None else _default_memory_limit(devices[0])
+            b = min(MAX_BATCH, _next_pow2(n))
+            while True:
                 compiled = compile_step(b)
-                compile_time += time.perf_counter() - t
-            return compiled
+                if b == 1 or _step_bytes(compiled, n_dev) <= limit:
+                    break
+                b //= 2
+        compile_time = time.perf_counter() - t0 if compiled is not None else 0.0
+        bar.set_description(label)
+        step = n_dev * b
+        if chunk_size is None:
+            chunk_size = max(8 * step, math.ceil(n / 64))
+        chunk_size = check_positive_int("chunk_size", chunk_size)
 
-        def compute(a, bb):  # realizations [a, bb) -> list of leaves
-            parts = []
-            for s in range(a, bb, step):
-                e = min(s + step, bb)
-                raw = raw_keys(s, e)
-                if e - s < step:  # pad with the last key; the copies are dropped below
-                    raw = np.concatenate([raw, np.repeat(raw[-1:], step - (e - s), axis=0)])
-                arr = jax.make_array_from_callback(
-                    raw.shape, in_sharding, lambda idx, r=raw: r[idx]
-                )
-                res = step_program()(arr)
-                if multi:
-                    from jax.experimental import multihost_utils
-
-                    res = multihost_utils.process_allgather(res, tiled=True)
-                parts.append([np.asarray(leaf)[: e - s] for leaf in jax.tree_util.tree_leaves(res)])
-            return [np.concatenate(p, axis=0) for p in zip(*parts, strict=True)]
-
-        from tqdm.auto import tqdm
-
-        bar = tqdm(
-            total=n, initial=n_resumed, unit="real", unit_scale=True, desc=description or "monte carlo",
-            disable=not progress or not writer, dynamic_ncols=True,
-        )  # fmt: skip
-        n_computed = 0
-        t_work, compile_before = time.perf_counter(), compile_time
+        fingerprint = _fingerprint(base, data, typed)
+        header = {
+            "n": n,
+            "keys": fingerprint,
+            "batch_size": b,
+            "structure": str(treedef),
+            "leaves": [[list(s.shape), str(s.dtype)] for s in leaves_spec],
+            "study": None if checkpoint is None else _study_fingerprint(study, impl, key_dim),
+        }
+        multi = jax.process_count() > 1
+        writer = jax.process_index() == 0
+        store = None if checkpoint is None else Checkpoint(checkpoint, header, resume, lock=writer)
         try:
+            out = [np.empty((n, *s.shape), s.dtype) for s in leaves_spec]
+            n_resumed = 0
+            if store is not None:
+                for a, bb, leaves in store.load(names):
+                    for o, v in zip(out, leaves, strict=True):
+                        o[a:bb] = v
+                    n_resumed += bb - a
+            todo = _missing(n, store.done() if store is not None else [])
+
+            def raw_keys(a, bb):
+                if data is not None:
+                    return data[a:bb]
+                return np.asarray(
+                    _fold_in_keys(impl, base_data, jnp.arange(a, bb, dtype=jnp.uint32))
+                )
+
+            def step_program():
+                nonlocal compiled, compile_time
+                if compiled is None:
+                    t = time.perf_counter()
+                    bar.set_description(f"{label} (compiling)")
+                    compiled = compile_step(b)
+                    bar.set_description(label)
+                    compile_time += time.perf_counter() - t
+                return compiled
+
+            def compute(a, bb):  # realizations [a, bb) -> list of leaves
+                parts = []
+                for s in range(a, bb, step):
+                    e = min(s + step, bb)
+                    raw = raw_keys(s, e)
+                    if e - s < step:  # pad with the last key; the copies are dropped below
+                        raw = np.concatenate([raw, np.repeat(raw[-1:], step - (e - s), axis=0)])
+                    arr = jax.make_array_from_callback(
+                        raw.shape, in_sharding, lambda idx, r=raw: r[idx]
+                    )
+                    res = step_program()(arr)
+                    if multi:
+                        from jax.experimental import multihost_utils
+
+                        res = multihost_utils.process_allgather(res, tiled=True)
+                    parts.append(
+                        [np.asarray(leaf)[: e - s] for leaf in jax.tree_util.tree_leaves(res)]
+                    )
+                    bar.update(e - s)  # per compiled block, not per checkpointed chunk
+                return [np.concatenate(p, axis=0) for p in zip(*parts, strict=True)]
+
+            bar.update(n_resumed)
+            n_computed = 0
+            t_work, compile_before = time.perf_counter(), compile_time
             for a0, b0 in todo:
                 for a in range(a0, b0, chunk_size):
                     bb = min(a + chunk_size, b0)
@@ -335,31 +349,31 @@ def run(
                     if store is not None and writer:
                         store.save(a, bb, names, leaves)
                     n_computed += bb - a
-                    bar.update(bb - a)
+            work = (
+                time.perf_counter() - t_work - (compile_time - compile_before)
+            )  # compilation excluded
+            results = jax.tree_util.tree_unflatten(treedef, out)
+            return MonteCarloResult(
+                results=results,
+                n=n,
+                batch_size=b,
+                chunk_size=chunk_size,
+                n_devices=n_dev,
+                n_processes=jax.process_count(),
+                n_computed=n_computed,
+                n_resumed=n_resumed,
+                elapsed=time.perf_counter() - t_start,
+                compile_time=compile_time,
+                throughput=n_computed / work if work > 0 and n_computed else float("nan"),
+                checkpoint=None if checkpoint is None else str(checkpoint),
+                info={"platform": devices[0].platform, "keys": fingerprint},
+                labels=dict(getattr(study, "labels", None) or {}),
+            )
         finally:
-            bar.close()
-        work = (
-            time.perf_counter() - t_work - (compile_time - compile_before)
-        )  # compilation excluded
-        results = jax.tree_util.tree_unflatten(treedef, out)
-        return MonteCarloResult(
-            results=results,
-            n=n,
-            batch_size=b,
-            chunk_size=chunk_size,
-            n_devices=n_dev,
-            n_processes=jax.process_count(),
-            n_computed=n_computed,
-            n_resumed=n_resumed,
-            elapsed=time.perf_counter() - t_start,
-            compile_time=compile_time,
-            throughput=n_computed / work if work > 0 and n_computed else float("nan"),
-            checkpoint=None if checkpoint is None else str(checkpoint),
-            info={"platform": devices[0].platform, "keys": fingerprint},
-        )
+            if store is not None:
+                store.close()  # the directory's lock
     finally:
-        if store is not None:
-            store.close()  # the directory's lock
+        bar.close()
 
 
 @functools.partial(jax.jit, static_argnums=0)

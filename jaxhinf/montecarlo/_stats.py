@@ -46,6 +46,7 @@ chapters 13 (percentile interval) and 14 (BCa, jackknife acceleration, eq. 14.15
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 import math
 import warnings
@@ -534,24 +535,55 @@ class FieldSummary:
 
 @dataclass(frozen=True)
 class CountSummary:
-    """Counts of the values of an integer (or boolean) field, e.g. status codes."""
+    """Counts of the values of an integer (or boolean) field, e.g. status codes.
+
+    ``labels`` names the values (a status code's meaning) where the study says what they are.
+    """
 
     name: str
     n: int
     counts: dict[int, int]
+    labels: dict[int, str] = field(default_factory=dict)
 
     def to_dict(self) -> dict:
-        return _jsonable({"name": self.name, "n": self.n, "counts": self.counts})
+        return _jsonable({"name": self.name, "n": self.n, "counts": self.counts,
+                          "labels": self.labels})  # fmt: skip
+
+    def to_markdown(self) -> str:
+        parts = [f"{k} ({self.labels[k]}): {v}" if k in self.labels else f"{k}: {v}"
+                 for k, v in self.counts.items()]  # fmt: skip
+        return f"- `{self.name}` (n={self.n}) counts: {', '.join(parts)}"
 
 
-def _fmt(value) -> str:
+def _fmt(value, digits: int = 4) -> str:
     if value is None:
         return ""
-    return f"{value:.4g}"
+    return f"{value:.{digits}g}"
+
+
+def _digits(*values) -> int:
+    """Significant digits (4 to 15) that tell apart every two of ``values`` that differ."""
+    finite = [float(v) for v in values if v is not None and np.isfinite(v)]
+    for d in range(4, 16):
+        shown = [f"{v:.{d}g}" for v in finite]
+        if all(
+            a != b or x == y for (a, x), (b, y) in itertools.combinations(zip(shown, finite), 2)
+        ):
+            return d
+    return 16
 
 
 def _fmt_ci(value, ci) -> str:
-    return f"{_fmt(value)} [{_fmt(ci[0])}, {_fmt(ci[1])}]"
+    d = _digits(value, *ci)
+    return f"{_fmt(value, d)} [{_fmt(ci[0], d)}, {_fmt(ci[1], d)}]"
+
+
+def _fmt_pm(value, half) -> str:
+    """``value ± half`` with the value to the half-width's resolution (two digits of it)."""
+    d = 4
+    if value is not None and half is not None and np.isfinite(value) and half > 0 and value:
+        d = int(np.clip(np.floor(np.log10(abs(value))) - np.floor(np.log10(half)) + 2, 4, 15))
+    return f"{_fmt(value, d)} ± {_fmt(half, 2 if half and np.isfinite(half) else 4)}"
 
 
 @dataclass(frozen=True)
@@ -610,7 +642,7 @@ class Summary:
             lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         for f in self.fields.values():
             half = (f.mean_ci[1] - f.mean_ci[0]) / 2
-            row = [f"`{f.name}`", str(f.n), str(f.n_nonfinite), f"{_fmt(f.mean)} ± {_fmt(half)}"]
+            row = [f"`{f.name}`", str(f.n), str(f.n_nonfinite), _fmt_pm(f.mean, half)]
             row.append(_fmt_ci(f.std, f.std_ci))
             if with_truth:
                 has = f.truth is not None
@@ -619,9 +651,7 @@ class Summary:
             lines.append("| " + " | ".join(row) + " |")
         if self.counts:
             lines.append("")
-        for c in self.counts.values():
-            counts = ", ".join(f"{k}: {v}" for k, v in c.counts.items())
-            lines.append(f"- `{c.name}` (n={c.n}) counts: {counts}")
+        lines += [c.to_markdown() for c in self.counts.values()]
         if self.notes:
             lines.append("")
         lines += [f"- note: {note}" for note in self.notes]
@@ -827,6 +857,7 @@ def summarize(
     seed: int | None = 0,
     fields=None,
     method: str = "percentile",
+    labels=None,
 ) -> Summary:
     """Statistics of every field of a Monte Carlo results pytree.
 
@@ -852,6 +883,10 @@ def summarize(
         Only these fields (a name also selects the leaves nested below it).
     method : {"percentile", "bca"}, default "percentile"
         Bootstrap interval for the mean, std and quantiles (see :func:`bootstrap_ci`).
+    labels : dict, optional
+        Names of integer values per field, ``{"status": {2: "max_iter", ...}}``, shown beside
+        the counts (the studies of :mod:`jaxhinf.montecarlo` give theirs to
+        :meth:`MonteCarloResult.summary`).
 
     Returns
     -------
@@ -942,9 +977,11 @@ def summarize(
             column = arr[(slice(None), *index)]
             if name in integers:
                 values, freq = np.unique(column, return_counts=True)
+                names = (labels or {}).get(elem) or (labels or {}).get(name) or {}
                 counts[elem] = CountSummary(
-                    elem, int(column.size), {int(v): int(c) for v, c in zip(values, freq)}
-                )
+                    elem, int(column.size), {int(v): int(c) for v, c in zip(values, freq)},
+                    {int(k): str(v) for k, v in names.items()},
+                )  # fmt: skip
             else:
                 summaries[elem] = _summarize_field(
                     elem,

@@ -14,6 +14,7 @@ import numpy as np
 from .._checks import check_choice, check_positive_int
 from .._errors import InputError
 from .._experiment import Experiment
+from .._power import STATUS_NAMES
 from .._power_iteration import power_iteration
 from .._system import as_statespace
 
@@ -83,6 +84,7 @@ def power_iteration_study(
 
     # trace one realization now: a bad keyword fails here, not inside the sharded run
     jax.eval_shape(study, jax.random.key(0))
+    study.labels = {"status": dict(STATUS_NAMES)}  # the summary names the codes
     return study
 
 
