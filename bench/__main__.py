@@ -8,6 +8,7 @@ import json
 import os
 import pkgutil
 import sys
+import tempfile
 import traceback
 from pathlib import Path
 
@@ -138,9 +139,11 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _write_atomic(path: Path, text: str) -> None:
-    """Write then rename: a harness run beside this one never reads a half-written file."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
+    """Write a fresh temporary file (``mkstemp``: no predictable name, never through a planted
+    symlink), then rename it: a harness run beside this one never reads a half-written file."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
     os.replace(tmp, path)
 
 

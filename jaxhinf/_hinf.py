@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from typing import NamedTuple
 
 import jax.numpy as jnp
@@ -35,7 +36,50 @@ class HinfResult(NamedTuple):
     method: str
 
 
-def _slicot_one(A, B, C, D, discrete: bool, tol: float):
+#: Above this many states AB13DD (O(n^3) per iteration) takes minutes: hinf_norm warns
+#: unless a timeout bounds it.
+LARGE_SLICOT = 500
+
+_AB13DD_WORKER = r"""
+import io, sys
+import numpy as np
+from slycot import ab13dd
+d = np.load(io.BytesIO(sys.stdin.buffer.read()))
+A, B, C, D = d["A"], d["B"], d["C"], d["D"]
+n, m, p = A.shape[0], B.shape[1], C.shape[0]
+try:
+    g, f = ab13dd(str(d["dico"]), "I", "S", "D", n, m, p, A, np.eye(n), B, C, D, float(d["tol"]))
+except Exception as err:
+    sys.stderr.write(f"{type(err).__name__}: {err}")
+    sys.exit(3)
+sys.stdout.write(f"{float(g)!r} {float(f)!r}")
+"""
+
+
+def _slicot_subprocess(A, B, C, D, discrete, tol, timeout):
+    """AB13DD in a child process killed after ``timeout`` seconds (``-P``: nothing imported
+    from the current directory)."""
+    import io
+    import subprocess
+    import sys
+
+    buf = io.BytesIO()
+    np.savez(buf, A=A, B=B, C=C, D=D, dico="D" if discrete else "C", tol=tol)
+    try:
+        proc = subprocess.run([sys.executable, "-P", "-c", _AB13DD_WORKER], input=buf.getvalue(),
+                              capture_output=True, timeout=timeout, check=False)  # fmt: skip
+    except subprocess.TimeoutExpired:
+        raise SolverError(
+            f"SLICOT AB13DD did not finish within timeout={timeout} s on {A.shape[0]} states "
+            "(killed); raise the timeout, or use method='grid'"
+        ) from None
+    if proc.returncode != 0:
+        raise SolverError(f"SLICOT AB13DD failed: {proc.stderr.decode(errors='replace')[-500:]}")
+    g, f = proc.stdout.decode().split()
+    return float(g), float(f)
+
+
+def _slicot_one(A, B, C, D, discrete: bool, tol: float, timeout=None):
     import slycot
 
     n, m, p = A.shape[0], B.shape[1], C.shape[0]
@@ -43,6 +87,8 @@ def _slicot_one(A, B, C, D, discrete: bool, tol: float):
         return 0.0, 0.0
     if n == 0:
         return float(np.linalg.norm(D, 2)), 0.0
+    if timeout is not None:
+        return _slicot_subprocess(A, B, C, D, discrete, tol, timeout)
     try:
         gpeak, fpeak = slycot.ab13dd(
             "D" if discrete else "C", "I", "S", "D", n, m, p, A, np.eye(n), B, C, D, tol
@@ -142,6 +188,7 @@ def hinf_norm(
     method: str = "auto",
     tol: float = 1e-12,
     n_grid: int = 2048,
+    timeout: float | None = None,
 ) -> HinfResult:
     """H-infinity norm ``max_w sigma_max(G(e^{jw}))`` of a stable system and its peak frequency.
 
@@ -154,6 +201,9 @@ def hinf_norm(
         grid for a batch).
     tol : relative tolerance passed to AB13DD.
     n_grid : base grid size of the JAX path (pole-adapted points are added).
+    timeout : seconds each AB13DD call may take (it then runs in a child process that is
+        killed after that, raising :class:`jaxhinf.SolverError`); ``None``: no limit, with a
+        warning above 500 states, where AB13DD takes minutes.
 
     Returns
     -------
@@ -201,10 +251,19 @@ def hinf_norm(
             np.broadcast_to(np.asarray(X, np.float64), batch + X.shape[-2:])
             for X in (sys.A, sys.B, sys.C, sys.D)
         ]
+        if timeout is not None and not (isinstance(timeout, int | float) and timeout > 0):
+            raise InputError(f"timeout must be a number of seconds > 0 or None, got {timeout!r}")
+        if timeout is None and sys.n_states > LARGE_SLICOT:
+            warnings.warn(
+                f"SLICOT AB13DD on {sys.n_states} states takes minutes (O(n^3) per iteration) "
+                "and cannot be interrupted; pass timeout= to bound it, or method='grid'",
+                RuntimeWarning,
+                stacklevel=2,
+            )
         gamma = np.empty(batch)
         freq = np.empty(batch)
         for idx in np.ndindex(batch):
-            gamma[idx], freq[idx] = _slicot_one(*(M[idx] for M in mats), discrete, tol)
+            gamma[idx], freq[idx] = _slicot_one(*(M[idx] for M in mats), discrete, tol, timeout)
     else:
         poles = np.asarray(sys.poles()) if sys.n_states else np.zeros(batch + (0,))
         w = _frequency_grid(np.broadcast_to(poles, batch + poles.shape[-1:]), discrete, n_grid)

@@ -212,3 +212,21 @@ def test_grid_path_in_memory_chunks_equals_the_whole_grid(monkeypatch):
     np.testing.assert_array_equal(chunked.frequency, whole.frequency)
     ref = [slicot_hinf(np.asarray(sys[i].A), B, C, D)[0] for i in range(3)]
     np.testing.assert_allclose(chunked.gamma, ref, rtol=1e-9)
+
+
+def test_slicot_in_a_killable_subprocess_agrees_and_times_out(monkeypatch):
+    rng = np.random.default_rng(12)
+    A, B, C, D = random_stable_system(rng, 10, 2, 2, lightly_damped=2, zeta=1e-3)
+    sys = jh.StateSpace(A, B, C, D)
+    inproc, child = jh.hinf_norm(sys), jh.hinf_norm(sys, timeout=120)
+    assert float(child.gamma) == float(inproc.gamma)  # the same SLICOT call, bit for bit
+    import jaxhinf._hinf as hinf_module
+
+    monkeypatch.setattr(hinf_module, "_AB13DD_WORKER", "import time; time.sleep(30)")
+    with pytest.raises(jh.SolverError, match=r"did not finish within timeout=0.5 s on 10 states"):
+        jh.hinf_norm(sys, timeout=0.5)
+    with pytest.raises(jh.InputError, match="timeout must be"):
+        jh.hinf_norm(sys, timeout=-1)
+    monkeypatch.setattr(hinf_module, "LARGE_SLICOT", 5)
+    with pytest.warns(RuntimeWarning, match=r"AB13DD on 10 states takes minutes"):
+        jh.hinf_norm(sys)

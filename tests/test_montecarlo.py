@@ -371,3 +371,21 @@ def test_power_iteration_study_names_its_status_and_the_bar_shows_compilation(ca
     err = capsys.readouterr().err
     assert "monte carlo (compiling)" in err and "4.00/16.0" in err and "16.0/16.0" in err
     assert "2 (max_iter): 16" in res.summary(n_bootstrap=10).to_markdown()
+
+
+def test_checkpoint_writes_never_follow_a_planted_symlink(tmp_path):
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious")
+    ckpt = tmp_path / "c"
+    ckpt.mkdir()
+    for name in ("chunk_000000000000_000000000008.npz", ".manifest.json.tmp"):
+        (ckpt / name).symlink_to(victim)  # at a target, and at a guessable temporary name
+    res = _run_to(ckpt)
+    assert victim.read_text() == "precious" and res.n_computed == 24
+    assert not (ckpt / "chunk_000000000000_000000000008.npz").is_symlink()
+    assert _run_to(ckpt).n_resumed == 24
+    (ckpt / "manifest.json").unlink()
+    (ckpt / "manifest.json").symlink_to(victim)  # a manifest that is not one: refused, unread
+    with pytest.raises(jh.InputError, match="manifest .* is unreadable"):
+        _run_to(ckpt)
+    assert victim.read_text() == "precious"
