@@ -386,6 +386,6 @@ def test_checkpoint_writes_never_follow_a_planted_symlink(tmp_path):
     assert _run_to(ckpt).n_resumed == 24
     (ckpt / "manifest.json").unlink()
     (ckpt / "manifest.json").symlink_to(victim)  # a manifest that is not one: refused, unread
-    with pytest.raises(jh.InputError, match="manifest .* is unreadable"):
+    with pytest.raises(jh.InputError, match=r"manifest .* is unreadable"):
         _run_to(ckpt)
     assert victim.read_text() == "precious"
