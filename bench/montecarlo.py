@@ -3,7 +3,7 @@
 The study is one noisy power-iteration estimate (``jaxhinf.montecarlo.power_iteration_study``:
 ``jaxhinf.power_iteration`` on ``Experiment.from_system`` with the realization's noise key),
 at four sizes: a lightly damped SISO resonance (``N = 128``, Lanczos), and the 2x2 two-mass
-system of ``jaxhinf._demo`` (Procedure 2, estimator (22)) at ``N = 128, 256, 1024``; 10
+system of ``jaxhinf.plants.two_mass`` (Procedure 2, estimator (22)) at ``N = 128, 256, 1024``; 10
 iterations each. jaxhinf: ``jaxhinf.montecarlo.run(study, 1000, key=...)`` (vmapped blocks
 sharded over the local devices; the compiled step is cached, so the timed runs do not
 compile). Peers, measured in the same process on the same keys: a plain Python loop

@@ -32,7 +32,6 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import jaxhinf as jh
-from jaxhinf._demo import finite_time_norm
 from jaxhinf.plants import two_mass
 
 SHOWN = (1, 3, 40)  # iterations shown in Figs. 11 and 12 (as in the paper)
@@ -191,7 +190,7 @@ def main(argv=None) -> int:
     dt = sys.dt
     truth = jh.hinf_norm(sys)
     gamma_inf, f_peak = float(truth.gamma), float(truth.frequency_hz)
-    gamma_N = finite_time_norm(sys, N)
+    gamma_N = jh.finite_time_norm(sys, N)
     key_u, key_e = jax.random.split(jax.random.PRNGKey(args.seed))
     u0 = jax.random.normal(key_u, (sys.n_inputs, N))  # white-noise initial input (Sec. V-C)
     std = noise_levels(sys, u0, args.snr)

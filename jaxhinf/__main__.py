@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import sys
 
-from ._cli import main as main
+from ._cli._main import main as main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -52,6 +52,10 @@ class IllPosedError(InputError):
     """An interconnection is not well posed (its algebraic loop is singular)."""
 
 
+class OrderError(InputError, RuntimeError):
+    """A call out of order: the object's state does not allow it (``tell`` before ``ask``)."""
+
+
 class NumericalError(JaxhinfError, RuntimeError):
     """A computation on acceptable input failed (not the caller's mistake)."""
 

@@ -12,10 +12,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._checks import check_finite, check_positive_int, is_concrete
+from . import kernels
+from ._checks import check_choice, check_finite, check_positive_int, is_concrete
 from ._errors import InputError, InputTypeError, ShapeError, UnstableSystemError
-from ._lifted import simulate
-from ._system import StateSpace, as_statespace
+from ._simulate import SIMULATION_METHODS, auto_method
+from ._system._statespace import StateSpace, as_statespace
 
 
 @jax.tree_util.register_pytree_node_class
@@ -39,6 +40,8 @@ class Experiment:
     x0 : initial state of ``Delta`` (``None``: at rest).
     burn_in : samples of coloured noise discarded before each record (steady state).
     noise_dtype : precision the Gaussian samples are drawn in (then cast to the signals' dtype).
+    method : the simulation kernel of :func:`jaxhinf.simulate`, fixed when the experiment is built
+        (inside a compiled power iteration every call runs that kernel, with no checks).
 
     Examples
     --------
@@ -49,19 +52,24 @@ class Experiment:
     [[0.0, 1.0, 0.5, 0.25]]
     """
 
-    def __init__(self, system, N, noise_std, snr, noise_filter, key, x0, burn_in, noise_dtype):
+    def __init__(self, system, N, noise_std, snr, noise_filter, key, x0, burn_in, noise_dtype,
+                 method="lifted"):  # fmt: skip
         self.system, self.N, self.noise_std, self.snr = system, N, noise_std, snr
         self.noise_filter, self.key, self.x0, self.burn_in = noise_filter, key, x0, burn_in
-        self.noise_dtype = noise_dtype
+        self.noise_dtype, self.method = noise_dtype, method
 
     def tree_flatten(self):
         leaves = (self.system, self.noise_std, self.snr, self.noise_filter, self.key, self.x0)
-        return leaves, (self.N, self.burn_in, self.noise_dtype)
+        return leaves, (self.N, self.burn_in, self.noise_dtype, self.method)
 
     @classmethod
     def tree_unflatten(cls, aux, leaves):
         system, noise_std, snr, noise_filter, key, x0 = leaves
-        return cls(system, aux[0], noise_std, snr, noise_filter, key, x0, aux[1], aux[2])
+        return cls(system, aux[0], noise_std, snr, noise_filter, key, x0, *aux[1:])
+
+    def _simulate(self, sys: StateSpace, u, x0, method: str) -> jax.Array:
+        # the kernel itself: sys and u were checked when the experiment was built and called
+        return kernels.simulate(sys.A, sys.B, sys.C, sys.D, u, x0, method=method)
 
     @property
     def n_inputs(self) -> int:
@@ -88,6 +96,7 @@ class Experiment:
         burn_in: int | None = None,
         noise_dtype=jnp.float32,
         allow_unstable: bool = False,
+        method: str = "auto",
     ) -> Experiment:
         """A pure experiment on a discrete-time model.
 
@@ -114,6 +123,8 @@ class Experiment:
         allow_unstable : accept an unstable ``sys`` (its H-infinity norm is infinite; power
             iterations then estimate the finite-time norm (12), which grows without bound
             with ``N``). By default an unstable system is refused.
+        method : simulation kernel of :func:`jaxhinf.simulate` (``"auto"``: chosen from ``N``
+            and the order, here, once).
 
         Examples
         --------
@@ -184,7 +195,10 @@ class Experiment:
         noise_dtype = jnp.dtype(noise_dtype)
         if not jnp.issubdtype(noise_dtype, jnp.floating):
             raise InputTypeError(f"noise_dtype must be a floating dtype, got {noise_dtype}")
-        return cls(sys, N, noise_std, snr, noise_filter, key, x0, burn_in, noise_dtype.name)
+        check_choice("method", method, SIMULATION_METHODS)
+        if method == "auto":
+            method = auto_method(N, sys.n_states)
+        return cls(sys, N, noise_std, snr, noise_filter, key, x0, burn_in, noise_dtype.name, method)
 
     def noise(self, key: jax.Array, y_clean: jax.Array) -> jax.Array:
         """The noise record ``e`` added to the noise-free output ``y_clean`` (..., p, N)."""
@@ -198,7 +212,10 @@ class Experiment:
             w = w.astype(y_clean.dtype)
             if self.noise_std is not None:
                 w = self.noise_std[:, None] * w
-            e = simulate(self.noise_filter, w)[..., self.burn_in :]
+            H = self.noise_filter
+            e = self._simulate(H, w, None, auto_method(w.shape[-1], H.n_states))[
+                ..., self.burn_in :
+            ]
             if self.noise_std is not None:
                 return e
         signal_power = jnp.mean(y_clean**2, axis=-1, keepdims=True)
@@ -246,7 +263,7 @@ class Experiment:
             return jnp.take_along_axis(
                 y, jnp.broadcast_to(outputs[:, None, None], y.shape[:-2] + (1, self.N)), -2
             )[..., 0, :]
-        y = simulate(self.system, u, self.x0)
+        y = self._simulate(self.system, u, self.x0, self.method)
         y = jnp.take_along_axis(
             y, jnp.broadcast_to(outputs[:, None, None], y.shape[:-2] + (1, self.N)), -2
         )[..., 0, :]
@@ -264,7 +281,7 @@ class Experiment:
         u = jnp.asarray(u)
         if u.ndim < 2 or u.shape[-2:] != (self.n_inputs, self.N):
             raise ShapeError(f"u must have shape (..., {self.n_inputs}, {self.N}), got {u.shape}")
-        y = simulate(self.system, u, self.x0)
+        y = self._simulate(self.system, u, self.x0, self.method)
         if not self.noisy:
             return y
         key = self.key if key is None else key

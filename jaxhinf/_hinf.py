@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import warnings
-from typing import NamedTuple
 
 import jax.numpy as jnp
 import numpy as np
@@ -11,11 +10,14 @@ import numpy as np
 from . import kernels
 from ._checks import check_choice, check_positive_int, is_concrete
 from ._errors import InputError, InputTypeError, SolverError
+from ._result import result
 from ._serial import serialized
-from ._system import StateSpace, as_statespace
+from ._simulate import markov, toeplitz_matvec, toeplitz_rmatvec
+from ._system._statespace import StateSpace, as_statespace
 
 
-class HinfResult(NamedTuple):
+@result(static=("method",))
+class HinfResult:
     """H-infinity norm of a system (or a batch of systems).
 
     Attributes
@@ -148,7 +150,7 @@ def _stable_beyond_rounding(sys: StateSpace) -> np.ndarray:
     return np.broadcast_to(ok, sys.batch_shape)
 
 
-def _frequency_grid(poles: np.ndarray, discrete: bool, n_grid: int) -> np.ndarray:
+def frequency_grid(poles: np.ndarray, discrete: bool, n_grid: int) -> np.ndarray:
     """A grid that resolves every resonance: uniform + logarithmic + points around each pole."""
     offsets = np.array([-3.0, -1.5, -0.75, -0.25, 0.0, 0.25, 0.75, 1.5, 3.0])
     if discrete:
@@ -266,7 +268,7 @@ def hinf_norm(
             gamma[idx], freq[idx] = _slicot_one(*(M[idx] for M in mats), discrete, tol, timeout)
     else:
         poles = np.asarray(sys.poles()) if sys.n_states else np.zeros(batch + (0,))
-        w = _frequency_grid(np.broadcast_to(poles, batch + poles.shape[-1:]), discrete, n_grid)
+        w = frequency_grid(np.broadcast_to(poles, batch + poles.shape[-1:]), discrete, n_grid)
         if complex_:  # G(e^{-jw}) != conj(G(e^{jw})): both signs (the grid uses |angle|)
             w = np.concatenate([-w[..., ::-1], w], axis=-1)
         gamma, freq = _grid_peaks(sys, w, discrete)
@@ -286,3 +288,40 @@ def hinf_norm(
     if not batch:
         gamma, freq, freq_hz, stable = (np.asarray(x)[()] for x in (gamma, freq, freq_hz, stable))
     return HinfResult(gamma, freq, freq_hz, stable, method)
+
+
+def finite_time_norm(sys: StateSpace, N: int) -> float:
+    """``||Delta_N||_i2`` of (12) by ARPACK (scipy ``svds``) on the lifted operator.
+
+    An independent check of the power iterations: Lanczos with products by the Toeplitz matrix
+    of the Markov parameters and by its transpose. The power iterations estimate this norm
+    from below, and it approaches the H-infinity norm from below as ``N`` grows.
+
+    Parameters
+    ----------
+    sys : discrete-time system (unbatched).
+    N : record length of the finite-time operator.
+
+    Returns
+    -------
+    float
+        The largest singular value of the ``(p N, q N)`` lifted matrix.
+
+    Examples
+    --------
+    >>> import jaxhinf as jh
+    >>> g = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]])
+    >>> round(jh.finite_time_norm(g, 200), 6), float(jh.hinf_norm(g).gamma)
+    (1.999512, 2.0)
+    """
+    from scipy.sparse.linalg import LinearOperator, svds
+
+    h = markov(sys, N)
+    p, q = sys.shape
+    op = LinearOperator(
+        (p * N, q * N),
+        matvec=lambda v: np.asarray(toeplitz_matvec(h, np.reshape(v, (q, N)))).ravel(),
+        rmatvec=lambda v: np.asarray(toeplitz_rmatvec(h, np.reshape(v, (p, N)))).ravel(),
+        dtype=np.float64,
+    )
+    return float(svds(op, k=1, tol=1e-12, return_singular_vectors=False, random_state=0)[0])

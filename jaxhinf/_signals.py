@@ -7,17 +7,17 @@ white sequence of variance ``s^2`` has DFT lines of variance ``s^2``, and Parsev
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from ._checks import check_choice, check_finite, check_positive_int
 from ._errors import InputError, ShapeError
+from ._result import result
 
 
-class Multisine(NamedTuple):
+@result(static=("N",))
+class Multisine:
     """A multisine experiment design (returned by :func:`multisine`).
 
     Attributes

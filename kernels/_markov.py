@@ -24,7 +24,7 @@ def _block_length(N: int, n_states: int) -> int:
     return max(1, min(N, max(8, int(N**0.5), n_states)))
 
 
-def _markov_core(A, B, C, D, N):
+def markov_core(A, B, C, D, N):
     nx = A.shape[-1]
     if N == 1 or nx == 0:
         h = jnp.zeros((N,) + D.shape, dtype=jnp.result_type(A, B, C, D))
@@ -53,9 +53,9 @@ def markov(A: jax.Array, B: jax.Array, C: jax.Array, D: jax.Array, N: int) -> ja
     """
     batch = jnp.broadcast_shapes(A.shape[:-2], B.shape[:-2], C.shape[:-2], D.shape[:-2])
     if batch == ():
-        return _markov_core(A, B, C, D, N)
+        return markov_core(A, B, C, D, N)
     mats = [jnp.broadcast_to(M, batch + M.shape[-2:]) for M in (A, B, C, D)]
-    core = partial(_markov_core, N=N)
+    core = partial(markov_core, N=N)
     for _ in batch:
         core = jax.vmap(core)
     return core(*mats)

@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 
 from ._batch import broadcast_apply
-from ._markov import _markov_core, free_response_core, matrix_powers
+from ._markov import free_response_core, markov_core, matrix_powers
 from ._toeplitz import toeplitz_matvec
 
 
@@ -56,7 +56,7 @@ def _lifted_core(A, B, C, D, u, x0, L):
     obs = jnp.einsum("pn,tnm->ptm", C, powers[:L]).reshape(p * L, nx)  # O_L, (p*L, n)
     # R_L stacked per input sample: column (j, s) is A^{L-1-s} B e_j.
     reach = jnp.einsum("snm,mq->qsn", powers[L - 1 :: -1][:L], B).reshape(q * L, nx)
-    h = _markov_core(A, B, C, D, L)  # (L, p, q)
+    h = markov_core(A, B, C, D, L)  # (L, p, q)
     lag = jnp.arange(L)[:, None] - jnp.arange(L)[None, :]
     T = jnp.where((lag >= 0)[..., None, None], h[jnp.clip(lag, 0, None)], 0)  # (t, s, p, q)
     T = jnp.transpose(T, (2, 0, 3, 1)).reshape(p * L, q * L)
@@ -88,7 +88,7 @@ def _lifted_core(A, B, C, D, u, x0, L):
 
 
 def _fft_core(A, B, C, D, u, x0, use_x0):
-    h = _markov_core(A, B, C, D, u.shape[-1])
+    h = markov_core(A, B, C, D, u.shape[-1])
     y = toeplitz_matvec(h, u, "fft")
     if use_x0:
         y = y + free_response_core(A, C, x0, u.shape[-1])
@@ -96,7 +96,7 @@ def _fft_core(A, B, C, D, u, x0, use_x0):
 
 
 def _dense_core(A, B, C, D, u, x0, use_x0):
-    h = _markov_core(A, B, C, D, u.shape[-1])
+    h = markov_core(A, B, C, D, u.shape[-1])
     y = toeplitz_matvec(h, u, "dense")
     if use_x0:
         y = y + free_response_core(A, C, x0, u.shape[-1])

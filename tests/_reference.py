@@ -248,3 +248,34 @@ def lrm_numpy(U, Y, frequency, n_window, orders, denominator="matrix", variable=
                     nums[k, o, i, jj] = theta[i * n_row + jj * (nn + 1) + o]
         frf[k] = nums[k, 0]
     return frf, nums
+
+
+def result_fields(cls) -> list[str]:
+    """The field names of a result class: a frozen dataclass, or a NamedTuple (parameters)."""
+    import dataclasses
+
+    if dataclasses.is_dataclass(cls):
+        return [f.name for f in dataclasses.fields(cls)]
+    return list(cls._fields)
+
+
+def assert_documented(obj) -> None:
+    """A public name's docstring: a result class names every field; anything else has an
+    Examples section and names every argument."""
+    import dataclasses
+    import enum
+    import inspect
+
+    doc = inspect.getdoc(obj) or ""
+    if isinstance(obj, enum.EnumMeta):  # an enumeration: its members are its documentation
+        assert "Examples" in doc and all(m.name in doc or str(m.value) in doc for m in obj), obj
+        return
+    if inspect.isclass(obj) and (dataclasses.is_dataclass(obj) or issubclass(obj, tuple)):
+        for field in result_fields(obj):
+            assert field in doc, f"{obj.__name__}: attribute {field!r} is not documented"
+        return
+    assert "Examples" in doc, f"{obj.__name__} has no Examples section"
+    target = obj.__init__ if inspect.isclass(obj) else obj
+    for name in inspect.signature(target).parameters:
+        if name not in ("self", "argv"):
+            assert name in doc, f"{obj.__name__}: argument {name!r} is not documented"

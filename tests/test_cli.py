@@ -16,8 +16,9 @@ import scipy.signal
 from _reference import SUBPROCESS_TIMEOUT
 
 import jaxhinf as jh
-from jaxhinf import _cli, _cli_estimate
 from jaxhinf._cli import COMMANDS, main
+from jaxhinf._cli import _bench as cli_bench
+from jaxhinf._cli import _estimate as cli_estimate
 
 DATA = Path(__file__).parent / "data" / "exdata_ol.mat"
 REAL = ["--data", str(DATA), "--input", "iq_ref", "--output", "theta_s", "--periods", "20"]
@@ -123,7 +124,7 @@ def test_internal_failures_are_bug_reports_not_user_errors(monkeypatch, capsys):
         with stage("local models"):
             np.roots([np.nan, 1.0])  # numpy's LinAlgError is a ValueError, not a user mistake
 
-    monkeypatch.setattr(_cli_estimate, "estimate", bug)
+    monkeypatch.setattr(cli_estimate, "estimate", bug)
     assert main(["estimate", "--data", str(DATA)]) == 1
     err = capsys.readouterr().err
     assert err.startswith("jaxhinf estimate: internal failure in stage 'local models': LinAlgError")
@@ -134,14 +135,14 @@ def test_internal_failures_are_bug_reports_not_user_errors(monkeypatch, capsys):
     def numeric(args):
         raise jh.SolverError("SLICOT AB13DD failed")
 
-    monkeypatch.setattr(_cli_estimate, "estimate", numeric)
+    monkeypatch.setattr(cli_estimate, "estimate", numeric)
     assert main(["estimate", "--data", str(DATA)]) == 1
     assert "internal failure: SolverError: SLICOT AB13DD failed" in capsys.readouterr().err
 
     def user(args):
         raise jh.ShapeError("u must have 2 channels")
 
-    monkeypatch.setattr(_cli_estimate, "estimate", user)
+    monkeypatch.setattr(cli_estimate, "estimate", user)
     assert main(["estimate", "--data", str(DATA)]) == 2
     assert capsys.readouterr().err == "jaxhinf estimate: error: u must have 2 channels\n"
 
@@ -329,7 +330,7 @@ def test_bench_lists_and_rejects_unknown_names(capfd):
     assert main(["bench", "--list"]) == 0
     out, _ = capfd.readouterr()
     listed = out.split()
-    root = Path(_cli.__file__).resolve().parents[1]
+    root = Path(cli_bench.__file__).resolve().parents[2]
     expected = sorted(p.stem for p in (root / "bench").glob("*.py") if not p.stem.startswith("_"))
     assert listed == expected and len(listed) >= 1
     assert main(["bench", "no_such_benchmark"]) == 2
@@ -341,7 +342,7 @@ def test_bench_lists_and_rejects_unknown_names(capfd):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", _cli.bench_names(Path(__file__).resolve().parent.parent))
+@pytest.mark.parametrize("name", cli_bench.bench_names(Path(__file__).resolve().parent.parent))
 def test_bench_harness_runs_at_quick_sizes(name):
     """``python -m bench NAME --quick``: every benchmark runs, checks its answers and writes its
     results (to bench/results/quick/, outside version control), so that the harness cannot rot."""
@@ -356,11 +357,11 @@ def test_bench_needs_a_source_checkout(capsys, monkeypatch, tmp_path):
     site = tmp_path / "site-packages" / "jaxhinf"
     site.mkdir(parents=True)
     with pytest.raises(ValueError, match="lives in bench/ of a source checkout"):
-        _cli.find_checkout(site, tmp_path)
+        cli_bench.find_checkout(site, tmp_path)
     (tmp_path / "bench").mkdir()
     (tmp_path / "bench" / "__main__.py").write_text("")
-    assert _cli.find_checkout(site, tmp_path) == tmp_path.resolve()
+    assert cli_bench.find_checkout(site, tmp_path) == tmp_path.resolve()
     # end to end: an installed package, run from a directory without bench/
-    monkeypatch.setattr(_cli, "__file__", str(site / "_cli.py"))
+    monkeypatch.setattr(cli_bench, "__file__", str(site / "_cli" / "_bench.py"))
     monkeypatch.chdir(site)
     user_error(capsys, "bench", r"run from a checkout of jaxhinf", "bench", "--list")

@@ -93,7 +93,7 @@ def test_montecarlo_bad_options_and_system_file(tmp_path, capsys):
 @pytest.mark.mainjob
 def test_avis_main_job_quick_writes_the_report_table_one_and_figures(tmp_path, capsys, monkeypatch):
     """``jaxhinf avis --quick --out DIR``: the study of examples/avis_uncertainty.py (a thin
-    wrapper of the same ``jaxhinf._avis_study.run_study`` and ``write_report``)."""
+    wrapper of the same ``jaxhinf._cli._avis_study.run_study`` and ``write_report``)."""
     monkeypatch.chdir(tmp_path)  # no --out: the report goes to ./avis-report, and it says so
     assert main(["avis", "--quick", "--samples", "20"]) == 0
     text = capsys.readouterr().out

@@ -23,7 +23,8 @@ import scipy.optimize
 from _reference import SUBPROCESS_TIMEOUT, CompileCounter
 
 import jaxhinf as jh
-from jaxhinf import _kyp, kernels
+from jaxhinf import kernels
+from jaxhinf._local import _kyp
 
 
 def _random_model(rng, n, p, q, where="inside"):

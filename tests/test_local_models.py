@@ -19,6 +19,7 @@ from _reference import CompileCounter, lrm_numpy, random_stable_system
 
 import jaxhinf as jh
 from jaxhinf import kernels
+from jaxhinf._local._models import from_variable
 
 DATA = Path(__file__).parent / "data" / "exdata_ol.mat"
 
@@ -333,11 +334,9 @@ def test_descriptor_realization_equals_the_model():
     for m in (jh.lrm(U, Y, 8, (2, 2, 2), frequency=w), jh.lpm(U, Y, 8, 3, frequency=w)):
         r = m.descriptor()
         xi = np.linspace(r.lower, r.upper, 5).T  # (K, 5)
-        wq = np.asarray(
-            jh._local_models.from_variable(xi, m.frequency[:, None], m.spacing[:, None], m.variable)
-        )
+        wq = np.asarray(from_variable(xi, m.frequency[:, None], m.spacing[:, None], m.variable))
         direct = np.asarray(m.evaluate(wq))
-        E, A, B, C, D = (np.asarray(X) for X in r[:5])
+        E, A, B, C, D = (np.asarray(X) for X in (r.E, r.A, r.B, r.C, r.D))
         real = (
             np.einsum(
                 "kpn,kmnq->kmpq",

@@ -1,8 +1,6 @@
 """jaxhinf.montecarlo.run: bitwise reproducibility, sharding, checkpoints, kill and resume, hosts."""
 
-import doctest
 import hashlib
-import importlib
 import inspect
 import json
 import os
@@ -228,13 +226,6 @@ MC_PUBLIC = [
     for name in sorted(dir(jh.montecarlo))
     if not name.startswith("_") and inspect.isfunction(getattr(jh.montecarlo, name))
 ]
-
-
-@pytest.mark.parametrize("module", ["_run", "_studies", "_stats", "_plots", "_config"])
-def test_montecarlo_docstring_examples_run(module):
-    mod = importlib.import_module(f"jaxhinf.montecarlo.{module}")
-    result = doctest.testmod(mod, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
-    assert result.attempted > 0 and result.failed == 0
 
 
 @pytest.mark.parametrize("fn", MC_PUBLIC, ids=lambda f: f.__name__)

@@ -1,4 +1,4 @@
-"""Statistics and plots of Monte Carlo results (jaxhinf.montecarlo._stats, ._plots)."""
+"""Statistics and plots of Monte Carlo results (jaxhinf.montecarlo._summary, ._plots)."""
 
 import json
 import math
@@ -14,19 +14,16 @@ import numpy as np
 import pytest
 from scipy import stats as sps
 
-from jaxhinf.montecarlo._plots import plot_convergence, plot_histogram
-from jaxhinf.montecarlo._stats import (
+from jaxhinf.montecarlo import FieldSummary, Summary, bootstrap_ci, summarize
+from jaxhinf.montecarlo._bootstrap import (
     _EXACT_LIMIT,
-    FieldSummary,
-    Summary,
+    Statistic,
     _exact_moments,
     _grouped_moments,
-    _jackknife_acceleration,
-    _quantile_replicates,
-    _Statistic,
-    bootstrap_ci,
-    summarize,
+    jackknife_acceleration,
+    quantile_replicates,
 )
+from jaxhinf.montecarlo._plots import plot_convergence, plot_histogram
 
 
 def _binomial_tol(p, reps, sigmas=3.0):
@@ -80,7 +77,7 @@ def test_quantile_replicates_follow_the_plain_bootstrap():
     brute_idx = np.random.default_rng(5).integers(0, x.size, size=(b, x.size))
     for q in (0.05, 0.5, 0.93, 1.0):
         brute = np.quantile(x[brute_idx], q, axis=1)
-        fast = _quantile_replicates(np.sort(x), q, b, np.random.default_rng(6))
+        fast = quantile_replicates(np.sort(x), q, b, np.random.default_rng(6))
         sd = brute.std()
         if q == 1.0:
             assert np.all(np.isin(fast, x)) and fast.max() == x.max()
@@ -114,7 +111,7 @@ def test_analytic_jackknife_acceleration_matches_the_brute_force_jackknife():
     xs = np.sort(x)
 
     def accel(kind, q=0.5, func=None):
-        return _jackknife_acceleration(x, xs, _Statistic(kind, q, func), np.random.default_rng(0))
+        return jackknife_acceleration(x, xs, Statistic(kind, q, func), np.random.default_rng(0))
 
     assert accel("mean") == pytest.approx(accel("callable", func=np.mean), rel=1e-9)
     std = lambda s, axis: np.std(s, axis=axis, ddof=1)  # noqa: E731
@@ -131,9 +128,9 @@ def test_analytic_jackknife_acceleration_matches_the_brute_force_jackknife():
 
 def test_subsampled_jackknife_acceleration_scales_with_sqrt_n():
     x = np.random.default_rng(8).exponential(size=40_000)  # a = skewness / (6 sqrt n) = 1/600
-    stat = _Statistic("callable", func=np.mean)
-    sub = _jackknife_acceleration(x, x, stat, np.random.default_rng(0))
-    exact = _jackknife_acceleration(x, x, _Statistic("mean"), None)
+    stat = Statistic("callable", func=np.mean)
+    sub = jackknife_acceleration(x, x, stat, np.random.default_rng(0))
+    exact = jackknife_acceleration(x, x, Statistic("mean"), None)
     assert exact == pytest.approx(2 / (6 * math.sqrt(x.size)), rel=0.15)
     assert sub == pytest.approx(exact, rel=0.35)
 

@@ -14,6 +14,7 @@ import jaxhinf as jh
 import jaxhinf.robust as rb
 import jaxhinf.robust._nominal as nm
 from jaxhinf._errors import SolverError
+from jaxhinf.robust._util import freqresp_at
 
 
 def static(D):
@@ -56,8 +57,8 @@ def test_clustered_low_frequency_roots_are_recovered_exactly():
     fit = rb.control_relevant_fit(P, K, order=8, n_grid=300, refine=False)
     assert fit.status == "ok" and fit.sk_converged and fit.order == 8
     w = np.geomspace(1e-5, np.pi, 500)
-    err = np.max(np.abs(nm._fr(fit.P_hat, np.exp(1j * w)) - nm._fr(P, np.exp(1j * w))))
-    assert err < 1e-6 * np.max(np.abs(nm._fr(P, np.exp(1j * w))))
+    err = np.max(np.abs(freqresp_at(fit.P_hat, np.exp(1j * w)) - freqresp_at(P, np.exp(1j * w))))
+    assert err < 1e-6 * np.max(np.abs(freqresp_at(P, np.exp(1j * w))))
     assert jh.is_stable(fit.P_hat)
 
 
@@ -119,7 +120,7 @@ def perturbed_params(seed, size=1e-12):
 
 def _table_one(seed):
     """The model side of the AVIS study (quick mode): fit, Delta_o, SLICOT, Table I."""
-    from jaxhinf import _avis_study as study
+    from jaxhinf._cli import _avis_study as study
 
     s = study.setup(params=perturbed_params(seed))
     r = {"setup": s, "gamma": float(s["truth"].gamma)}
@@ -145,7 +146,7 @@ def test_avis_fit_and_table_one_are_insensitive_to_rounding(seed, table_one_refe
     assert s["fit_status"] == s0["fit_status"] == "ok"
     assert s["P_hat"].n_states == s0["P_hat"].n_states == 8
     z = np.exp(1j * np.geomspace(1e-4, np.pi, 400))
-    G, G0 = nm._fr(s["P_hat"], z), nm._fr(s0["P_hat"], z)
+    G, G0 = freqresp_at(s["P_hat"], z), freqresp_at(s0["P_hat"], z)
     assert np.max(np.abs(G - G0)) < 1e-6 * np.max(np.abs(G0))
     assert float(s["truth"].gamma) == pytest.approx(float(s0["truth"].gamma), rel=1e-6)
     assert s["J_nominal"] == pytest.approx(s0["J_nominal"], rel=1e-6)

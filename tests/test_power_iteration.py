@@ -154,7 +154,7 @@ def test_batched_u0_equals_a_loop_and_no_recompilation():
     for i, j in np.ndindex(2, 3):
         one = jh.power_iteration(exp, u0[i, j], n_iter=20, method="lanczos")
         np.testing.assert_allclose(res.history[i, j], one.history, rtol=1e-12)
-    from jaxhinf._power_iteration import _run_pure
+    from jaxhinf._power._functional import _run_pure
 
     size = _run_pure._cache_size()
     other = jh.StateSpace(
@@ -286,9 +286,9 @@ def test_ask_tell_resumes_bitwise_after_any_experiment(method, tmp_path):
     )
     assert n == m == 12 * 5 == plain.n_experiments == resumed.n_experiments
     a, b = plain.result(), resumed.result()
-    for f in a._fields:
-        if f != "method":
-            np.testing.assert_array_equal(np.asarray(getattr(a, f)), np.asarray(getattr(b, f)))
+    assert a.method == b.method
+    for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b), strict=True):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
     # and the same estimate as the functional driver
     ref = jh.power_iteration(jh.Experiment.from_system(sys, 48), u0, n_iter=12, method=method)
     np.testing.assert_allclose(a.history, ref.history, rtol=1e-12)
@@ -296,7 +296,7 @@ def test_ask_tell_resumes_bitwise_after_any_experiment(method, tmp_path):
 
 def test_ask_tell_errors(tmp_path):
     est = jh.PowerIteration(2, 1, 16, key=jax.random.PRNGKey(0), n_iter=1)
-    with pytest.raises(RuntimeError, match="tell\\(\\) before ask\\(\\)"):
+    with pytest.raises(jh.OrderError, match="tell\\(\\) before ask\\(\\)"):
         est.tell(np.zeros((1, 16)))
     est.ask()
     with pytest.raises(jh.ShapeError, match=r"y must have shape \(1, 16\)"):
@@ -313,7 +313,7 @@ def test_ask_tell_errors(tmp_path):
         jh.PowerIteration(0, 1, 16, key=jax.random.PRNGKey(0))
     while not est.done:
         est.tell(np.ones((1, 16)) * float(jnp.sum(est.ask())))
-    with pytest.raises(RuntimeError, match="has finished"):
+    with pytest.raises(jh.OrderError, match="has finished"):
         est.ask()
     bad = tmp_path / "bad.npz"
     np.savez(bad, header=np.array('{"format": "something else"}'))

@@ -7,15 +7,12 @@ state-space Delta_o. Tolerances: frequency-response identities to 1e-10 (roundin
 of small well-conditioned matrices), Procedure 4 to 1e-10 relative to the signal size.
 """
 
-import doctest
-import importlib
-import inspect
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.linalg
+from _reference import assert_documented
 
 import jaxhinf as jh
 import jaxhinf.robust as rb
@@ -361,25 +358,7 @@ PUBLIC = [
 
 @pytest.mark.parametrize("obj", PUBLIC, ids=lambda f: f.__name__)
 def test_public_names_have_examples_and_document_arguments(obj):
-    doc = inspect.getdoc(obj) or ""
-    if inspect.isclass(obj) and issubclass(obj, tuple):  # result NamedTuples
-        for field in obj._fields:
-            assert field in doc, f"{obj.__name__}: attribute {field!r} is not documented"
-        return
-    assert "Examples" in doc, f"{obj.__name__} has no Examples section"
-    target = obj.__init__ if inspect.isclass(obj) else obj
-    for name in inspect.signature(target).parameters:
-        if name != "self":
-            assert name in doc, f"{obj.__name__}: argument {name!r} is not documented"
-
-
-@pytest.mark.parametrize(
-    "module", ["_coprime", "_dual_youla", "_four_block", "_procedure4", "_nominal"]
-)
-def test_docstring_examples_run(module):
-    mod = importlib.import_module(f"jaxhinf.robust.{module}")
-    result = doctest.testmod(mod, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
-    assert result.attempted > 0 and result.failed == 0
+    assert_documented(obj)
 
 
 def test_bad_input():

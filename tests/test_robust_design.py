@@ -14,7 +14,7 @@ import pytest
 
 import jaxhinf as jh
 import jaxhinf.robust as rb
-import jaxhinf.robust._synthesis as syn
+import jaxhinf.robust._hinf_synthesis as syn
 from jaxhinf._errors import IllPosedError, SolverError
 
 W_GRID = np.linspace(0.01, np.pi, 80)
@@ -263,7 +263,7 @@ def test_robust_bad_input(siso):
 def test_beta_per_frequency_is_the_smallest_feasible_beta():
     # closed form beta = sigma_max(B (I - T^H T)^{-1/2}) against the definition: at beta the
     # scaled norm is 1, just below it it exceeds 1; inf exactly where ||T|| >= 1
-    from jaxhinf.robust._synthesis import _beta_per_freq
+    from jaxhinf.robust._mu import _beta_per_freq
 
     rng = np.random.default_rng(0)
     K, q, p = 300, 2, 2

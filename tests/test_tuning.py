@@ -3,7 +3,6 @@ penalties, SD vs BFGS, baselines, error paths, docstrings and recompilation."""
 
 from __future__ import annotations
 
-import doctest
 import inspect
 from typing import NamedTuple
 
@@ -11,12 +10,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from _reference import CompileCounter
+from _reference import CompileCounter, assert_documented
 
 import jaxhinf as jh
 from jaxhinf import plants, tuning
-from jaxhinf.plants import _trms
-from jaxhinf.tuning import _arx, _baselines, _closed_loop, _gradient, _idda, _nn
+from jaxhinf.tuning import _nn
 
 
 # ----------------------------------------------------------------------------- a linear plant
@@ -396,16 +394,6 @@ def test_non_finite_measurements_are_rejected(short):
 
 
 # ----------------------------------------------------------------------------- documentation
-MODULES = [_trms, _closed_loop, _nn, _arx, _gradient, _idda, _baselines]
-
-
-@pytest.mark.parametrize("module", MODULES, ids=lambda m: m.__name__)
-def test_docstring_examples_run(module):
-    result = doctest.testmod(module, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
-    assert result.attempted > 0
-    assert result.failed == 0
-
-
 PUBLIC = [
     getattr(pkg, name)
     for pkg in (tuning, plants)
@@ -418,11 +406,4 @@ PUBLIC = [
 
 @pytest.mark.parametrize("obj", PUBLIC, ids=lambda f: f.__name__)
 def test_public_api_documented(obj):
-    doc = inspect.getdoc(obj) or ""
-    if inspect.isclass(obj) and issubclass(obj, tuple):
-        for field in obj._fields:
-            assert field in doc, f"{obj.__name__}: attribute {field!r} is not documented"
-        return
-    assert "Examples" in doc, f"{obj.__name__} has no Examples section"
-    for name in inspect.signature(obj).parameters:
-        assert name in doc, f"{obj.__name__}: argument {name!r} is not documented"
+    assert_documented(obj)

@@ -5,17 +5,17 @@ device (and every host after ``jax.distributed.initialize``), checkpoints comple
 resumes after a crash. The results do not depend, bit for bit, on how the work was cut.
 """
 
+from ._bootstrap import ConfidenceInterval as ConfidenceInterval
+from ._bootstrap import bootstrap_ci as bootstrap_ci
 from ._config import load_config as load_config
 from ._config import run_config as run_config
 from ._plots import plot_convergence as plot_convergence
 from ._plots import plot_histogram as plot_histogram
-from ._run import MonteCarloResult as MonteCarloResult
+from ._result import MonteCarloResult as MonteCarloResult
+from ._result import summarize as summarize
 from ._run import run as run
-from ._stats import ConfidenceInterval as ConfidenceInterval
-from ._stats import CountSummary as CountSummary
-from ._stats import FieldSummary as FieldSummary
-from ._stats import Summary as Summary
-from ._stats import bootstrap_ci as bootstrap_ci
-from ._stats import summarize as summarize
 from ._studies import lrm_peak_study as lrm_peak_study
 from ._studies import power_iteration_study as power_iteration_study
+from ._summary import CountSummary as CountSummary
+from ._summary import FieldSummary as FieldSummary
+from ._summary import Summary as Summary

@@ -72,7 +72,7 @@ def load_config(path) -> dict:
 
 
 def _system(spec, base: Path):
-    from .._system import StateSpace
+    from .._system._statespace import StateSpace
     from ..plants import two_mass
 
     if spec == "two_mass":
@@ -168,8 +168,8 @@ def run_config(config, *, base_dir=None, progress=True, n_bootstrap=1000, **over
     >>> field, res.results[field].shape, summary.fields[field].n
     ('gamma', (32,), 32)
     """
+    from ._result import summarize
     from ._run import run
-    from ._stats import summarize
 
     if not isinstance(config, dict):
         path = Path(config)

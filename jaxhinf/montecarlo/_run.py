@@ -24,7 +24,6 @@ import math
 import re
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from typing import Any
 
 import jax
@@ -36,52 +35,10 @@ from jax.sharding import PartitionSpec as P
 from .._checks import check_positive_int
 from .._errors import InputError, InputTypeError
 from ._checkpoint import Checkpoint
+from ._result import MonteCarloResult
 
 DEFAULT_MEMORY_LIMIT = 1 << 30  # bytes per device and block on the CPU
 MAX_BATCH = 1024
-
-
-@dataclass(frozen=True)
-class MonteCarloResult:
-    """What :func:`run` returns.
-
-    Attributes
-    ----------
-    results : the study's pytree with a leading axis of ``n`` realizations (numpy arrays),
-        realization ``i`` in row ``i``.
-    n : number of realizations.
-    batch_size : realizations per device per step (the compiled block).
-    chunk_size : realizations per checkpointed chunk.
-    n_devices, n_processes : devices and processes the run was sharded over.
-    n_computed : realizations computed by this call; ``n_resumed`` came from the checkpoint.
-    elapsed : wall time of the call in seconds; ``compile_time`` of it went to compilation.
-    throughput : computed realizations per second, compilation excluded.
-    checkpoint : the checkpoint directory, or ``None``.
-    labels : names of the study's integer codes (its ``labels`` attribute), for the summary.
-    """
-
-    results: Any
-    n: int
-    batch_size: int
-    chunk_size: int
-    n_devices: int
-    n_processes: int
-    n_computed: int
-    n_resumed: int
-    elapsed: float
-    compile_time: float
-    throughput: float
-    checkpoint: str | None = None
-    info: dict = field(default_factory=dict)
-    labels: dict = field(default_factory=dict)
-
-    def summary(self, truth=None, **kwargs):
-        """:func:`jaxhinf.montecarlo.summarize` of the results (keyword arguments pass on; the
-        study's ``labels`` name its status codes)."""
-        from ._stats import summarize
-
-        kwargs.setdefault("labels", self.labels)
-        return summarize(self.results, truth=truth, **kwargs)
 
 
 def _keys(n_or_keys, key):

@@ -14,9 +14,9 @@ import numpy as np
 from .._checks import check_choice, check_positive_int
 from .._errors import InputError
 from .._experiment import Experiment
-from .._power import STATUS_NAMES
-from .._power_iteration import power_iteration
-from .._system import as_statespace
+from .._power._core import STATUS_NAMES
+from .._power._functional import power_iteration
+from .._system._statespace import as_statespace
 
 
 def power_iteration_study(
@@ -135,9 +135,10 @@ def lrm_peak_study(
     >>> bool(res.results["gamma_grid"].mean() < 0.6 * truth)             # at the grid
     True
     """
-    from .._lifted import simulate
-    from .._local_models import local_peak, lrm
+    from .._local._fit import lrm
+    from .._local._peak import local_peak
     from .._signals import dft, multisine
+    from .._simulate import simulate
 
     sys = as_statespace(system)
     N = check_positive_int("N", N)

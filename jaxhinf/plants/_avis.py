@@ -29,7 +29,7 @@ import numpy as np
 
 from .._checks import check_choice, is_concrete
 from .._errors import InputError, InputTypeError, NonFiniteError, SampleTimeError, ShapeError
-from .._system import StateSpace, c2d
+from .._system._statespace import StateSpace, c2d
 
 # ------------------------------------------------------------------ figures of avis_setup.json
 # Copied verbatim from shared/data/avis_setup.json (tests/test_avis.py checks the copy).
@@ -472,18 +472,6 @@ def sensor_geometry(p: AVISParams):
 def _companion2(den):
     """Controllable canonical ``(A, B)`` of a monic second-order ``den = (1, a1, a0)``."""
     return jnp.array([[0.0, 1.0], [-den[2], -den[1]]]), jnp.array([0.0, 1.0])
-
-
-def continuous_model(
-    p: AVISParams, *, amplifier: bool = True, sensor_dynamics: bool = True
-) -> StateSpace:
-    """The continuous-time 6x8 model: motor voltages -> geophone signals (see :func:`avis`).
-
-    State ``(q, q', eta, eta', amplifiers (8), geophones (2 x 6), filters F (2 x 6))``; the
-    last three groups only with ``amplifier`` / ``sensor_dynamics``.
-    """
-    A, B, C = _continuous(_check_params(p), amplifier, sensor_dynamics)
-    return StateSpace(A, B, C, jnp.zeros((6, 8)), dt=None)
 
 
 def _continuous(p: AVISParams, amplifier: bool, sensor_dynamics: bool):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._system import StateSpace, c2d
+from .._system._statespace import StateSpace, c2d
 
 
 def two_mass(dt: float = 1e-3) -> StateSpace:

@@ -10,9 +10,7 @@ worst-case bound (28); and Procedure 4, the experiment on ``Delta_o`` through th
 from ._coprime import CoprimeFactorization as CoprimeFactorization
 from ._coprime import normalized_lcf as normalized_lcf
 from ._coprime import normalized_rcf as normalized_rcf
-from ._coprime import (
-    robust_control_relevant_factorization as robust_control_relevant_factorization,
-)
+from ._coprime import robust_control_relevant_factorization as robust_control_relevant_factorization
 from ._coprime import weighted_normalized_factorization as weighted_normalized_factorization
 from ._coprime import weighted_normalized_lcf as weighted_normalized_lcf
 from ._dual_youla import DualYoula as DualYoula
@@ -29,16 +27,16 @@ from ._procedure4 import DualYoulaExperiment as DualYoulaExperiment
 from ._procedure4 import closed_loop_experiment as closed_loop_experiment
 
 # isort: split
+from ._hinf_synthesis import SynthesisResult as SynthesisResult
+from ._hinf_synthesis import check_hinf_assumptions as check_hinf_assumptions
+from ._hinf_synthesis import four_block_generalized_plant as four_block_generalized_plant
+from ._hinf_synthesis import hinf_controller as hinf_controller
+from ._hinf_synthesis import hinf_synthesis as hinf_synthesis
+from ._hinf_synthesis import uncertain_generalized_plant as uncertain_generalized_plant
+from ._mu import RobustPerformance as RobustPerformance
+from ._mu import RobustSynthesisResult as RobustSynthesisResult
+from ._mu import robust_synthesis as robust_synthesis
+from ._mu import worst_case_performance as worst_case_performance
 from ._nominal import NominalFit as NominalFit
 from ._nominal import balanced_truncation as balanced_truncation
 from ._nominal import control_relevant_fit as control_relevant_fit
-from ._synthesis import RobustPerformance as RobustPerformance
-from ._synthesis import RobustSynthesisResult as RobustSynthesisResult
-from ._synthesis import SynthesisResult as SynthesisResult
-from ._synthesis import check_hinf_assumptions as check_hinf_assumptions
-from ._synthesis import four_block_generalized_plant as four_block_generalized_plant
-from ._synthesis import hinf_controller as hinf_controller
-from ._synthesis import hinf_synthesis as hinf_synthesis
-from ._synthesis import robust_synthesis as robust_synthesis
-from ._synthesis import uncertain_generalized_plant as uncertain_generalized_plant
-from ._synthesis import worst_case_performance as worst_case_performance

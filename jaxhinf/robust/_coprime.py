@@ -18,13 +18,12 @@ References
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import numpy as np
 import scipy.linalg
 
 from .._errors import InputError, ShapeError, SolverError, UnstableSystemError
-from .._system import StateSpace
+from .._result import result
+from .._system._statespace import StateSpace
 from ._util import (
     cascade,
     check_system,
@@ -39,7 +38,8 @@ from ._util import (
 )
 
 
-class CoprimeFactorization(NamedTuple):
+@result(static=("side",))
+class CoprimeFactorization:
     """A coprime factorization with its Bezout partners.
 
     Attributes
@@ -64,11 +64,6 @@ class CoprimeFactorization(NamedTuple):
 def _rows(sys: StateSpace, rows) -> StateSpace:
     A, B, C, D = mats(sys)
     return ss(A, B, C[rows], D[rows], sys.dt)
-
-
-def _cols(sys: StateSpace, cols) -> StateSpace:
-    A, B, C, D = mats(sys)
-    return ss(A, B[:, cols], C, D[:, cols], sys.dt)
 
 
 def _right(stacked: StateSpace, p: int, X: StateSpace, Y: StateSpace) -> CoprimeFactorization:

@@ -6,29 +6,24 @@ Oomen & Bosgra 2012 ([20] there; see ``_coprime``).
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import numpy as np
 
 from .._errors import InputError, ShapeError, UnstableSystemError
 from .._hinf import hinf_norm
-from .._system import StateSpace
+from .._result import result
+from .._system._statespace import StateSpace
 from ._coprime import (
     CoprimeFactorization,
     robust_control_relevant_factorization,
     weighted_normalized_factorization,
     weighted_normalized_lcf,
 )
-from ._four_block import (
-    CriterionResult,
-    _plant_and_controller,
-    criterion,
-    weighted_four_block,
-)
+from ._four_block import CriterionResult, criterion, plant_and_controller, weighted_four_block
 from ._util import cascade, check_system, check_weight, connect, mats, spectral_radius, ss, swap
 
 
-class WorstCaseResult(NamedTuple):
+@result
+class WorstCaseResult:
     """Worst-case performance ``J_WC(P, C) = sup_{||Delta||_inf <= gamma} J(P(Delta), C)`` (26).
 
     Attributes
@@ -398,7 +393,7 @@ def dual_youla(P_hat, C, W=None, V=None) -> DualYoula:
     >>> round(dy.bound(0.1) - dy.nominal.value, 12)  # (28): J(P^, C) + gamma
     0.1
     """
-    P_hat, C = _plant_and_controller(P_hat, C, ("P_hat", "C"))
+    P_hat, C = plant_and_controller(P_hat, C, ("P_hat", "C"))
     p, q = P_hat.shape
     W = check_weight("W", W, p + q, P_hat.dt)
     V = check_weight("V", V, p + q, P_hat.dt)

@@ -2,17 +2,16 @@
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import numpy as np
 
 from .._errors import ShapeError
 from .._hinf import hinf_norm
-from .._system import StateSpace
+from .._result import result
+from .._system._statespace import StateSpace
 from ._util import cascade, check_system, check_weight, connect, mats, spectral_radius
 
 
-def _plant_and_controller(P, C, names=("P", "C")) -> tuple[StateSpace, StateSpace]:
+def plant_and_controller(P, C, names=("P", "C")) -> tuple[StateSpace, StateSpace]:
     P = check_system(names[0], P)
     C = check_system(names[1], C, P.dt)
     p, q = P.shape
@@ -57,7 +56,7 @@ def four_block(P, C) -> StateSpace:
     >>> round(float(jh.freqresp(T, [0.0])[0, 1, 1].real), 6)  # (1 + C P)^{-1} at z = 1: 1 / (1 + 0.8)
     0.555556
     """
-    P, C = _plant_and_controller(P, C)
+    P, C = plant_and_controller(P, C)
     p, q = P.shape
     # blocks [P, C]: block inputs v = [u_P; e_C], outputs [y_P; c]; external w = [r2; r1]
     K = np.zeros((q + p, p + q))
@@ -92,7 +91,8 @@ def internally_stable(P, C) -> bool:
     return spectral_radius(mats(four_block(P, C))[0]) < 1.0
 
 
-class CriterionResult(NamedTuple):
+@result
+class CriterionResult:
     """The control criterion ``J = ||W T(P, C) V||_inf`` of (7).
 
     Attributes
@@ -125,7 +125,7 @@ def weighted_four_block(P, C, W=None, V=None) -> StateSpace:
     >>> rb.weighted_four_block(P, C, W=[[2.0, 0], [0, 1.0]]).shape
     (2, 2)
     """
-    P, C = _plant_and_controller(P, C)
+    P, C = plant_and_controller(P, C)
     n = sum(P.shape)
     W = check_weight("W", W, n, P.dt)
     V = check_weight("V", V, n, P.dt)

@@ -46,13 +46,15 @@ import scipy.linalg
 import scipy.optimize
 
 from .._errors import InputError, NonFiniteError, ShapeError, SolverError, UnstableSystemError
-from .._hinf import _frequency_grid
-from .._system import StateSpace
+from .._hinf import frequency_grid
+from .._result import result
+from .._system._statespace import StateSpace
 from ._four_block import CriterionResult, criterion
-from ._util import check_system, check_weight, mats, ss
+from ._util import check_system, check_weight, freqresp_at, mats, ss
 
 
-class NominalFit(NamedTuple):
+@result(static=("order", "status"))
+class NominalFit:
     """The control-relevant nominal model of (25) and what the fit achieved.
 
     Attributes
@@ -92,17 +94,6 @@ class NominalFit(NamedTuple):
     status: str
 
 
-def _fr(sys: StateSpace, z: np.ndarray) -> np.ndarray:
-    """``C (zI - A)^{-1} B + D`` at the points ``z`` by dense solves, ``(K, p, q)``."""
-    A, B, C, D = mats(sys)
-    if A.shape[0] == 0:
-        return np.broadcast_to(D, z.shape + D.shape).astype(complex)
-    X = np.linalg.solve(
-        z[:, None, None] * np.eye(A.shape[0]) - A, np.broadcast_to(B, z.shape + B.shape)
-    )
-    return C @ X + D
-
-
 def _four_block_frf(P: np.ndarray, Cf: np.ndarray) -> np.ndarray:
     """``T = [P; I] (I + C P)^{-1} [C, I]`` at every frequency, ``(K, p + q, p + q)``."""
     K, _, q = P.shape
@@ -114,7 +105,7 @@ def _four_block_frf(P: np.ndarray, Cf: np.ndarray) -> np.ndarray:
 
 def _default_grid(P_o: StateSpace, C: StateSpace, n_grid: int) -> np.ndarray:
     poles = np.concatenate([np.linalg.eigvals(mats(s)[0]) for s in (P_o, C) if s.n_states] or [[]])
-    w = np.sort(np.clip(_frequency_grid(np.asarray(poles, complex), True, n_grid), 1e-6, np.pi))
+    w = np.sort(np.clip(frequency_grid(np.asarray(poles, complex), True, n_grid), 1e-6, np.pi))
     # merge points closer than 1e-9 rad/sample: nearly repeated poles (identical isolator
     # modules) would otherwise give a grid point twice or once, and so a different
     # least-squares weighting, depending on the last bit of their computed eigenvalues
@@ -531,7 +522,7 @@ def control_relevant_fit(
         )
         if w.ndim != 1:
             raise ShapeError(f"frequencies must be a 1-D array, got shape {w.shape}")
-        P_frf = _fr(P_o, np.exp(1j * w))
+        P_frf = freqresp_at(P_o, np.exp(1j * w))
     if not (np.all(np.isfinite(w)) and np.all(np.isfinite(P_frf))):
         raise NonFiniteError("the frequencies and the FRF must be finite")
     if np.any(w <= 0) or np.any(w > np.pi):
@@ -539,9 +530,9 @@ def control_relevant_fit(
     K, p, q = P_frf.shape
     dt = C.dt
     z = np.exp(1j * w)
-    Wf = _fr(check_weight("W", W, p + q, dt), z)
-    Vf = _fr(check_weight("V", V, p + q, dt), z)
-    Cf = _fr(C, z)
+    Wf = freqresp_at(check_weight("W", W, p + q, dt), z)
+    Vf = freqresp_at(check_weight("V", V, p + q, dt), z)
+    Cf = freqresp_at(C, z)
     T_o = _four_block_frf(P_frf, Cf)
     So = np.linalg.inv(np.eye(p) + P_frf @ Cf)
     Si = np.linalg.inv(np.eye(q) + Cf @ P_frf)
@@ -553,7 +544,7 @@ def control_relevant_fit(
     P0 = balanced_truncation(_pole_form_ss(sk, dt), order)
 
     def max_err(P_hat):
-        return _sigma(_weighted_error(_fr(P_hat, z), Cf, Wf, Vf, T_o))
+        return _sigma(_weighted_error(freqresp_at(P_hat, z), Cf, Wf, Vf, T_o))
 
     e0 = max_err(P0)
     best, best_e = P0, e0
@@ -593,7 +584,9 @@ def control_relevant_fit(
                 e = max_err(cand)
                 if np.max(e) < np.max(best_e):
                     best, best_e = cand, e
-                ek = np.linalg.norm(_weighted_error(_fr(cand, z), Cf, Wf, Vf, T_o), axis=(1, 2))
+                ek = np.linalg.norm(
+                    _weighted_error(freqresp_at(cand, z), Cf, Wf, Vf, T_o), axis=(1, 2)
+                )
                 weights = weights * ek
                 if not np.sum(weights) > 0:
                     break

@@ -10,9 +10,9 @@ import numpy as np
 
 from .._checks import check_choice
 from .._errors import InputError, InputTypeError, ShapeError
-from .._lifted import SIMULATION_METHODS, simulate
+from .._simulate import SIMULATION_METHODS, simulate
 from ._dual_youla import DualYoula, dual_youla
-from ._four_block import _plant_and_controller, four_block
+from ._four_block import four_block, plant_and_controller
 from ._util import connect, inverse, mats, spectral_radius, ss
 
 
@@ -100,7 +100,7 @@ def closed_loop_experiment(
     >>> np.round(np.asarray(u), 6).tolist(), np.round(np.asarray(y), 6).tolist()  # u = r - 0.4 y
     ([[1.0, 0.6, 0.56]], [[0.0, 1.0, 1.1]])
     """
-    P_o, C = _plant_and_controller(P_o, C, ("P_o", "C"))
+    P_o, C = plant_and_controller(P_o, C, ("P_o", "C"))
     p, q = P_o.shape
     std = np.broadcast_to(np.asarray(noise_std, np.float64), (p,)).copy()
     if np.any(std < 0) or not np.all(np.isfinite(std)):

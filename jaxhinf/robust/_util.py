@@ -17,7 +17,7 @@ from .._errors import (
     ShapeError,
     UnstableSystemError,
 )
-from .._system import StateSpace, as_statespace
+from .._system._statespace import StateSpace, as_statespace
 
 
 def mats(sys: StateSpace) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -179,3 +179,14 @@ def select(n: int, rows: Sequence[int] | slice) -> np.ndarray:
 
 def spectral_radius(A: np.ndarray) -> float:
     return float(np.max(np.abs(np.linalg.eigvals(A)))) if A.size else 0.0
+
+
+def freqresp_at(sys: StateSpace, z: np.ndarray) -> np.ndarray:
+    """``C (zI - A)^{-1} B + D`` at the points ``z`` by dense solves, ``(K, p, q)``."""
+    A, B, C, D = mats(sys)
+    if A.shape[0] == 0:
+        return np.broadcast_to(D, z.shape + D.shape).astype(complex)
+    X = np.linalg.solve(
+        z[:, None, None] * np.eye(A.shape[0]) - A, np.broadcast_to(B, z.shape + B.shape)
+    )
+    return C @ X + D

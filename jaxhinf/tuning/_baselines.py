@@ -9,7 +9,6 @@ iteration; SPSA (Spall & Cristion, IEEE TAC 43(9), 1998) from two cost evaluatio
 from __future__ import annotations
 
 from functools import partial
-from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -17,7 +16,8 @@ import numpy as np
 
 from .._checks import check_positive_int
 from .._errors import UnstableSystemError
-from ._closed_loop import _run, check_rho, looks_unstable, run_closed_loop
+from .._result import result
+from ._closed_loop import check_rho, looks_unstable, run_closed_loop, simulate_loop
 from ._gradient import constraint_values, controller_filter
 
 
@@ -29,10 +29,10 @@ def _exact_cost(
     plant, rho, r, noise, gamma_y, gamma_u, penalty, u_bounds, du_bounds, relative_step
 ):
     def signals(rho):
-        d = _run(plant, rho, r, noise)
+        d = simulate_loop(plant, rho, r, noise)
         return d.y, d.u
 
-    d = _run(plant, rho, r, noise)
+    d = simulate_loop(plant, rho, r, noise)
     N = r.shape[0]
     J = jnp.sum(d.e**2)
     if any(float(g) != 0 for g in (*gamma_y, *gamma_u)):
@@ -112,7 +112,8 @@ def exact_cost(
     )
 
 
-class BaselineResult(NamedTuple):
+@result(static=("method",))
+class BaselineResult:
     """Result of :func:`ift` and :func:`spsa`.
 
     Attributes

@@ -79,14 +79,8 @@ def paper_reference(
     return jnp.asarray(np.concatenate([np.full(n1, amplitude), ramp, np.zeros(n3)]))
 
 
-def pi_filter(rho: jax.Array, e: jax.Array) -> jax.Array:
-    """Control of ``H(q^-1) = (rho1 + rho2 q^-1) / (1 - q^-1)`` for the error ``e``, from rest."""
-    e_prev = jnp.concatenate([jnp.zeros(1, e.dtype), e[:-1]])
-    return jnp.cumsum(rho[0] * e + rho[1] * e_prev)
-
-
 @partial(jax.jit, static_argnames=("plant",))
-def _run(plant, rho, r, noise):
+def simulate_loop(plant, rho, r, noise):
     u_init = jnp.asarray(plant.u0, r.dtype)
 
     def body(carry, inputs):
@@ -150,7 +144,7 @@ def run_closed_loop(plant, rho, r, key=None, noise_std: float = 0.0) -> ClosedLo
         noise = jnp.zeros_like(r)
     else:
         noise = noise_std * jax.random.normal(key, r.shape, r.dtype)
-    return _run(plant, rho, r, noise)
+    return simulate_loop(plant, rho, r, noise)
 
 
 def looks_unstable(data: ClosedLoopData, y_limit: float) -> bool:

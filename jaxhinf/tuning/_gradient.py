@@ -3,19 +3,19 @@ the reduced-sensitivity cost (24)–(27) and the quadratic penalty of the constr
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from .._errors import InputError
+from .._result import result
 from ._arx import ARXModel, simulate_arx
 from ._closed_loop import ClosedLoopData
 from ._nn import PAD, NNModel, simulate_model
 
 
-class Sensitivities(NamedTuple):
+@result
+class Sensitivities:
     """Estimated derivatives of the closed-loop signals with respect to ``rho``.
 
     Attributes
@@ -240,7 +240,8 @@ def _second_order_paper(sim_y, sim_u, ybar, ubar, dr, mu, dy, du, epsilon):
     return d2[0], d2[1]
 
 
-class CostEstimate(NamedTuple):
+@result
+class CostEstimate:
     """Augmented cost (29) and its gradient (31) at one iterate.
 
     Attributes

@@ -11,6 +11,8 @@ import numpy as np
 
 from .._checks import check_choice, check_finite, check_positive_int
 from .._errors import InputError, InputTypeError, NonFiniteError, ShapeError, UnstableSystemError
+from .._result import result
+from .._status import Status
 from ._arx import butter_lowpass, fit_arx, lfilter, simulate_arx
 from ._baselines import exact_cost
 from ._closed_loop import (
@@ -26,19 +28,15 @@ from ._nn import PAD, STRUCTURES, NNModel, train_narx
 
 ARX_PREFILTER = 0.05  # x Nyquist; see idda's prefilter
 
+# the statuses idda returns, with their messages (members of the one jaxhinf.Status)
 STATUS = {
-    "converged": "the gradient estimate fell below the tolerance (S5)",
-    "max_iter": "the iteration limit was reached",
-    "unstable": "an iterate destabilized the loop and halving the step did not help; the "
-    "last stabilizing iterate is returned",
-    "no_decrease": "with safeguard='cost', halving the step did not lower the measured "
-    "augmented cost; the last accepted iterate is returned",
-    "filter": "an iterate left |rho2 / rho1| < 1, where the perturbed-reference filter (5) "
-    "is unstable, and halving the step did not help",
+    s: s.message
+    for s in (Status.CONVERGED, Status.MAX_ITER, Status.UNSTABLE, Status.NO_DECREASE, Status.FILTER)
 }
 
 
-class ClosedLoopModels(NamedTuple):
+@result
+class ClosedLoopModels:
     """The NN closed-loop models of one iteration (S3).
 
     Attributes
@@ -229,7 +227,8 @@ def _step3(rho, data, key, penalty, nums, cfg):
     return models, sens, est
 
 
-class IDDAResult(NamedTuple):
+@result(static=("status", "method", "cost"))
+class IDDAResult:
     """Result of :func:`idda`; histories have one row per iterate ``rho_0 .. rho_n``.
 
     Attributes
@@ -238,7 +237,8 @@ class IDDAResult(NamedTuple):
     n_iterations : number of updates (S4) done, ``n``.
     n_experiments : closed-loop experiments spent (one normal experiment per iterate, plus
         those of rejected steps).
-    status : ``"converged"``, ``"max_iter"``, ``"unstable"`` or ``"filter"`` (see ``STATUS``).
+    status : :class:`jaxhinf.Status` ``"converged"``, ``"max_iter"``, ``"unstable"``,
+        ``"no_decrease"`` or ``"filter"`` (a ``str``; messages in ``STATUS``).
     history_rho : (n + 1, 2) iterates.
     history_J_tilde : (n + 1,) measured augmented cost (29) at every iterate.
     history_J : (n + 1,) measured cost (36)/(37) without the penalty.
@@ -595,13 +595,13 @@ def idda(
                         f"the initial controller rho0={np.asarray(rho).tolist()} does not "
                         f"stabilize the loop: the first experiment diverged or did not settle"
                     )
-                why = "unstable"
+                why = Status.UNSTABLE
                 continue
             # S3
             models, _, est = _step3(rho, data, jax.random.fold_in(nn_key, j), p, nums, cfg)
             if safeguard == "cost" and J_ref is not None:
                 if measured_cost(rho, j, p, est) > J_ref * (1 + safeguard_tol):
-                    why = "no_decrease"
+                    why = Status.NO_DECREASE
                     continue
             why = None
             break
@@ -609,7 +609,7 @@ def idda(
             status = why
             break
         if not abs(float(rho[1])) < abs(float(rho[0])):
-            status = "filter"
+            status = Status.FILTER
             break
         g_nn = np.asarray(est.grad)
         if not np.all(np.isfinite(g_nn)):
@@ -631,7 +631,7 @@ def idda(
         data_last = data
         # S5
         if np.linalg.norm(g) < tol:
-            status = "converged"
+            status = Status.CONVERGED
             break
         if j == max_iter:
             break

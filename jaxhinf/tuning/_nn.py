@@ -15,6 +15,7 @@ import jax
 import jax.numpy as jnp
 
 from .._errors import InputError
+from .._result import result
 
 # Regressors of Sec. V-A, as lags of (output, reference) for the predicted sample k:
 # M_ry: x = [1, y(k-1), y(k-2), r(k-2)] (the paper's [1 y(k) y(k-1) r(k-1)] for y(k+1));
@@ -53,7 +54,8 @@ class NNModel(NamedTuple):
     n_out: int = N_OUT_LAGS
 
 
-class TrainingResult(NamedTuple):
+@result
+class TrainingResult:
     """Result of :func:`train_narx`.
 
     Attributes

@@ -17,13 +17,18 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ._checks import check_choice
-from ._errors import InputError, InputTypeError, NonFiniteError, ShapeError
-from ._linf import finite_frequency_linf, run_lmis
-from ._local_models import LocalModels, from_variable, local_peak
+from .._checks import check_choice
+from .._errors import InputError, InputTypeError, NonFiniteError, ShapeError
+from .._result import result
+from .._status import Status
+from ._executor import run_lmis
+from ._linf import finite_frequency_linf
+from ._models import LocalModels, from_variable
+from ._peak import local_peak
 
 
-class LocalHinfResult(NamedTuple):
+@result(static=("method",))
+class LocalHinfResult:
     """H-infinity estimate from local models (returned by :func:`hinf_from_local_models`).
 
     Attributes
@@ -157,7 +162,7 @@ def hinf_from_local_models(
         r = local_peak(models)
         gk = np.asarray(r.gamma_k)
         return _result(models, gk, gk, np.asarray(r.frequency_k), np.zeros(gk.shape, bool),
-                       np.full(gk.shape, "sampled"), at_grid, kg, method, stats,
+                       np.full(gk.shape, str(Status.SAMPLED)), at_grid, kg, method, stats,
                        start)  # fmt: skip
     d = models.descriptor()
     fast = finite_frequency_linf(d.E, d.A, d.B, d.C, d.D, d.lower, d.upper, "fast", rtol=rtol)
@@ -178,7 +183,7 @@ def hinf_from_local_models(
         mode = "direct" if method == "lmi" else "bisection"
         solves = run_lmis(jobs, mode, None if rtol is None else float(rtol), executor)
         lmi = _stack_solves(solves)
-        status[finite] = "pruned"
+        status[finite] = str(Status.PRUNED)
         status[pick] = lmi.status
         certified[pick] = lmi.certified
         upper_k[pick] = lmi.upper
@@ -229,7 +234,7 @@ def _result(models, gk, lower_k, wk, certified, status, at_grid, kg, method, sta
     bad = ~np.broadcast_to(np.asarray(models.full_rank, bool), gk.shape)
     if np.any(bad):
         gk, lower_k = np.where(bad, np.nan, gk), np.where(bad, np.nan, lower_k)
-        status = np.where(bad, "rank-deficient", status)
+        status = np.where(bad, str(Status.RANK_DEFICIENT), status)
         certified = certified & ~bad
         warnings.warn(
             f"{int(np.sum(bad))} of {bad.size} local model(s) come from a rank-deficient "

@@ -6,10 +6,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import kernels
-from ._checks import check_choice
-from ._errors import InputError
-from ._system import StateSpace, as_statespace
+from .. import kernels
+from .._checks import check_choice
+from .._errors import InputError
+from ._statespace import StateSpace, as_statespace
 
 _UNITS = ("rad/sample", "rad/s", "Hz")
 

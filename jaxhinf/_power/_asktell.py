@@ -11,12 +11,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _power as core
-from ._atomic import atomic_write
-from ._checks import check_positive_int
-from ._errors import InputError, InputTypeError, NonFiniteError, ShapeError
-from ._power_iteration import PowerIterationResult, check_resolution, make_config, result_from_state
-from ._serial import serialized
+from .._atomic import atomic_write
+from .._checks import check_positive_int
+from .._errors import InputError, InputTypeError, NonFiniteError, OrderError, ShapeError
+from .._serial import serialized
+from . import _core as core
+from ._result import PowerIterationResult, check_resolution, make_config, result_from_state
 
 _FORMAT = "jaxhinf.PowerIteration/1"
 
@@ -132,7 +132,7 @@ class PowerIteration:
     def ask(self) -> jax.Array:
         """Input ``(q, N)`` of the next experiment, scaled to the input constraint."""
         if self.done:
-            raise RuntimeError(
+            raise OrderError(
                 f"the estimation has finished ({core.STATUS_MESSAGES[int(self._state.status)]})"
             )
         if self._pending is None:
@@ -143,9 +143,9 @@ class PowerIteration:
     def tell(self, y) -> None:
         """Report the measured output ``(p, N)`` of the experiment last asked for."""
         if self.done:
-            raise RuntimeError("the estimation has finished; no experiment was asked for")
+            raise OrderError("the estimation has finished; no experiment was asked for")
         if self._pending is None:
-            raise RuntimeError("tell() before ask(): ask for the experiment's input first")
+            raise OrderError("tell() before ask(): ask for the experiment's input first")
         p, N = self._cfg.n_outputs, self._cfg.N
         y = np.asarray(y)
         if y.dtype.kind not in "biuf":
@@ -167,7 +167,7 @@ class PowerIteration:
         """The estimate so far (final once ``done``)."""
         batched = jax.tree_util.tree_map(lambda a: a[None], self._state)
         r = result_from_state(batched, self._cfg, self._dt)
-        return r._replace(**{f: getattr(r, f)[0] for f in r._fields if f != "method"})
+        return jax.tree_util.tree_map(lambda a: a[0], r)
 
     # ------------------------------------------------------------------ persistence
     def save(self, path: str | os.PathLike) -> None:

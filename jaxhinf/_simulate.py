@@ -14,7 +14,7 @@ import numpy as np
 from . import kernels
 from ._checks import check_choice, check_finite, check_ndim, check_positive_int
 from ._errors import SampleTimeError, ShapeError
-from ._system import StateSpace, as_statespace
+from ._system._statespace import StateSpace, as_statespace
 
 SIMULATION_METHODS = ("auto", "scan", "lifted", "fft", "dense")
 
@@ -149,7 +149,7 @@ def toeplitz_rmatvec(h, y, method: str = "fft") -> jax.Array:
     return kernels.toeplitz_rmatvec(h, y, method)
 
 
-def _auto_method(N: int, n_states: int) -> str:
+def auto_method(N: int, n_states: int) -> str:
     # Measured on CPU (bench/simulation.py): the dense product wins only for very short records;
     # the block-lifted recursion is fastest otherwise and its cost does not grow with log N.
     if N <= 64:
@@ -209,7 +209,7 @@ def simulate(
     if block_length is not None:
         block_length = check_positive_int("block_length", block_length)
     if method == "auto":
-        method = _auto_method(u.shape[-1], sys.n_states)
+        method = auto_method(u.shape[-1], sys.n_states)
     return kernels.simulate(
         sys.A, sys.B, sys.C, sys.D, u, x0, method=method, block_length=block_length
     )

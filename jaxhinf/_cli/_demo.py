@@ -14,34 +14,13 @@ import time
 import jax
 import numpy as np
 
-from ._experiment import Experiment
-from ._hinf import hinf_norm
-from ._lifted import markov, toeplitz_matvec, toeplitz_rmatvec
-from ._power_iteration import power_iteration
-from ._system import StateSpace
-from .plants import two_mass
+from .._experiment import Experiment
+from .._hinf import finite_time_norm, hinf_norm
+from .._power._functional import power_iteration
+from ..plants import two_mass
 
 
-def finite_time_norm(sys: StateSpace, N: int) -> float:
-    """``||Delta_N||_i2`` of (12) by ARPACK (scipy ``svds``) on the lifted operator.
-
-    An independent check of the power iterations: Lanczos with products by the Toeplitz matrix
-    of the Markov parameters and by its transpose.
-    """
-    from scipy.sparse.linalg import LinearOperator, svds
-
-    h = markov(sys, N)
-    p, q = sys.shape
-    op = LinearOperator(
-        (p * N, q * N),
-        matvec=lambda v: np.asarray(toeplitz_matvec(h, np.reshape(v, (q, N)))).ravel(),
-        rmatvec=lambda v: np.asarray(toeplitz_rmatvec(h, np.reshape(v, (p, N)))).ravel(),
-        dtype=np.float64,
-    )
-    return float(svds(op, k=1, tol=1e-12, return_singular_vectors=False, random_state=0)[0])
-
-
-def run_demo(N: int = 4096, n_iter: int = 100, seed: int = 0) -> dict:
+def demo_numbers(N: int = 4096, n_iter: int = 100, seed: int = 0) -> dict:
     """Run the study and return its numbers (also printed by ``python -m jaxhinf demo``)."""
     sys = two_mass()
     truth = hinf_norm(sys)
@@ -69,8 +48,9 @@ def run_demo(N: int = 4096, n_iter: int = 100, seed: int = 0) -> dict:
     }
 
 
-def main(argv=None) -> int:
-    r = run_demo()
+def print_demo() -> int:
+    """Print the study's numbers and check them; 0 if the checks pass, else 1."""
+    r = demo_numbers()
     rel = abs(r["power_gamma"] - r["slicot_gamma"]) / r["slicot_gamma"]
     rel_n = abs(r["power_gamma"] - r["finite_time_norm"]) / r["finite_time_norm"]
     print("jaxhinf demo: H-infinity norm of a 2x2 two-mass system (1 kHz) from experiments")
@@ -96,3 +76,18 @@ def main(argv=None) -> int:
         "  check:", "PASS" if ok else "FAIL", "(estimate <= finite-time norm <= SLICOT, within 1 %)"
     )
     return 0 if ok else 1
+
+
+def add_demo(subparsers):
+    """``jaxhinf demo``: the end-to-end study of :func:`demo_numbers`."""
+    return subparsers.add_parser(
+        "demo",
+        help="estimate an H-infinity norm from experiments and check it against SLICOT",
+        description="Estimate the H-infinity norm of a lightly damped 2x2 two-mass system from "
+        "experiments only (Procedure 2 of Oomen et al.) and check it against SLICOT and the "
+        "finite-time norm; exits 1 if the check fails.",
+    )
+
+
+def run_demo(args) -> int:
+    return print_demo()

@@ -29,19 +29,16 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-# termination status codes (the ``status`` field of states and results)
-RUNNING, CONVERGED, MAX_ITERATIONS, MAX_EXPERIMENTS, MAX_SAMPLES, NONFINITE = range(6)
-STATUS_NAMES = {RUNNING: "running", CONVERGED: "converged", MAX_ITERATIONS: "max_iter",
-                MAX_EXPERIMENTS: "max_experiments", MAX_SAMPLES: "max_samples",
-                NONFINITE: "nonfinite"}  # fmt: skip
-STATUS_MESSAGES = {
-    RUNNING: "running",
-    CONVERGED: "converged: relative change of the estimate below rtol",
-    MAX_ITERATIONS: "stopped after n_iter iterations",
-    MAX_EXPERIMENTS: "stopped at max_experiments",
-    MAX_SAMPLES: "stopped at max_samples",
-    NONFINITE: "an experiment returned NaN or Inf; the estimate is the last finite one",
-}
+from .._status import Status
+
+# termination status codes (the ``status`` field of states and results): the Status codes
+_CODES = (Status.RUNNING, Status.CONVERGED, Status.MAX_ITER, Status.MAX_EXPERIMENTS,
+          Status.MAX_SAMPLES, Status.NONFINITE)  # fmt: skip
+RUNNING, CONVERGED, MAX_ITERATIONS, MAX_EXPERIMENTS, MAX_SAMPLES, NONFINITE = (
+    s.code for s in _CODES
+)
+STATUS_NAMES = {s.code: str(s) for s in _CODES}
+STATUS_MESSAGES = {s.code: s.message for s in _CODES}
 METHODS = ("paper", "lanczos")
 CONSTRAINTS = ("energy", "power", "amplitude")
 

@@ -10,9 +10,9 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from ._checks import is_concrete
-from ._errors import IllPosedError, InputError, ShapeError
-from ._system import StateSpace, as_statespace, common_dt
+from .._checks import is_concrete
+from .._errors import IllPosedError, InputError, ShapeError
+from ._statespace import StateSpace, as_statespace, common_dt
 
 
 def _broadcast(*systems):

@@ -24,7 +24,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ._errors import InputError, ShapeError
+from .._errors import InputError, ShapeError
 
 FORMATS = (".npz", ".mat", ".csv")
 
@@ -208,27 +208,6 @@ def _read_csv(path):
 _READERS = {".npz": _read_npz, ".mat": _read_mat, ".csv": _read_csv}
 
 
-def read_variables(path) -> dict:
-    """Every numeric variable of a data file, by name.
-
-    Parameters
-    ----------
-    path : str or Path
-        A ``.npz``, ``.mat`` or ``.csv`` file.
-
-    Returns
-    -------
-    dict of str to float array
-        Non-numeric variables (strings, structs, cells) are left out (see :func:`_read`).
-
-    Raises
-    ------
-    DataError
-        For a missing file, an unsupported extension or a file the reader cannot parse.
-    """
-    return _read(path)[0]
-
-
 def _read(path):
     """``(numeric variables as float arrays, {name: dtype} of the others)``."""
     p = Path(path)
@@ -372,7 +351,7 @@ def load_io_data(path, input=None, output=None, dt=None) -> IOData:
     Examples
     --------
     >>> import numpy as np, tempfile, os
-    >>> from jaxhinf._data_io import load_io_data
+    >>> from jaxhinf._cli._data_io import load_io_data
     >>> path = os.path.join(tempfile.mkdtemp(), "rec.npz")
     >>> np.savez(path, u=np.ones(8), y=np.zeros((8, 1)), fs=100.0)
     >>> d = load_io_data(path)

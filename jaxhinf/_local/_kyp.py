@@ -39,7 +39,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ._errors import SolverError
+from .._result import result
+from .._status import Status
 
 # Strictness margin of (23) in the normalized problem (segment [-1, 1], peak about 1):
 # F <= -eps I, first with eps = 1e-10, then 1e-8 if the answer does not verify. It costs about
@@ -67,7 +68,8 @@ class Realization(NamedTuple):
     error: float  # max relative difference from the original transfer function, sampled
 
 
-class LmiSolve(NamedTuple):
+@result(static=("status", "realization", "solver"))
+class LmiSolve:
     """One LMI answer for one model: ``gamma`` and how it was obtained."""
 
     gamma: float  # certified upper bound (nan if not certified)
@@ -442,9 +444,11 @@ def _result(r, scale, n_solves, spent, rtol=None) -> LmiSolve:
     if r["ok"]:
         wide = rtol is not None and r["t"] > (1 + rtol) ** 2 * (1 + 1e-15)
         return LmiSolve(float(np.sqrt(r["t"]) * scale), True,
-                        "certified-wide" if wide else "certified", kind, r["solver"],
+                        Status.CERTIFIED_WIDE if wide else Status.CERTIFIED, kind, r["solver"],
                         n_solves, spent, r["fmax"], r["qmin"], err)  # fmt: skip
-    status = "infeasible" if r.get("infeasible") else "failed: " + "; ".join(r["tried"])
+    status = (
+        Status.INFEASIBLE if r.get("infeasible") else f"{Status.FAILED}: " + "; ".join(r["tried"])
+    )
     return LmiSolve(np.nan, False, status, kind, r["solver"], n_solves, spent, r["fmax"],
                     r["qmin"], err)  # fmt: skip
 
@@ -452,10 +456,3 @@ def _result(r, scale, n_solves, spent, rtol=None) -> LmiSolve:
 def lmi_peak_batch(jobs, mode="direct", rtol=None):
     """:func:`lmi_peak` for a list of ``(E, A, B, C, D, lo, hi, lower)`` (an executor's unit)."""
     return [lmi_peak(*job, mode=mode, rtol=rtol) for job in jobs]
-
-
-def require_cvxpy():
-    try:
-        import cvxpy  # noqa: F401
-    except ImportError as err:  # pragma: no cover - cvxpy is a core dependency
-        raise SolverError("the LMI methods need cvxpy (pip install cvxpy clarabel)") from err

@@ -8,9 +8,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import kernels
-from ._checks import check_finite, is_concrete
-from ._errors import InputError, InputTypeError, SampleTimeError, ShapeError
+from .. import kernels
+from .._checks import check_finite, is_concrete
+from .._errors import InputError, InputTypeError, SampleTimeError, ShapeError
 
 
 def _check_dt(dt):

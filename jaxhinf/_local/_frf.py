@@ -2,17 +2,17 @@
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import jax
 import jax.numpy as jnp
 
-from . import kernels
-from ._checks import check_finite
-from ._errors import InputError, ShapeError
+from .. import kernels
+from .._checks import check_finite
+from .._errors import InputError, ShapeError
+from .._result import result
 
 
-class FrfEstimate(NamedTuple):
+@result(static=("n_averages",))
+class FrfEstimate:
     """A frequency-response estimate at the bins (returned by :func:`etfe` and :func:`h1`).
 
     Attributes

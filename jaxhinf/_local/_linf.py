@@ -17,27 +17,31 @@ than 8 of them; a ``dask.distributed`` client's ``get_executor()`` works too).
 
 from __future__ import annotations
 
-import concurrent.futures
-import multiprocessing
-import os
-import sys
 import time
 import warnings
-from typing import NamedTuple
 
 import jax.numpy as jnp
 import numpy as np
 
-from . import _kyp, kernels
-from ._checks import check_choice, check_positive_int
-from ._errors import InputError, InputTypeError, NonFiniteError, ShapeError
-from ._serial import serialized
+from .. import kernels
+from .._checks import check_choice, check_positive_int
+from .._errors import InputError, NonFiniteError, ShapeError
+from .._result import result
+from .._serial import serialized
+from .._status import Status
+from ._executor import run_lmis
 
-AUTO_POOL_MIN_JOBS = 8  # executor="auto" uses a process pool above this many LMIs
-_STATUS = {0: "converged", 1: "max_iter", 2: "pole", 3: "nonfinite"}
+# the level-set kernels' status codes as jaxhinf.Status words
+_STATUS = {
+    kernels.STATUS_CONVERGED: str(Status.CONVERGED),
+    kernels.STATUS_MAX_ITER: str(Status.MAX_ITER),
+    kernels.STATUS_POLE: str(Status.POLE),
+    kernels.STATUS_NONFINITE: str(Status.NONFINITE),
+}
 
 
-class LinfResult(NamedTuple):
+@result(static=("method",))
+class LinfResult:
     """Finite-frequency L-infinity norm of one model or a batch (from
     :func:`finite_frequency_linf`).
 
@@ -150,65 +154,6 @@ def _grid(E, A, B, C, D, lo, hi, n_grid, n_refine):
     return np.asarray(gamma), np.asarray(xi), np.asarray(status)
 
 
-def default_executor(n_jobs: int):
-    """A spawn-context process pool (JAX is multithreaded: never fork it) or ``None``.
-
-    The workers are started at once with the ``__main__`` module's file hidden: they only need
-    ``jaxhinf._kyp``, and so a script without an ``if __name__ == "__main__"`` guard is not
-    re-run by every worker (what spawn would otherwise do).
-    """
-    workers = min(os.cpu_count() or 1, n_jobs)
-    if workers <= 1:
-        return None
-    ctx = multiprocessing.get_context("spawn")
-    pool = concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
-    main = sys.modules.get("__main__")
-    hidden = {k: getattr(main, k) for k in ("__file__", "__spec__") if hasattr(main, k)}
-    try:
-        if "__file__" in hidden:
-            del main.__file__
-        if "__spec__" in hidden:
-            main.__spec__ = None
-        for f in [pool.submit(os.getpid) for _ in range(workers)]:
-            f.result()
-    finally:
-        for k, v in hidden.items():
-            setattr(main, k, v)
-    return pool
-
-
-def run_lmis(jobs, mode, rtol, executor="auto"):
-    """:func:`jaxhinf._kyp.lmi_peak` for every job, serially or through an executor."""
-    if not jobs:
-        return []
-    own = None
-    if executor == "auto":
-        # starting spawned workers (each imports JAX) costs seconds: worth it for many LMIs
-        executor = own = default_executor(len(jobs)) if len(jobs) > AUTO_POOL_MIN_JOBS else None
-    elif executor == "serial":
-        executor = None
-    elif executor is not None and not hasattr(executor, "map"):
-        raise InputTypeError(
-            "executor must be 'auto', 'serial', None or a concurrent.futures.Executor, "
-            f"got {executor!r}"
-        )
-    try:
-        if executor is None:
-            return _kyp.lmi_peak_batch(jobs, mode, rtol)
-        n_chunks = min(len(jobs), 4 * (os.cpu_count() or 1))
-        chunks = [jobs[i::n_chunks] for i in range(n_chunks)]
-        results = list(executor.map(_kyp.lmi_peak_batch, chunks, [mode] * n_chunks,
-                                    [rtol] * n_chunks))  # fmt: skip
-        out = [None] * len(jobs)
-        for i, res in enumerate(results):
-            for j, r in enumerate(res):
-                out[i + j * n_chunks] = r
-        return out
-    finally:
-        if own is not None:
-            own.shutdown()
-
-
 def finite_frequency_linf(
     E,
     A,
@@ -281,7 +226,7 @@ def finite_frequency_linf(
     if method == "grid":
         gamma, xi, st = _grid(E, A, B, C, D, lo, hi, max(n_grid, 64), n_refine)
         status = np.vectorize(_STATUS.get, otypes=[object])(st).astype(str)
-        status = np.where(status == "converged", "sampled", status)
+        status = np.where(status == Status.CONVERGED, str(Status.SAMPLED), status)
         res = LinfResult(gamma, gamma, nan, xi, np.zeros(batch, bool), status,
                          np.full(batch, ""), zeros_i, nan.copy(), method, 0.0)  # fmt: skip
         return _finish(res, start)
@@ -310,7 +255,7 @@ def finite_frequency_linf(
         up[i], cert[i], st_out[i], real[i], ns[i], stime[i] = (
             s.gamma, s.certified, s.status, s.realization, s.n_solves, s.solve_time,
         )  # fmt: skip
-    gamma_out = np.where(st_f == "pole", np.inf, up)
+    gamma_out = np.where(st_f == Status.POLE, np.inf, up)
     res = LinfResult(gamma_out.reshape(batch), gamma, up.reshape(batch), xi,
                      cert.reshape(batch), st_out.astype(str).reshape(batch),
                      real.astype(str).reshape(batch), ns.reshape(batch),
@@ -320,14 +265,14 @@ def finite_frequency_linf(
 
 def _finish(res: LinfResult, start: float) -> LinfResult:
     st = np.atleast_1d(res.status).reshape(-1)
-    if np.any(st == "pole"):
+    if np.any(st == Status.POLE):
         warnings.warn(
             f"{int(np.sum(st == 'pole'))} model(s) have a pole on the segment: their "
             "finite-frequency norm is infinite",
             RuntimeWarning,
             stacklevel=3,
         )
-    if np.any(st == "infeasible"):
+    if np.any(st == Status.INFEASIBLE):
         warnings.warn(
             f"{int(np.sum(st == 'infeasible'))} LMI(s) are infeasible at every gamma (the "
             "norm is not finite on the segment, or the model is ill-posed)",
@@ -337,4 +282,4 @@ def _finish(res: LinfResult, start: float) -> LinfResult:
     bad = [s for s in st if s.startswith("failed") or s in ("nonfinite", "max_iter")]
     if bad:
         warnings.warn(f"{len(bad)} model(s) not solved: {bad[0]}", RuntimeWarning, stacklevel=3)
-    return res._replace(time=time.perf_counter() - start)
+    return res.replace(time=time.perf_counter() - start)

@@ -2,7 +2,7 @@
 
 Adding a subcommand
 -------------------
-Write two functions, usually in their own module ``jaxhinf/_cli_<name>.py``:
+Write two functions, usually in their own module ``jaxhinf/_cli/_<name>.py``:
 
 - ``add_<name>(subparsers) -> argparse.ArgumentParser``: create the subparser with
   ``subparsers.add_parser("<name>", help=..., description=...)``, add its arguments, return it;
@@ -26,121 +26,15 @@ report, a pointer to ``--debug`` (which shows the traceback), and exit status 1.
 from __future__ import annotations
 
 import argparse
-import os
-import pkgutil
-import subprocess
 import sys
-from pathlib import Path
 
-from ._cli_estimate import add_estimate, run_estimate
-from ._cli_montecarlo import add_avis, add_montecarlo, run_avis, run_montecarlo
-from ._errors import InputError, stage_of
-
-
-class UsageError(InputError):
-    """A command-line request that cannot be carried out as given."""
-
-
-class _Parser(argparse.ArgumentParser):
-    """An ``ArgumentParser`` whose errors are one line (status 2), not usage plus a line."""
-
-    def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
-
-
-# ----------------------------------------------------------------------------- demo
-
-
-def add_demo(subparsers):
-    """``jaxhinf demo``: the end-to-end study of :mod:`jaxhinf._demo`."""
-    return subparsers.add_parser(
-        "demo",
-        help="estimate an H-infinity norm from experiments and check it against SLICOT",
-        description="Estimate the H-infinity norm of a lightly damped 2x2 two-mass system from "
-        "experiments only (Procedure 2 of Oomen et al.) and check it against SLICOT and the "
-        "finite-time norm; exits 1 if the check fails.",
-    )
-
-
-def run_demo(args) -> int:
-    from ._demo import main as demo
-
-    return demo()
-
-
-# ----------------------------------------------------------------------------- bench
-
-_NO_CHECKOUT = (
-    "the benchmark harness lives in bench/ of a source checkout; run from a checkout of jaxhinf"
-)
-
-
-def find_checkout(package_dir=None, cwd=None) -> Path:
-    """The source checkout whose ``bench/`` harness ``jaxhinf bench`` runs.
-
-    Parameters
-    ----------
-    package_dir : path, optional
-        The ``jaxhinf`` package directory (this package's by default); its parent is the
-        checkout of an editable install.
-    cwd : path, optional
-        The current directory (the default), tried second.
-
-    Returns
-    -------
-    Path
-        The first of ``package_dir/..`` and ``cwd`` that holds ``bench/__main__.py``.
-
-    Raises
-    ------
-    UsageError
-        When neither does (an installed wheel carries no harness).
-    """
-    package_dir = Path(package_dir) if package_dir is not None else Path(__file__).parent
-    for root in (package_dir.resolve().parent, Path(cwd or os.getcwd()).resolve()):
-        if (root / "bench" / "__main__.py").is_file():
-            return root
-    raise UsageError(_NO_CHECKOUT)
-
-
-def bench_names(root) -> list[str]:
-    """The benchmarks of the harness in ``root/bench`` (its public modules, as it lists them)."""
-    return sorted(
-        m.name for m in pkgutil.iter_modules([str(Path(root) / "bench")]) if m.name[0] != "_"
-    )
-
-
-def add_bench(subparsers):
-    """``jaxhinf bench``: forward to ``python -m bench`` in the source checkout."""
-    p = subparsers.add_parser(
-        "bench",
-        help="run the benchmark harness of a source checkout (python -m bench)",
-        description="Run benchmarks against the peer libraries with `python -m bench` in the "
-        "source checkout (the parent of the installed jaxhinf package, else the current "
-        "directory). Results go to bench/results/*.json and bench/RESULTS.md (with --quick: "
-        "bench/results/quick/). The exit status is the harness's.",
-    )
-    p.add_argument("names", nargs="*", metavar="NAME", help="benchmarks to run (default: all)")
-    p.add_argument("--quick", action="store_true", help="tiny sizes (a smoke test)")
-    p.add_argument("--list", action="store_true", help="list the benchmarks and exit")
-    return p
-
-
-def run_bench(args) -> int:
-    root = find_checkout()
-    if not args.list:
-        # checked here, before a subprocess starts, so the error names this command
-        available = bench_names(root)
-        unknown = [n for n in args.names if n not in available]
-        if unknown:
-            raise UsageError(
-                f"unknown benchmark(s) {', '.join(unknown)}; available: {', '.join(available)}"
-            )
-    cmd = [sys.executable, "-m", "bench", *args.names]
-    cmd += ["--quick"] * args.quick + ["--list"] * args.list
-    sys.stdout.flush()  # keep our output ahead of the child's
-    return subprocess.run(cmd, cwd=root).returncode
-
+from .._errors import InputError, stage_of
+from ._avis import add_avis, run_avis
+from ._bench import add_bench, run_bench
+from ._demo import add_demo, run_demo
+from ._estimate import add_estimate, run_estimate
+from ._montecarlo import add_montecarlo, run_montecarlo
+from ._parser import Parser
 
 # ----------------------------------------------------------------------------- registry
 
@@ -156,9 +50,9 @@ COMMANDS = [
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``jaxhinf`` parser with every subcommand of :data:`COMMANDS`."""
-    from . import __version__
+    from .. import __version__
 
-    parser = _Parser(
+    parser = Parser(
         prog="jaxhinf",
         description="Data-driven H-infinity norm estimation and control (jaxhinf). "
         "Run 'jaxhinf COMMAND --help' for the options of a command.",
@@ -185,7 +79,7 @@ def _message(err: BaseException) -> str:
 def _versions() -> str:
     from importlib.metadata import PackageNotFoundError, version
 
-    from . import __version__
+    from .. import __version__
 
     parts = [f"jaxhinf {__version__}", f"python {sys.version.split()[0]}"]
     for name in ("jax", "numpy", "scipy", "control", "slycot", "cvxpy", "clarabel"):

@@ -22,25 +22,25 @@ import time
 import jax
 import numpy as np
 
-from ._errors import InputError, stage
-from ._freqresp import freqresp
-from ._hinf import hinf_norm
-from ._interconnect import append, series
-from ._power_iteration import power_iteration
-from ._signals import dft, multisine, split_periods
+from .._errors import InputError, stage
+from .._hinf import hinf_norm
+from .._power._functional import power_iteration
+from .._signals import dft, multisine, split_periods
+from .._system._freqresp import freqresp
+from .._system._interconnect import append, series
 
 PAPER_TABLE_I = {"C_exp": (14.3, 16.3), "C_NP": (1.87, float("inf")), "C_RP": (4.8, 5.02)}
 
 
 def _robust():
-    from . import robust
+    from .. import robust
 
     return robust
 
 
 def weights(C, dt):
     """``W, V`` of Sec. II-C for the 2x2 loop: ``W1 = I``, ``W2 = diag(19.9, 11.75) C^exp``."""
-    from .robust._util import gain, inverse
+    from ..robust._util import gain, inverse
 
     W2 = series(C, gain(np.diag([19.9, 11.75]), dt))
     I2 = gain(np.eye(2), dt)
@@ -49,7 +49,7 @@ def weights(C, dt):
 
 def nominal_model(P_o, C, W, V, order=8, fit="control_relevant"):
     """``(P^, description, status)``: the control-relevant fit (25), or AB09AD truncation."""
-    from . import robust
+    from .. import robust
 
     if fit == "control_relevant":
         # a 200-point grid and a short refinement: a few seconds instead of about 2 minutes
@@ -60,7 +60,7 @@ def nominal_model(P_o, C, W, V, order=8, fit="control_relevant"):
         return res.P_hat, (f"control-relevant fit (25), order {res.order}, weighted grid error "
                            f"{res.weighted_error:.4g}"), res.status  # fmt: skip
     if fit == "balanced":
-        from .robust import balanced_truncation
+        from ..robust import balanced_truncation
 
         return balanced_truncation(P_o, order), f"balanced truncation (AB09AD), order {order}", "ok"
     raise InputError(f"fit must be 'control_relevant' or 'balanced', got {fit!r}")
@@ -68,7 +68,7 @@ def nominal_model(P_o, C, W, V, order=8, fit="control_relevant"):
 
 def setup(order=8, fit="control_relevant", params=None):
     """Everything model-based of the study (no data yet); ``params`` as for ``plants.avis``."""
-    from . import plants, robust
+    from .. import plants, robust
 
     with stage("the AVIS model P_o and C_exp"):
         P_o = plants.avis(params, output="zphi")
@@ -91,7 +91,7 @@ def setup(order=8, fit="control_relevant", params=None):
 
 
 def _experiment(s, noise_std, seed):
-    from . import robust
+    from .. import robust
 
     loop = robust.closed_loop_experiment(s["P_o"], s["C"], noise_std=noise_std,
                                          key=jax.random.key(seed))  # fmt: skip
@@ -121,9 +121,9 @@ def run_study(
     lmi : certify the local-model peak with the KYP LMIs (else the level-set bound only).
     fit : the nominal model, ``"control_relevant"`` (25) or ``"balanced"`` (AB09AD).
     """
-    from ._frf import h1
-    from ._hinf_local import hinf_from_local_models
-    from ._local_models import lrm
+    from .._local._fit import lrm
+    from .._local._frf import h1
+    from .._local._global import hinf_from_local_models
 
     t0 = time.perf_counter()
     s = setup(fit=fit)
@@ -137,7 +137,7 @@ def run_study(
         f"{s['J_nominal'] + gamma:.4g}")  # fmt: skip
     # the noise level: SNR relative to the closed-loop output of a white u_Delta
     u0 = jax.random.normal(jax.random.key(seed), (2, N))
-    from ._lifted import simulate
+    from .._simulate import simulate
 
     clean = _experiment(s, 0.0, seed)
     _, y_clean = clean.experiment(simulate(clean.reference_filter, u0))

@@ -7,60 +7,15 @@ at-grid peak of the frequency-response estimate.
 
 from __future__ import annotations
 
-import argparse
 import json
 import time
 from pathlib import Path
 
 import numpy as np
 
+from .._errors import InputError
+from ._argtypes import int_list, line_range, positive_float, positive_int
 from ._data_io import FORMATS, DataError, load_io_data
-from ._errors import InputError
-
-
-def _int_list(text: str) -> tuple[int, ...]:
-    try:
-        values = tuple(int(v) for v in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"expected comma-separated integers such as 2,2,2, got {text!r}"
-        ) from None
-    if any(v < 0 for v in values):
-        raise argparse.ArgumentTypeError(f"orders must be >= 0, got {text!r}")
-    return values
-
-
-def _line_range(text: str) -> tuple[int, int]:
-    parts = text.split(":")
-    try:
-        a, b = (int(v) for v in parts)
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"expected FIRST:LAST (DFT line numbers, both included) such as 5:450, got {text!r}"
-        ) from None
-    if not 1 <= a < b:
-        raise argparse.ArgumentTypeError(f"need 1 <= FIRST < LAST, got {text!r}")
-    return a, b
-
-
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        v = 0
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return v
-
-
-def _positive_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        v = float("nan")
-    if not (np.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
-    return v
 
 
 def add_estimate(subparsers):
@@ -90,14 +45,14 @@ def add_estimate(subparsers):
     )
     g.add_argument(
         "--dt",
-        type=_positive_float,
+        type=positive_float,
         metavar="SECONDS",
         help="sample time (default: variable dt or Ts, or 1/fs, of the file; without any, "
         "frequencies are in rad/sample)",
     )
     g.add_argument(
         "--periods",
-        type=_positive_int,
+        type=positive_int,
         default=1,
         metavar="P",
         help="the records hold P periods of a periodic excitation; the periods are averaged "
@@ -110,14 +65,14 @@ def add_estimate(subparsers):
     )
     g.add_argument(
         "--bins",
-        type=_line_range,
+        type=line_range,
         metavar="FIRST:LAST",
         help="use the DFT lines FIRST..LAST (both included) of a period (default: the lines "
         "the input excites, detected from its spectrum)",
     )
     g.add_argument(
         "--threshold",
-        type=_positive_float,
+        type=positive_float,
         default=60.0,
         metavar="DB",
         help="detection: a line is excited when its input power is within DB decibels of the "
@@ -132,14 +87,14 @@ def add_estimate(subparsers):
     )
     g.add_argument(
         "--window",
-        type=_positive_int,
+        type=positive_int,
         default=8,
         metavar="N_W",
         help="half-width of the local window: 2 N_W + 1 lines per model (default 8)",
     )
     g.add_argument(
         "--orders",
-        type=_int_list,
+        type=int_list,
         metavar="ORDERS",
         help="lrm: numerator,denominator,transient (default 2,2,2); lpm: order[,transient] "
         "(default 2)",

@@ -1,0 +1,21 @@
+"""Frequency-domain estimates from data: FRFs, local models and their norms (Tacx & Oomen).
+
+Nonparametric FRFs (``_frf``); local rational/polynomial models (``_models`` the container,
+``_fit`` the fits (8)-(13)); the finite-frequency L-infinity norm of each (``_linf``, with the
+generalized-KYP LMIs of Theorem 1 in ``_kyp`` run by ``_executor``); per-bin peaks (``_peak``)
+and the global estimate (5) (``_global``).
+"""
+
+from ._fit import lpm as lpm
+from ._fit import lrm as lrm
+from ._frf import FrfEstimate as FrfEstimate
+from ._frf import etfe as etfe
+from ._frf import h1 as h1
+from ._global import LocalHinfResult as LocalHinfResult
+from ._global import hinf_from_local_models as hinf_from_local_models
+from ._linf import LinfResult as LinfResult
+from ._linf import finite_frequency_linf as finite_frequency_linf
+from ._models import Descriptor as Descriptor
+from ._models import LocalModels as LocalModels
+from ._peak import LocalPeakResult as LocalPeakResult
+from ._peak import local_peak as local_peak

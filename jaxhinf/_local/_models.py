@@ -1,0 +1,210 @@
+"""The container of local models (:class:`LocalModels`), their descriptor realization and the local variable.
+
+Tacx & Oomen (7)-(13): the model of bin ``k`` is ``N_k(x) / D_k(x)`` in the local variable ``x``
+of :func:`to_variable` (``"linear"`` or ``"bilinear"``, see :func:`jaxhinf.lrm`).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .. import kernels
+from .._checks import check_positive_int
+from .._result import result
+
+
+def to_variable(omega, center, spacing, variable, xp=jnp):
+    """Local variable ``xi`` of the model centred at ``center`` (see the module docstring).
+
+    ``xp`` is the array module: ``numpy`` for host data (no device round trip), else ``jnp``.
+    """
+    if variable == "linear":
+        return (omega - center) / spacing
+    return xp.tan((omega - center) / 2) / xp.tan(spacing / 2)
+
+
+def from_variable(xi, center, spacing, variable):
+    """Inverse of :func:`to_variable`."""
+    if variable == "linear":
+        return center + xi * spacing
+    return center + 2 * jnp.arctan(xi * jnp.tan(spacing / 2))
+
+
+@result(static=("variable",))
+class Descriptor:
+    """Descriptor realizations ``C (xi E - A)^{-1} B + D`` of local models (Theorem 1's (20)).
+
+    Attributes
+    ----------
+    E, A : (..., K, n, n) complex arrays
+    B : (..., K, n, q) complex array
+    C : (..., K, p, n) complex array
+    D : (..., K, p, q) complex array
+    lower, upper : (K,) arrays
+        Validity range (13) of each model in its variable ``xi``.
+    variable : str
+        ``"linear"`` or ``"bilinear"`` (see :func:`lrm`).
+    """
+
+    E: jax.Array
+    A: jax.Array
+    B: jax.Array
+    C: jax.Array
+    D: jax.Array
+    lower: jax.Array
+    upper: jax.Array
+    variable: str
+
+
+_DATA = (
+    "frf", "num", "den", "trans", "noise_cov", "frf_cov", "full_rank",
+    "frequency", "spacing", "scale", "lower", "upper",
+)  # fmt: skip
+_META = ("method", "variable", "orders", "denominator", "n_window", "dof", "dt", "sk_iterations")
+
+
+@result(static=_META)
+class LocalModels:
+    """Local models of a frequency response, one per bin (returned by :func:`lpm`, :func:`lrm`).
+
+    A pytree: arrays are leaves (batched over leading dimensions like the data), the orders
+    and options are static.
+
+    Attributes
+    ----------
+    frf : (..., K, p, q) complex array
+        The estimate at the bins, ``D_k(0)^{-1} N_k(0) = N_k(0)``.
+    num, den, trans : complex arrays
+        Coefficients of ``N_k``, ``D_k`` (``den[..., 0] = I``) and ``M_k`` in the scaled variable
+        ``x = xi / scale``: ``(..., K, n_num + 1, p, q)``, ``(..., K, n_den + 1, p, p)``,
+        ``(..., K, n_trans + 1, n_experiments, p)`` (``n_trans = -1``: no transient term).
+    noise_cov : (..., K, p, p) complex array
+        Estimate of the output-noise covariance of one DFT line, ``E[V V^H]``, from the residual
+        and its degrees of freedom (exact in expectation for the LPM; see :func:`lrm`).
+    frf_cov : (..., K, p q, p q) complex array
+        Covariance of ``vec(frf)`` (row-major: entry ``(i, j)`` at ``i q + j``).
+    full_rank : (..., K) bool array
+        Whether the local regression had full column rank.
+    frequency : (K,) array
+        The bins' frequencies (rad/sample; line numbers when no frequency was given).
+    spacing, scale : (K,) arrays
+        Line spacing ``delta_k`` used by the local variable, and the window's ``max |xi|``.
+    lower, upper : (K,) arrays
+        Validity range (13) in rad/sample.
+    method, variable, orders, denominator, n_window, dof, dt, sk_iterations
+        How the models were fitted; ``orders = (n_num, n_den, n_trans)``; ``dof`` is the residual
+        degrees of freedom of one output equation (of all of them for a scalar denominator).
+
+    Examples
+    --------
+    >>> import jax, jax.numpy as jnp, numpy as np
+    >>> import jaxhinf as jh
+    >>> sys = jh.StateSpace([[0.9]], [[1.0]], [[0.1]], [[0.0]])
+    >>> ms = jh.multisine(128, np.arange(1, 64), key=jax.random.key(0))
+    >>> y = jh.simulate(sys, ms.u)                   # one period from rest: with a transient
+    >>> w = 2 * np.pi * ms.bins / 128
+    >>> m = jh.lrm(jh.dft(ms.u, ms.bins), jh.dft(y, ms.bins), 3, (1, 1, 1), frequency=w)
+    >>> G = 0.1 / (np.exp(1j * w) - 0.9)
+    >>> bool(np.max(abs(m.frf[:, 0, 0] - G) / abs(G)) < 1e-9)
+    True
+    >>> Gi = m.evaluate(w[:, None] + 0.37 * (w[1] - w[0]))[:, 0, 0, 0]   # between the lines
+    >>> Gt = 0.1 / (np.exp(1j * (w + 0.37 * (w[1] - w[0]))) - 0.9)
+    >>> bool(np.max(abs(Gi - Gt) / abs(Gt)) < 1e-9)
+    True
+    """
+
+    frf: jax.Array
+    num: jax.Array
+    den: jax.Array
+    trans: jax.Array
+    noise_cov: jax.Array
+    frf_cov: jax.Array
+    full_rank: jax.Array
+    frequency: jax.Array
+    spacing: jax.Array
+    scale: jax.Array
+    lower: jax.Array
+    upper: jax.Array
+    method: str
+    variable: str
+    orders: tuple
+    denominator: str
+    n_window: int
+    dof: int
+    dt: float | None
+    sk_iterations: int
+
+    @property
+    def frequency_hz(self):
+        """Bin frequencies in Hz (``None`` without a sample time)."""
+        return None if self.dt is None else self.frequency / (2 * np.pi * self.dt)
+
+    def evaluate(self, omega) -> jax.Array:
+        """Evaluate every local model at its own frequencies.
+
+        Parameters
+        ----------
+        omega : array broadcastable to ``(..., K, M)``
+            Frequencies (rad/sample) at which model ``k`` is evaluated: ``omega[..., k, :]``.
+            A ``(M,)`` array evaluates every model at the same ``M`` frequencies.
+
+        Returns
+        -------
+        (..., K, M, p, q) complex array
+
+        Examples
+        --------
+        See :class:`LocalModels`.
+        """
+        omega = jnp.asarray(omega, self.spacing.dtype)
+        omega = jnp.broadcast_to(omega, (*omega.shape[:-2], self.spacing.shape[0], omega.shape[-1]))
+        xi = to_variable(omega, self.frequency[:, None], self.spacing[:, None], self.variable)
+        return kernels.local_frf(self.num, self.den, xi / self.scale[:, None])
+
+    def validity_grid(self, n: int) -> jax.Array:
+        """``(K, n)`` frequencies equally spaced over each model's validity range (13).
+
+        Parameters
+        ----------
+        n : int
+            Points per model, both ends included.
+
+        Examples
+        --------
+        See :func:`local_peak`.
+        """
+        n = check_positive_int("n", n, 2)
+        t = jnp.linspace(0.0, 1.0, n)
+        return self.lower[:, None] + t * (self.upper - self.lower)[:, None]
+
+    def descriptor(self) -> Descriptor:
+        """Descriptor realizations ``C (xi E - A)^{-1} B + D`` of every local model.
+
+        The size is ``p (d + 1)`` for ``d = max(n_num, n_den)`` (see
+        :func:`jaxhinf.kernels.local_descriptor`); ``E`` is singular. The realization is in the
+        model's variable ``xi`` and comes with the validity range in ``xi``, ready for the
+        generalized KYP lemma (Theorem 1).
+
+        Examples
+        --------
+        >>> import jax, numpy as np
+        >>> import jaxhinf as jh
+        >>> ms = jh.multisine(64, np.arange(1, 32), key=jax.random.key(1))
+        >>> sys = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]])
+        >>> y = jh.simulate(sys, ms.u)
+        >>> m = jh.lrm(jh.dft(ms.u, ms.bins), jh.dft(y, ms.bins), 3, (1, 1, 1),
+        ...            frequency=2 * np.pi * ms.bins / 64)
+        >>> r = m.descriptor()
+        >>> xi = 0.3
+        >>> G = r.C[5] @ np.linalg.solve(xi * r.E[5] - r.A[5], r.B[5]) + r.D[5]
+        >>> w = m.frequency[5] + 2 * np.arctan(xi * np.tan(m.spacing[5] / 2))
+        >>> bool(abs(G[0, 0] - 1 / (np.exp(1j * w) - 0.5)) < 1e-9)
+        True
+        """
+        E, A, B, C, D = kernels.local_descriptor(self.num, self.den)
+        E = E / self.scale[:, None, None]  # x = xi / scale
+        lo = to_variable(self.lower, self.frequency, self.spacing, self.variable)
+        hi = to_variable(self.upper, self.frequency, self.spacing, self.variable)
+        return Descriptor(E, A, B, C, D, lo, hi, self.variable)

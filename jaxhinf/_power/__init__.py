@@ -1,0 +1,11 @@
+"""Power iterations (Oomen et al. 2014, Procedures 1 and 2): the state machine, its result and the two drivers.
+
+``_core`` is the pure state machine (configuration, state, updates (17) and (22), Lanczos);
+``_result`` builds the configuration and the result; ``_functional`` runs it on an experiment
+(:func:`power_iteration`); ``_asktell`` drives it one experiment at a time (:class:`PowerIteration`).
+"""
+
+from ._asktell import PowerIteration as PowerIteration
+from ._functional import power_iteration as power_iteration
+from ._result import STATUS_MESSAGES as STATUS_MESSAGES
+from ._result import PowerIterationResult as PowerIterationResult

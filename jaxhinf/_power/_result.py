@@ -1,0 +1,161 @@
+"""The result of a power iteration, from the state machine's state; the configuration checks.
+
+Shared by the functional driver (:func:`power_iteration`) and the ask/tell driver
+(:class:`PowerIteration`): both build their configuration with :func:`make_config` and report
+with :func:`result_from_state`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._checks import check_choice, check_positive_int
+from .._errors import InputError
+from .._result import result
+from . import _core as core
+
+
+@result(static=("method",))
+class PowerIterationResult:
+    """Result of :func:`power_iteration` (batch dimensions of ``u0`` lead every field).
+
+    Attributes
+    ----------
+    gamma : final estimate of ``||Delta||_i2`` (12), which tends to the H-infinity norm.
+    history : (n_iter,) estimate after every iteration, ``nan`` after the stop. For SISO
+        ``"paper"`` it is estimator (17) with its sign, as published.
+    u : (q, N) worst-case input found, scaled to the input constraint (23).
+    y : (p, N) the output ``Delta u`` measured for it.
+    input_direction : (q,) share of the energy of ``u`` in every input channel.
+    output_direction : (p,) share of the energy of ``y`` in every output channel.
+    frequency : dominant frequency of ``u`` (rad/sample), the peak of its periodogram.
+    frequency_hz : the same in Hz when the experiment's sample time is known, else ``nan``.
+    n_iterations : iterations done (operator products).
+    n_experiments : experiments spent (1 per SISO iteration, ``1 + p q`` per MIMO one).
+    n_samples : samples spent (experiments times ``N``).
+    status : termination code, see ``STATUS_MESSAGES``.
+    oscillating : SISO ``"paper"`` only: estimator (17) is below the norm ratio of the same
+        experiment, the sign of the iteration of ``T_N Delta`` alternates between eigenvalues
+        ``+sigma`` and ``-sigma`` and (17) does not converge to the norm.
+    residual : ``lanczos`` only: norm of ``M u - theta u`` for the top Ritz pair.
+    method : ``"paper"`` or ``"lanczos"``.
+    """
+
+    gamma: jax.Array
+    history: jax.Array
+    u: jax.Array
+    y: jax.Array
+    input_direction: jax.Array
+    output_direction: jax.Array
+    frequency: jax.Array
+    frequency_hz: jax.Array
+    n_iterations: jax.Array
+    n_experiments: jax.Array
+    n_samples: jax.Array
+    status: jax.Array
+    oscillating: jax.Array
+    residual: jax.Array
+    method: str
+
+
+STATUS_MESSAGES = core.STATUS_MESSAGES
+
+
+def _dominant_frequency(u: jax.Array) -> jax.Array:
+    spectrum = jnp.sum(jnp.abs(jnp.fft.rfft(u, axis=-1)) ** 2, axis=-2)
+    return 2 * jnp.pi * jnp.argmax(spectrum, axis=-1) / u.shape[-1]
+
+
+def result_from_state(
+    state: core.State, cfg: core.Config, dt: float | None
+) -> PowerIterationResult:
+    """Assemble the user-facing result (pure; works on batched states)."""
+    mu = jax.vmap(lambda u, lv: core.scaling(u, lv, cfg))(
+        state.u_best.reshape((-1,) + state.u_best.shape[-2:]), state.level.reshape(-1)
+    ).reshape(state.level.shape)
+    u = mu[..., None, None] * state.u_best
+    y = mu[..., None, None] * state.y_best
+    eu = jnp.sum(u**2, axis=-1)
+    ey = jnp.sum(y**2, axis=-1)
+    w = _dominant_frequency(u)
+    return PowerIterationResult(
+        gamma=state.gamma,
+        history=state.history,
+        u=u,
+        y=y,
+        input_direction=eu / jnp.sum(eu, axis=-1, keepdims=True),
+        output_direction=ey
+        / jnp.maximum(jnp.sum(ey, axis=-1, keepdims=True), jnp.finfo(ey.dtype).tiny),
+        frequency=w,
+        frequency_hz=w / (2 * jnp.pi * dt) if dt else jnp.full_like(w, jnp.nan),
+        n_iterations=state.iteration,
+        n_experiments=state.n_experiments,
+        n_samples=state.n_experiments * cfg.N,
+        status=state.status,
+        oscillating=state.oscillating,
+        residual=state.residual,
+        method=cfg.method,
+    )
+
+
+def make_config(
+    n_inputs,
+    n_outputs,
+    N,
+    method,
+    n_iter,
+    krylov_dim,
+    constraint,
+    rtol,
+    max_experiments,
+    max_samples,
+) -> core.Config:
+    """Check the options and build the static configuration (shared with the ask/tell driver)."""
+    check_choice("method", method, core.METHODS)
+    check_choice("constraint", constraint, core.CONSTRAINTS)
+    n_iter = check_positive_int("n_iter", n_iter)
+    krylov_dim = check_positive_int("krylov_dim", krylov_dim, minimum=2)
+    if not (isinstance(rtol, int | float) and rtol >= 0):
+        raise InputError(f"rtol must be a float >= 0, got {rtol!r}")
+    max_experiments = (
+        2**31 - 1
+        if max_experiments is None
+        else check_positive_int("max_experiments", max_experiments)
+    )
+    max_samples = (
+        float("inf")
+        if max_samples is None
+        else float(check_positive_int("max_samples", max_samples))
+    )
+    return core.Config(
+        n_inputs=n_inputs,
+        n_outputs=n_outputs,
+        N=N,
+        method=method,
+        n_iter=n_iter,
+        krylov_dim=krylov_dim,
+        constraint=constraint,
+        rtol=float(rtol),
+        max_experiments=max_experiments,
+        max_samples=max_samples,
+    )
+
+
+def check_resolution(N: int, resolution, dt) -> None:
+    """Error if records of ``N`` samples cannot resolve ``resolution`` (Hz if ``dt`` known)."""
+    if resolution is None:
+        return
+    bin_width = 1.0 / (N * dt) if dt else 2 * np.pi / N
+    unit = "Hz" if dt else "rad/sample"
+    if not resolution > 0:
+        raise InputError(f"resolution must be > 0, got {resolution!r}")
+    if bin_width > resolution:
+        need = math.ceil((1.0 / (resolution * dt)) if dt else 2 * np.pi / resolution)
+        raise InputError(
+            f"N = {N} samples give a frequency resolution of {bin_width:.4g} {unit}, coarser than "
+            f"the requested resolution {resolution:.4g} {unit}; use N >= {need}"
+        )

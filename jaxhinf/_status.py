@@ -1,0 +1,106 @@
+"""The one status enumeration of every estimator, with its messages.
+
+A status is a :class:`Status` member; it is a ``str`` (``Status.CONVERGED == "converged"``), so
+results print and compare as plain words. Inside compiled loops (the power iterations) a status
+travels as its integer :attr:`Status.code`; :meth:`Status.from_code` turns it back.
+"""
+
+from __future__ import annotations
+
+import enum
+
+import numpy as np
+
+
+class Status(enum.StrEnum):
+    """Why an estimator stopped, or what a per-bin result is.
+
+    The power iterations: ``RUNNING``, ``CONVERGED``, ``MAX_ITER``, ``MAX_EXPERIMENTS``,
+    ``MAX_SAMPLES``, ``NONFINITE`` (codes 0-5, stored in saved campaigns and Monte Carlo results,
+    so their order is fixed). The finite-frequency norms and the global estimate (5):
+    ``SAMPLED``, ``POLE``, ``CERTIFIED``, ``CERTIFIED_WIDE``, ``INFEASIBLE``, ``FAILED``,
+    ``PRUNED``, ``RANK_DEFICIENT``. IDDA: ``UNSTABLE``, ``NO_DECREASE``, ``FILTER`` (and
+    ``CONVERGED``, ``MAX_ITER``). Fits: ``OK``. :data:`MESSAGES` (and :attr:`message`) says what
+    each means.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from jaxhinf import Status
+    >>> Status.MAX_ITER == "max_iter", Status.from_code(2) is Status.MAX_ITER, Status.MAX_ITER.code
+    (True, True, 2)
+    >>> Status.names(np.array([1, 5]))
+    array(['converged', 'nonfinite'], dtype='<U15')
+    """
+
+    RUNNING = "running"
+    CONVERGED = "converged"
+    MAX_ITER = "max_iter"
+    MAX_EXPERIMENTS = "max_experiments"
+    MAX_SAMPLES = "max_samples"
+    NONFINITE = "nonfinite"
+    SAMPLED = "sampled"
+    POLE = "pole"
+    CERTIFIED = "certified"
+    CERTIFIED_WIDE = "certified-wide"
+    INFEASIBLE = "infeasible"
+    FAILED = "failed"
+    PRUNED = "pruned"
+    RANK_DEFICIENT = "rank-deficient"
+    UNSTABLE = "unstable"
+    NO_DECREASE = "no_decrease"
+    FILTER = "filter"
+    OK = "ok"
+
+    @property
+    def code(self) -> int:
+        """The integer that stands for this status inside compiled code."""
+        return _ORDER.index(self)
+
+    @classmethod
+    def from_code(cls, code) -> Status:
+        """The status of an integer code (a Python or NumPy integer)."""
+        return _ORDER[int(code)]
+
+    @classmethod
+    def names(cls, codes) -> np.ndarray:
+        """An array of integer codes as an array of status words."""
+        table = np.array([str(s) for s in _ORDER])
+        return table[np.asarray(codes, int)]
+
+    @property
+    def message(self) -> str:
+        """What this status means, in one sentence."""
+        return MESSAGES[self]
+
+
+_ORDER = tuple(Status)
+
+MESSAGES = {
+    Status.RUNNING: "running",
+    Status.CONVERGED: "converged: the estimator's stopping test passed (power iterations: the "
+    "relative change of the estimate fell below rtol; IDDA: the gradient estimate fell below "
+    "the tolerance (S5); level sets: the bracket closed to rtol)",
+    Status.MAX_ITER: "stopped after n_iter iterations",
+    Status.MAX_EXPERIMENTS: "stopped at max_experiments",
+    Status.MAX_SAMPLES: "stopped at max_samples",
+    Status.NONFINITE: "an experiment or a model gave NaN or Inf; the estimate is the last finite "
+    "one",
+    Status.SAMPLED: "the peak of a frequency grid with golden-section refinement (no bound)",
+    Status.POLE: "a pole of the model lies on the frequency segment: the norm is infinite",
+    Status.CERTIFIED: "the KYP LMI certifies an upper bound within the requested relative width",
+    Status.CERTIFIED_WIDE: "the KYP LMI certifies an upper bound, but wider than requested (the "
+    "solver's accuracy)",
+    Status.INFEASIBLE: "the KYP LMI is infeasible at every level tried",
+    Status.FAILED: "the SDP solvers failed on every realization (the reasons follow the colon)",
+    Status.PRUNED: "this bin's sampled peak is below the best certified lower bound: no LMI needed",
+    Status.RANK_DEFICIENT: "the local model is rank-deficient (its input does not excite the "
+    "window) and is left out of the estimate",
+    Status.UNSTABLE: "an iterate destabilized the loop and halving the step did not help; the "
+    "last stabilizing iterate is returned",
+    Status.NO_DECREASE: "with safeguard='cost', halving the step did not lower the measured "
+    "augmented cost; the last accepted iterate is returned",
+    Status.FILTER: "an iterate left |rho2 / rho1| < 1, where the perturbed-reference filter (5) "
+    "is unstable, and halving the step did not help",
+    Status.OK: "the fit took every step",
+}

@@ -1,0 +1,571 @@
+"""Summaries of Monte Carlo results: every field of a results pytree, as markdown or JSON.
+
+:func:`summarize` reports each field (mean, standard deviation, quantiles, each with a bootstrap
+interval from :mod:`._bootstrap`; bias and RMSE against a truth; counts of integer codes) as a
+:class:`Summary`. Numpy (float64) on the host; it never touches JAX.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import json
+import math
+import warnings
+import zlib
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy import special
+
+from .._errors import InputError, InputTypeError
+from ._bootstrap import (
+    ConfidenceInterval,
+    Statistic,
+    check_confidence,
+    check_level,
+    check_method,
+    check_n_bootstrap,
+    interval,
+    jackknife_acceleration,
+    moment_replicates,
+    quantile_replicates,
+    sorted_quantile,
+)
+
+_MAX_ELEMENTS = 16  # trailing elements up to which a leaf is summarized element by element
+
+
+# --------------------------------------------------------------------------------------------
+# summaries
+
+
+def _jsonable(value):
+    """Plain JSON types; NaN becomes None so that the JSON is strict and round-trips."""
+    if isinstance(value, Mapping):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    if isinstance(value, int | np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        return float(value) if math.isfinite(value) else None
+    return value
+
+
+@dataclass(frozen=True)
+class FieldSummary:
+    """Statistics of one floating field over its finite realizations.
+
+    Attributes
+    ----------
+    name : field name (``"a.b"`` for nested dicts, ``"u[1]"`` for an element).
+    n : number of finite realizations; ``n_nonfinite`` NaN/Inf ones were excluded.
+    mean, mean_ci, mean_ci_bootstrap : the mean, its t-interval (from the standard error) and
+        its bootstrap interval.
+    std, std_ci : the sample standard deviation (``ddof=1``) and its bootstrap interval.
+    sem : the standard error of the mean, ``std / sqrt(n)``.
+    quantiles, quantile_cis : level -> value and level -> bootstrap interval.
+    min, max : extremes of the finite values.
+    truth, bias, bias_ci, relative_bias, rmse : with a truth, ``bias = mean - truth`` (its
+        interval is the t-interval of the mean shifted by the truth),
+        ``relative_bias = bias / |truth|`` (NaN for a zero truth) and
+        ``rmse = sqrt(mean((x - truth)^2))``; otherwise None.
+    """
+
+    name: str
+    n: int
+    n_nonfinite: int
+    mean: float
+    mean_ci: ConfidenceInterval
+    mean_ci_bootstrap: ConfidenceInterval
+    std: float
+    std_ci: ConfidenceInterval
+    sem: float
+    quantiles: dict[float, float]
+    quantile_cis: dict[float, ConfidenceInterval]
+    min: float
+    max: float
+    truth: float | None = None
+    bias: float | None = None
+    bias_ci: ConfidenceInterval | None = None
+    relative_bias: float | None = None
+    rmse: float | None = None
+
+    def to_dict(self) -> dict:
+        """Plain JSON types (NaN as None); quantiles keyed by ``str(level)``."""
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        out["quantiles"] = {
+            str(q): {"value": v, "ci": self.quantile_cis[q]} for q, v in self.quantiles.items()
+        }
+        del out["quantile_cis"]
+        return _jsonable(out)
+
+
+@dataclass(frozen=True)
+class CountSummary:
+    """Counts of the values of an integer (or boolean) field, e.g. status codes.
+
+    ``labels`` names the values (a status code's meaning) where the study says what they are.
+    """
+
+    name: str
+    n: int
+    counts: dict[int, int]
+    labels: dict[int, str] = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return _jsonable({"name": self.name, "n": self.n, "counts": self.counts,
+                          "labels": self.labels})  # fmt: skip
+
+    def to_markdown(self) -> str:
+        parts = [f"{k} ({self.labels[k]}): {v}" if k in self.labels else f"{k}: {v}"
+                 for k, v in self.counts.items()]  # fmt: skip
+        return f"- `{self.name}` (n={self.n}) counts: {', '.join(parts)}"
+
+
+def _fmt(value, digits: int = 4) -> str:
+    if value is None:
+        return ""
+    return f"{value:.{digits}g}"
+
+
+def _digits(*values) -> int:
+    """Significant digits (4 to 15) that tell apart every two of ``values`` that differ."""
+    finite = [float(v) for v in values if v is not None and np.isfinite(v)]
+    for d in range(4, 16):
+        shown = [f"{v:.{d}g}" for v in finite]
+        if all(
+            a != b or x == y for (a, x), (b, y) in itertools.combinations(zip(shown, finite), 2)
+        ):
+            return d
+    return 16
+
+
+def _fmt_ci(value, ci) -> str:
+    d = _digits(value, *ci)
+    return f"{_fmt(value, d)} [{_fmt(ci[0], d)}, {_fmt(ci[1], d)}]"
+
+
+def _fmt_pm(value, half) -> str:
+    """``value ± half`` with the value to the half-width's resolution (two digits of it)."""
+    d = 4
+    if value is not None and half is not None and np.isfinite(value) and half > 0 and value:
+        d = int(np.clip(np.floor(np.log10(abs(value))) - np.floor(np.log10(half)) + 2, 4, 15))
+    return f"{_fmt(value, d)} ± {_fmt(half, 2 if half and np.isfinite(half) else 4)}"
+
+
+@dataclass(frozen=True)
+class Summary:
+    """What :func:`summarize` returns; ``str()`` gives the markdown report.
+
+    Attributes
+    ----------
+    fields : dict of name -> :class:`FieldSummary` (floating fields).
+    counts : dict of name -> :class:`CountSummary` (integer and boolean fields).
+    notes : leaves that were skipped, and why.
+    confidence, n_bootstrap, method, quantile_levels : the settings used.
+    """
+
+    fields: dict[str, FieldSummary]
+    counts: dict[str, CountSummary] = field(default_factory=dict)
+    notes: tuple[str, ...] = ()
+    confidence: float = 0.95
+    n_bootstrap: int = 1000
+    method: str = "percentile"
+    quantile_levels: tuple[float, ...] = (0.05, 0.5, 0.95)
+
+    def to_dict(self) -> dict:
+        """Plain JSON-serializable types (NaN as None)."""
+        return {
+            "confidence": self.confidence,
+            "n_bootstrap": self.n_bootstrap,
+            "method": self.method,
+            "quantile_levels": list(self.quantile_levels),
+            "fields": {k: v.to_dict() for k, v in self.fields.items()},
+            "counts": {k: v.to_dict() for k, v in self.counts.items()},
+            "notes": list(self.notes),
+        }
+
+    def to_json(self, path=None, indent: int | None = 2) -> str:
+        """The summary as strict JSON (NaN written as null); also written to ``path`` if given."""
+        text = json.dumps(self.to_dict(), indent=indent, allow_nan=False)
+        if path is not None:
+            Path(path).write_text(text + "\n")
+        return text
+
+    def to_markdown(self) -> str:
+        """One table of the floating fields, then a line per integer field and per note."""
+        level = f"{self.confidence:.0%}"
+        with_truth = any(f.truth is not None for f in self.fields.values())
+        head = ["field", "n", "non-finite", f"mean ± {level} CI", "std [CI]"]
+        if with_truth:
+            head += ["bias [CI]", "RMSE"]
+        head += [f"q{q:g} [CI]" for q in self.quantile_levels]
+        lines = [
+            f"Monte Carlo summary: {level} intervals (t for the mean; {self.method} bootstrap, "
+            f"{self.n_bootstrap} resamples, otherwise)",
+            "",
+        ]
+        if self.fields:
+            lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        for f in self.fields.values():
+            half = (f.mean_ci[1] - f.mean_ci[0]) / 2
+            row = [f"`{f.name}`", str(f.n), str(f.n_nonfinite), _fmt_pm(f.mean, half)]
+            row.append(_fmt_ci(f.std, f.std_ci))
+            if with_truth:
+                has = f.truth is not None
+                row += [_fmt_ci(f.bias, f.bias_ci) if has else "", _fmt(f.rmse)]
+            row += [_fmt_ci(f.quantiles[q], f.quantile_cis[q]) for q in self.quantile_levels]
+            lines.append("| " + " | ".join(row) + " |")
+        if self.counts:
+            lines.append("")
+        lines += [c.to_markdown() for c in self.counts.values()]
+        if self.notes:
+            lines.append("")
+        lines += [f"- note: {note}" for note in self.notes]
+        return "\n".join(lines)
+
+    def __str__(self) -> str:
+        return self.to_markdown()
+
+
+def _flatten(tree, prefix: str = "") -> Iterable[tuple[str, Any]]:
+    """(name, leaf) pairs: dict keys joined by ``.``, sequence items by index."""
+
+    def join(key) -> str:
+        return f"{prefix}.{key}" if prefix else str(key)
+
+    if isinstance(tree, Mapping):
+        for key, value in tree.items():
+            yield from _flatten(value, join(key))
+    elif isinstance(tree, tuple) and hasattr(tree, "_fields"):  # NamedTuple
+        for key, value in zip(tree._fields, tree):
+            yield from _flatten(value, join(key))
+    elif dataclasses.is_dataclass(tree) and not isinstance(tree, type):
+        for f in dataclasses.fields(tree):
+            yield from _flatten(getattr(tree, f.name), join(f.name))
+    elif isinstance(tree, list | tuple):
+        for i, value in enumerate(tree):
+            yield from _flatten(value, join(i))
+    else:
+        yield (prefix or "value"), tree
+
+
+def _flatten_mapping(tree, prefix: str = "") -> Iterable[tuple[str, Any]]:
+    """Like :func:`_flatten` but only dicts nest (a list is one array-valued truth)."""
+    for key, value in tree.items():
+        name = f"{prefix}.{key}" if prefix else str(key)
+        if isinstance(value, Mapping):
+            yield from _flatten_mapping(value, name)
+        else:
+            yield name, value
+
+
+def _element_name(name: str, index: tuple[int, ...]) -> str:
+    return f"{name}[{','.join(map(str, index))}]"
+
+
+def _field_rng(seed, name: str):
+    # one stream per field name: adding or removing a field leaves the others' intervals alone
+    if seed is None:
+        return np.random.default_rng()
+    return np.random.default_rng([int(seed), zlib.crc32(name.encode())])
+
+
+def _nan_ci() -> ConfidenceInterval:
+    return ConfidenceInterval(math.nan, math.nan)
+
+
+def _summarize_field(name, values, truth, levels, confidence, n_bootstrap, method, rng):
+    finite = np.isfinite(values)
+    x = values[finite].astype(np.float64)
+    n = x.size
+    n_nonfinite = values.size - n
+    nan = math.nan
+    out = dict(name=name, n=n, n_nonfinite=n_nonfinite)
+    if n < 2:
+        warnings.warn(
+            f"field {name!r}: {n} finite value(s) among {values.size} realizations; its "
+            "std and intervals need at least 2 and are NaN",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+        only = float(x[0]) if n == 1 else nan
+        out.update(
+            mean=only,
+            mean_ci=_nan_ci(),
+            mean_ci_bootstrap=_nan_ci(),
+            std=nan,
+            std_ci=_nan_ci(),
+            sem=nan,
+            quantiles={q: only for q in levels},
+            quantile_cis={q: _nan_ci() for q in levels},
+            min=only,
+            max=only,
+        )
+        if truth is not None:
+            out.update(truth=truth, bias=only - truth, bias_ci=_nan_ci(), rmse=abs(only - truth))
+            out["relative_bias"] = (only - truth) / abs(truth) if truth != 0 else nan
+        return FieldSummary(**out)
+
+    xs = np.sort(x)
+    mean = float(x.mean())
+    std = float(x.std(ddof=1))
+    sem = std / math.sqrt(n)
+    t = float(special.stdtrit(n - 1, 0.5 + confidence / 2))
+    mean_ci = ConfidenceInterval(mean - t * sem, mean + t * sem)
+    rep_mean, rep_var = moment_replicates(x, n_bootstrap, rng)
+
+    def ci(reps, estimate, stat):
+        return interval(
+            reps, estimate, confidence, method, lambda: jackknife_acceleration(x, xs, stat, rng)
+        )
+
+    quantiles, quantile_cis = {}, {}
+    for q in levels:
+        quantiles[q] = sorted_quantile(xs, q)
+        reps = quantile_replicates(xs, q, n_bootstrap, rng)
+        quantile_cis[q] = ci(reps, quantiles[q], Statistic("quantile", q))
+    out.update(
+        mean=mean,
+        mean_ci=mean_ci,
+        mean_ci_bootstrap=ci(rep_mean, mean, Statistic("mean")),
+        std=std,
+        std_ci=ci(np.sqrt(rep_var), std, Statistic("std")),
+        sem=sem,
+        quantiles=quantiles,
+        quantile_cis=quantile_cis,
+        min=float(xs[0]),
+        max=float(xs[-1]),
+    )
+    if truth is not None:
+        bias = mean - truth
+        out.update(
+            truth=truth,
+            bias=bias,
+            bias_ci=ConfidenceInterval(mean_ci[0] - truth, mean_ci[1] - truth),
+            relative_bias=bias / abs(truth) if truth != 0 else nan,
+            rmse=float(np.sqrt(np.mean((x - truth) ** 2))),
+        )
+    return FieldSummary(**out)
+
+
+def _select(leaves: dict, fields) -> dict:
+    if fields is None:
+        return leaves
+    wanted = [fields] if isinstance(fields, str) else list(fields)
+    chosen = {}
+    for f in wanted:
+        if not isinstance(f, str):
+            raise InputTypeError(f"fields must be field names (str), got {f!r}")
+        hit = {k: v for k, v in leaves.items() if k == f or k.startswith(f + ".")}
+        if not hit:
+            raise InputError(
+                f"fields names {f!r}, which is not in results; fields are {list(leaves)}"
+            )
+        chosen.update(hit)
+    return chosen
+
+
+def _truth_per_element(truth, floats: dict, integers: set, all_names: set) -> dict:
+    """Map element name -> truth value from a scalar or a (nested) dict of truths."""
+    if truth is None:
+        return {}
+    if not isinstance(truth, Mapping):
+        if len(floats) != 1:
+            raise InputError(
+                f"truth is a single value but results have {len(floats)} floating fields "
+                f"{list(floats)}; pass a dict field -> value"
+            )
+        truth = {next(iter(floats)): truth}
+    elements = {}
+    for key, value in _flatten_mapping(truth):
+        try:
+            value = np.asarray(value, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise InputTypeError(f"truth[{key!r}] must be a real number, got {value!r}") from None
+        if not np.all(np.isfinite(value)):
+            raise InputError(f"truth[{key!r}] must be finite, got {value}")
+        if key in floats:
+            trailing = floats[key]
+            try:
+                value = np.broadcast_to(value, trailing)
+            except ValueError:
+                raise InputError(
+                    f"truth[{key!r}] has shape {value.shape}, which does not broadcast to the "
+                    f"field's trailing shape {trailing}"
+                ) from None
+            for index in np.ndindex(trailing):
+                elem = _element_name(key, index) if trailing else key
+                elements[elem] = float(value[index])
+        elif key in integers:
+            raise InputError(f"truth names {key!r}, an integer field (it gets counts, no bias)")
+        elif key in all_names:
+            continue  # a field left out by `fields`, or skipped (too large): nothing to compare
+        else:
+            if value.ndim:
+                raise InputError(f"truth[{key!r}] for an element must be a scalar, got {value}")
+            elements[key] = float(value)  # checked against the element names by the caller
+    return elements
+
+
+def summarize(
+    results,
+    truth=None,
+    quantiles=(0.05, 0.5, 0.95),
+    confidence: float = 0.95,
+    n_bootstrap: int = 1000,
+    seed: int | None = 0,
+    fields=None,
+    method: str = "percentile",
+    labels=None,
+) -> Summary:
+    """Statistics of every field of a Monte Carlo results pytree.
+
+    Parameters
+    ----------
+    results : pytree (dict, nested dict, list, tuple, dataclass) of arrays, or a MonteCarloResult
+        Every leaf has the realizations on its leading axis. Floating leaves of shape ``(n,)``
+        become one field; leaves ``(n, *trailing)`` with at most 16 trailing elements become one
+        field per element (``"u[0,1]"``); larger ones are skipped with a note. Integer and
+        boolean leaves get counts per value. Nested dict keys are joined as ``"a.b"``.
+    truth : float or dict, optional
+        A value for the single floating field, or a dict (may be nested) of field -> value
+        (a scalar, or an array broadcasting to the field's trailing shape; element names such as
+        ``"u[1]"`` work too). Names of fields left out by ``fields`` or skipped are ignored;
+        names not in ``results`` are an error.
+    quantiles : sequence of float in [0, 1], default (0.05, 0.5, 0.95)
+    confidence : float in (0, 1), default 0.95
+    n_bootstrap : int, default 1000
+    seed : int or None, default 0
+        Each field's resampling is seeded from ``(seed, field name)``, so results are
+        deterministic and a field's intervals do not change when other fields come or go.
+    fields : str or sequence of str, optional
+        Only these fields (a name also selects the leaves nested below it).
+    method : {"percentile", "bca"}, default "percentile"
+        Bootstrap interval for the mean, std and quantiles (see :func:`bootstrap_ci`).
+    labels : dict, optional
+        Names of integer values per field, ``{"status": {2: "max_iter", ...}}``, shown beside
+        the counts (the studies of :mod:`jaxhinf.montecarlo` give theirs to
+        :meth:`MonteCarloResult.summary`).
+
+    Returns
+    -------
+    Summary
+
+    Notes
+    -----
+    NaN and Inf realizations are excluded from every statistic and counted in ``n_nonfinite``.
+    A field with fewer than 2 finite values warns (``RuntimeWarning``); its std, standard error
+    and intervals are NaN, its mean, extremes and quantiles are its one value (NaN if none).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(0)
+    >>> gamma = 2.0 + 0.1 * rng.standard_normal(1000)
+    >>> gamma[:3] = np.nan  # failed realizations
+    >>> results = {"gamma": gamma, "status": np.r_[np.ones(3, int), np.zeros(997, int)]}
+    >>> s = summarize(results, truth={"gamma": 2.0}, n_bootstrap=200)
+    >>> g = s.fields["gamma"]
+    >>> g.n, g.n_nonfinite, round(g.mean, 2), round(g.std, 2), round(g.rmse, 2)
+    (997, 3, 2.0, 0.1, 0.1)
+    >>> s.counts["status"].counts
+    {0: 997, 1: 3}
+    >>> print(s.to_markdown().splitlines()[2])
+    | field | n | non-finite | mean ± 95% CI | std [CI] | bias [CI] | RMSE | q0.05 [CI] | q0.5 [CI] | q0.95 [CI] |
+    """
+    confidence = check_confidence(confidence)
+    n_bootstrap = check_n_bootstrap(n_bootstrap)
+    method = check_method(method)
+    if isinstance(quantiles, int | float | np.integer | np.floating):
+        quantiles = (quantiles,)
+    levels = tuple(check_level("quantiles", q) for q in quantiles)
+    if seed is not None and (
+        isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0
+    ):
+        raise InputTypeError(f"seed must be a non-negative integer or None, got {seed!r}")
+
+    leaves = {}
+    for name, leaf in _flatten(results):
+        if name in leaves:
+            raise InputError(f"results has two leaves named {name!r}")
+        leaves[name] = leaf
+    all_names = set(leaves)
+    leaves = _select(leaves, fields)
+
+    notes: list[str] = []
+    floats: dict[str, tuple[int, ...]] = {}  # name -> trailing shape
+    integers: set[str] = set()
+    arrays = {}
+    for name, leaf in leaves.items():
+        arr = np.asarray(leaf)
+        trailing = arr.shape[1:]
+        if arr.ndim == 0:
+            notes.append(f"skipped `{name}`: a scalar, no realization axis")
+        elif arr.dtype.kind not in "biuf":
+            notes.append(f"skipped `{name}`: dtype {arr.dtype} is not real numbers")
+        elif math.prod(trailing) > _MAX_ELEMENTS:
+            notes.append(
+                f"skipped `{name}`: trailing shape {trailing} has {math.prod(trailing)} elements "
+                f"per realization (> {_MAX_ELEMENTS})"
+            )
+        else:
+            arrays[name] = arr
+            if arr.dtype.kind == "f":
+                floats[name] = trailing
+            else:
+                integers.add(name)
+
+    truths = _truth_per_element(truth, floats, integers, all_names)
+    element_names = {
+        (_element_name(name, i) if floats[name] else name)
+        for name in floats
+        for i in np.ndindex(floats[name])
+    }
+    unknown = sorted(set(truths) - element_names)
+    if unknown:
+        raise InputError(
+            f"truth names {unknown}, not fields of results; floating fields are "
+            f"{sorted(element_names)}"
+        )
+
+    summaries: dict[str, FieldSummary] = {}
+    counts: dict[str, CountSummary] = {}
+    for name, arr in arrays.items():
+        for index in np.ndindex(arr.shape[1:]):
+            elem = _element_name(name, index) if arr.ndim > 1 else name
+            column = arr[(slice(None), *index)]
+            if name in integers:
+                values, freq = np.unique(column, return_counts=True)
+                names = (labels or {}).get(elem) or (labels or {}).get(name) or {}
+                counts[elem] = CountSummary(
+                    elem, int(column.size), {int(v): int(c) for v, c in zip(values, freq)},
+                    {int(k): str(v) for k, v in names.items()},
+                )  # fmt: skip
+            else:
+                summaries[elem] = _summarize_field(
+                    elem,
+                    column,
+                    truths.get(elem),
+                    levels,
+                    confidence,
+                    n_bootstrap,
+                    method,
+                    _field_rng(seed, elem),
+                )
+    return Summary(
+        fields=summaries,
+        counts=counts,
+        notes=tuple(notes),
+        confidence=confidence,
+        n_bootstrap=n_bootstrap,
+        method=method,
+        quantile_levels=levels,
+    )

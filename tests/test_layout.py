@@ -1,0 +1,169 @@
+"""The package's layout rules (DESIGN.md): kernels stand alone, no private name crosses a module
+boundary, no import cycle (lazy imports inside functions included)."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _modules() -> dict[str, Path]:
+    """Dotted name -> file, for jaxhinf/ and kernels/ (installed as jaxhinf.kernels)."""
+    out = {}
+    for base, prefix in ((ROOT / "jaxhinf", "jaxhinf"), (ROOT / "kernels", "jaxhinf.kernels")):
+        for f in base.rglob("*.py"):
+            parts = [prefix, *f.relative_to(base).with_suffix("").parts]
+            if parts[-1] == "__init__":
+                parts.pop()
+            out[".".join(parts)] = f
+    return out
+
+
+MODULES = _modules()
+
+
+def _where(module: str, line: int) -> str:
+    path = MODULES[module]
+    return f"{path.relative_to(ROOT) if path.is_relative_to(ROOT) else path}:{line}"
+
+
+def _package(name: str) -> str:
+    return name if MODULES[name].name == "__init__.py" else name.rsplit(".", 1)[0]
+
+
+def _imports(name: str):
+    """``(lineno, target module, imported name or None)`` for every import in module ``name``."""
+    tree = ast.parse(MODULES[name].read_text())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for a in node.names:
+                yield node.lineno, a.name, None
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                parts = _package(name).split(".")
+                parts = parts[: len(parts) - node.level + 1]
+                base = ".".join(parts + ([node.module] if node.module else []))
+            else:
+                base = node.module
+            for a in node.names:
+                if f"{base}.{a.name}" in MODULES:  # a submodule
+                    yield node.lineno, f"{base}.{a.name}", None
+                else:
+                    yield node.lineno, base, a.name
+
+
+def _defining_module(module: str, name: str, seen=()) -> str:
+    """Follow package re-exports (``from ._x import n as n``) to the module that defines ``name``."""
+    if MODULES.get(module) is None or MODULES[module].name != "__init__.py" or module in seen:
+        return module
+    for _, target, imported in _imports(module):
+        if imported == name and target.startswith("jaxhinf"):
+            return _defining_module(target, name, (*seen, module))
+    return module
+
+
+def test_kernels_import_nothing_from_the_rest_of_jaxhinf():
+    bad = [
+        f"{_where(m, line)} imports {target}"
+        for m in MODULES
+        if m.startswith("jaxhinf.kernels")
+        for line, target, _ in _imports(m)
+        if target.startswith("jaxhinf") and not target.startswith("jaxhinf.kernels")
+    ]
+    assert not bad, bad
+
+
+def test_no_module_imports_another_modules_private_name():
+    bad = []
+    for m in MODULES:
+        for line, target, name in _imports(m):
+            if not target.startswith("jaxhinf") or name is None:
+                continue
+            if name.startswith("_") and not name.startswith("__"):
+                bad.append(f"{_where(m, line)} takes {target}.{name}")
+        tree = ast.parse(MODULES[m].read_text())
+        aliases = {  # local names bound to jaxhinf modules
+            a.asname or a.name
+            for node in ast.walk(tree)
+            if isinstance(node, ast.ImportFrom) and node.level
+            for a in node.names
+        }
+        for node in ast.walk(tree):
+            if (
+                isinstance(node, ast.Attribute)
+                and isinstance(node.value, ast.Name)
+                and node.value.id in aliases
+                and node.attr.startswith("_")
+                and not node.attr.startswith("__")
+            ):
+                bad.append(f"{_where(m, node.lineno)} takes {node.value.id}.{node.attr}")
+    assert not bad, bad
+
+
+def test_no_import_cycles_lazy_imports_included():
+    graph = {m: set() for m in MODULES}
+    for m in MODULES:
+        for _, target, name in _imports(m):
+            if not target.startswith("jaxhinf") or (name or "").startswith("__"):
+                continue  # `from .. import __version__` reads the package, not a module
+            dep = _defining_module(target, name) if name else target
+            if dep in MODULES and dep != m and MODULES[dep].name != "__init__.py":
+                graph[m].add(dep)
+    state, stack, cycles = {}, [], []
+
+    def visit(m):
+        state[m] = "open"
+        stack.append(m)
+        for d in sorted(graph[m]):
+            if state.get(d) == "open":
+                cycles.append(" -> ".join([*stack[stack.index(d) :], d]))
+            elif d not in state:
+                visit(d)
+        stack.pop()
+        state[m] = "done"
+
+    for m in sorted(graph):
+        if m not in state:
+            visit(m)
+    assert not cycles, cycles
+
+
+@pytest.mark.parametrize("rule", ["kernels", "private", "cycles"])
+def test_the_rules_catch_what_they_forbid(rule, tmp_path, monkeypatch):
+    """Each rule fails on a planted violation (a rule that cannot fail checks nothing)."""
+    planted = {
+        "kernels": ("jaxhinf.kernels._planted", "from .. import _hinf\n"),
+        "private": ("jaxhinf._planted", "from ._hinf import _AB13DD_WORKER\n"),
+        "cycles": ("jaxhinf._planted", "def f():\n    from ._planted_b import g\n"),
+    }[rule]
+    files = {planted[0]: planted[1]}
+    if rule == "cycles":
+        files["jaxhinf._planted_b"] = "from ._planted import f\ndef g():\n    pass\n"
+    fake = dict(MODULES)
+    for name, text in files.items():
+        path = tmp_path / (name.rsplit(".", 1)[1] + ".py")
+        path.write_text(text)
+        fake[name] = path
+    monkeypatch.setitem(globals(), "MODULES", fake)
+    test = {
+        "kernels": test_kernels_import_nothing_from_the_rest_of_jaxhinf,
+        "private": test_no_module_imports_another_modules_private_name,
+        "cycles": test_no_import_cycles_lazy_imports_included,
+    }[rule]
+    with pytest.raises(AssertionError):
+        test()
+
+
+def test_every_package_is_installed():
+    """A subpackage missing from pyproject's list works editable and breaks a regular install."""
+    import tomllib
+
+    listed = set(
+        tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"]
+    )
+    found = {m for m, path in MODULES.items() if path.name == "__init__.py"}
+    assert found == listed, (sorted(found - listed), sorted(listed - found))
