@@ -22,6 +22,7 @@ from ._local_fit import local_descriptor as local_descriptor
 from ._local_fit import local_fit as local_fit
 from ._local_fit import local_frf as local_frf
 from ._local_fit import lstsq as lstsq
+from ._local_shared import LocalFit as LocalFit
 from ._markov import free_response_core as free_response_core
 from ._markov import markov as markov
 from ._markov import matrix_powers as matrix_powers
@@ -34,3 +35,37 @@ from ._windows import gather_windows as gather_windows
 from ._windows import shared_window_run as shared_window_run
 from ._windows import window_excitation as window_excitation
 from ._windows import window_starts as window_starts
+
+__all__ = [
+    "STATUS_CONVERGED",
+    "STATUS_MAX_ITER",
+    "STATUS_NONFINITE",
+    "STATUS_POLE",
+    "LocalFit",
+    "broadcast_apply",
+    "c2d_zoh",
+    "default_block_length",
+    "free_response_core",
+    "freqresp",
+    "gather_windows",
+    "golden_section_max",
+    "lifted_matrix",
+    "local_descriptor",
+    "local_fit",
+    "local_frf",
+    "lstsq",
+    "markov",
+    "matrix_powers",
+    "peak_gain",
+    "segment_finish",
+    "segment_levels",
+    "segment_peak",
+    "segment_setup",
+    "shared_window_run",
+    "sigma_max",
+    "simulate",
+    "toeplitz_matvec",
+    "toeplitz_rmatvec",
+    "window_excitation",
+    "window_starts",
+]

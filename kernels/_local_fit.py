@@ -20,7 +20,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._local_shared import fit_shared, kron_last, powers, promote, shared_result
+from ._local_shared import LocalFit, fit_shared, kron_last, powers, promote, shared_result
 from ._qr_split import SPLIT_AVAILABLE, fit_split
 
 
@@ -149,7 +149,7 @@ def local_fit(
     sk_iterations: int = 0,
     solver: str = "qr",
     shared_run: tuple | None = None,
-) -> dict:
+) -> LocalFit:
     """Fit a local model at every bin (Tacx & Oomen (8)-(12); polynomial when ``n_den = 0``).
 
     Parameters
@@ -166,7 +166,7 @@ def local_fit(
 
     Returns
     -------
-    dict with ``num (..., K, n_num+1, p, q)``, ``den (..., K, n_den+1, p, p)``, ``trans
+    LocalFit (a NamedTuple) with ``num (..., K, n_num+1, p, q)``, ``den (..., K, n_den+1, p, p)``, ``trans
     (..., K, n_trans+1, E, p)``, ``noise_cov (..., K, p, p)``, ``frf_cov (..., K, p q, p q)``
     (row-major ``vec``), ``full_rank (..., K)``.
 
@@ -235,14 +235,7 @@ def _local_fit(
         idx = np.arange(q) * (n_num + 1)  # the columns of N_0
         g0 = gram_inv[..., idx[:, None], idx[None, :]]
         num, trans, den = _unpack_row_params(theta, p, q, n_exp, n_num, n_den, n_trans, True)
-        return dict(
-            num=num,
-            den=den,
-            trans=trans,
-            noise_cov=noise_cov,
-            frf_cov=kron_last(noise_cov, g0),
-            full_rank=full_rank,
-        )
+        return LocalFit(num, den, trans, noise_cov, kron_last(noise_cov, g0), full_rank)
 
     eye = jnp.eye(p, dtype=U.dtype)
 
@@ -287,9 +280,7 @@ def _local_fit(
     per_row = n_row if matrix_den else q * (n_num + 1) + n_exp * (n_trans + 1)
     idx = (np.arange(p)[:, None] * per_row + np.arange(q)[None, :] * (n_num + 1)).ravel()
     frf_cov = cov[..., idx[:, None], idx[None, :]]
-    return dict(
-        num=num, den=den, trans=trans, noise_cov=noise_cov, frf_cov=frf_cov, full_rank=full_rank
-    )
+    return LocalFit(num, den, trans, noise_cov, frf_cov, full_rank)
 
 
 @jax.jit

@@ -7,6 +7,8 @@ stacked data, a written-out back substitution for small ``R11``, and the covaria
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -298,16 +300,24 @@ def promote(U, Y, x):
     return U, Y.astype(U.dtype), x.astype(jnp.real(U).dtype)
 
 
+class LocalFit(NamedTuple):
+    """What :func:`local_fit` returns (arrays only: a pytree through ``jit`` and ``vmap``)."""
+
+    num: jax.Array  # (..., K, n_num+1, p, q)
+    den: jax.Array  # (..., K, n_den+1, p, p)
+    trans: jax.Array  # (..., K, n_trans+1, E, p)
+    noise_cov: jax.Array  # (..., K, p, p)
+    frf_cov: jax.Array  # (..., K, p q, p q), row-major vec
+    full_rank: jax.Array  # (..., K)
+
+
 def shared_result(coeffs, g0, gram_resid, full_rank, q, n_num, n_den, n_trans, n_exp, width):
-    """``local_fit``'s dict from ``fit_shared``'s pieces."""
+    """``local_fit``'s result from ``fit_shared``'s pieces."""
     num, trans, den = coeffs
     p = den.shape[-1]
     n_row = q * (n_num + 1) + n_exp * (n_trans + 1) + p * n_den
     noise_cov = gram_resid / (n_exp * width - n_row)
-    return dict(
-        num=num, den=den, trans=trans, noise_cov=noise_cov, frf_cov=kron_last(noise_cov, g0),
-        full_rank=full_rank,
-    )  # fmt: skip
+    return LocalFit(num, den, trans, noise_cov, kron_last(noise_cov, g0), full_rank)
 
 
 def kron_last(a, b):

@@ -167,3 +167,29 @@ def test_every_package_is_installed():
     )
     found = {m for m, path in MODULES.items() if path.name == "__init__.py"}
     assert found == listed, (sorted(found - listed), sorted(listed - found))
+
+
+@pytest.mark.parametrize(
+    "package",
+    [
+        "jaxhinf",
+        "jaxhinf.kernels",
+        "jaxhinf.robust",
+        "jaxhinf.plants",
+        "jaxhinf.tuning",
+        "jaxhinf.montecarlo",
+    ],
+)
+def test_all_lists_exactly_the_public_names(package):
+    """``__all__`` (what the API reference documents) is every public name the package has."""
+    import importlib
+    import inspect
+
+    mod = importlib.import_module(package)
+    public = {
+        n
+        for n in dir(mod)
+        if not n.startswith("_") and (not inspect.ismodule(getattr(mod, n)) or n in mod.__all__)
+    }
+    assert sorted(mod.__all__) == sorted(public)
+    assert len(set(mod.__all__)) == len(mod.__all__)

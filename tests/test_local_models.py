@@ -286,13 +286,15 @@ def test_uniform_grid_shares_the_interior_x_and_matches_a_per_bin_lstsq(rng, ord
         jax.jit(lambda a, b, c: kernels.local_fit(a, b, c, **opts, shared_run=run))(Uw, Yw, x),
     ]
     for fit in fits:
-        for key, val in plain.items():
+        for key, val in plain._asdict().items():
             scale = float(np.max(abs(np.asarray(val, complex))))
-            np.testing.assert_allclose(fit[key], val, rtol=1e-8, atol=1e-10 * max(scale, 1.0))
+            np.testing.assert_allclose(
+                getattr(fit, key), val, rtol=1e-8, atol=1e-10 * max(scale, 1.0)
+            )
     # a batch of data sets shares the run too
     Yb = jnp.stack([Yw, 2 * Yw])
     batched = kernels.local_fit(jnp.stack([Uw, Uw]), Yb, x, **opts, shared_run=run)
-    np.testing.assert_allclose(batched["num"][0], plain["num"], rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(batched.num[0], plain.num, rtol=1e-8, atol=1e-10)
     with pytest.raises(ValueError, match="shared_run"):
         kernels.local_fit(Uw, Yw, x, **opts, shared_run=(10, K + 1))
 

@@ -177,9 +177,9 @@ def _fit(U, Y, n_window, n_num, n_den, n_trans, *, method, frequency, dt, denomi
     # unexcited band): its columns are scaled up to unit norm. Measure the excitation against
     # the best-excited window instead, at the rank test's tolerance.
     excited = kernels.window_excitation(Uw) > 1e3 * np.finfo(float).eps * max(m, q)
-    fit = dict(fit, full_rank=fit["full_rank"] & excited)
-    if solver == "qr" and is_concrete(fit["full_rank"]) and not bool(jnp.all(fit["full_rank"])):
-        bad = np.asarray(at)[~np.asarray(fit["full_rank"]).reshape(-1, len(at)).all(axis=0)]
+    fit = fit._replace(full_rank=fit.full_rank & excited)
+    if solver == "qr" and is_concrete(fit.full_rank) and not bool(jnp.all(fit.full_rank)):
+        bad = np.asarray(at)[~np.asarray(fit.full_rank).reshape(-1, len(at)).all(axis=0)]
         raise InputError(
             f"the local regression is rank deficient at {bad.size} bin(s) (first: line "
             f"{bad[0]}): the {q} input(s) are not excited independently inside the window. "
@@ -188,8 +188,8 @@ def _fit(U, Y, n_window, n_num, n_den, n_trans, *, method, frequency, dt, denomi
             "solver='svd' (minimum-norm solution, reported in full_rank)"
         )
     return LocalModels(
-        frf=fit["num"][..., 0, :, :], num=fit["num"], den=fit["den"], trans=fit["trans"],
-        noise_cov=fit["noise_cov"], frf_cov=fit["frf_cov"], full_rank=fit["full_rank"],
+        frf=fit.num[..., 0, :, :], num=fit.num, den=fit.den, trans=fit.trans,
+        noise_cov=fit.noise_cov, frf_cov=fit.frf_cov, full_rank=fit.full_rank,
         frequency=jnp.asarray(center), spacing=jnp.asarray(spacing), scale=jnp.asarray(scale),
         lower=jnp.asarray(lower), upper=jnp.asarray(upper), method=method, variable=variable,
         orders=(n_num, n_den, n_trans), denominator=denominator if n_den else "none",

@@ -19,3 +19,20 @@ from ._studies import power_iteration_study as power_iteration_study
 from ._summary import CountSummary as CountSummary
 from ._summary import FieldSummary as FieldSummary
 from ._summary import Summary as Summary
+
+__all__ = [
+    "ConfidenceInterval",
+    "CountSummary",
+    "FieldSummary",
+    "MonteCarloResult",
+    "Summary",
+    "bootstrap_ci",
+    "load_config",
+    "lrm_peak_study",
+    "plot_convergence",
+    "plot_histogram",
+    "power_iteration_study",
+    "run",
+    "run_config",
+    "summarize",
+]

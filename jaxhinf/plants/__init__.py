@@ -10,3 +10,16 @@ from ._trms import TRMSParams as TRMSParams
 from ._trms import TRMSVertical as TRMSVertical
 from ._trms import trms_vertical as trms_vertical
 from ._two_mass import two_mass as two_mass
+
+__all__ = [
+    "AVISParams",
+    "TRMSParams",
+    "TRMSVertical",
+    "avis",
+    "avis_controller",
+    "avis_controller_coefficients",
+    "avis_mechanics",
+    "avis_params",
+    "trms_vertical",
+    "two_mass",
+]

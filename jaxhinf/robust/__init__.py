@@ -40,3 +40,37 @@ from ._mu import worst_case_performance as worst_case_performance
 from ._nominal import NominalFit as NominalFit
 from ._nominal import balanced_truncation as balanced_truncation
 from ._nominal import control_relevant_fit as control_relevant_fit
+
+__all__ = [
+    "ClosedLoopExperiment",
+    "CoprimeFactorization",
+    "CriterionResult",
+    "DualYoula",
+    "DualYoulaExperiment",
+    "NominalFit",
+    "RobustPerformance",
+    "RobustSynthesisResult",
+    "SynthesisResult",
+    "WorstCaseResult",
+    "balanced_truncation",
+    "check_hinf_assumptions",
+    "closed_loop_experiment",
+    "control_relevant_fit",
+    "criterion",
+    "dual_youla",
+    "four_block",
+    "four_block_generalized_plant",
+    "hinf_controller",
+    "hinf_synthesis",
+    "internally_stable",
+    "normalized_lcf",
+    "normalized_rcf",
+    "random_delta",
+    "robust_control_relevant_factorization",
+    "robust_synthesis",
+    "uncertain_generalized_plant",
+    "weighted_four_block",
+    "weighted_normalized_factorization",
+    "weighted_normalized_lcf",
+    "worst_case_performance",
+]

@@ -30,3 +30,28 @@ from ._idda import identify_closed_loop as identify_closed_loop
 from ._nn import NNModel as NNModel
 from ._nn import TrainingResult as TrainingResult
 from ._nn import train_narx as train_narx
+
+__all__ = [
+    "STATUS",
+    "ARXModel",
+    "BaselineResult",
+    "ClosedLoopData",
+    "ClosedLoopModels",
+    "CostEstimate",
+    "IDDAResult",
+    "NNModel",
+    "Sensitivities",
+    "TrainingResult",
+    "active_set",
+    "cost_and_gradient",
+    "estimate_sensitivities",
+    "exact_cost",
+    "idda",
+    "identify_closed_loop",
+    "ift",
+    "paper_reference",
+    "perturbed_references",
+    "run_closed_loop",
+    "spsa",
+    "train_narx",
+]

@@ -463,23 +463,10 @@ def idda(
     >>> res.history_rho.shape[1], res.status in tuning.STATUS
     (2, True)
     """
-    check_choice("cost", cost, {"J1", "J2", "custom"})
-    check_choice("method", method, {"sd", "bfgs"})
-    check_choice("active_set", active_set, {"block", "sample"})
-    check_choice("u_sensitivity", u_sensitivity, {"model", "controller"})
-    if sensitivity_step is not None and not (
-        np.isfinite(sensitivity_step) and sensitivity_step > 0
-    ):
-        raise InputError(
-            f"sensitivity_step must be None or a positive finite float, got {sensitivity_step!r}"
-        )
-    check_choice("second_order", second_order, {"model", "paper", "none"})
-    check_choice("gradient", gradient, {"nn", "exact"})
-    check_choice("nn_mode", nn_mode, {"parallel", "series"})
-    check_choice("model", model, {"nn", "arx"})
-    check_choice("safeguard", safeguard, {"none", "cost"})
-    if not (np.isfinite(safeguard_tol) and safeguard_tol >= 0):
-        raise InputError(f"safeguard_tol must be a finite float >= 0, got {safeguard_tol!r}")
+    _check_choices(cost=cost, method=method, active_set=active_set, u_sensitivity=u_sensitivity,
+                   second_order=second_order, gradient=gradient, nn_mode=nn_mode, model=model,
+                   safeguard=safeguard, nn_scaling=nn_scaling)  # fmt: skip
+    _check_numbers(sensitivity_step, safeguard_tol, Q, step_size, noise_std, y_limit, mu_rel)
     if nn_structure is None:
         nn_structure = "paper" if model == "nn" else "extended"
     nn_structure = _structure(nn_structure)
@@ -489,34 +476,17 @@ def idda(
     if prefilter is not None:
         butter_lowpass(prefilter)  # validates the cutoff
         prefilter = float(prefilter)
-    check_choice("nn_scaling", nn_scaling, {"none", "standard"})
-    if not (np.isfinite(Q) and Q > 0):
-        raise InputError(f"Q must be a positive finite float, got {Q!r}")
     max_iter = check_positive_int("max_iter", max_iter, minimum=0)
     max_backtracks = check_positive_int("max_backtracks", max_backtracks, minimum=0)
     check_positive_int("n_hidden", n_hidden)
     check_positive_int("n_ilc", n_ilc, minimum=0)
-    for name, v in (("step_size", step_size), ("noise_std", noise_std + 1), ("y_limit", y_limit)):
-        if not (np.isfinite(v) and v > 0):
-            raise InputError(f"{name} must be a positive finite float, got {v!r}")
-    if not (0 < mu_rel < 1):
-        raise InputError(f"mu_rel must be in (0, 1), got {mu_rel!r}")
     rho = check_rho(rho0)
     if not abs(float(rho[1])) < abs(float(rho[0])):
         raise InputError(
             f"rho0 must satisfy |rho2| < |rho1| (the perturbed-reference filter (5) is "
             f"1 / (rho1 + rho2 q^-1)), got rho0={np.asarray(rho).tolist()}"
         )
-    if cost == "J1":
-        gy, gu = (0.0, 0.0), (0.0, 0.0)
-    elif cost == "J2":
-        gy, gu = (float(alpha), 0.0), (0.0, 0.0)
-    else:
-        if gamma_y is None or gamma_u is None:
-            raise InputError('cost="custom" needs gamma_y and gamma_u (diagonals, shape (2,))')
-        gy, gu = (tuple(float(g) for g in np.ravel(x)) for x in (gamma_y, gamma_u))
-        if len(gy) != 2 or len(gu) != 2 or min(gy + gu) < 0:
-            raise ShapeError(f"gamma_y and gamma_u must be two values >= 0, got {gy}, {gu}")
+    gy, gu = _cost_weights(cost, alpha, gamma_y, gamma_u)
     u_bounds, du_bounds = _bounds("u_bounds", u_bounds), _bounds("du_bounds", du_bounds)
     if (gy != (0.0, 0.0) or gu != (0.0, 0.0)) and second_order == "none":
         raise InputError(f'cost={cost!r} needs second-order information; second_order="none"')
@@ -637,17 +607,7 @@ def idda(
             break
         # S4
         if method == "bfgs":
-            if reset:
-                H = np.eye(2)
-            else:
-                # secant pair on the current augmented cost: the previous gradient with the
-                # current penalty parameter p_j (p grows between iterations)
-                g_prev = prev[1] + (p - prev[3]) * prev[4]
-                s, yv = np.asarray(rho) - prev[0], g - g_prev
-                sy = float(s @ yv)
-                if sy > 1e-12 * np.linalg.norm(s) * np.linalg.norm(yv):  # curvature condition
-                    V = np.eye(2) - np.outer(s, yv) / sy
-                    H = V @ H @ V.T + np.outer(s, s) / sy
+            H = np.eye(2) if reset else _bfgs_update(H, prev, np.asarray(rho), g, p)
             direction = H @ g
         else:
             direction = g
@@ -661,6 +621,11 @@ def idda(
             step = 0.5 * step
         rho = jnp.asarray(prev[0] + step)
         j += 1
+    return _result(rows, n_exp, status, data_last, method, cost)
+
+
+def _result(rows: dict, n_exp: int, status, data_last, method: str, cost: str) -> IDDAResult:
+    """The result from the per-iteration rows of :func:`idda`."""
     n = len(rows["rho"])
     if n == 0:  # pragma: no cover - the first experiment either raises or records
         raise RuntimeError("no iterate recorded")
@@ -689,3 +654,64 @@ def idda(
         method=method,
         cost=cost,
     )
+
+
+def _bfgs_update(H, prev, rho, g, p):
+    """The BFGS inverse-Hessian update (S4) from the previous iterate ``prev``.
+
+    The secant pair is taken on the current augmented cost: the previous gradient with the
+    current penalty parameter ``p`` (it grows between iterations). A pair that fails the
+    curvature condition leaves ``H`` unchanged.
+    """
+    g_prev = prev[1] + (p - prev[3]) * prev[4]
+    s, yv = rho - prev[0], g - g_prev
+    sy = float(s @ yv)
+    if sy > 1e-12 * np.linalg.norm(s) * np.linalg.norm(yv):  # curvature condition
+        V = np.eye(2) - np.outer(s, yv) / sy
+        return V @ H @ V.T + np.outer(s, s) / sy
+    return H
+
+
+def _cost_weights(cost: str, alpha, gamma_y, gamma_u) -> tuple[tuple, tuple]:
+    """The diagonal weights ``(gamma_y, gamma_u)`` of the cost (24)-(27)."""
+    if cost == "J1":
+        return (0.0, 0.0), (0.0, 0.0)
+    if cost == "J2":
+        return (float(alpha), 0.0), (0.0, 0.0)
+    if gamma_y is None or gamma_u is None:
+        raise InputError('cost="custom" needs gamma_y and gamma_u (diagonals, shape (2,))')
+    gy, gu = (tuple(float(g) for g in np.ravel(x)) for x in (gamma_y, gamma_u))
+    if len(gy) != 2 or len(gu) != 2 or min(gy + gu) < 0:
+        raise ShapeError(f"gamma_y and gamma_u must be two values >= 0, got {gy}, {gu}")
+    return gy, gu
+
+
+_CHOICES = {
+    "cost": {"J1", "J2", "custom"}, "method": {"sd", "bfgs"}, "active_set": {"block", "sample"},
+    "u_sensitivity": {"model", "controller"}, "second_order": {"model", "paper", "none"},
+    "gradient": {"nn", "exact"}, "nn_mode": {"parallel", "series"}, "model": {"nn", "arx"},
+    "safeguard": {"none", "cost"}, "nn_scaling": {"none", "standard"},
+}  # fmt: skip
+
+
+def _check_choices(**values) -> None:
+    for name, value in values.items():
+        check_choice(name, value, _CHOICES[name])
+
+
+def _check_numbers(sensitivity_step, safeguard_tol, Q, step_size, noise_std, y_limit, mu_rel):
+    if sensitivity_step is not None and not (
+        np.isfinite(sensitivity_step) and sensitivity_step > 0
+    ):
+        raise InputError(
+            f"sensitivity_step must be None or a positive finite float, got {sensitivity_step!r}"
+        )
+    if not (np.isfinite(safeguard_tol) and safeguard_tol >= 0):
+        raise InputError(f"safeguard_tol must be a finite float >= 0, got {safeguard_tol!r}")
+    if not (np.isfinite(Q) and Q > 0):
+        raise InputError(f"Q must be a positive finite float, got {Q!r}")
+    for name, v in (("step_size", step_size), ("noise_std", noise_std + 1), ("y_limit", y_limit)):
+        if not (np.isfinite(v) and v > 0):
+            raise InputError(f"{name} must be a positive finite float, got {v!r}")
+    if not (0 < mu_rel < 1):
+        raise InputError(f"mu_rel must be in (0, 1), got {mu_rel!r}")
