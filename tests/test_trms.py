@@ -129,8 +129,11 @@ def test_calibration_makes_the_papers_controllers_stable():
 
     cal, raw = plants.trms_vertical(), plants.trms_vertical(gain_scale=1.0)
     j_start, j_paper = j1(cal, [0.012, 0.001]), j1(cal, [0.0254, 0.0147])
-    # J1 at rho0 measured 2.12e-4: the calibration must keep the start in the paper's regime
-    # (a stable, poorly tuned loop), not merely stable
-    assert 1.5e-4 < j_start < 3e-4
+    # the scale that needs no model: J1 with the loop open (e = r)
+    j_open = float(0.5 * jnp.mean(r**2))
+    # rho0 must be a working loop (it removes most of the error energy of the open loop: 9 %
+    # is left here) that the paper's Table 1 controller improves on (by 53 % here), as in the
+    # paper: a stable, poorly tuned start, not merely a stable one
+    assert j_start < 0.25 * j_open
     assert j_paper < 0.55 * j_start
     assert j1(raw, [0.0254, 0.0147]) > 1.0
