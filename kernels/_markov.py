@@ -7,6 +7,8 @@ from functools import partial
 import jax
 import jax.numpy as jnp
 
+from . import _dd
+
 
 def matrix_powers(A: jax.Array, n: int) -> jax.Array:
     """``[A^0, A^1, ..., A^{n-1}]`` stacked on a new leading axis, shape ``(n, nx, nx)``."""
@@ -29,19 +31,36 @@ def markov_core(A, B, C, D, N):
     if N == 1 or nx == 0:
         h = jnp.zeros((N,) + D.shape, dtype=jnp.result_type(A, B, C, D))
         return h.at[0].set(D)
-    # h_{bL+t+1} = C A^t (A^{bL} B): one scan over blocks of L samples and one batched product,
-    # instead of a scan over all N samples.
+    # h_{bL+t+1} = (C A^t)(A^{bL} B): one scan over blocks of L samples and one batched product,
+    # instead of a scan over all N samples. The factors and their product are double-double
+    # (see _dd): rounded once, h is as accurate as the state recursion on non-normal systems.
     L = _block_length(N - 1, nx)
     nb = -(-(N - 1) // L)
-    obs = jnp.einsum("pn,tnm->tpm", C, matrix_powers(A, L))  # C A^t, (L, p, n)
-    AL = jnp.linalg.matrix_power(A, L)
-
-    def step(G, _):
-        return AL @ G, G
-
-    _, G = jax.lax.scan(step, B, None, length=nb)  # A^{bL} B, (nb, n, q)
-    tail = jnp.einsum("tpn,bnq->btpq", obs, G).reshape((nb * L,) + D.shape)[: N - 1]
+    obs = _dd.left_powers(C, A, L)  # C A^t, (L, p, n)
+    G = _dd.right_powers(_dd.power(A, L), B, nb)  # A^{bL} B, (nb, n, q)
+    p, q = D.shape
+    # one (L p, n) x (n, nb q) product instead of nb L small ones
+    h = _dd.matmul(
+        tuple(o.reshape(L * p, nx) for o in obs),
+        tuple(jnp.moveaxis(g, 0, 1).reshape(nx, nb * q) for g in G),
+    )
+    h = jnp.transpose(_dd.rounded(h).reshape(L, p, nb, q), (2, 0, 1, 3))  # (nb, L, p, q)
+    tail = h.reshape((nb * L,) + D.shape)[: N - 1]
     return jnp.concatenate([D[None], tail], axis=0)
+
+
+def lifted_operators(A, B, C, D, L: int):
+    """``O_L = [C A^t]``, ``[A^t B]``, ``[h_t]`` for ``t < L`` and ``A^L``, correctly rounded.
+
+    Shapes ``(L, p, n)``, ``(L, n, q)``, ``(L, p, q)`` and ``(n, n)``; computed in double-double
+    (they are reused in every block of the lifted recursion, where ordinary rounding errors
+    would add up coherently).
+    """
+    obs = _dd.left_powers(C, A, L)
+    reach = _dd.right_powers(A, B, L)
+    h_tail = _dd.matmul(tuple(o[: L - 1] for o in obs), _dd.dd(B))  # C A^t B, t < L - 1
+    h = jnp.concatenate([D[None], _dd.rounded(h_tail)], axis=0)[:L]
+    return _dd.rounded(obs), _dd.rounded(reach), h, _dd.rounded(_dd.power(A, L))
 
 
 @partial(jax.jit, static_argnames=("N",))
@@ -49,7 +68,8 @@ def markov(A: jax.Array, B: jax.Array, C: jax.Array, D: jax.Array, N: int) -> ja
     """Markov parameters ``h_0 = D, h_k = C A^{k-1} B`` for ``k < N``, shape ``(..., N, p, q)``.
 
     These are the entries of the lifted matrix of (13) and (18) of Oomen et al. (2014).
-    Batch dimensions of ``A, B, C, D`` lead and broadcast.
+    Batch dimensions of ``A, B, C, D`` lead and broadcast. Correctly rounded (double-double
+    products, see :mod:`._dd`), also for non-normal ``A`` with poles near the unit circle.
     """
     batch = jnp.broadcast_shapes(A.shape[:-2], B.shape[:-2], C.shape[:-2], D.shape[:-2])
     if batch == ():
@@ -66,8 +86,8 @@ def free_response_core(A: jax.Array, C: jax.Array, x0: jax.Array, N: int) -> jax
     nx = A.shape[-1]
     L = _block_length(N, nx)
     nb = -(-N // L)
-    obs = jnp.einsum("pn,tnm->tpm", C, matrix_powers(A, L))  # (L, p, n)
-    AL = jnp.linalg.matrix_power(A, L)
+    obs = _dd.rounded(_dd.left_powers(C, A, L))  # (L, p, n), correctly rounded
+    AL = _dd.rounded(_dd.power(A, L))
 
     def step(x, _):
         return x @ AL.T, x

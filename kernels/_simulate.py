@@ -9,6 +9,11 @@ Four algorithms with the same contract ``u (..., q, N), x0 (..., n) -> y (..., p
 * ``fft``: the lifted (Toeplitz) product (13)/(18) by FFT from the Markov parameters, plus the
   free response;
 * ``dense``: the lifted matrix times the stacked signal (small ``N``; a reference).
+
+The operators the last three reuse (``O_L``, ``R_L``, ``A^L``, the Markov parameters) are
+computed in double-double and rounded once (:mod:`._dd`), so on non-normal, lightly damped
+systems every method is as accurate as the recursion (``tests/test_simulate.py``: within 1e-10
+of an 80-bit recursion where ordinary rounding gave 1e-8).
 """
 
 from __future__ import annotations
@@ -19,7 +24,7 @@ import jax
 import jax.numpy as jnp
 
 from ._batch import broadcast_apply
-from ._markov import free_response_core, markov_core, matrix_powers
+from ._markov import free_response_core, lifted_operators, markov_core
 from ._toeplitz import toeplitz_matvec
 
 
@@ -52,11 +57,11 @@ def _lifted_core(A, B, C, D, u, x0, L):
     nb = -(-N // L)
     if nb * L != N:
         u = jnp.pad(u, ((0, 0), (0, 0), (0, nb * L - N)))
-    powers = matrix_powers(A, L + 1)  # A^0 .. A^L
-    obs = jnp.einsum("pn,tnm->ptm", C, powers[:L]).reshape(p * L, nx)  # O_L, (p*L, n)
+    # correctly rounded operators (kernels._dd): their errors would add up over the blocks
+    obs_t, reach_t, h, AL = lifted_operators(A, B, C, D, L)
+    obs = jnp.swapaxes(obs_t, 0, 1).reshape(p * L, nx)  # O_L, (p*L, n)
     # R_L stacked per input sample: column (j, s) is A^{L-1-s} B e_j.
-    reach = jnp.einsum("snm,mq->qsn", powers[L - 1 :: -1][:L], B).reshape(q * L, nx)
-    h = markov_core(A, B, C, D, L)  # (L, p, q)
+    reach = jnp.transpose(reach_t[::-1], (2, 0, 1)).reshape(q * L, nx)
     lag = jnp.arange(L)[:, None] - jnp.arange(L)[None, :]
     T = jnp.where((lag >= 0)[..., None, None], h[jnp.clip(lag, 0, None)], 0)  # (t, s, p, q)
     T = jnp.transpose(T, (2, 0, 3, 1)).reshape(p * L, q * L)
@@ -67,7 +72,7 @@ def _lifted_core(A, B, C, D, u, x0, L):
     # traffic, not flops, dominates on CPUs, so reading u once matters more than the GEMM shape.
     G = ub @ jnp.concatenate([T.T, reach], axis=1)
     w = jnp.swapaxes(G[..., p * L :], 0, 1)  # (nb, M, n): R_L u_b for every block
-    AL_T = powers[L].T
+    AL_T = AL.T
 
     def step(x, wb):
         return x @ AL_T + wb, x

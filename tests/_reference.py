@@ -279,3 +279,35 @@ def assert_documented(obj) -> None:
     for name in inspect.signature(target).parameters:
         if name not in ("self", "argv"):
             assert name in doc, f"{obj.__name__}: argument {name!r} is not documented"
+
+
+def non_normal_system(rng: np.random.Generator, n: int = 13, p: int = 2, q: int = 2,
+                      cond: float = 4e3, radius: float = 0.999):  # fmt: skip
+    """A stable system whose eigenvector matrix has condition ~``cond``: modal rotation blocks of
+    radius up to ``radius`` behind a random similarity with singular values ``1 .. cond``
+    (transient growth, the case where reused matrix powers lose digits)."""
+    radii = radius * np.array([1.0, 0.996, 0.991, 0.981, 0.951, 0.901])
+    Am = np.zeros((n, n))
+    for i, r in enumerate(radii[: n // 2]):
+        th = rng.uniform(0.05, 2.5)
+        Am[2 * i : 2 * i + 2, 2 * i : 2 * i + 2] = r * np.array(
+            [[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]]
+        )
+    for i in range(2 * len(radii[: n // 2]), n):
+        Am[i, i] = 0.97
+    U, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    V, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    T = U @ np.diag(np.geomspace(1.0, cond, n)) @ V.T
+    A = T @ Am @ np.linalg.inv(T)
+    return A, rng.standard_normal((n, q)), rng.standard_normal((p, n)), rng.standard_normal((p, q))
+
+
+def simulate_longdouble(A, B, C, D, u, x0=None):
+    """The state recursion in 80-bit extended precision (numpy longdouble): ``(p, N)``."""
+    Al, Bl, Cl, Dl, ul = (np.asarray(M, np.longdouble) for M in (A, B, C, D, u))
+    x = np.zeros(Al.shape[0], np.longdouble) if x0 is None else np.asarray(x0, np.longdouble)
+    y = np.zeros((Cl.shape[0], ul.shape[-1]), np.longdouble)
+    for k in range(ul.shape[-1]):
+        y[:, k] = Cl @ x + Dl @ ul[:, k]
+        x = Al @ x + Bl @ ul[:, k]
+    return y
