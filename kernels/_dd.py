@@ -4,22 +4,22 @@ The lifted recursion applies the same ``C A^t``, ``A^t B`` and ``A^L`` in every 
 Markov parameters of a long record are products of such powers. Rounded the ordinary way, their
 errors are the same in every block and add up coherently: on a non-normal system with poles of
 radius 0.999 the lifted response was 1e-8 off an 80-bit recursion while the plain state
-recursion was 3e-11 off. Computed here in double-double arithmetic (a value is ``hi + lo``,
-about twice the significand) and rounded once, they are correct to the last bit, and the
-float64 products that apply them are as accurate as the recursion.
+recursion was 3e-11 off. Computed here in double-double arithmetic (a value is a pair
+``(hi, lo)`` of arrays, about twice the significand) and rounded once, they are correct to
+about the last bit, and the float64 products that apply them are as accurate as the recursion.
 
-The error-free transformations are Knuth's TwoSum and Dekker's TwoProduct with Veltkamp's
-split (no fused multiply-add needed). A double-double is a pair ``(hi, lo)`` of arrays.
+Products are exact by Ozaki's splitting (slices whose products and sums a GEMM forms without
+rounding) and summed by Knuth's TwoSum; no step depends on how the compiler orders or fuses
+a multiplication and an addition. The powers are scans with one product per step, so the
+compiled program stays small whatever the block length.
 """
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
+import jax
 import jax.numpy as jnp
-
-
-def _splitter(dtype) -> float:
-    # 2^ceil(t/2) + 1 for a t-bit significand: float64 53 -> 2^27 + 1, float32 24 -> 2^12 + 1
-    return float(2 ** ((jnp.finfo(dtype).nmant + 2) // 2) + 1)
 
 
 def two_sum(a, b):
@@ -35,73 +35,86 @@ def _fast_two_sum(a, b):
     return s, b - (s - a)
 
 
-def _split(a):
-    c = _splitter(a.dtype) * a
-    hi = c - (c - a)
-    return hi, a - hi
-
-
-def two_prod(a, b):
-    """``a b = p + e`` exactly (Dekker, with Veltkamp's split)."""
-    p = a * b
-    ah, al = _split(a)
-    bh, bl = _split(b)
-    return p, ((ah * bh - p) + ah * bl + al * bh) + al * bl
-
-
 def dd(x):
     """A float array as a double-double ``(x, 0)``."""
     return x, jnp.zeros_like(x)
 
 
-def add(x, y):
-    """The sum of two double-doubles."""
-    s, e = two_sum(x[0], y[0])
-    return _fast_two_sum(s, e + (x[1] + y[1]))
-
-
-def _slices(X, axis: int, beta: int, n: int):
-    """``X`` as ``n`` slices of at most ``beta`` bits each, aligned to the largest magnitude
-    along ``axis`` (Ozaki's error-free splitting), and the remainder."""
+def _slices(X, axis: int, beta: int, count: int):
+    """``X`` as ``count`` slices of at most ``beta`` significant bits each, aligned to the
+    largest magnitude along ``axis`` (Ozaki's error-free splitting), stacked on a new leading
+    axis. The remainder, below ``2^(-count beta)`` of that magnitude, is dropped."""
     out = []
-    for _ in range(n):
-        m = jnp.max(jnp.abs(X), axis=axis, keepdims=True)
+    for _ in range(count):
+        m = jnp.max(jnp.abs(X), axis=axis, keepdims=True, initial=0.0)
         e = jnp.ceil(jnp.log2(jnp.where(m > 0, m, 1.0)))
         sigma = jnp.exp2(e + (jnp.finfo(X.dtype).nmant + 1 - beta))
         hi = (X + sigma) - sigma
         out.append(hi)
         X = X - hi
-    return out, X
+    return out
+
+
+def _sum_terms(P):
+    """The double-double sum of the terms ``P[i]`` (Sum2 of Ogita, Rump and Oishi: a cascade of
+    TwoSums, the errors aside). A chain of elementwise operations that XLA fuses into one pass;
+    a pairwise tree with its concatenations was ten times slower."""
+    s, c = P[0], jnp.zeros_like(P[0])
+    for i in range(1, P.shape[0]):
+        s, e = two_sum(s, P[i])
+        c = c + e
+    return _fast_two_sum(s, c)
+
+
+class Sliced(NamedTuple):
+    """An operand already split for :func:`matmul` (a loop-invariant factor is split once, not
+    in every step): the slices stacked on a leading axis."""
+
+    slices: jax.Array
+    side: str  # "left": (count + 1, ..., m, k); "right": (count + 1, ..., k, n)
+
+
+def _slice_params(k: int, dtype):
+    bits = jnp.finfo(dtype).nmant + 1
+    beta = (bits - max(1, (k - 1).bit_length()) - 1) // 2  # 2 beta + log2 k bits: exact sums
+    count = -(-(bits + 17) // beta)  # the high parts' slices, to about 2^-70 of the row maximum
+    return beta, count
+
+
+def sliced(x, side: str) -> Sliced:
+    """``x`` (a float array or a double-double) split as the ``side`` operand of :func:`matmul`."""
+    x = _as_dd(x)
+    axis = -1 if side == "left" else -2
+    beta, count = _slice_params(x[0].shape[axis], x[0].dtype)
+    return Sliced(jnp.stack(_slices(x[0], axis, beta, count) + _slices(x[1], axis, beta, 1)), side)
 
 
 def matmul(x, y):
-    """``x @ y`` of double-doubles ``(..., m, k)`` and ``(..., k, n)`` (batch dimensions lead).
+    """``x @ y`` of double-doubles ``(..., m, k)`` and ``(..., k, n)``; a float operand is
+    taken exactly, a :class:`Sliced` one as split. About 70 significant bits relative to
+    ``|x| |y|``.
 
-    Ozaki's scheme: both operands are split into slices short enough that every product of
-    two slices is an exact floating-point matrix product (a BLAS call), and the exact partial
-    products are summed in double-double. The result carries about 70 significant bits
-    relative to ``|x| |y|`` whatever the cancellation.
+    Ozaki's scheme: each operand is split into slices short enough that every product of two
+    slices is an exact floating-point matrix product, whatever order or fused multiply-adds the
+    BLAS uses; the exact products come from one batched GEMM and are summed in double-double.
+    A compiler cannot break it by contracting operations, as it did an elementwise TwoProduct.
     """
-    k = x[0].shape[-1]
-    if k == 0:  # an empty sum
-        shape = jnp.broadcast_shapes(x[0].shape[:-1], y[0].shape[:-2] + (1,)) + y[0].shape[-1:]
-        return dd(jnp.zeros(shape, jnp.result_type(x[0], y[0])))
-    bits = jnp.finfo(x[0].dtype).nmant + 1
-    beta = (bits - max(1, (k - 1).bit_length()) - 1) // 2  # 2 beta + log2 k bits: exact sums
-    n_hi = -(-bits // beta)
-    xs, _ = _slices(x[0], -1, beta, n_hi)
-    ys, _ = _slices(y[0], -2, beta, n_hi)
-    xs += _slices(x[1], -1, beta, 1)[0]
-    ys += _slices(y[1], -2, beta, 1)[0]
-    terms = sorted(
-        ((i + j, a, b) for i, a in enumerate(xs) for j, b in enumerate(ys)),
-        key=lambda term: -term[0],
-    )  # smallest first
-    acc = None
-    for _, a, b in terms:
-        p = jnp.matmul(a, b)
-        acc = dd(p) if acc is None else add(acc, dd(p))
-    return acc
+    X = (x if isinstance(x, Sliced) else sliced(x, "left")).slices
+    Y = (y if isinstance(y, Sliced) else sliced(y, "right")).slices
+    count = X.shape[0] - 1  # the last slice is the low part's
+    order = lambda i: min(i, count)  # noqa: E731 - the low part sits below the last high slice
+    pairs = [
+        (i, j) for i in range(count + 1) for j in range(count + 1) if order(i) + order(j) <= count
+    ]
+    batch = jnp.broadcast_shapes(X.shape[1:-2], Y.shape[1:-2])  # the pair axis leads
+
+    def pick(S, index):
+        S = S[jnp.asarray(index)]
+        S = S.reshape(S.shape[:1] + (1,) * (len(batch) + 3 - S.ndim) + S.shape[1:])
+        return jnp.broadcast_to(S, S.shape[:1] + batch + S.shape[-2:])
+
+    X, Y = pick(X, [i for i, _ in pairs]), pick(Y, [j for _, j in pairs])
+    return _sum_terms(jnp.matmul(X, Y))  # (pairs, ..., m, n): one batched GEMM
 
 
 def rounded(x):
@@ -113,47 +126,62 @@ def _as_dd(x):
     return x if isinstance(x, tuple) else dd(x)
 
 
-def _concat(x, y):
-    return tuple(jnp.concatenate([a, b], axis=0) for a, b in zip(x, y, strict=True))
+def _scan_products(step, init, length: int):
+    """``[init, step(init), step(step(init)), ...]`` (``length`` terms) of double-doubles, by
+    one scan: one compiled body, whatever ``length``."""
 
+    def body(carry, _):
+        return step(carry), carry
 
-def power(A, L: int):
-    """``A^L`` in double-double (binary powering; ``A`` a float array or a double-double)."""
-    base = _as_dd(A)
-    result = None
-    while True:
-        if L & 1:
-            result = base if result is None else matmul(result, base)
-        L >>= 1
-        if not L:
-            return (
-                result
-                if result is not None
-                else dd(jnp.eye(base[0].shape[-1], dtype=base[0].dtype))
-            )
-        base = matmul(base, base)
+    last, stacked = jax.lax.scan(body, _as_dd(init), None, length=length)
+    return stacked, last
 
 
 def left_powers(C, A, L: int):
-    """``[C A^0, ..., C A^{L-1}]`` in double-double, ``(L, p, n)``.
-
-    By doubling (``[X, X A^m]`` with ``A^m`` squared each time): ``log2 L`` batched products,
-    not ``L`` sequential ones.
-    """
-    X = tuple(v[None] for v in _as_dd(C))
-    P = _as_dd(A)
-    while X[0].shape[0] < L:
-        X = _concat(X, matmul(X, tuple(v[None] for v in P)))
-        P = matmul(P, P)
-    return tuple(v[:L] for v in X)
+    """``[C A^0, ..., C A^{L-1}]`` in double-double, ``(L, p, n)``, and ``C A^L``."""
+    A = sliced(A, "right")
+    return _scan_products(lambda X: matmul(X, A), C, L)
 
 
 def right_powers(A, B, L: int):
-    """``[B, A B, ..., A^{L-1} B]`` in double-double, ``(L, n, q)`` (by doubling, as
-    :func:`left_powers`)."""
-    Y = tuple(v[None] for v in _as_dd(B))
-    P = _as_dd(A)
-    while Y[0].shape[0] < L:
-        Y = _concat(Y, matmul(tuple(v[None] for v in P), Y))
-        P = matmul(P, P)
-    return tuple(v[:L] for v in Y)
+    """``[B, A B, ..., A^{L-1} B]`` in double-double, ``(L, n, q)``, and ``A^L B``;
+    ``A`` a float array or a double-double."""
+    A = sliced(A, "left")
+    return _scan_products(lambda Y: matmul(A, Y), B, L)
+
+
+def both_powers(C, A, B, L: int):
+    """:func:`left_powers` and :func:`right_powers` (without their last terms) in one scan:
+    ``C A^t`` and ``(A^t B)^T = B^T (A^T)^t`` are stacked as one batched product per step."""
+    p, q = C.shape[-2], B.shape[-1]
+    r = max(p, q)
+    Bt = jnp.swapaxes(B, -1, -2)
+    pad = lambda M: jnp.pad(M, [(0, 0)] * (M.ndim - 2) + [(0, r - M.shape[-2]), (0, 0)])  # noqa: E731
+    batch = jnp.broadcast_shapes(C.shape[:-2], A.shape[:-2], B.shape[:-2])
+    init = jnp.stack([jnp.broadcast_to(pad(M), batch + (r, C.shape[-1])) for M in (C, Bt)])
+    ops = jnp.stack(
+        [jnp.broadcast_to(M, batch + A.shape[-2:]) for M in (A, jnp.swapaxes(A, -1, -2))]
+    )
+    ops = sliced(ops, "right")
+    stacked, _ = _scan_products(lambda X: matmul(X, ops), init, L)  # (L, 2, ..., r, n)
+    obs = tuple(v[:, 0, ..., :p, :] for v in stacked)
+    reach = tuple(jnp.swapaxes(v[:, 1, ..., :q, :], -1, -2) for v in stacked)
+    return obs, reach
+
+
+def power(A, L: int):
+    """``A^L`` in double-double, by binary powering in one loop over the bits of ``L``."""
+    A = _as_dd(A)
+    eye = dd(jnp.broadcast_to(jnp.eye(A[0].shape[-1], dtype=A[0].dtype), A[0].shape))
+    if L == 0:
+        return eye
+    bits = jnp.asarray([(L >> i) & 1 for i in range(L.bit_length())], bool)
+
+    def body(carry, bit):
+        result, base = carry
+        product = matmul(result, base)
+        result = tuple(jnp.where(bit, new, old) for new, old in zip(product, result, strict=True))
+        return (result, matmul(base, base)), None
+
+    (result, _), _ = jax.lax.scan(body, (eye, A), bits)
+    return result

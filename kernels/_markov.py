@@ -31,19 +31,18 @@ def markov_core(A, B, C, D, N):
     if N == 1 or nx == 0:
         h = jnp.zeros((N,) + D.shape, dtype=jnp.result_type(A, B, C, D))
         return h.at[0].set(D)
-    # h_{bL+t+1} = (C A^t)(A^{bL} B): one scan over blocks of L samples and one batched product,
-    # instead of a scan over all N samples. The factors and their product are double-double
-    # (see _dd): rounded once, h is as accurate as the state recursion on non-normal systems.
+    # h_{bL+t+1} = (C A^t)(A^{bL} B): one scan over blocks of L samples (not over all N samples)
+    # and one product. Factors and product are double-double (see _dd): rounded once, h is as
+    # accurate as the state recursion on non-normal systems.
     L = _block_length(N - 1, nx)
     nb = -(-(N - 1) // L)
-    obs = _dd.left_powers(C, A, L)  # C A^t, (L, p, n)
-    G = _dd.right_powers(_dd.power(A, L), B, nb)  # A^{bL} B, (nb, n, q)
     p, q = D.shape
-    # one (L p, n) x (n, nb q) product instead of nb L small ones
+    obs, _ = _dd.left_powers(C, A, L)  # C A^t, (L, p, n)
+    G, _ = _dd.right_powers(_dd.power(A, L), B, nb)  # A^{bL} B, (nb, n, q)
     h = _dd.matmul(
         tuple(o.reshape(L * p, nx) for o in obs),
         tuple(jnp.moveaxis(g, 0, 1).reshape(nx, nb * q) for g in G),
-    )
+    )  # (L p, nb q)
     h = jnp.transpose(_dd.rounded(h).reshape(L, p, nb, q), (2, 0, 1, 3))  # (nb, L, p, q)
     tail = h.reshape((nb * L,) + D.shape)[: N - 1]
     return jnp.concatenate([D[None], tail], axis=0)
@@ -56,9 +55,8 @@ def lifted_operators(A, B, C, D, L: int):
     (they are reused in every block of the lifted recursion, where ordinary rounding errors
     would add up coherently).
     """
-    obs = _dd.left_powers(C, A, L)
-    reach = _dd.right_powers(A, B, L)
-    h_tail = _dd.matmul(tuple(o[: L - 1] for o in obs), _dd.dd(B))  # C A^t B, t < L - 1
+    obs, reach = _dd.both_powers(C, A, B, L)
+    h_tail = _dd.matmul(tuple(o[: L - 1] for o in obs), B)  # C A^t B, t < L - 1
     h = jnp.concatenate([D[None], _dd.rounded(h_tail)], axis=0)[:L]
     return _dd.rounded(obs), _dd.rounded(reach), h, _dd.rounded(_dd.power(A, L))
 
@@ -86,7 +84,7 @@ def free_response_core(A: jax.Array, C: jax.Array, x0: jax.Array, N: int) -> jax
     nx = A.shape[-1]
     L = _block_length(N, nx)
     nb = -(-N // L)
-    obs = _dd.rounded(_dd.left_powers(C, A, L))  # (L, p, n), correctly rounded
+    obs = _dd.rounded(_dd.left_powers(C, A, L)[0])  # (L, p, n), correctly rounded
     AL = _dd.rounded(_dd.power(A, L))
 
     def step(x, _):
