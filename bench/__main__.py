@@ -19,6 +19,7 @@ RESULTS = HERE / "results"
 
 
 def _reexec_with_hugetlb() -> None:
+    # Only with --hugetlb: results describe a user's default environment unless asked.
     # Large freshly allocated output buffers are expensive on this kind of machine: every new
     # 4 KiB page faults on first touch. glibc's malloc can back big allocations with
     # transparent huge pages instead, which cut a 131 MB elementwise op from 40 ms to 23 ms and
@@ -56,6 +57,45 @@ def _fmt(v) -> str:
     return "n/a" if v is None else str(v)
 
 
+def render_result(data: dict, name: str) -> str:
+    """One benchmark's result as markdown: its description, machine line and tables."""
+    lines: list[str] = []
+    m = data.get("machine", {})
+    lines += [f"## {data.get('name', name)}", ""]
+    if data.get("quick"):
+        lines += [
+            "**Quick sizes: these numbers measure overheads and are not representative.**",
+            "",
+        ]
+    if data.get("description"):
+        lines += [data["description"], ""]
+    lines += [
+        f"Machine: {m.get('cpu')}, {m.get('cores')} cores, jax {m.get('jax')} "
+        f"({m.get('platform')}: {m.get('device')}), x64={m.get('x64')}, "
+        f"glibc hugetlb={m.get('glibc_hugetlb')}, load avg before {m.get('loadavg_1min_before')}"
+        f"; date {m.get('date')}; quick={data.get('quick')}.",
+        "",
+    ]
+    for table in data.get("tables", []):
+        if table.get("title"):
+            lines += [f"### {table['title']}", ""]
+        cols = table["columns"]
+        lines.append("| " + " | ".join(cols) + " |")
+        lines.append("|" + "|".join("---" for _ in cols) + "|")
+        for row in table["rows"]:
+            lines.append("| " + " | ".join(_fmt(v) for v in row) + " |")
+        lines.append("")
+        for note in table.get("notes", []):
+            lines.append(f"- {note}")
+        if table.get("notes"):
+            lines.append("")
+    for note in data.get("notes", []):
+        lines.append(f"- {note}")
+    if data.get("notes"):
+        lines.append("")
+    return "\n".join(lines)
+
+
 def render_markdown(results_dir: Path) -> str:
     lines = [
         "# Benchmark results",
@@ -65,35 +105,7 @@ def render_markdown(results_dir: Path) -> str:
         "",
     ]
     for path in sorted(results_dir.glob("*.json")):
-        data = json.loads(path.read_text())
-        m = data.get("machine", {})
-        lines += [f"## {data.get('name', path.stem)}", ""]
-        if data.get("description"):
-            lines += [data["description"], ""]
-        lines += [
-            f"Machine: {m.get('cpu')}, {m.get('cores')} cores, jax {m.get('jax')} "
-            f"({m.get('platform')}: {m.get('device')}), x64={m.get('x64')}, "
-            f"glibc hugetlb={m.get('glibc_hugetlb')}, load avg before {m.get('loadavg_1min_before')}"
-            f"; date {m.get('date')}; quick={data.get('quick')}.",
-            "",
-        ]
-        for table in data.get("tables", []):
-            if table.get("title"):
-                lines += [f"### {table['title']}", ""]
-            cols = table["columns"]
-            lines.append("| " + " | ".join(cols) + " |")
-            lines.append("|" + "|".join("---" for _ in cols) + "|")
-            for row in table["rows"]:
-                lines.append("| " + " | ".join(_fmt(v) for v in row) + " |")
-            lines.append("")
-            for note in table.get("notes", []):
-                lines.append(f"- {note}")
-            if table.get("notes"):
-                lines.append("")
-        for note in data.get("notes", []):
-            lines.append(f"- {note}")
-        if data.get("notes"):
-            lines.append("")
+        lines.append(render_result(json.loads(path.read_text()), path.stem))
     return "\n".join(lines)
 
 
@@ -102,6 +114,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("names", nargs="*", help="benchmarks to run (default: all)")
     parser.add_argument("--quick", action="store_true", help="tiny sizes (CI smoke test)")
     parser.add_argument("--list", action="store_true", help="list the benchmarks and exit")
+    parser.add_argument(
+        "--hugetlb",
+        action="store_true",
+        help="re-run under GLIBC_TUNABLES=glibc.malloc.hugetlb=1 (not a user's default; the "
+        "simulation benchmark reports it as an extra row anyway)",
+    )
     args = parser.parse_args(argv)
     available = discover()
     if args.list:
@@ -130,6 +148,7 @@ def main(argv: list[str] | None = None) -> int:
         result["machine"] = machine
         out = results_dir / f"{name}.json"
         _write_atomic(out, json.dumps(result, indent=2, default=float) + "\n")
+        print(render_result(result, out.stem), flush=True)
         print(f"wrote {out.relative_to(HERE.parent)}", flush=True)
     _write_atomic(report, render_markdown(results_dir))
     print(
@@ -148,5 +167,6 @@ def _write_atomic(path: Path, text: str) -> None:
 
 
 if __name__ == "__main__":
-    _reexec_with_hugetlb()
+    if "--hugetlb" in sys.argv[1:]:
+        _reexec_with_hugetlb()
     sys.exit(main())

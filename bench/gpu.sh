@@ -49,6 +49,7 @@ echo "== batch $GPU_BATCH, N $GPU_N, chunk $GPU_CHUNK (batch run as $(( (GPU_BAT
 export BENCH_SIM_BATCH="$GPU_BATCH" BENCH_SIM_N="$GPU_N" BENCH_SIM_CHUNK="$GPU_CHUNK" \
   BENCH_SIM_DTYPES="$GPU_DTYPES" BENCH_SIM_METHODS="$GPU_METHODS" \
   BENCH_SIM_PEER_BATCH="$GPU_PEER_BATCH" BENCH_SIM_EXACT=0 BENCH_SIM_REPEATS="$GPU_REPEATS" \
+  BENCH_SIM_HUGETLB=0 BENCH_SIM_USER_METHODS="${GPU_USER_METHODS:-lifted}" \
   BENCH_SIM_OUT="${BENCH_SIM_OUT:-bench/results/simulation_gpu.json}"
 
 timeout "${GPU_TIMEOUT:-330}" python -m bench.simulation
@@ -59,10 +60,11 @@ d = json.load(open(sys.argv[1]))
 m = d["machine"]
 print(f"\n{m['device']} ({m['platform']}), jax {m['jax']}, batch {d['config']['batch']}, "
       f"N {d['config']['N']}, chunk {d['config']['chunk']}")
-print(f"{'case':10s} {'method':22s} {'ms/exp':>10s} {'x lfilter':>10s} {'rel err':>9s}")
+print(f"{'case':10s} {'method':52s} {'ms/exp':>10s} {'x lfilter':>10s} {'rel err':>9s}")
 for t in d["tables"]:
     for r in t["rows"]:
-        if r[0].startswith("jaxhinf"):
+        if r[0].startswith(("jh.", "kernels.", "floor")):
             sp = f"{r[4]:.1f}" if r[4] else "-"
-            print(f"{t['title'].split(':')[0]:10s} {r[0][8:]:22s} {r[3]:10.4f} {sp:>10s} {r[6]:9.1e}")
+            err = f"{r[6]:9.1e}" if r[6] is not None else "        -"
+            print(f"{t['title'].split(':')[0]:10s} {r[0]:52s} {r[3]:10.4f} {sp:>10s} {err}")
 PY

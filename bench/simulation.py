@@ -37,15 +37,17 @@ the batch is run as consecutive chunks and the time is the total), ``BENCH_SIM_M
 
 from __future__ import annotations
 
+import json
 import math
 import os
-import time
 from functools import partial
 from typing import Any
 
 import numpy as np
 
-from ._harness import matmul_peak_gflops, rel_err, time_fn
+import jaxhinf as jh
+
+from ._harness import HUGETLB_TUNABLE, hugetlb_enabled, matmul_peak_gflops, rel_err, time_fn
 
 SEED = 20240601
 
@@ -96,6 +98,23 @@ def lightly_damped_system(omegas, zeta: float, rng: np.random.Generator):
     )
 
 
+def non_normal_system(rng: np.random.Generator, n: int = 13, cond: float = 4e3):
+    """2x2, ``n`` states, rotation blocks of radius up to 0.999 behind a similarity with
+    singular values ``1 .. cond``: transient growth, where reused matrix powers lose digits."""
+    radii = 0.999 * np.array([1.0, 0.996, 0.991, 0.981, 0.951, 0.901])[: n // 2]
+    Am = np.diag(np.full(n, 0.97))
+    for i, r in enumerate(radii):
+        th = rng.uniform(0.05, 2.5)
+        Am[2 * i : 2 * i + 2, 2 * i : 2 * i + 2] = r * np.array(
+            [[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]]
+        )
+    U, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    V, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    T = U @ np.diag(np.geomspace(1.0, cond, n)) @ V.T
+    A = T @ Am @ np.linalg.inv(T)
+    return A, rng.standard_normal((n, 2)), rng.standard_normal((2, n)), rng.standard_normal((2, 2))
+
+
 # ----------------------------------------------------------------------------- peers
 
 
@@ -141,6 +160,46 @@ def lfilter_loop(coefs, u: np.ndarray) -> np.ndarray:
         for j in range(q):
             for k in range(p):
                 y[i, k] += ss.lfilter(bs[j][k], a, u[i, j])
+    return y
+
+
+def lfilter_axis(coefs, u: np.ndarray) -> np.ndarray:
+    """``scipy.signal.lfilter`` along the time axis of the whole batch, once per input-output
+    pair (the vectorized use of scipy)."""
+    import scipy.signal as ss
+
+    bs, a = coefs
+    p = bs[0].shape[0]
+    y = np.zeros((u.shape[0], p, u.shape[-1]))
+    for j in range(u.shape[1]):
+        for k in range(p):
+            y[:, k] += ss.lfilter(bs[j][k], a, u[:, j], axis=-1)
+    return y
+
+
+def sos_sections(sys):
+    """Second-order sections per input-output pair (``ss2zpk`` then ``zpk2sos``): the accurate
+    way to run a transfer function in scipy."""
+    import scipy.signal as ss
+
+    A, B, C, D = sys
+    p, q = D.shape
+    sos = {}
+    for j in range(q):
+        for k in range(p):
+            z, pole, g = ss.ss2zpk(A, B[:, j : j + 1], C[k : k + 1], D[k : k + 1, j : j + 1])
+            sos[k, j] = ss.zpk2sos(z, pole, g)
+    return sos
+
+
+def sosfilt_axis(sos, u: np.ndarray) -> np.ndarray:
+    """``scipy.signal.sosfilt`` along the time axis of the whole batch, per input-output pair."""
+    import scipy.signal as ss
+
+    p = 1 + max(k for k, _ in sos)
+    y = np.zeros((u.shape[0], p, u.shape[-1]))
+    for (k, j), sec in sos.items():
+        y[:, k] += ss.sosfilt(sec, u[:, j], axis=-1)
     return y
 
 
@@ -226,7 +285,7 @@ COLUMNS = [
     "N",
     "batch",
     "ms / experiment",
-    "speed-up vs lfilter loop",
+    "speed-up vs the faster lfilter",
     "speed-up vs forced_response",
     "rel. error vs dlsim",
     "note",
@@ -234,6 +293,35 @@ COLUMNS = [
 
 
 # ----------------------------------------------------------------------------- cases
+
+
+def _hugetlb_probe(sys, u: np.ndarray, repeats: int) -> float:
+    """Seconds per batch of the lifted user path in a child process started with glibc's
+    huge pages for malloc (the tunable is read at start-up only): an extra row, not the default,
+    since a user's process does not have it."""
+    import subprocess
+    import sys as _sys
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "case.npz")
+        np.savez(path, A=sys[0], B=sys[1], C=sys[2], D=sys[3], u=u)
+        env = dict(os.environ)
+        old = env.get("GLIBC_TUNABLES")
+        env["GLIBC_TUNABLES"] = f"{old}:{HUGETLB_TUNABLE}" if old else HUGETLB_TUNABLE
+        out = subprocess.run(
+            [_sys.executable, "-m", "bench.simulation", "--probe", path, str(repeats)],
+            env=env, capture_output=True, text=True, check=True, timeout=1800,
+        )  # fmt: skip
+    return float(json.loads(out.stdout.strip().splitlines()[-1])["seconds"])
+
+
+def _probe_main(path: str, repeats: int) -> None:
+    with np.load(path, allow_pickle=False) as f:
+        S = jh.StateSpace(f["A"], f["B"], f["C"], f["D"])
+        u = np.array(f["u"])
+    t = time_fn(lambda: np.asarray(jh.simulate(S, u, method="lifted")), repeats=repeats)
+    print(json.dumps({"seconds": t["median"], "hugetlb": hugetlb_enabled()}))
 
 
 def _case(name, sys, cfg, peak, log) -> dict[str, Any]:
@@ -254,61 +342,135 @@ def _case(name, sys, cfg, peak, log) -> dict[str, Any]:
     u_peer = rng.standard_normal((max(Mp, n_check), q, N))
     ref = dlsim_reference(sys, u_peer[:n_check])
     coefs = lfilter_coefficients(sys)
-    y_lf = lfilter_loop(coefs, u_peer[:n_check])
-    t_lf = time_fn(lambda: lfilter_loop(coefs, u_peer[:Mp]), repeats=3, warmup=1)
-    t_lf_exp = t_lf["median"] / Mp
-    res["lfilter"] = {
-        "ms_per_experiment": t_lf_exp * 1e3,
-        "rel_err": rel_err(y_lf, ref),
-        "batch": Mp,
-    }
-    log(f"  lfilter loop: {t_lf_exp * 1e3:.4f} ms/exp, err {res['lfilter']['rel_err']:.1e}")
+    sos = sos_sections(sys)
     n_fr = cfg["forced_response_batch"]
-    y_fr = forced_response_loop(sys, u_peer[:n_check])
-    t0 = time.perf_counter()
-    forced_response_loop(sys, u_peer[:n_fr])
-    t_fr_exp = (time.perf_counter() - t0) / n_fr
-    # forced_response has no compile step to warm up; its first call above was the check.
-    res["forced_response"] = {
-        "ms_per_experiment": t_fr_exp * 1e3,
-        "rel_err": rel_err(y_fr, ref),
-        "batch": n_fr,
+    peers = {
+        # name: (function of a batch, batch it is timed on, note)
+        "scipy.signal.lfilter loop": (partial(lfilter_loop, coefs), Mp, "one call per experiment"),
+        "scipy.signal.lfilter, batch axis": (partial(lfilter_axis, coefs), Mp, "axis=-1, one call"),
+        "scipy.signal.sosfilt, batch axis": (partial(sosfilt_axis, sos), Mp, "zpk2sos sections"),
+        "scipy.signal.dlsim loop": (partial(dlsim_reference, sys), n_fr, "state space"),
+        "control.forced_response loop": (partial(forced_response_loop, sys), n_fr, ""),
     }
-    log(
-        f"  forced_response: {t_fr_exp * 1e3:.3f} ms/exp, err {res['forced_response']['rel_err']:.1e}"
-    )
+    t_peer, err_peer = {}, {}
+    for label, (fn, Mb, _) in peers.items():
+        err_peer[label] = rel_err(fn(u_peer[:n_check]), ref)
+        t = time_fn(fn, u_peer[:Mb], repeats=3 if Mb > n_fr else 1, warmup=0 if Mb == n_fr else 1)
+        t_peer[label] = t["median"] / Mb
+        log(f"  {label}: {t_peer[label] * 1e3:.4f} ms/exp, err {err_peer[label]:.1e}")
+    t_lf_exp = min(t_peer["scipy.signal.lfilter loop"], t_peer["scipy.signal.lfilter, batch axis"])
+    t_fr_exp = t_peer["control.forced_response loop"]
+    res["peers"] = {
+        label: {"ms_per_experiment": t_peer[label] * 1e3, "rel_err": err_peer[label], "batch": Mb}
+        for label, (_, Mb, _) in peers.items()
+    }
+    res["lfilter"] = res["peers"]["scipy.signal.lfilter loop"]
+    res["forced_response"] = res["peers"]["control.forced_response loop"]
     rows = [
-        _row(
-            "scipy.signal.lfilter loop",
-            N,
-            Mp,
-            t_lf_exp,
-            t_lf_exp,
-            t_fr_exp,
-            res["lfilter"]["rel_err"],
-        ),
-        _row(
-            "control.forced_response",
-            N,
-            n_fr,
-            t_fr_exp,
-            t_lf_exp,
-            t_fr_exp,
-            res["forced_response"]["rel_err"],
-        ),
+        _row(label, N, Mb, t_peer[label], t_lf_exp, t_fr_exp, err_peer[label], note)
+        for label, (_, Mb, note) in peers.items()
     ]
+
+    # What users call: jh.simulate on a numpy batch, numpy out (conversion, checks and the
+    # fresh output included), in this process's default environment.
+    Mc = min(M, chunk)
+    n_chunks = -(-M // Mc)
+    M_run = n_chunks * Mc
+    u_host = np.concatenate([u_peer[:n_check], rng.standard_normal((max(0, Mc - n_check), q, N))])
+    u_host = u_host[:Mc]
+    for dtype in cfg["dtypes"]:
+        S = jh.StateSpace(*(np.asarray(X, dtype) for X in sys))
+        u_user = np.asarray(u_host, dtype)
+        for method in cfg["user_methods"]:
+
+            def user(method=method, S=S, u_user=u_user):
+                for _ in range(n_chunks):
+                    y = np.asarray(jh.simulate(S, u_user, method=method))
+                return y
+
+            err = rel_err(np.asarray(jh.simulate(S, u_user[:n_check], method=method)), ref)
+            t = time_fn(user, repeats=cfg["repeats"], warmup=1)
+            te = t["median"] / M_run
+            res["methods"][f"user/{method}/{dtype}"] = {
+                "ms_per_experiment": te * 1e3,
+                "ms_per_batch": t["median"] * 1e3,
+                "rel_err": err,
+            }
+            rows.append(
+                _row(
+                    f"jh.simulate {method} ({dtype}), numpy in/out",
+                    N,
+                    M,
+                    te,
+                    t_lf_exp,
+                    t_fr_exp,
+                    err,
+                    "what users call",
+                )
+            )
+            log(
+                f"  user path {method}/{dtype}: {te * 1e3:.4f} ms/exp, x{t_lf_exp / te:.2f} "
+                f"vs the faster lfilter, err {err:.1e}"
+            )
+        if cfg["hugetlb_row"] and dtype == "float64" and not hugetlb_enabled():
+            te = _hugetlb_probe(sys, u_host, cfg["repeats"]) / M_run
+            rows.append(
+                _row(
+                    "jh.simulate lifted (float64), glibc hugetlb=1",
+                    N,
+                    M,
+                    te,
+                    t_lf_exp,
+                    t_fr_exp,
+                    None,
+                    "GLIBC_TUNABLES=glibc.malloc.hugetlb=1 (not default)",
+                )
+            )
+            res["methods"]["user/lifted/float64/hugetlb"] = {"ms_per_experiment": te * 1e3}
+            log(f"  user path lifted/float64 with hugetlb: {te * 1e3:.4f} ms/exp")
+
+    # Floors: reading the input once and writing the output once (a fresh array, as the
+    # simulation's), and the lifted method's flops at the measured matmul peak.
+    t_mem = time_fn(lambda: np.multiply(u_host, 1.0), repeats=cfg["repeats"])["median"] * n_chunks
+    rows.append(
+        _row(
+            "floor: memory (read u, write y once)",
+            N,
+            M,
+            t_mem / M_run,
+            t_lf_exp,
+            None,
+            None,
+            "numpy u * 1.0 into a fresh array (p = q here)",
+        )
+    )
+    res["floors"] = {"memory_ms_per_experiment": t_mem / M_run * 1e3}
+    L = default_block_length(N, n)
+    for dtype in cfg["dtypes"]:
+        if peak.get(dtype):
+            t_ar = lifted_flops(M_run, N, n, p, q, L) / (peak[dtype] * 1e9) / M_run
+            rows.append(
+                _row(
+                    f"floor: arithmetic ({dtype})",
+                    N,
+                    M,
+                    t_ar,
+                    t_lf_exp,
+                    None,
+                    None,
+                    f"lifted flops (L={L}) at the matmul peak {peak[dtype]:.0f} GFLOP/s",
+                )
+            )
+            res["floors"][f"arithmetic_ms_per_experiment/{dtype}"] = t_ar * 1e3
 
     for dtype in cfg["dtypes"]:
         mats = [jnp.asarray(X, dtype) for X in sys]
         # The device holds one chunk (the whole batch unless BENCH_SIM_CHUNK is smaller); its
         # first experiments are the checked ones, the rest is drawn on the device.
-        Mc = min(M, chunk)
         u = jnp.asarray(u_peer[:n_check], dtype)
         if Mc > n_check:
             extra = jax.random.normal(jax.random.key(SEED), (Mc - n_check, q, N), dtype)
             u = jnp.concatenate([u, extra], axis=0)
-        n_chunks = -(-M // Mc)
-        M_run = n_chunks * Mc  # experiments actually simulated per timed run
         for method in cfg["methods"]:
             if method == "dense":
                 continue
@@ -345,7 +507,16 @@ def _case(name, sys, cfg, peak, log) -> dict[str, Any]:
                 )
             res["methods"][f"{method}/{dtype}"] = entry
             rows.append(
-                _row(f"jaxhinf {method} ({dtype})", N, M, te, t_lf_exp, t_fr_exp, err, note)
+                _row(
+                    f"kernels.simulate {method} ({dtype}), device arrays",
+                    N,
+                    M,
+                    te,
+                    t_lf_exp,
+                    t_fr_exp,
+                    err,
+                    note,
+                )
             )
             log(
                 f"  {method}/{dtype}: {te * 1e3:.4f} ms/exp ({t['median'] * 1e3:.1f} ms/batch), "
@@ -425,8 +596,12 @@ def _case(name, sys, cfg, peak, log) -> dict[str, Any]:
         "columns": COLUMNS,
         "rows": rows,
         "notes": [
-            "speed-up = peer time per experiment / this row's time per experiment; the "
-            "dense-size rows compare with the lfilter loop at the dense size.",
+            "speed-up = time per experiment of the faster of the lfilter loop and lfilter "
+            "along the batch axis / this row's time per experiment; the dense-size rows compare "
+            "with the lfilter loop at the dense size.",
+            "jh.simulate rows time what users call (numpy in, numpy out, in the process's "
+            "default environment); kernels.simulate rows time the kernel on arrays already on "
+            "the device; floor rows are lower bounds, not methods.",
             "rel. error = max |y - y_ref| / max |y_ref| on the first experiments, y_ref from "
             "scipy.signal.dlsim in float64 (float32 rows: expect ~1e-6).",
         ],
@@ -444,10 +619,11 @@ def _exactness(cfg, log) -> dict[str, Any]:
         "|z|~0.999 (w = 0.9..1.05 rad/sample)": [0.9, 0.95, 1.0, 1.05],
         "|z|~0.9999 (w = 0.10..0.16 rad/sample)": [0.10, 0.12, 0.14, 0.16],
     }
+    cases["non-normal 2x2, 13 states, |z| <= 0.999, eigenvector cond. 4e3"] = None
     rows, out = [], {}
     for label, om in cases.items():
-        sys = lightly_damped_system(om, 1e-3, rng)
-        u = rng.standard_normal((k, 1, N))
+        sys = lightly_damped_system(om, 1e-3, rng) if om else non_normal_system(rng)
+        u = rng.standard_normal((k, sys[1].shape[1], N))
         ref = longdouble_reference(sys, u)
         errs = {
             "lfilter (ss2tf)": rel_err(lfilter_loop(lfilter_coefficients(sys), u), ref),
@@ -465,7 +641,7 @@ def _exactness(cfg, log) -> dict[str, Any]:
     return {
         "errors": out,
         "table": {
-            "title": "Exactness: order-8 SISO, four resonances with zeta = 1e-3",
+            "title": "Exactness: order-8 SISO, four resonances with zeta = 1e-3; a non-normal 2x2",
             "columns": ["poles", "method", "N", "rel. error vs longdouble recursion"],
             "rows": rows,
             "notes": [
@@ -487,6 +663,8 @@ def config(quick: bool) -> dict[str, Any]:
         "methods": _env_list("BENCH_SIM_METHODS", "scan,lifted,fft,dense"),
         "cases": _env_list("BENCH_SIM_CASES", "siso,mimo"),
         "peer_batch": _env_int("BENCH_SIM_PEER_BATCH", min(batch, 1000)),
+        "user_methods": _env_list("BENCH_SIM_USER_METHODS", "lifted"),
+        "hugetlb_row": not quick and os.environ.get("BENCH_SIM_HUGETLB", "1") != "0",
         "forced_response_batch": 1 if quick else 3,
         "dense_N": 256 if quick else 1024,
         "dense_batch": 8 if quick else 100,
@@ -508,12 +686,24 @@ def run(quick: bool = False) -> dict[str, Any]:
         print(msg, flush=True)
 
     peak = {dt: matmul_peak_gflops(500 if quick else 2000, dt) for dt in cfg["dtypes"]}
-    log(f"  matmul peak: {peak} GFLOP/s; config {cfg}")
+    log(
+        f"  matmul peak {', '.join(f'{k} {v:.1f}' for k, v in peak.items())} GFLOP/s; batch "
+        f"{cfg['batch']}, N {cfg['N']}, methods {','.join(cfg['methods'])}"
+        + ("  (quick sizes: timings measure overheads, not representative)" if quick else "")
+    )
     result: dict[str, Any] = {
-        "description": "Batched simulation of random stable systems from rest: "
-        "jaxhinf.kernels.simulate vs a scipy.signal.lfilter loop, control.forced_response "
-        "and a numpy dense lifted product, all measured in this run (median of "
-        f"{cfg['repeats']} runs after a warm-up).",
+        "description": "Batched simulation of random stable systems from rest: jh.simulate "
+        "(numpy in and out, what users call) and kernels.simulate (device arrays) against "
+        "scipy.signal.lfilter (a loop and along the batch axis), sosfilt, dlsim, "
+        "control.forced_response and a numpy dense lifted product, with the memory and "
+        "arithmetic floors, all measured in this run (median of "
+        f"{cfg['repeats']} runs after a warm-up)."
+        + (
+            " QUICK SIZES: these timings measure overheads, not throughput; they are not "
+            "representative."
+            if quick
+            else ""
+        ),
         "config": cfg,
         "matmul_peak_gflops": peak,
         "jax_backend": jax.default_backend(),
@@ -539,11 +729,14 @@ def run(quick: bool = False) -> dict[str, Any]:
 if __name__ == "__main__":
     # Stand-alone run (used by bench/gpu.sh): sizes from the BENCH_SIM_* variables, JSON to
     # BENCH_SIM_OUT; `python -m bench simulation` is the normal entry point.
-    import json
     import sys
 
     from ._harness import machine_info
 
+    if "--probe" in sys.argv:
+        i = sys.argv.index("--probe")
+        _probe_main(sys.argv[i + 1], int(sys.argv[i + 2]))
+        sys.exit(0)
     quick = "--quick" in sys.argv
     machine = machine_info()
     result = run(quick)
