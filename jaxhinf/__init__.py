@@ -32,6 +32,11 @@ from . import montecarlo as montecarlo
 from . import plants as plants
 from . import robust as robust
 from . import tuning as tuning
+from ._campaign import Campaign as Campaign
+from ._campaign import CampaignRig as CampaignRig
+from ._campaign import CampaignSpec as CampaignSpec
+from ._campaign import load_system as load_system
+from ._campaign import save_system as save_system
 from ._errors import IllPosedError as IllPosedError
 from ._errors import InputError as InputError
 from ._errors import InputTypeError as InputTypeError
@@ -89,6 +94,9 @@ from ._system import sigma_max as sigma_max
 
 __all__ = [
     "STATUS_MESSAGES",
+    "Campaign",
+    "CampaignRig",
+    "CampaignSpec",
     "Descriptor",
     "Experiment",
     "FrfEstimate",
@@ -130,6 +138,7 @@ __all__ = [
     "kernels",
     "lft",
     "lifted_matrix",
+    "load_system",
     "local_peak",
     "lpm",
     "lrm",
@@ -140,6 +149,7 @@ __all__ = [
     "plants",
     "power_iteration",
     "robust",
+    "save_system",
     "series",
     "sigma_max",
     "simulate",

@@ -31,6 +31,7 @@ import sys
 from .._errors import InputError, stage_of
 from ._avis import add_avis, run_avis
 from ._bench import add_bench, run_bench
+from ._campaign import add_campaign, run_campaign
 from ._demo import add_demo, run_demo
 from ._estimate import add_estimate, run_estimate
 from ._montecarlo import add_montecarlo, run_montecarlo
@@ -45,6 +46,7 @@ COMMANDS = [
     ("bench", add_bench, run_bench),
     ("montecarlo", add_montecarlo, run_montecarlo),
     ("avis", add_avis, run_avis),
+    ("campaign", add_campaign, run_campaign),
 ]
 
 

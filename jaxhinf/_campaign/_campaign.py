@@ -1,0 +1,301 @@
+"""``Campaign``: a measurement campaign in a directory, one experiment at a time, through files.
+
+The library side of ``jaxhinf campaign``: ``next_excitation`` writes the file the rig applies,
+``tell`` reads back what it measured, validates it and advances the estimate, ``summary`` and
+``report`` say where the estimate stands. Power campaigns keep their state as the library's
+:class:`~jaxhinf.PowerIteration` (``DIR/state.npz``): ``PowerIteration.load`` resumes a campaign
+the command line started and the command line resumes one the library saved.
+"""
+
+from __future__ import annotations
+
+import secrets
+from typing import NamedTuple
+
+import jax
+import numpy as np
+
+from .._errors import InputError, OrderError
+from .._power import STATUS_MESSAGES, PowerIteration
+from ._files import read_signals, validate_record, write_signals
+from ._spec import CampaignSpec
+from ._store import (
+    ACCEPTED,
+    CONTROLLER,
+    EXCITATIONS,
+    MODEL,
+    PROGRESS,
+    RECORDS,
+    SPEC,
+    STATE,
+    CampaignDirectory,  # fmt: skip
+)
+from ._systems import load_system, save_system
+
+
+class Excitation(NamedTuple):
+    """What :meth:`Campaign.next_excitation` wrote.
+
+    Attributes
+    ----------
+    sequence : the experiment's number (1, 2, ...).
+    path : the excitation file the rig applies.
+    record : the file the rig must write its record to.
+    channels : the channels the record must hold.
+    """
+
+    sequence: int
+    path: object
+    record: object
+    channels: tuple
+
+
+class Campaign:
+    """A measurement campaign in directory ``path`` (Oomen et al. 2014, Procedures 1, 2, 4, or
+    multisines for local models), driven through excitation and record files.
+
+    Create one with :meth:`create` (``jaxhinf campaign init``); ``Campaign(path)`` opens an
+    existing one. Every method that changes the directory holds its lock (a second writer is
+    refused) and changes it atomically: a process killed at any point leaves a campaign that
+    resumes with nothing lost or repeated.
+
+    Examples
+    --------
+    >>> import tempfile, jaxhinf as jh
+    >>> g = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]], dt=0.01)
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     c = jh.Campaign.create(d, jh.CampaignSpec.power("demo", 1, 1, 1, 64, 0.01, n_iter=30))
+    ...     while not c.done:
+    ...         exc = c.next_excitation()              # the file the rig applies ...
+    ...         jh.CampaignRig(g).answer(exc.path, exc.record)
+    ...         _ = c.tell(exc.record)                 # ... and the record it wrote back
+    ...     s = c.summary()
+    >>> round(s["gamma"], 2), s["n_experiments"]
+    (2.0, 30)
+    """
+
+    def __init__(self, path):
+        self.directory = CampaignDirectory(path)
+        self.directory.check_exists()
+        with self.directory.locked(shared=True):
+            text = self.directory.file(SPEC).read_text()
+        self.spec = CampaignSpec.from_json(text, str(self.directory.file(SPEC)))
+
+    # ------------------------------------------------------------------ creation
+    @classmethod
+    def create(cls, path, spec: CampaignSpec, controller=None, model=None) -> Campaign:
+        """Start a campaign described by ``spec`` in the (new or empty) directory ``path``.
+
+        Procedure 4 needs the ``controller`` C implemented on the rig and the nominal ``model``
+        P^ (systems or saved-system files): the rig's excitation is the reference of (30),
+        its record the plant output from which (31) gives the output of ``Delta_o``.
+        """
+        cd = CampaignDirectory(path)
+        if cd.path.exists() and any(p.name != ".lock" for p in cd.path.iterdir()):
+            raise InputError(f"{cd.path}: not empty; a campaign starts in a new or empty directory")
+        spec = spec.checked()
+        if (spec.procedure == 4) != (controller is not None and model is not None):
+            raise InputError("--controller and --model are needed for --procedure 4, and only there")
+        with cd.locked():
+            for sub in (EXCITATIONS, RECORDS, ACCEPTED):
+                (cd.path / sub).mkdir(exist_ok=True)
+            if spec.procedure == 4:
+                C, P_hat = (load_system(s) if isinstance(s, str | bytes) or hasattr(s, "__fspath__")
+                            else s for s in (controller, model))  # fmt: skip
+                _check_procedure4(spec, C, P_hat)
+                save_system(cd.file(CONTROLLER), C)
+                save_system(cd.file(MODEL), P_hat)
+            if spec.kind == "power":
+                _new_iteration(spec).save(cd.file(STATE))
+            else:
+                cd.write_json(PROGRESS, {"accepted": 0})
+            cd.write_json(SPEC, json_obj(spec))  # last: a campaign exists once its spec does
+        return cls(path)
+
+    @staticmethod
+    def new_id() -> str:
+        """A fresh random campaign id (16 hex digits)."""
+        return secrets.token_hex(8)
+
+    # ------------------------------------------------------------------ progress
+    def iteration(self) -> PowerIteration:
+        """The power campaign's :class:`~jaxhinf.PowerIteration`, as last saved."""
+        if self.spec.kind != "power":
+            raise OrderError("a multisine campaign has no power iteration")
+        return PowerIteration.load(self.directory.file(STATE))
+
+    def _accepted(self) -> int:
+        if self.spec.kind == "power":
+            return self.iteration().n_experiments
+        n = self.directory.read_json(PROGRESS)
+        total = self.spec.n_multisine_experiments
+        if not (isinstance(n, dict) and isinstance(n.get("accepted"), int)
+                and 0 <= n["accepted"] <= total):  # fmt: skip
+            raise InputError(f"{self.directory.file(PROGRESS)}: not a valid progress file")
+        return n["accepted"]
+
+    @property
+    def done(self) -> bool:
+        """True once no more experiments are needed (a stopping rule fired, or every multisine
+        experiment was measured)."""
+        if self.spec.kind == "power":
+            return self.iteration().done
+        return self._accepted() == self.spec.n_multisine_experiments
+
+    @property
+    def sequence(self) -> int:
+        """The number of the experiment the campaign waits for (experiments told + 1)."""
+        return self._accepted() + 1
+
+    # ------------------------------------------------------------------ the two steps
+    def next_excitation(self) -> Excitation:
+        """Write the excitation of the experiment waited for (again, identically, if it was
+        written before) and say which record the rig must return."""
+        s, cd = self.spec, self.directory
+        with cd.locked():
+            if self.done:
+                raise OrderError(f"{cd.path}: the campaign has finished; write its report")
+            seq = self.sequence
+            u = self._excitation_signals(seq)
+            path, record = cd.excitation(seq, s.file_format), cd.record(seq, s.file_format)
+            header = {"campaign": s.id, "sequence": seq, "dt": float(s.dt),
+                      "return": record.name, "return_channels": ",".join(s.record_channels)}  # fmt: skip
+            write_signals(path, header, dict(zip(s.excitation_channels, u)))
+        return Excitation(seq, path, record, s.record_channels)
+
+    def tell(self, record) -> int:
+        """Validate the rig's record of the experiment waited for and advance; returns its
+        sequence number. A refused record leaves the directory unchanged."""
+        s, cd = self.spec, self.directory
+        with cd.locked():
+            if self.done:
+                raise OrderError(f"{record}: the campaign has finished; no experiment waits")
+            seq = self.sequence
+            rec = read_signals(record, s.samples_per_record, s.n_inputs + s.n_outputs)
+            y = validate_record(
+                str(record), rec, campaign=s.id, sequence=seq, dt=s.dt,
+                channels=s.record_channels, allowed=s.excitation_channels,
+                n_samples=s.samples_per_record, output_range=s.output_range,
+            )  # fmt: skip
+            # the accepted copy first, then the commit (one rename; see _store)
+            write_signals(cd.accepted(seq), rec.header, dict(zip(s.record_channels, y)))
+            if s.kind == "power":
+                est = self.iteration()
+                est.ask()
+                est.tell(self._iteration_output(est, y))
+                est.save(cd.file(STATE))
+            else:
+                cd.write_json(PROGRESS, {"accepted": seq})
+        return seq
+
+    def _excitation_signals(self, seq: int) -> np.ndarray:
+        s = self.spec
+        if s.kind == "multisine":
+            return np.asarray(multisine_design(s).u[seq - 1])
+        u = np.asarray(self.iteration().ask())
+        if s.procedure == 4:  # the reference r = (D^ + C N^) u_Delta of (30)
+            captured = []
+
+            def loop(r):  # the rig is not run here: only r is wanted
+                captured.append(r)
+                return np.zeros(r.shape[:-2] + (s.n_outputs, r.shape[-1]))
+
+            self._procedure4(loop)(u)
+            return np.asarray(captured[0])
+        return u
+
+    def _iteration_output(self, est: PowerIteration, y: np.ndarray) -> np.ndarray:
+        """What the power iteration is told: the record itself, or for Procedure 4 the output
+        of ``Delta_o``, ``D_c^{-1} (y - P^ (I + C P^)^{-1} r)`` of (31)."""
+        if self.spec.procedure != 4:
+            return y
+        return np.asarray(self._procedure4(lambda r: y)(np.asarray(est.ask())))
+
+    def _procedure4(self, loop):
+        from ..robust import DualYoulaExperiment
+
+        C = load_system(self.directory.file(CONTROLLER))
+        P_hat = load_system(self.directory.file(MODEL))
+        return DualYoulaExperiment(P_hat, C, loop)
+
+    # ------------------------------------------------------------------ results
+    def accepted_records(self) -> np.ndarray:
+        """The accepted records, ``(n_accepted, p, samples)``, in sequence order."""
+        s = self.spec
+        out = []
+        for k in range(1, self._accepted() + 1):
+            rec = read_signals(self.directory.accepted(k), s.samples_per_record, s.n_outputs)
+            out.append(np.stack([rec.signals[c] for c in s.record_channels]))
+        return np.stack(out) if out else np.zeros((0, s.n_outputs, s.samples_per_record))
+
+    def summary(self) -> dict:
+        """Where the campaign stands: the estimate, its history, the dominant frequency and
+        directions, experiments and samples used (power campaigns), or the multisine's
+        progress."""
+        s = self.spec
+        base = {"campaign": s.id, "kind": s.kind, "procedure": s.procedure,
+                "n_inputs": s.n_inputs, "n_outputs": s.n_outputs, "N": s.N, "dt": s.dt}  # fmt: skip
+        if s.kind == "multisine":
+            n = self._accepted()
+            return base | {"n_experiments": n, "experiments_needed": s.n_multisine_experiments,
+                           "n_samples": n * s.samples_per_record, "done": self.done,
+                           "bins": [s.bins[0], s.bins[-1]], "periods": s.periods,
+                           "design": s.design}  # fmt: skip
+        est = self.iteration()
+        r = est.result()
+        history = np.asarray(r.history)
+        status = int(r.status)
+        return base | {
+            "method": s.method,
+            "gamma": float(r.gamma),
+            "dB": float(20 * np.log10(r.gamma)) if r.gamma > 0 else float("-inf"),
+            "history": [float(h) for h in history[np.isfinite(history)]],
+            "frequency_hz": float(r.frequency_hz),
+            "input_direction": np.asarray(r.input_direction).tolist(),
+            "output_direction": np.asarray(r.output_direction).tolist(),
+            "n_iterations": int(r.n_iterations),
+            "n_experiments": est.n_experiments,
+            "n_samples": est.n_experiments * s.N,
+            "max_iterations": s.n_iter,
+            "done": est.done,
+            "status": STATUS_MESSAGES[status] if est.done else "running",
+        }
+
+
+def json_obj(spec: CampaignSpec) -> dict:
+    """``campaign.json``'s content for ``spec``."""
+    import json
+
+    return json.loads(spec.to_json())
+
+
+def _new_iteration(spec: CampaignSpec) -> PowerIteration:
+    """The power iteration a campaign starts from: white noise from ``PRNGKey(seed)`` (as in
+    the paper, Sec. V-C), so ``power_iteration`` with ``u0 = normal(PRNGKey(seed), (q, N))``
+    runs the same experiments."""
+    return PowerIteration(
+        spec.n_inputs, spec.n_outputs, spec.N, method=spec.method, n_iter=spec.n_iter,
+        key=jax.random.PRNGKey(spec.seed), constraint=spec.constraint, level=spec.level,
+        dt=spec.dt,
+    )  # fmt: skip
+
+
+def multisine_design(spec: CampaignSpec):
+    """The multisine of a multisine campaign (random phases from ``PRNGKey(seed)``)."""
+    from .._signals import multisine
+
+    return multisine(spec.N, np.asarray(spec.bins), n_inputs=spec.n_inputs, design=spec.design,
+                     n_periods=spec.periods, rms=spec.rms, key=jax.random.PRNGKey(spec.seed))  # fmt: skip
+
+
+def _check_procedure4(spec: CampaignSpec, C, P_hat) -> None:
+    p, q = P_hat.shape
+    if (q, p) != (spec.n_inputs, spec.n_outputs):
+        raise InputError(f"--model is {p}x{q} (outputs x inputs), but --inputs {spec.n_inputs} "
+                         f"--outputs {spec.n_outputs}")  # fmt: skip
+    if C.shape != (q, p):
+        raise InputError(f"--controller must be {q}x{p} (plant inputs x outputs), got "
+                         f"{C.shape[0]}x{C.shape[1]}")  # fmt: skip
+    for what, sys in (("--controller", C), ("--model", P_hat)):
+        if abs(sys.dt - spec.dt) > 1e-9 * spec.dt:
+            raise InputError(f"{what}: sample time {sys.dt} s, but --dt {spec.dt}")

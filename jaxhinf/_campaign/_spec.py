@@ -1,0 +1,216 @@
+"""The campaign description (``campaign.json``): what is measured, how, and its validation.
+
+Two kinds of campaign:
+
+- ``"power"``: the time-reversal power iterations of Oomen et al. (2014), Procedure 1 (SISO,
+  estimator (17)), Procedure 2 (MIMO, estimator (22)) or Procedure 4 (Procedure 2 on
+  ``Delta_o`` of (29) through the closed loop, (30)-(31)), every experiment's input scaled to
+  the constraint (23). The iteration's state is the library's :class:`~jaxhinf.PowerIteration`.
+- ``"multisine"``: periodic multisines (orthogonal or zippered MIMO design) for the local
+  rational models and the inter-grid peak of Tacx & Oomen, as ``jaxhinf estimate`` computes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+from .._errors import InputError
+
+FORMAT = "jaxhinf.Campaign/1"
+PROCEDURES = (1, 2, 4)
+METHODS = ("paper", "lanczos")
+#: command-line names of the constraints of (23) -> the library's names
+CONSTRAINTS = {"energy": "energy", "rms": "power", "amplitude": "amplitude"}
+FILE_FORMATS = ("csv", "mat", "npz")
+MIMO_DESIGNS = ("orthogonal", "zippered")
+#: most samples one experiment may have (a record is read into memory whole)
+MAX_SAMPLES = 2**26
+
+
+@dataclasses.dataclass(frozen=True)
+class CampaignSpec:
+    """Everything ``jaxhinf campaign init`` fixed; written once to ``campaign.json``.
+
+    Attributes
+    ----------
+    id : random identifier written into every excitation and expected back in every record.
+    kind : ``"power"`` or ``"multisine"``.
+    procedure : 1, 2 or 4 (power campaigns), ``None`` for multisine.
+    n_inputs, n_outputs : ``q`` and ``p`` of the system under test (for Procedure 4 those of
+        the plant: the rig applies ``q`` references and returns ``p`` measured outputs).
+    N : samples per experiment (multisine: per period).
+    dt : sample time in seconds.
+    method, n_iter, constraint, level, seed : the power iteration (see
+        :class:`jaxhinf.PowerIteration`; ``constraint`` is the library's name).
+    file_format : ``"csv"``, ``"mat"`` or ``"npz"`` for excitations and records.
+    excitation_channels, record_channels : channel names in the files.
+    output_range : the rig's declared measurement range: a record reaching it is clipped.
+    bins, periods, design, rms : the multisine (lines, periods per record, MIMO design, rms).
+
+    Examples
+    --------
+    >>> import jaxhinf as jh
+    >>> s = jh.CampaignSpec.power("abc", 2, 2, 2, 256, 0.001)
+    >>> jh.CampaignSpec.from_json(s.to_json()) == s, s.excitation_channels
+    (True, ('u1', 'u2'))
+    """
+
+    id: str
+    kind: str
+    procedure: int | None
+    n_inputs: int
+    n_outputs: int
+    N: int
+    dt: float
+    method: str = "paper"
+    n_iter: int = 20
+    constraint: str = "energy"
+    level: float | None = None
+    seed: int = 0
+    file_format: str = "csv"
+    excitation_channels: tuple = ()
+    record_channels: tuple = ()
+    output_range: float | None = None
+    bins: tuple = ()
+    periods: int = 1
+    design: str = "orthogonal"
+    rms: float = 1.0
+
+    @classmethod
+    def power(cls, id, procedure, q, p, N, dt, **kw) -> CampaignSpec:
+        """A power campaign (Procedure 1, 2 or 4) with default channel names."""
+        ref = "r" if procedure == 4 else "u"  # Procedure 4 excites the loop's reference (30)
+        kw.setdefault("excitation_channels", tuple(f"{ref}{i + 1}" for i in range(q)))
+        kw.setdefault("record_channels", tuple(f"y{j + 1}" for j in range(p)))
+        return cls(id, "power", procedure, q, p, N, dt, **kw).checked()
+
+    @classmethod
+    def multisine(cls, id, q, p, N, dt, bins, periods, design, **kw) -> CampaignSpec:
+        """A multisine campaign (local models, as ``jaxhinf estimate``)."""
+        kw.setdefault("excitation_channels", tuple(f"u{i + 1}" for i in range(q)))
+        kw.setdefault("record_channels", tuple(f"y{j + 1}" for j in range(p)))
+        spec = cls(id, "multisine", None, q, p, N, dt, bins=tuple(int(b) for b in bins),
+                   periods=periods, design=design, **kw)  # fmt: skip
+        return spec.checked()
+
+    @property
+    def n_multisine_experiments(self) -> int:
+        """Experiments of a multisine campaign: ``q`` (orthogonal) or one (zippered)."""
+        return self.n_inputs if self.design == "orthogonal" else 1
+
+    @property
+    def samples_per_record(self) -> int:
+        return self.N * (self.periods if self.kind == "multisine" else 1)
+
+    def checked(self) -> CampaignSpec:
+        """``self`` if it is a campaign jaxhinf can run, else an :class:`InputError` naming the
+        option that is wrong (the command line's names)."""
+
+        def bad(msg):
+            raise InputError(msg)
+
+        def positive_int(name, v):
+            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+                bad(f"{name} must be a positive integer, got {v!r}")
+
+        if not isinstance(self.id, str) or not self.id.isalnum():
+            bad(f"campaign id must be alphanumeric, got {self.id!r}")
+        if self.kind not in ("power", "multisine"):
+            bad(f"kind must be 'power' or 'multisine', got {self.kind!r}")
+        positive_int("--inputs", self.n_inputs)
+        positive_int("--outputs", self.n_outputs)
+        positive_int("--samples", self.N)
+        positive_int("--iterations", self.n_iter)
+        positive_int("--periods", self.periods)
+        if self.samples_per_record > MAX_SAMPLES:
+            bad(f"--samples: records of {self.samples_per_record} samples are too long "
+                f"(at most {MAX_SAMPLES})")  # fmt: skip
+        if not (isinstance(self.dt, int | float) and math.isfinite(self.dt) and self.dt > 0):
+            bad(f"--dt must be a positive number of seconds, got {self.dt!r}")
+        if self.file_format not in FILE_FORMATS:
+            bad(f"--format must be one of {', '.join(FILE_FORMATS)}, got {self.file_format!r}")
+        if self.output_range is not None and not (
+            isinstance(self.output_range, int | float) and self.output_range > 0
+        ):
+            bad(f"--range must be a positive number, got {self.output_range!r}")
+        if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
+            bad(f"--seed must be an integer >= 0, got {self.seed!r}")
+        for what, names, n in (("--input-names", self.excitation_channels, self.n_inputs),
+                               ("--output-names", self.record_channels, self.n_outputs)):  # fmt: skip
+            if len(names) != n or len(set(names)) != n:
+                bad(f"{what} must give {n} distinct channel names, got {','.join(names)!r}")
+            for c in names:
+                if not (isinstance(c, str) and c.isidentifier()):
+                    bad(f"{what}: channel name {c!r} must be a letter or _ followed by letters, "
+                        "digits or _ (a MATLAB and CSV column name)")  # fmt: skip
+        if set(self.excitation_channels) & set(self.record_channels):
+            bad("--input-names and --output-names must differ")
+        if self.kind == "power":
+            self._check_power(bad)
+        else:
+            self._check_multisine(bad)
+        return self
+
+    def _check_power(self, bad):
+        if self.procedure not in PROCEDURES:
+            bad(f"--procedure must be 1, 2 or 4, got {self.procedure!r}")
+        siso = self.n_inputs == 1 and self.n_outputs == 1
+        if self.procedure == 1 and not siso:
+            bad(f"--procedure 1 is for SISO systems (Procedure 1, estimator (17)); with "
+                f"--inputs {self.n_inputs} --outputs {self.n_outputs} use --procedure 2")  # fmt: skip
+        if self.procedure == 2 and siso:
+            bad("--procedure 2 is the MIMO procedure (estimator (22)); a 1x1 system is "
+                "--procedure 1")  # fmt: skip
+        if self.method not in METHODS:
+            bad(f"--method must be one of {', '.join(METHODS)}, got {self.method!r}")
+        if self.constraint not in CONSTRAINTS.values():
+            bad(f"--constraint must be one of {', '.join(CONSTRAINTS)}, got {self.constraint!r}")
+        if self.level is not None and not (
+            isinstance(self.level, int | float) and math.isfinite(self.level) and self.level > 0
+        ):
+            bad(f"--constraint LEVEL must be a positive number, got {self.level!r}")
+
+    def _check_multisine(self, bad):
+        if self.procedure is not None:
+            bad("--design multisine and --procedure exclude each other")
+        if self.design not in MIMO_DESIGNS:
+            bad(f"--mimo must be one of {', '.join(MIMO_DESIGNS)}, got {self.design!r}")
+        b = self.bins
+        if not b or any(not isinstance(k, int) for k in b) or list(b) != sorted(set(b)):
+            bad(f"the excited lines must be increasing integers, got {list(b)[:5]}")
+        if b[0] < 1 or 2 * b[-1] >= self.N:
+            bad(f"the excited lines must lie in 1..{(self.N - 1) // 2} (below Nyquist for "
+                f"--samples {self.N}), got {b[0]}..{b[-1]}")  # fmt: skip
+        if self.design == "zippered" and len(b) < self.n_inputs:
+            bad(f"a zippered design needs at least {self.n_inputs} lines, got {len(b)}")
+        if not (isinstance(self.rms, int | float) and math.isfinite(self.rms) and self.rms > 0):
+            bad(f"--rms must be a positive number, got {self.rms!r}")
+
+    # ------------------------------------------------------------------ persistence
+    def to_json(self) -> str:
+        d = dataclasses.asdict(self)
+        d = {"format": FORMAT, **{k: list(v) if isinstance(v, tuple) else v for k, v in d.items()}}
+        return json.dumps(d, indent=2) + "\n"
+
+    @classmethod
+    def from_json(cls, text: str, name: str = "campaign.json") -> CampaignSpec:
+        """Parse and validate ``campaign.json`` (untrusted: every field is checked)."""
+        try:
+            d = json.loads(text)
+        except json.JSONDecodeError as err:
+            raise InputError(f"{name}: not JSON ({err})") from None
+        if not isinstance(d, dict) or d.pop("format", None) != FORMAT:
+            raise InputError(f"{name}: not a jaxhinf campaign (format {FORMAT!r} expected)")
+        fields = {f.name for f in dataclasses.fields(cls)}
+        if set(d) != fields:
+            raise InputError(f"{name}: fields {sorted(set(d) ^ fields)} missing or unexpected")
+        for k in ("excitation_channels", "record_channels", "bins"):
+            if not isinstance(d[k], list):
+                raise InputError(f"{name}: {k} must be a list")
+            d[k] = tuple(d[k])
+        try:
+            return cls(**d).checked()
+        except InputError as err:
+            raise InputError(f"{name}: {err}") from None

@@ -1,0 +1,365 @@
+"""``jaxhinf campaign``: a resumable measurement campaign on a lab rig, through files.
+
+``init`` describes it, ``next`` writes the excitation of the experiment waited for, the rig
+applies it and writes its record, ``tell`` validates the record and advances (or refuses it
+with one line and changes nothing), ``status`` and ``report`` say where the estimate stands.
+``simulate`` is a rig in software (for tests and rehearsal). Every command is safe to kill at
+any point and to rerun; the state is the library's ``PowerIteration`` (``DIR/state.npz``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .._errors import InputError
+from ._argtypes import int_list, line_range, positive_float, positive_int
+
+_PLANTS = ("avis", "two_mass")
+
+
+def _band(text: str) -> tuple[float, float]:
+    try:
+        a, b = (float(v) for v in text.split(":"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected F_LOW:F_HIGH in Hz such as 1:200, got {text!r}") from None
+    if not 0 < a < b:
+        raise argparse.ArgumentTypeError(f"need 0 < F_LOW < F_HIGH, got {text!r}")
+    return a, b
+
+
+def _names(text: str) -> tuple[str, ...]:
+    return tuple(n.strip() for n in text.split(","))
+
+
+def add_campaign(subparsers):
+    """``jaxhinf campaign {init,next,tell,status,report,simulate} DIR ...``."""
+    p = subparsers.add_parser(
+        "campaign",
+        help="a resumable measurement campaign on a lab rig, through excitation/record files",
+        description="Run Procedures 1, 2 and 4 of Oomen et al. (2014), or a multisine for local "
+        "models, on a real set-up one experiment at a time: 'next' writes the excitation file "
+        "the rig applies, 'tell' reads the record the rig wrote back. Safe to kill and resume.",
+    )
+    sub = p.add_subparsers(dest="action", required=True, metavar="ACTION")
+
+    q = sub.add_parser("init", help="start a campaign in a new directory")
+    q.add_argument("dir", metavar="DIR")
+    kind = q.add_mutually_exclusive_group(required=True)
+    kind.add_argument("--procedure", type=int, choices=(1, 2, 4),
+                      help="1: SISO (17); 2: MIMO (22); 4: Delta_o through the closed loop (30)-(31)")
+    kind.add_argument("--design", choices=("multisine",),
+                      help="a multisine for local models (the report is that of 'jaxhinf estimate')")
+    q.add_argument("--inputs", type=positive_int, required=True, metavar="Q", help="input channels")
+    q.add_argument("--outputs", type=positive_int, required=True, metavar="P",
+                   help="output channels")
+    q.add_argument("--samples", type=positive_int, required=True, metavar="N",
+                   help="samples per experiment (multisine: per period)")
+    q.add_argument("--dt", type=positive_float, required=True, metavar="SECONDS",
+                   help="sample time of the rig")
+    q.add_argument("--format", choices=("csv", "mat", "npz"), default="csv",
+                   help="excitation and record files (default csv)")
+    q.add_argument("--range", type=positive_float, metavar="LEVEL", dest="output_range",
+                   help="the rig's measurement range: a record reaching +-LEVEL is clipped and "
+                   "refused")
+    q.add_argument("--input-names", type=_names, metavar="NAMES",
+                   help="excitation channel names (default u1,u2,...; r1,... for Procedure 4)")
+    q.add_argument("--output-names", type=_names, metavar="NAMES",
+                   help="record channel names (default y1,y2,...)")
+    q.add_argument("--seed", type=int, default=0, help="the random initial input or phases")
+    g = q.add_argument_group("power iterations (--procedure)")
+    g.add_argument("--method", choices=("paper", "lanczos"), default="paper")
+    g.add_argument("--iterations", type=positive_int, default=20, metavar="N_ITER",
+                   help="iterations (default 20; each costs 1 + p q experiments for MIMO)")
+    g.add_argument("--constraint", nargs="+", metavar=("KIND", "LEVEL"),
+                   help="energy|rms|amplitude [LEVEL] of every input, (23) (default: energy of "
+                   "the initial white noise)")
+    g.add_argument("--controller", metavar="FILE", help="Procedure 4: the controller C on the "
+                   "rig, a saved system (.npz/.mat with A, B, C, D, dt)")
+    g.add_argument("--model", metavar="FILE", help="Procedure 4: the nominal model P^")
+    g = q.add_argument_group("multisine (--design multisine)")
+    g.add_argument("--lines", type=line_range, metavar="FIRST:LAST", help="excited DFT lines")
+    g.add_argument("--band", type=_band, metavar="F_LOW:F_HIGH", help="excited band in Hz")
+    g.add_argument("--periods", type=positive_int, default=2, metavar="P",
+                   help="periods per record (default 2; the first is discarded as transient)")
+    g.add_argument("--mimo", choices=("orthogonal", "zippered"), default="orthogonal",
+                   help="MIMO design: q experiments (orthogonal) or one (zippered)")
+    g.add_argument("--rms", type=positive_float, default=1.0, help="rms of every input")
+
+    for name, text in (("next", "write the next experiment's excitation file"),
+                       ("status", "print the estimate and write a convergence plot")):  # fmt: skip
+        q = sub.add_parser(name, help=text)
+        q.add_argument("dir", metavar="DIR")
+    q = sub.choices["status"]
+    q.add_argument("--plot", metavar="FILE", help="the convergence plot (default DIR/convergence.png)")
+    q = sub.add_parser("tell", help="validate the rig's record and advance")
+    q.add_argument("dir", metavar="DIR")
+    q.add_argument("record", metavar="FILE")
+    q = sub.add_parser("report", help="write the final report (markdown and JSON)")
+    q.add_argument("dir", metavar="DIR")
+    q.add_argument("--out", metavar="OUTDIR", help="where (default DIR)")
+    q.add_argument("--window", type=positive_int, default=8, metavar="N_W",
+                   help="multisine: local window half-width (as 'jaxhinf estimate')")
+    q.add_argument("--orders", type=int_list, metavar="ORDERS", help="multisine: lrm orders")
+    q.add_argument("--peak", choices=("fast", "grid", "lmi"), default="lmi",
+                   help="multisine: the inter-grid peak (default lmi: certified)")
+    q = sub.add_parser("simulate", help="answer the waiting excitation with a simulated rig")
+    q.add_argument("dir", metavar="DIR")
+    q.add_argument("--plant", required=True, metavar="NAME|FILE",
+                   help=f"{' or '.join(_PLANTS)} (AVIS: the 2x2 z/phi plant) or a saved system")
+    q.add_argument("--noise", type=float, default=0.0, metavar="STD",
+                   help="white measurement noise on every output")
+    q.add_argument("--seed", type=int, default=0, help="the noise seed")
+    q.add_argument("--clip", type=positive_float, metavar="LEVEL", help="clip outputs at +-LEVEL")
+    q.add_argument("--drop", type=int, default=0, metavar="K", help="drop the last K samples")
+    return p
+
+
+def run_campaign(args) -> int:
+    return {"init": _init, "next": _next, "tell": _tell, "status": _status,
+            "report": _report, "simulate": _simulate}[args.action](args)  # fmt: skip
+
+
+# ----------------------------------------------------------------------------- actions
+
+
+def _init(args) -> int:
+    from .._campaign import Campaign, CampaignSpec
+
+    common = dict(file_format=args.format, output_range=args.output_range, seed=args.seed)
+    if args.input_names:
+        common["excitation_channels"] = args.input_names
+    if args.output_names:
+        common["record_channels"] = args.output_names
+    cid = Campaign.new_id()
+    if args.design == "multisine":
+        for opt in ("controller", "model", "constraint"):
+            if getattr(args, opt) is not None:
+                raise InputError(f"--{opt} is for power campaigns (--procedure), not --design multisine")
+        bins = _multisine_lines(args)
+        spec = CampaignSpec.multisine(cid, args.inputs, args.outputs, args.samples, args.dt, bins,
+                                      args.periods, args.mimo, rms=args.rms, **common)  # fmt: skip
+    else:
+        if args.lines or args.band:
+            raise InputError("--lines and --band are for --design multisine")
+        kind, level = "energy", None
+        if args.constraint:
+            if len(args.constraint) > 2:
+                raise InputError("--constraint takes KIND [LEVEL]")
+            kind = args.constraint[0]
+            if kind not in ("energy", "rms", "amplitude"):
+                raise InputError(f"--constraint must be energy, rms or amplitude, got {kind!r}")
+            if len(args.constraint) == 2:
+                try:
+                    level = float(args.constraint[1])
+                except ValueError:
+                    raise InputError(f"--constraint LEVEL must be a number, got "
+                                     f"{args.constraint[1]!r}") from None  # fmt: skip
+        spec = CampaignSpec.power(cid, args.procedure, args.inputs, args.outputs, args.samples,
+                                  args.dt, method=args.method, n_iter=args.iterations,
+                                  constraint={"rms": "power"}.get(kind, kind), level=level,
+                                  **common)  # fmt: skip
+    c = Campaign.create(args.dir, spec, controller=args.controller, model=args.model)
+    what = (f"Procedure {spec.procedure} ({spec.method})" if spec.kind == "power"
+            else f"multisine ({spec.design}, lines {spec.bins[0]}..{spec.bins[-1]}, "
+                 f"{spec.periods} periods)")  # fmt: skip
+    print(f"campaign {spec.id}: {what}, {spec.n_inputs} input(s), {spec.n_outputs} output(s), "
+          f"N = {spec.N}, dt = {spec.dt:g} s, {spec.file_format} files, in {c.directory.path}")
+    print(f"  next: jaxhinf campaign next {args.dir}")
+    return 0
+
+
+def _multisine_lines(args):
+    if (args.lines is None) == (args.band is None):
+        raise InputError("--design multisine needs --lines FIRST:LAST or --band F_LOW:F_HIGH")
+    N = args.samples
+    if args.lines is not None:
+        a, b = args.lines
+    else:
+        df = 1.0 / (N * args.dt)  # line spacing in Hz
+        a, b = int(np.ceil(args.band[0] / df - 1e-9)), int(np.floor(args.band[1] / df + 1e-9))
+        if a > b:
+            raise InputError(f"--band {args.band[0]:g}:{args.band[1]:g} Hz holds no DFT line "
+                             f"(the lines are {df:g} Hz apart)")  # fmt: skip
+        a = max(a, 1)
+    if b > (N - 1) // 2:
+        raise InputError(f"the excited lines {a}..{b} go past Nyquist (line {(N - 1) // 2} for "
+                         f"--samples {N})")  # fmt: skip
+    return range(a, b + 1)
+
+
+def _next(args) -> int:
+    from .._campaign import Campaign
+
+    c = Campaign(args.dir)
+    exc = c.next_excitation()
+    s = c.spec
+    per_iteration = 1 if s.n_inputs * s.n_outputs == 1 else 1 + s.n_inputs * s.n_outputs
+    total = (f"of {s.n_multisine_experiments}" if s.kind == "multisine"
+             else f"of at most {s.n_iter * per_iteration}")  # fmt: skip
+    print(f"experiment {exc.sequence} ({total}): apply {exc.path}")
+    print(f"  the rig must write {exc.record} with channels {','.join(exc.channels)}")
+    print(f"  then: jaxhinf campaign tell {args.dir} {exc.record}")
+    return 0
+
+
+def _tell(args) -> int:
+    from .._campaign import Campaign
+
+    c = Campaign(args.dir)
+    seq = c.tell(args.record)
+    s = c.summary()
+    if c.spec.kind == "power":
+        state = "finished: " + s["status"] if s["done"] else f"next is experiment {seq + 1}"
+        print(f"experiment {seq} accepted; estimate {s['gamma']:.6g} after {s['n_iterations']} "
+              f"iteration(s); {state}")
+    else:
+        left = s["experiments_needed"] - s["n_experiments"]
+        print(f"experiment {seq} accepted; "
+              + (f"{left} more to measure" if left else "all measured: write the report"))
+    return 0
+
+
+def _status(args) -> int:
+    from .._campaign import Campaign
+
+    c = Campaign(args.dir)
+    s = c.summary()
+    print(_format_status(s, c))
+    if s["kind"] == "power":
+        path = Path(args.plot) if args.plot else c.directory.file("convergence.png")
+        _plot_convergence(s, path)
+        print(f"  wrote      {path}")
+    return 0
+
+
+def _format_status(s: dict, c) -> str:
+    head = f"campaign {s['campaign']} in {c.directory.path}"
+    if s["kind"] == "multisine":
+        return "\n".join([
+            head + f" (multisine, {s['design']}, lines {s['bins'][0]}..{s['bins'][1]}, "
+            f"{s['periods']} periods of N = {s['N']})",
+            f"  used       {s['n_experiments']} of {s['experiments_needed']} experiment(s), "
+            f"{s['n_samples']} samples",
+            "  status     " + ("all measured: jaxhinf campaign report" if s["done"]
+                               else f"waits for experiment {s['n_experiments'] + 1}"),
+        ])  # fmt: skip
+    hist = ", ".join(f"{h:.6g}" for h in s["history"][-8:]) or "(no iteration yet)"
+    if len(s["history"]) > 8:
+        hist = "..., " + hist
+    direction = lambda v: "[" + ", ".join(f"{x:.3f}" for x in v) + "]"  # noqa: E731
+    return "\n".join([
+        head + f" (Procedure {s['procedure']}, {s['method']}, {s['n_outputs']}x{s['n_inputs']}, "
+        f"N = {s['N']}, dt = {s['dt']:g} s)",
+        f"  estimate   {s['gamma']:.6g} ({s['dB']:.2f} dB) after {s['n_iterations']} of "
+        f"{s['max_iterations']} iteration(s)",
+        f"  history    {hist}",
+        f"  dominant   {s['frequency_hz']:.6g} Hz; input direction {direction(s['input_direction'])}, "
+        f"output direction {direction(s['output_direction'])}",
+        f"  used       {s['n_experiments']} experiment(s), {s['n_samples']} samples",
+        "  status     " + (f"finished: {s['status']}" if s["done"]
+                           else f"waits for experiment {s['n_experiments'] + 1}"),
+    ])  # fmt: skip
+
+
+def _plot_convergence(s: dict, path: Path) -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from .._atomic import atomic_write
+
+    fig = Figure(figsize=(6, 3.5))
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    h = s["history"]
+    ax.plot(np.arange(1, len(h) + 1), h, "o-", ms=3)
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("estimate of ||Delta||")
+    ax.set_title(f"campaign {s['campaign']}: {s['gamma']:.5g} after {s['n_experiments']} "
+                 "experiments", fontsize=9)  # fmt: skip
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=100))
+
+
+def _report(args) -> int:
+    from .._campaign import Campaign
+
+    c = Campaign(args.dir)
+    out = Path(args.out) if args.out else c.directory.path
+    if not out.is_dir():
+        raise InputError(f"--out {out}: no such directory")
+    if c.spec.kind == "multisine":
+        report, text = _multisine_report(c, args)
+    else:
+        report = c.summary()
+        text = "```\n" + _format_status(report, c) + "\n```"
+    from .._atomic import atomic_write
+
+    md = f"# Campaign {c.spec.id}\n\n{text}\n"
+    if report.get("warnings"):
+        md += "\n" + "\n".join(f"- warning: {w}" for w in report["warnings"]) + "\n"
+    atomic_write(out / "report.md", lambda f: f.write(md.encode()))
+    atomic_write(out / "report.json", lambda f: f.write((json.dumps(report, indent=2) + "\n").encode()))
+    print(text.strip("`\n"))
+    print(f"  wrote      {out / 'report.md'}, {out / 'report.json'}")
+    return 0
+
+
+def _multisine_report(c, args):
+    """LRM and the inter-grid peak of ``jaxhinf estimate`` on the accepted records (also
+    written to ``DIR/records.npz``: ``jaxhinf estimate --data DIR/records.npz`` agrees)."""
+    from .._atomic import atomic_write
+    from .._campaign._campaign import multisine_design
+    from ._estimate import estimate, format_report
+
+    s = c.spec
+    if not c.done:
+        raise InputError(f"{c.directory.path}: {s.n_multisine_experiments - c.sequence + 1} "
+                         "multisine experiment(s) not measured yet; run next/tell first")  # fmt: skip
+    data = c.directory.file("records.npz")
+    u = np.asarray(multisine_design(s).u)
+    y = c.accepted_records()
+    atomic_write(data, lambda f: np.savez(f, u=u, y=y, dt=np.array(s.dt)))
+    ns = argparse.Namespace(
+        data=str(data), input="u", output="y", dt=None, periods=s.periods, keep_transient=False,
+        bins=None, threshold=60.0, method="lrm", window=args.window, orders=args.orders,
+        peak=args.peak, json=None, plot=None, quiet=True,
+    )  # fmt: skip
+    report, _, _ = estimate(ns)
+    report["campaign"] = s.id
+    return report, "```\n" + format_report(report) + "\n```"
+
+
+def _simulate(args) -> int:
+    from .. import plants
+    from .._campaign import Campaign, CampaignRig, load_system
+
+    c = Campaign(args.dir)
+    if args.drop < 0:
+        raise InputError(f"--drop must be >= 0, got {args.drop}")
+    if args.plant == "avis":
+        plant = plants.avis(output="zphi")
+    elif args.plant == "two_mass":
+        plant = plants.two_mass()
+    else:
+        plant = load_system(args.plant)
+    if plant.shape != (c.spec.n_outputs, c.spec.n_inputs):
+        raise InputError(f"--plant {args.plant} is {plant.shape[0]}x{plant.shape[1]}, the "
+                         f"campaign {c.spec.n_outputs}x{c.spec.n_inputs} (outputs x inputs)")  # fmt: skip
+    controller = load_system(c.directory.file("controller.npz")) if c.spec.procedure == 4 else None
+    rig = CampaignRig(plant, noise_std=args.noise, seed=args.seed, clip=args.clip, drop=args.drop,
+                      controller=controller)  # fmt: skip
+    if c.done:
+        raise InputError(f"{args.dir}: the campaign has finished; nothing to answer")
+    seq = c.sequence
+    exc = c.directory.excitation(seq, c.spec.file_format)
+    if not exc.is_file():
+        raise InputError(f"{exc}: no excitation for experiment {seq}; run 'jaxhinf campaign next' first")
+    rec = c.directory.record(seq, c.spec.file_format)
+    rig.answer(exc, rec)
+    print(f"experiment {seq}: the simulated rig wrote {rec}")
+    return 0
