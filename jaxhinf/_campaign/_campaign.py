@@ -147,16 +147,23 @@ class Campaign:
         """The number of the experiment the campaign waits for (experiments told + 1)."""
         return self._accepted() + 1
 
+    def waiting(self) -> int | None:
+        """The number of the experiment waited for, ``None`` once the campaign has finished
+        (one read of the state: ``done`` and ``sequence`` in one)."""
+        if self.spec.kind == "power":
+            est = self.iteration()
+            return None if est.done else est.n_experiments + 1
+        n = self._accepted()
+        return None if n == self.spec.n_multisine_experiments else n + 1
+
     # ------------------------------------------------------------------ the two steps
     def next_excitation(self) -> Excitation:
         """Write the excitation of the experiment waited for (again, identically, if it was
         written before) and say which record the rig must return."""
         s, cd = self.spec, self.directory
         with cd.locked():
-            if self.done:
-                raise OrderError(f"{cd.path}: the campaign has finished; write its report")
-            seq = self.sequence
-            u = self._excitation_signals(seq)
+            est, seq = self._waiting(f"{cd.path}: the campaign has finished; write its report")
+            u = self._excitation_signals(est, seq)
             path, record = cd.excitation(seq, s.file_format), cd.record(seq, s.file_format)
             header = {"campaign": s.id, "sequence": seq, "dt": float(s.dt),
                       "return": record.name, "return_channels": ",".join(s.record_channels)}  # fmt: skip
@@ -168,9 +175,7 @@ class Campaign:
         sequence number. A refused record leaves the directory unchanged."""
         s, cd = self.spec, self.directory
         with cd.locked():
-            if self.done:
-                raise OrderError(f"{record}: the campaign has finished; no experiment waits")
-            seq = self.sequence
+            est, seq = self._waiting(f"{record}: the campaign has finished; no experiment waits")
             rec = read_signals(record, s.samples_per_record, s.n_inputs + s.n_outputs)
             y = validate_record(
                 str(record), rec, campaign=s.id, sequence=seq, dt=s.dt,
@@ -180,19 +185,29 @@ class Campaign:
             # the accepted copy first, then the commit (one rename; see _store)
             write_signals(cd.accepted(seq), rec.header, dict(zip(s.record_channels, y)))
             if s.kind == "power":
-                est = self.iteration()
-                est.ask()
+                est.ask()  # the state machine's protocol: the input of what is told
                 est.tell(self._iteration_output(est, y))
                 est.save(cd.file(STATE))
             else:
                 cd.write_json(PROGRESS, {"accepted": seq})
         return seq
 
-    def _excitation_signals(self, seq: int) -> np.ndarray:
+    def _waiting(self, finished: str):
+        """``(power iteration or None, sequence number)`` of the experiment waited for."""
+        if self.spec.kind == "power":
+            est = self.iteration()
+            if est.done:
+                raise OrderError(finished)
+            return est, est.n_experiments + 1
+        if self.done:
+            raise OrderError(finished)
+        return None, self.sequence
+
+    def _excitation_signals(self, est: PowerIteration | None, seq: int) -> np.ndarray:
         s = self.spec
         if s.kind == "multisine":
             return np.asarray(multisine_design(s).u[seq - 1])
-        u = np.asarray(self.iteration().ask())
+        u = np.asarray(est.ask())
         if s.procedure == 4:  # the reference r = (D^ + C N^) u_Delta of (30)
             captured = []
 
@@ -238,11 +253,12 @@ class Campaign:
         if s.kind == "multisine":
             n = self._accepted()
             return base | {"n_experiments": n, "experiments_needed": s.n_multisine_experiments,
-                           "n_samples": n * s.samples_per_record, "done": self.done,
+                           "n_samples": n * s.samples_per_record,
+                           "done": n == s.n_multisine_experiments,
                            "bins": [s.bins[0], s.bins[-1]], "periods": s.periods,
                            "design": s.design}  # fmt: skip
         est = self.iteration()
-        r = est.result()
+        r = est.result()  # one load: done and n_experiments below come from the same state
         history = np.asarray(r.history)
         status = int(r.status)
         return base | {

@@ -353,9 +353,9 @@ def _simulate(args) -> int:
     controller = load_system(c.directory.file("controller.npz")) if c.spec.procedure == 4 else None
     rig = CampaignRig(plant, noise_std=args.noise, seed=args.seed, clip=args.clip, drop=args.drop,
                       controller=controller)  # fmt: skip
-    if c.done:
+    seq = c.waiting()
+    if seq is None:
         raise InputError(f"{args.dir}: the campaign has finished; nothing to answer")
-    seq = c.sequence
     exc = c.directory.excitation(seq, c.spec.file_format)
     if not exc.is_file():
         raise InputError(f"{exc}: no excitation for experiment {seq}; run 'jaxhinf campaign next' first")

@@ -8,6 +8,7 @@ at-grid peak of the frequency-response estimate.
 from __future__ import annotations
 
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -53,10 +54,10 @@ def add_estimate(subparsers):
     g.add_argument(
         "--periods",
         type=positive_int,
-        default=1,
         metavar="P",
         help="the records hold P periods of a periodic excitation; the periods are averaged "
-        "(default 1: the whole record is one period or one arbitrary record)",
+        "(default: detected from the input, the most periods into which it splits into equal "
+        "parts; 1 when it does not repeat)",
     )
     g.add_argument(
         "--keep-transient",
@@ -149,6 +150,55 @@ def _detect_bins(U, threshold_db):
     return 1 + np.flatnonzero(excited.any(axis=(0, 1)))
 
 
+#: relative rms difference between periods below which an input counts as periodic: measured
+#: periodic inputs repeat to their noise (well below 5 %), a non-periodic one differs by ~140 %
+PERIODIC_RTOL = 0.05
+
+
+def detect_periods(u, min_period: int = 8) -> int:
+    """The number of periods ``P`` of records ``u`` (..., n): the largest ``P`` dividing ``n``
+    whose periods of ``n / P >= min_period`` samples agree to :data:`PERIODIC_RTOL` (relative
+    rms); 1 when the record does not repeat.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from jaxhinf._cli._estimate import detect_periods
+    >>> one = np.random.default_rng(0).standard_normal(100)
+    >>> detect_periods(np.tile(one, 20)), detect_periods(one)
+    (20, 1)
+    """
+    u = np.asarray(u, float)
+    n = u.shape[-1]
+    scale = np.sqrt(np.mean(u**2))
+    if not scale > 0:
+        return 1
+    for P in sorted((P for P in range(2, n // min_period + 1) if n % P == 0), reverse=True):
+        periods = u.reshape(*u.shape[:-1], P, n // P)
+        diff = periods - periods.mean(axis=-2, keepdims=True)
+        if np.sqrt(np.mean(diff**2)) < PERIODIC_RTOL * scale:
+            return P
+    return 1
+
+
+def band_edge_warning(bins, N, k: int, w_peak: float, dt) -> str | None:
+    """A warning when the peak found sits at the first or last excited line, or outside the
+    excited band: the maximum may then lie outside the measured band (the models only describe
+    the system where it was excited)."""
+    w_first, w_last = 2 * np.pi * bins[0] / N, 2 * np.pi * bins[-1] / N
+    outside = w_peak < w_first * (1 - 1e-9) or w_peak > w_last * (1 + 1e-9)
+    if not (outside or k in (0, len(bins) - 1)):
+        return None
+    f, unit = _freq(w_peak, dt)
+    (f0, _), (f1, _) = _freq(w_first, dt), _freq(w_last, dt)
+    where = ("below the first excited line" if w_peak < w_first * (1 - 1e-9)
+             else "above the last excited line" if outside
+             else "at the edge of the excited band")  # fmt: skip
+    return (f"the peak at {f:.6g} {unit} lies {where} (lines {bins[0]}..{bins[-1]}, "
+            f"{f0:.6g} .. {f1:.6g} {unit}): the maximum may lie outside the measured band; "
+            "excite a wider band (--bins or a new measurement)")  # fmt: skip
+
+
 def _freq(w, dt):
     """rad/sample -> (value, unit) for the report."""
     return (float(w) / (2 * np.pi * dt), "Hz") if dt is not None else (float(w), "rad/sample")
@@ -189,7 +239,9 @@ def estimate(args) -> tuple[dict, object, object]:
     d = load_io_data(args.data, args.input, args.output, args.dt)
     E, q, n_total = d.u.shape
     p = d.y.shape[1]
-    P = args.periods
+    P, periods_source = args.periods, "given"
+    if P is None:
+        P, periods_source = detect_periods(d.u), "detected from the input"
     if n_total % P:
         raise DataError(
             f"--periods {P} does not divide the record length {n_total}; the records must "
@@ -247,6 +299,7 @@ def estimate(args) -> tuple[dict, object, object]:
 
     k = int(est.bin)
     gamma, gamma_grid = float(est.gamma), float(est.gamma_at_grid)
+    warnings = [w for w in (band_edge_warning(bins, N, k, float(est.frequency), d.dt),) if w]
     unit = "Hz" if d.dt is not None else "rad/sample"
     report = {
         "file": d.path,
@@ -258,6 +311,7 @@ def estimate(args) -> tuple[dict, object, object]:
         "samples": n_total,
         "N": N,
         "n_periods": P,
+        "periods_source": periods_source,
         "periods_used": P - drop,
         "transient_discarded": bool(drop),
         "dt": d.dt,
@@ -286,6 +340,7 @@ def estimate(args) -> tuple[dict, object, object]:
         "certified": bool(est.certified[k]),
         "status": str(est.status[k]),
         "n_certified": int(est.n_certified),
+        "warnings": warnings,
         "time_s": {
             "read": t_fit - start,
             "fit": t_peak - t_fit,
@@ -303,7 +358,7 @@ def format_report(r: dict) -> str:
     bins = r["bins"]
     contiguous = len(bins) == bins[-1] - bins[0] + 1
     ch = lambda n: f"{n} channel{'s' * (n != 1)}"  # noqa: E731
-    periods = f"{r['n_periods']} period(s) of N = {r['N']} samples"
+    periods = f"{r['n_periods']} period(s) of N = {r['N']} samples ({r['periods_source']})"
     if r["n_periods"] > 1:
         periods += f", {r['periods_used']} averaged" + (
             " (first discarded as transient)" if r["transient_discarded"] else ""
@@ -339,6 +394,7 @@ def format_report(r: dict) -> str:
             f"  certified  {cert}",
             f"  time       {r['time_s']['total']:.2f} s (fit {r['time_s']['fit']:.2f} s, peak "
             f"{r['time_s']['peak']:.2f} s)",
+            *(f"  warning    {w}" for w in r["warnings"]),
         ]
     )
 
@@ -390,6 +446,8 @@ def plot_estimate(report, models, est, path) -> None:
 
 def run_estimate(args) -> int:
     report, models, est = estimate(args)
+    for w in report["warnings"]:  # also when --quiet: a number that may be wrong is not quiet
+        print(f"jaxhinf estimate: warning: {w}", file=sys.stderr)
     if args.json:
         with open(args.json, "w") as f:
             json.dump(report, f, indent=2)
