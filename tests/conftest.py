@@ -10,4 +10,4 @@ def rng():
 
 
 # scripts the tests run as subprocesses: --doctest-modules must not import them (they parse argv)
-collect_ignore = ["mc_worker.py", "thread_worker.py", "check_avis_report.py"]
+collect_ignore = ["mc_worker.py", "thread_worker.py", "check_avis_report.py", "campaign_worker.py"]

@@ -74,3 +74,12 @@ def test_local_models_quick(tmp_path):
         err[name] = float(m.group(1))
     # Table I's claim: the inter-grid estimate is far closer to the true norm than the at-grid one
     assert abs(err["inter-grid SK"]) < 0.1 and err["at-grid"] < -1.0
+
+
+def test_campaign_avis_quick(tmp_path):
+    out = run_example("campaign_avis.py", tmp_path)
+    est = float(re.search(r"\|\|Delta_o\|\| estimate ([0-9.]+)", out).group(1))
+    truth = float(re.search(r"\|\|Delta_o\|\|_inf = ([0-9.]+)", out).group(1))
+    assert "from 15 experiments (3840 samples)" in out  # 3 iterations of 1 + p q = 5
+    assert 0.5 * truth < est < 1.02 * truth  # a finite-time (N = 256) lower bound, noisy
+    assert len(list((tmp_path / "campaign" / "accepted").glob("rec-*.npz"))) == 15

@@ -9,6 +9,8 @@ clip at a range or drop samples, to rehearse the campaign's validation of record
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import jax
 import numpy as np
 
@@ -93,4 +95,6 @@ class CampaignRig:
         if self.drop:
             y = y[:, : max(y.shape[1] - self.drop, 0)]
         header = {k: h[k] for k in ("campaign", "sequence", "dt")}
+        for stale in Path(record).parent.glob(f".{Path(record).name}.*.tmp"):
+            stale.unlink(missing_ok=True)  # of an earlier answer killed before its rename
         write_signals(record, header, dict(zip(outputs, y)))
