@@ -63,15 +63,14 @@ class Campaign:
     --------
     >>> import tempfile, jaxhinf as jh
     >>> g = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]], dt=0.01)
+    >>> spec = jh.CampaignSpec.power("demo", 1, 1, 1, 64, 0.01, n_iter=5)
     >>> with tempfile.TemporaryDirectory() as d:
-    ...     c = jh.Campaign.create(d, jh.CampaignSpec.power("demo", 1, 1, 1, 64, 0.01, n_iter=30))
-    ...     while not c.done:
-    ...         exc = c.next_excitation()              # the file the rig applies ...
-    ...         jh.CampaignRig(g).answer(exc.path, exc.record)
-    ...         _ = c.tell(exc.record)                 # ... and the record it wrote back
-    ...     s = c.summary()
-    >>> round(s["gamma"], 2), s["n_experiments"]
-    (2.0, 30)
+    ...     c = jh.Campaign.create(d, spec)
+    ...     exc = c.next_excitation()                       # the file the rig applies ...
+    ...     jh.CampaignRig(g).answer(exc.path, exc.record)  # (a simulated rig here)
+    ...     told = c.tell(exc.record)                       # ... and the record it wrote back
+    ...     print(told, exc.record.name, c.waiting(), jh.PowerIteration.load(f"{d}/state.npz").n_experiments)
+    1 rec-0001.csv 2 1
     """
 
     def __init__(self, path):

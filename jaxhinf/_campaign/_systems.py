@@ -52,6 +52,11 @@ def save_system(path, system) -> None:
 def load_system(path) -> StateSpace:
     """Read a system written by :func:`save_system` (or a ``.mat`` with ``A, B, C, D, dt``).
 
+    Parameters
+    ----------
+    path : str or Path
+        The ``.npz`` or ``.mat`` file (read without pickle; the matrices are checked).
+
     Raises :class:`jaxhinf.InputError` naming the file when it is not such a system.
 
     Examples

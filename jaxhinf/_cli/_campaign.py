@@ -214,8 +214,9 @@ def _tell(args) -> int:
     s = c.summary()
     if c.spec.kind == "power":
         state = "finished: " + s["status"] if s["done"] else f"next is experiment {seq + 1}"
-        print(f"experiment {seq} accepted; estimate {s['gamma']:.6g} after {s['n_iterations']} "
-              f"iteration(s); {state}")
+        so_far = (f"estimate {s['gamma']:.6g} after {s['n_iterations']} iteration(s)"
+                  if s["n_iterations"] else "no estimate before the first iteration completes")
+        print(f"experiment {seq} accepted; {so_far}; {state}")
     else:
         left = s["experiments_needed"] - s["n_experiments"]
         print(f"experiment {seq} accepted; "
