@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -232,7 +233,8 @@ def _status(args) -> int:
     print(_format_status(s, c))
     if s["kind"] == "power":
         path = Path(args.plot) if args.plot else c.directory.file("convergence.png")
-        _plot_convergence(s, path)
+        with c.directory.locked():  # it writes into the directory: one writer at a time
+            _plot_convergence(s, path)
         print(f"  wrote      {path}")
     return 0
 
@@ -293,18 +295,22 @@ def _report(args) -> int:
     out = Path(args.out) if args.out else c.directory.path
     if not out.is_dir():
         raise InputError(f"--out {out}: no such directory")
-    if c.spec.kind == "multisine":
-        report, text = _multisine_report(c, args)
-    else:
-        report = c.summary()
-        text = "```\n" + _format_status(report, c) + "\n```"
     from .._atomic import atomic_write
 
-    md = f"# Campaign {c.spec.id}\n\n{text}\n"
-    if report.get("warnings"):
-        md += "\n" + "\n".join(f"- warning: {w}" for w in report["warnings"]) + "\n"
-    atomic_write(out / "report.md", lambda f: f.write(md.encode()))
-    atomic_write(out / "report.json", lambda f: f.write((json.dumps(report, indent=2) + "\n").encode()))
+    with c.directory.locked():  # it writes into the directory: one writer at a time
+        if c.spec.kind == "multisine":
+            report, text = _multisine_report(c, args)
+        else:
+            report = c.summary()
+            text = "```\n" + _format_status(report, c) + "\n```"
+        md = f"# Campaign {c.spec.id}\n\n{text}\n"
+        if report.get("warnings"):
+            md += "\n" + "\n".join(f"- warning: {w}" for w in report["warnings"]) + "\n"
+        atomic_write(out / "report.md", lambda f: f.write(md.encode()))
+        atomic_write(out / "report.json",
+                     lambda f: f.write((json.dumps(report, indent=2) + "\n").encode()))  # fmt: skip
+    for w in report.get("warnings", ()):
+        print(f"jaxhinf campaign: warning: {w}", file=sys.stderr)
     print(text.strip("`\n"))
     print(f"  wrote      {out / 'report.md'}, {out / 'report.json'}")
     return 0
