@@ -28,12 +28,11 @@ def test_sigkill_at_20_random_points_then_resume_is_bitwise_an_uninterrupted_run
        256, "--dt", DT, "--iterations", 6)  # fmt: skip
     shutil.copytree(base, tmp_path / "killed")  # the same campaign id for both runs
     shutil.copytree(base, tmp_path / "reference")
-    while step(tmp_path / "reference", tmp_path / "plant.npz"):
-        pass
-
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(HERE), os.environ.get("PYTHONPATH", "")]))
     server = subprocess.Popen([sys.executable, str(HERE / "campaign_worker.py")], cwd=HERE,
                               stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env)  # fmt: skip
+    while step(tmp_path / "reference", tmp_path / "plant.npz"):  # while the server imports
+        pass
     rng = np.random.default_rng(21)
     answers, plan = [], []
     try:

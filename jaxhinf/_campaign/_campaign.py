@@ -91,7 +91,9 @@ class Campaign:
         """
         cd = CampaignDirectory(path)
         if cd.path.exists() and any(p.name != ".lock" for p in cd.path.iterdir()):
-            raise InputError(f"{cd.path}: not empty; a campaign starts in a new or empty directory")
+            raise InputError(f"{cd.path}: not empty; a campaign starts in a new or empty directory"
+                             + ("" if cd.file(SPEC).exists() else " (an interrupted init? remove "
+                                "the directory and run init again)"))  # fmt: skip
         spec = spec.checked()
         if (spec.procedure == 4) != (controller is not None and model is not None):
             raise InputError("--controller and --model are needed for --procedure 4, and only there")
