@@ -199,6 +199,12 @@ def test_init_refuses_mistakes_with_one_line(tmp_path):
     assert rc == 2 and "not empty" in err
     rc, _, err = cli("campaign", "next", tmp_path / "nowhere")
     assert rc == 2 and "not a campaign directory" in err
+    # the constraint (23) holds in the excitation file itself
+    ok("campaign", "init", tmp_path / "z", "--procedure", 1, "--inputs", 1, "--outputs", 1,
+       "--samples", 64, "--dt", DT, "--constraint", "amplitude", 0.5)  # fmt: skip
+    ok("campaign", "next", tmp_path / "z")
+    u = read_signals(tmp_path / "z" / "excitations" / "exc-0001.csv", 64, 1).signals["u1"]
+    assert np.max(np.abs(u)) == pytest.approx(0.5, rel=1e-15)
 
 
 def test_procedure4_campaign_equals_dual_youla_experiment(tmp_path):

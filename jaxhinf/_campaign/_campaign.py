@@ -265,7 +265,7 @@ class Campaign:
         return base | {
             "method": s.method,
             "gamma": float(r.gamma),
-            "dB": float(20 * np.log10(r.gamma)) if r.gamma > 0 else float("-inf"),
+            "dB": float(20 * np.log10(r.gamma)) if r.gamma > 0 else None,  # JSON has no -inf
             "history": [float(h) for h in history[np.isfinite(history)]],
             "frequency_hz": float(r.frequency_hz),
             "input_direction": np.asarray(r.input_direction).tolist(),

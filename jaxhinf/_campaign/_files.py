@@ -281,7 +281,9 @@ def validate_record(name, rec: SignalFile, *, campaign, sequence, dt, channels, 
         when = "which was already told" if h["sequence"] < sequence else "not asked for yet"
         raise RecordError(f"{name}: a record of experiment {h['sequence']}, {when}; the campaign "
                           f"waits for experiment {sequence}")  # fmt: skip
-    if not (np.isfinite(h["dt"]) and abs(h["dt"] - dt) <= 1e-9 * dt):
+    # 1e-6: a rig may print dt with %g (six digits); a real mismatch (1 kHz against 1.024 kHz
+    # or 2 kHz) is a thousand times larger
+    if not (np.isfinite(h["dt"]) and abs(h["dt"] - dt) <= 1e-6 * dt):
         raise RecordError(f"{name}: sample time {h['dt']!r} s, but the campaign's is {dt!r} s "
                           "(was the rig run at another rate?)")  # fmt: skip
     missing = [c for c in channels if c not in rec.signals]

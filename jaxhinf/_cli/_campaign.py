@@ -257,7 +257,9 @@ def _format_status(s: dict, c) -> str:
     return "\n".join([
         head + f" (Procedure {s['procedure']}, {s['method']}, {s['n_outputs']}x{s['n_inputs']}, "
         f"N = {s['N']}, dt = {s['dt']:g} s)",
-        f"  estimate   {s['gamma']:.6g} ({s['dB']:.2f} dB) after {s['n_iterations']} of "
+        f"  estimate   {s['gamma']:.6g} ("
+        + (f"{s['dB']:.2f} dB" if s["dB"] is not None else "no estimate yet")
+        + f") after {s['n_iterations']} of "
         f"{s['max_iterations']} iteration(s)",
         f"  history    {hist}",
         f"  dominant   {s['frequency_hz']:.6g} Hz; input direction {direction(s['input_direction'])}, "
