@@ -1,0 +1,211 @@
+"""The API reference, generated from every package's ``__all__`` at build time.
+
+``conf.py`` calls :func:`write_pages` before Sphinx reads the sources, so a name added to an
+``__all__`` gets its page without a hand edit. ``tests/test_docs.py`` uses :func:`public_names`
+and :func:`docstring` to check that every one of those names has a numpydoc docstring with an
+``Examples`` section. Nothing here imports Sphinx (the test suite runs without the docs extra).
+"""
+
+from __future__ import annotations
+
+import ast
+import importlib
+import inspect
+import re
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: the packages whose ``__all__`` is the public surface, in the reference's order
+PACKAGES = (
+    "jaxhinf",
+    "jaxhinf.kernels",
+    "jaxhinf.plants",
+    "jaxhinf.robust",
+    "jaxhinf.tuning",
+    "jaxhinf.montecarlo",
+)
+
+#: the packages' source folders (``kernels/`` installs as ``jaxhinf.kernels``)
+SOURCE = {
+    "jaxhinf": ROOT / "jaxhinf",
+    "jaxhinf.kernels": ROOT / "kernels",
+}
+
+
+def _source_file(module: str) -> Path | None:
+    """The file of a jaxhinf module (``jaxhinf._power._result`` -> its path), or None."""
+    for prefix in ("jaxhinf.kernels", "jaxhinf"):
+        if module == prefix or module.startswith(prefix + "."):
+            rest = module[len(prefix) :].lstrip(".").split(".") if module != prefix else []
+            base = SOURCE[prefix].joinpath(*rest) if rest else SOURCE[prefix]
+            if (base / "__init__.py").exists():
+                return base / "__init__.py"
+            if base.with_suffix(".py").exists():
+                return base.with_suffix(".py")
+    return None
+
+
+def public_names() -> list[tuple[str, str, object]]:
+    """``(package, name, object)`` for every name in every package's ``__all__``."""
+    out = []
+    for package in PACKAGES:
+        mod = importlib.import_module(package)
+        out.extend((package, name, getattr(mod, name)) for name in mod.__all__)
+    return out
+
+
+def kind(obj: object) -> str:
+    """``module``, ``exception``, ``class``, ``function`` or ``data``."""
+    if inspect.ismodule(obj):
+        return "module"
+    if isinstance(obj, type):
+        return "exception" if issubclass(obj, BaseException) else "class"
+    if callable(obj):
+        return "function"
+    return "data"
+
+
+def attribute_docstring(module: str, name: str, seen: tuple = ()) -> str | None:
+    """The string literal that follows ``name = ...`` (PEP 257's attribute docstring).
+
+    Re-exports (``from ._x import name as name``) are followed to the module that assigns it.
+    """
+    path = _source_file(module)
+    if path is None or module in seen:
+        return None
+    tree = ast.parse(path.read_text())
+    package = module if path.name == "__init__.py" else module.rsplit(".", 1)[0]
+    body = tree.body
+    for i, node in enumerate(body):
+        targets = []
+        if isinstance(node, ast.Assign):
+            targets = [t.id for t in node.targets if isinstance(t, ast.Name)]
+        elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+            targets = [node.target.id]
+        if name in targets and i + 1 < len(body):
+            nxt = body[i + 1]
+            if isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant):
+                if isinstance(nxt.value.value, str):
+                    return inspect.cleandoc(nxt.value.value)
+    for node in body:
+        if isinstance(node, ast.ImportFrom) and any(
+            (a.asname or a.name) == name for a in node.names
+        ):
+            source = next(a.name for a in node.names if (a.asname or a.name) == name)
+            if node.level:
+                parts = package.split(".")
+                parts = parts[: len(parts) - node.level + 1]
+                target = ".".join(parts + ([node.module] if node.module else []))
+            else:
+                target = node.module or ""
+            return attribute_docstring(target, source, (*seen, module))
+    return None
+
+
+def docstring(package: str, name: str, obj: object) -> str | None:
+    """The docstring a reader sees for ``package.name`` (the attribute docstring for data)."""
+    if kind(obj) == "data":
+        return attribute_docstring(package, name)
+    return inspect.getdoc(obj)
+
+
+def has_example(doc: str | None) -> bool:
+    """A numpydoc ``Examples`` section with at least one ``>>>`` line."""
+    if not doc:
+        return False
+    m = re.search(r"^Examples\n-{8,}\n(.*?)(?=^\S[^\n]*\n-{3,}\n|\Z)", doc, re.M | re.S)
+    return bool(m and re.search(r"^\s*>>> ", m.group(1), re.M))
+
+
+def _summary(doc: str | None) -> str:
+    first = (doc or "").strip().split("\n\n")[0]
+    return " ".join(first.split())
+
+
+_ROLE = {"function": "func", "class": "class", "exception": "exc", "data": "data", "module": "mod"}
+_DIRECTIVE = {
+    "function": "autofunction",
+    "class": "autoclass",
+    "exception": "autoexception",
+}
+
+
+def _page(package: str, name: str, obj: object) -> str:
+    full = f"{package}.{name}"
+    k = kind(obj)
+    lines = [full, "=" * len(full), "", f".. currentmodule:: {package}", ""]
+    if k == "data":
+        doc = docstring(package, name, obj) or ""
+        # numpydoc does not process py:data; its section titles become rubrics
+        doc = re.sub(r"^(\w[\w ]*)\n-{3,}$", r".. rubric:: \1", doc, flags=re.M)
+        lines += [f".. py:data:: {name}", ""]
+        lines += [("   " + ln).rstrip() for ln in doc.splitlines()]
+    else:
+        lines.append(f".. {_DIRECTIVE[k]}:: {name}")
+        if k == "class":
+            lines += ["   :members:", "   :show-inheritance:"]
+    return "\n".join(lines) + "\n"
+
+
+def _table(rows: list[tuple[str, str]]) -> list[str]:
+    out = [".. list-table::", "   :widths: 35 65", ""]
+    for ref, summary in rows:
+        out += [f"   * - {ref}", f"     - {summary}"]
+    return [*out, ""]
+
+
+def write_pages(outdir: Path) -> list[Path]:
+    """Write ``outdir/<package>.rst`` (a table of its names) and one page per name.
+
+    Returns the files written; files of names no longer public are removed.
+    """
+    outdir.mkdir(parents=True, exist_ok=True)
+    (outdir / "generated").mkdir(exist_ok=True)
+    written = []
+    by_package: dict[str, list] = {p: [] for p in PACKAGES}
+    for package, name, obj in public_names():
+        by_package[package].append((name, obj))
+    for package in PACKAGES:
+        mod = importlib.import_module(package)
+        title = f"``{package}``"
+        lines = [f".. _api-{package}:", "", title, "=" * len(title), ""]
+        lines += [f".. py:module:: {package}", "", inspect.getdoc(mod) or "", ""]
+        groups: dict[str, list] = {}
+        for name, obj in by_package[package]:
+            groups.setdefault(kind(obj), []).append((name, obj))
+        toc = []
+        for k, heading in (
+            ("function", "Functions"),
+            ("class", "Classes"),
+            ("exception", "Exceptions"),
+            ("data", "Constants"),
+            ("module", "Subpackages"),
+        ):
+            if k not in groups:
+                continue
+            lines += [heading, "-" * len(heading), ""]
+            rows = []
+            for name, obj in sorted(groups[k], key=lambda t: t[0].lower()):
+                full = f"{package}.{name}"
+                if k == "module":
+                    rows.append((f":mod:`{full}`", _summary(inspect.getdoc(obj))))
+                    continue
+                page = outdir / "generated" / f"{full}.rst"
+                text = _page(package, name, obj)
+                if not page.exists() or page.read_text() != text:
+                    page.write_text(text)
+                written.append(page)
+                toc.append(f"generated/{full}")
+                rows.append((f":{_ROLE[k]}:`~{full}`", _summary(docstring(package, name, obj))))
+            lines += _table(rows)
+        lines += [".. toctree::", "   :hidden:", "", *[f"   {t}" for t in toc], ""]
+        index = outdir / f"{package}.rst"
+        text = "\n".join(lines)
+        if not index.exists() or index.read_text() != text:
+            index.write_text(text)
+        written.append(index)
+    for stale in (outdir / "generated").glob("*.rst"):
+        if stale not in written:
+            stale.unlink()
+    return written

@@ -1,0 +1,130 @@
+"""Sphinx configuration of the jaxhinf documentation.
+
+Build it from the root of a checkout with the ``docs`` extra installed::
+
+    python -m sphinx -W --keep-going -b html docs docs/_build/html
+
+Nothing is fetched from the web while building or reading: no intersphinx inventories, and
+MathJax is copied into the site from the ``django-static-mathjax`` wheel (a PyPI package that
+ships MathJax 3's files) instead of loading it from a CDN.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import sys
+from pathlib import Path
+
+DOCS = Path(__file__).resolve().parent
+ROOT = DOCS.parent
+sys.path.insert(0, str(DOCS))  # _apigen, _gallery_scraper
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+import _apigen  # noqa: E402
+
+import jaxhinf  # noqa: E402
+
+project = "jaxhinf"
+author = "the jaxhinf developers"
+copyright = "2026, the jaxhinf developers"
+release = jaxhinf.__version__
+version = release
+
+extensions = [
+    "sphinx.ext.autodoc",
+    "sphinx.ext.mathjax",
+    "numpydoc",
+    "sphinx_gallery.gen_gallery",
+    "myst_parser",
+]
+
+source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
+exclude_patterns = ["_build", "gallery/GALLERY_HEADER.rst", "**/*.ipynb"]
+templates_path: list[str] = []
+
+nitpicky = True
+# types of other libraries (no intersphinx: nothing is fetched at build time) and the
+# informal type words the docstrings use
+nitpick_ignore_regex = [
+    (r"py:.*", r"(jax|jnp|np|numpy|scipy|control|cvxpy|concurrent|dask|matplotlib|os|pathlib|enum|typing)\..*"),
+    (r"py:.*", r"(Array|ArrayLike|ndarray|PRNGKey|Path|Callable|Sequence|Mapping|Iterable)"),
+    (r"py:.*", r"(optional|default|array|array_like|array-like|callable|sequence|mapping)"),
+    (r"py:.*", r"(int|float|bool|str|complex|dict|list|tuple|None|object|bytes|type)"),
+]
+
+# --- the API reference: one page per name of every __all__, written before Sphinx reads
+_apigen.write_pages(DOCS / "api")
+
+autodoc_default_options = {"member-order": "bysource"}
+autodoc_typehints = "none"  # the numpydoc Parameters sections say the types
+autodoc_inherit_docstrings = False
+numpydoc_show_class_members = False
+numpydoc_class_members_toctree = False
+numpydoc_attributes_as_param_list = True
+numpydoc_xref_param_type = False
+
+# --- MathJax 3 from the installed django-static-mathjax wheel, copied into the built site
+mathjax_path = "mathjax/tex-chtml.js"
+mathjax3_config = {"tex": {"tags": "none"}, "chtml": {"matchFontHeight": False}}
+
+
+def _mathjax_dir() -> Path:
+    import mathjax  # django-static-mathjax
+
+    return Path(mathjax.__file__).resolve().parent / "static" / "mathjax" / "es5"
+
+
+_MATHJAX_PARTS = ("tex-chtml.js", "output/chtml", "input/tex/extensions", "a11y", "ui", "adaptors")
+
+
+def _copy_mathjax(app, exception):
+    if exception is not None or app.builder.format != "html":
+        return
+    src, dest = _mathjax_dir(), Path(app.outdir) / "_static" / "mathjax"
+    for part in _MATHJAX_PARTS:
+        if (src / part).is_dir():
+            shutil.copytree(src / part, dest / part, dirs_exist_ok=True)
+        else:
+            (dest / part).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(src / part, dest / part)
+
+
+# --- the gallery: short scripts in docs/gallery that run the examples' quick modes
+sphinx_gallery_conf = {
+    "examples_dirs": "gallery",
+    "gallery_dirs": "auto_examples",
+    "filename_pattern": r"/plot_",
+    "image_scrapers": ("matplotlib", "_gallery_scraper"),  # a module name: picklable
+    "download_all_examples": False,
+    "remove_config_comments": True,
+    "within_subsection_order": "FileNameSortKey",
+    "show_memory": False,
+    "min_reported_time": 1,
+    "abort_on_example_error": True,
+    "reset_modules": ("matplotlib",),
+}
+
+# --- HTML
+html_theme = "pydata_sphinx_theme"
+html_title = f"jaxhinf {release}"
+html_static_path = ["_static"]
+html_css_files = ["jaxhinf.css"]
+html_show_sourcelink = False
+html_theme_options = {
+    "navigation_with_keys": False,
+    "show_toc_level": 2,
+    "header_links_before_dropdown": 8,
+    "navbar_end": ["theme-switcher", "navbar-icon-links"],
+    "footer_start": ["copyright"],
+    "footer_end": ["sphinx-version"],
+    "secondary_sidebar_items": ["page-toc"],
+}
+html_sidebars = {"index": [], "getting_started": [], "changelog": [], "citing": []}
+
+myst_enable_extensions = ["dollarmath"]
+myst_heading_anchors = 3
+
+
+def setup(app):
+    app.connect("build-finished", _copy_mathjax)

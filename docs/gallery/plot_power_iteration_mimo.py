@@ -1,0 +1,34 @@
+"""
+Procedure 2 on a 2x2 motion system (Oomen et al., Figs. 11-13)
+==============================================================
+
+The H-infinity norm of the lightly damped two-mass system ``jaxhinf.plants.two_mass`` is
+estimated from noisy experiments only, starting from white noise: Procedure 2 with estimator
+(22) as published (``method="paper"``) and its Krylov acceleration (``method="lanczos"``). Every
+experiment of the paper run is recorded with the ask/tell driver
+:class:`jaxhinf.PowerIteration`; the figures show the measured inputs and outputs of iterations
+1, 3 and 40 (Fig. 11), their power spectral densities (Fig. 12) and the estimate per iteration
+against SLICOT's value (Fig. 13).
+
+What follows ran while the site was built: ``python examples/power_iteration_mimo.py --quick``,
+its printed tables and its figures.
+
+The script, ``examples/power_iteration_mimo.py``:
+
+.. literalinclude:: ../../examples/power_iteration_mimo.py
+   :language: python
+   :lines: 1-
+"""
+
+# sphinx_gallery_thumbnail_number = 2
+import importlib.util
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+spec = importlib.util.spec_from_file_location("power_iteration_mimo", ROOT / "examples" / "power_iteration_mimo.py")
+example = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(example)
+
+OUT = Path(tempfile.mkdtemp(prefix="jaxhinf-gallery-"))  # the figures shown below
+example.main(["--quick", "--out", str(OUT)])

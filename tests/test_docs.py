@@ -1,0 +1,83 @@
+"""The documentation: every public name has a numpydoc docstring with an example that runs, and
+the concept pages' snippets run.
+
+The names are those of every package's ``__all__`` (``docs/_apigen.py`` lists them; the API
+reference is generated from the same list). The docstrings' examples themselves run under
+``--doctest-modules`` (pyproject's ``testpaths``); here each public name is checked to have one
+that doctest collects from a module under ``jaxhinf/`` or ``kernels/``.
+"""
+
+from __future__ import annotations
+
+import doctest
+import inspect
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "docs"))
+import _apigen  # noqa: E402
+
+NAMES = _apigen.public_names()
+IDS = [f"{package}.{name}" for package, name, _ in NAMES]
+
+
+def test_the_names_were_found():
+    assert len(NAMES) >= 160
+    assert {p for p, _, _ in NAMES} == set(_apigen.PACKAGES)
+
+
+@pytest.mark.parametrize(("package", "name", "obj"), NAMES, ids=IDS)
+def test_every_public_name_has_a_numpydoc_docstring_with_an_example(package, name, obj):
+    doc = _apigen.docstring(package, name, obj)
+    assert doc and doc.strip(), f"{package}.{name} has no docstring"
+    if _apigen.kind(obj) == "module":
+        return  # a subpackage is documented on its reference page, from its docstring
+    assert _apigen.has_example(doc), f"{package}.{name}: no Examples section with >>> lines"
+    if _apigen.kind(obj) == "data":
+        return  # an attribute docstring; tests below run it
+    # doctest collects the example from the module that defines the object (--doctest-modules)
+    module = inspect.getmodule(inspect.unwrap(obj))
+    assert module is not None and module.__name__.startswith("jaxhinf"), (name, module)
+    found = doctest.DocTestFinder(recurse=False).find(inspect.unwrap(obj), name, module=module)
+    assert any(t.examples for t in found), f"{package}.{name}: doctest finds no example"
+
+
+DATA = [(p, n, o) for p, n, o in NAMES if _apigen.kind(o) == "data"]
+
+
+@pytest.mark.parametrize(("package", "name", "obj"), DATA, ids=[f"{p}.{n}" for p, n, _ in DATA])
+def test_the_examples_of_constants_run(package, name, obj):
+    """A constant's docstring is a string after its assignment: doctest does not see it."""
+    doc = _apigen.docstring(package, name, obj)
+    test = doctest.DocTestParser().get_doctest(doc, {}, f"{package}.{name}", None, 0)
+    runner = doctest.DocTestRunner(optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
+    runner.run(test)
+    assert runner.failures == 0 and runner.tries > 0
+
+
+def test_the_check_fails_without_an_example():
+    """The rule can fail: a docstring without Examples, and one whose Examples has no >>>."""
+    assert not _apigen.has_example("Summary.\n\nParameters\n----------\nx : int\n")
+    assert not _apigen.has_example("Summary.\n\nExamples\n--------\nNone here.\n")
+    assert _apigen.has_example("Summary.\n\nExamples\n--------\n>>> 1 + 1\n2\n")
+
+
+PAGES = sorted((ROOT / "docs").rglob("*.rst"))
+PAGES = [p for p in PAGES if "_build" not in p.parts and "api" not in p.parts
+         and "auto_examples" not in p.parts and ">>> " in p.read_text()]  # fmt: skip
+
+
+@pytest.mark.parametrize("page", PAGES, ids=[str(p.relative_to(ROOT)) for p in PAGES])
+def test_the_pages_snippets_run(page):
+    """Every ``>>>`` snippet of a hand-written page (getting started, concepts) runs."""
+    failures, tries = doctest.testfile(
+        str(page),
+        module_relative=False,
+        optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE,
+        verbose=False,
+        report=True,
+    )
+    assert tries > 0 and failures == 0, f"{page}: {failures} of {tries} examples failed"
