@@ -21,47 +21,178 @@ import contextlib
 
 
 class JaxhinfError(Exception):
-    """Base class of every error raised by jaxhinf."""
+    """Base class of every error raised by jaxhinf.
+
+    Catch it to handle anything jaxhinf raises on purpose (a bad argument or a failed
+    computation), and nothing else.
+
+    Examples
+    --------
+    >>> import jaxhinf as jh
+    >>> try:
+    ...     jh.as_statespace(3.0)
+    ... except jh.JaxhinfError as err:
+    ...     print(type(err).__name__, isinstance(err, jh.InputError))
+    InputTypeError True
+    """
 
 
 class InputError(JaxhinfError, ValueError):
-    """An argument or a file is not what was expected; the message names it."""
+    """An argument or a file is not what was expected; the message names it.
+
+    A ``ValueError`` too. The command line prints it as one line and exits with status 2.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import jaxhinf as jh
+    >>> exp = jh.Experiment.from_system(jh.plants.two_mass(), 64)
+    >>> try:
+    ...     jh.power_iteration(exp, np.ones((2, 64)), method="nope")
+    ... except jh.InputError as err:
+    ...     print(err)
+    method must be one of ['lanczos', 'paper'], got 'nope'
+    """
 
 
 class InputTypeError(InputError, TypeError):
-    """An argument has the wrong type."""
+    """An argument has the wrong type.
+
+    Examples
+    --------
+    >>> import jaxhinf as jh
+    >>> try:
+    ...     jh.StateSpace("a", [[1.0]], [[1.0]], [[0.0]])
+    ... except jh.InputTypeError as err:
+    ...     print(err, "|", isinstance(err, TypeError))
+    A must hold numbers, got an array of dtype <U1 | True
+    """
 
 
 class ShapeError(InputError):
-    """An array has the wrong rank or inconsistent dimensions."""
+    """An array has the wrong rank or inconsistent dimensions.
+
+    Examples
+    --------
+    >>> import jaxhinf as jh
+    >>> try:
+    ...     jh.StateSpace([[1.0, 2.0]], [[1.0]], [[1.0]], [[0.0]])
+    ... except jh.ShapeError as err:
+    ...     print(err)
+    A must have shape (..., 2, 2) for a system with 2 states, 1 inputs and 1 outputs, got (1, 2)
+    """
 
 
 class NonFiniteError(InputError):
-    """An array that must be finite contains NaN or Inf."""
+    """An array that must be finite contains NaN or Inf.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import jaxhinf as jh
+    >>> try:
+    ...     jh.StateSpace([[np.nan]], [[1.0]], [[1.0]], [[0.0]])
+    ... except jh.NonFiniteError as err:
+    ...     print(err)
+    A must be finite; it contains NaN or Inf
+    """
 
 
 class SampleTimeError(InputError):
-    """Systems with different or incompatible sample times were combined."""
+    """Systems with different or incompatible sample times were combined.
+
+    Examples
+    --------
+    >>> import jaxhinf as jh
+    >>> g1 = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]], dt=1.0)
+    >>> g2 = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]], dt=0.5)
+    >>> try:
+    ...     jh.series(g1, g2)
+    ... except jh.SampleTimeError as err:
+    ...     print(err)
+    systems have different sample times [0.5, 1.0]
+    """
 
 
 class UnstableSystemError(InputError):
-    """A stable system was required."""
+    """A stable system was required.
+
+    Examples
+    --------
+    >>> import jaxhinf as jh
+    >>> unstable = jh.StateSpace([[1.5]], [[1.0]], [[1.0]], [[0.0]])
+    >>> try:
+    ...     jh.Experiment.from_system(unstable, 16)
+    ... except jh.UnstableSystemError as err:
+    ...     print(str(err)[:46])
+    sys is not stable (largest pole radius 1.5): i
+    """
 
 
 class IllPosedError(InputError):
-    """An interconnection is not well posed (its algebraic loop is singular)."""
+    """An interconnection is not well posed (its algebraic loop is singular).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import jaxhinf as jh
+    >>> def gain(k):  # a static system
+    ...     return jh.StateSpace(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[k]])
+    >>> try:
+    ...     jh.feedback(gain(1.0), gain(-1.0))  # I + G K = 0
+    ... except jh.IllPosedError as err:
+    ...     print(err)
+    feedback is not well posed: I - D_loop is singular (condition number inf)
+    """
 
 
 class OrderError(InputError, RuntimeError):
-    """A call out of order: the object's state does not allow it (``tell`` before ``ask``)."""
+    """A call out of order: the object's state does not allow it (``tell`` before ``ask``).
+
+    Examples
+    --------
+    >>> import jax, numpy as np
+    >>> import jaxhinf as jh
+    >>> est = jh.PowerIteration(n_inputs=1, n_outputs=1, N=16, key=jax.random.key(0))
+    >>> try:
+    ...     est.tell(np.ones((1, 16)))
+    ... except jh.OrderError as err:
+    ...     print(err)
+    tell() before ask(): ask for the experiment's input first
+    """
 
 
 class NumericalError(JaxhinfError, RuntimeError):
-    """A computation on acceptable input failed (not the caller's mistake)."""
+    """A computation on acceptable input failed (not the caller's mistake).
+
+    A ``RuntimeError`` too. The command line reports it as an internal failure (exit status 1)
+    naming the stage.
+
+    Examples
+    --------
+    >>> import jaxhinf as jh
+    >>> g = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]])
+    >>> try:
+    ...     jh.hinf_norm(g, timeout=1e-6)  # SLICOT killed after a microsecond
+    ... except jh.NumericalError as err:
+    ...     print(type(err).__name__, isinstance(err, RuntimeError))
+    SolverError True
+    """
 
 
 class SolverError(NumericalError):
-    """An external solver (SLICOT, an SDP solver) failed."""
+    """An external solver (SLICOT, an SDP solver) failed.
+
+    Examples
+    --------
+    >>> import jaxhinf as jh
+    >>> g = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]])
+    >>> try:
+    ...     jh.hinf_norm(g, timeout=1e-6)
+    ... except jh.SolverError as err:
+    ...     print(str(err)[:52])
+    SLICOT AB13DD did not finish within timeout=1e-06 s
+    """
 
 
 @contextlib.contextmanager

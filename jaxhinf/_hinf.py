@@ -29,6 +29,13 @@ class HinfResult:
         for continuous time ``frequency / 2 pi``).
     stable : whether each system is asymptotically stable.
     method : ``"slicot"`` or ``"grid"``.
+
+    Examples
+    --------
+    >>> import jaxhinf as jh
+    >>> res = jh.hinf_norm(jh.plants.two_mass())  # SLICOT AB13DD
+    >>> round(float(res.gamma), 4), round(float(res.frequency_hz), 2), bool(res.stable), res.method
+    (1.4465, 8.01, True, 'slicot')
     """
 
     gamma: np.ndarray

@@ -30,6 +30,14 @@ class Multisine:
         ``dft`` of one period of ``u`` at ``bins``.
     N : int
         Samples per period.
+
+    Examples
+    --------
+    >>> import jax
+    >>> import jaxhinf as jh
+    >>> ms = jh.multisine(64, [1, 2, 3], n_inputs=2, key=jax.random.key(0))
+    >>> ms.u.shape, ms.bins.tolist(), ms.spectrum.shape, ms.N  # orthogonal: 2 experiments
+    ((2, 2, 64), [1, 2, 3], (2, 2, 3), 64)
     """
 
     u: jax.Array

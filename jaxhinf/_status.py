@@ -20,7 +20,7 @@ class Status(enum.StrEnum):
     so their order is fixed). The finite-frequency norms and the global estimate (5):
     ``SAMPLED``, ``POLE``, ``CERTIFIED``, ``CERTIFIED_WIDE``, ``INFEASIBLE``, ``FAILED``,
     ``PRUNED``, ``RANK_DEFICIENT``. IDDA: ``UNSTABLE``, ``NO_DECREASE``, ``FILTER`` (and
-    ``CONVERGED``, ``MAX_ITER``). Fits: ``OK``. :data:`MESSAGES` (and :attr:`message`) says what
+    ``CONVERGED``, ``MAX_ITER``). Fits: ``OK``. ``MESSAGES`` (and :attr:`message`) says what
     each means.
 
     Examples

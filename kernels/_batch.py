@@ -25,6 +25,18 @@ def broadcast_apply(
     ``mats`` are system matrices with two core dimensions; ``sigs`` are signal-like arrays with
     ``sig_core_ndims`` core dimensions each. ``core`` takes unbatched matrices and signals with
     one flat leading batch axis, and returns an array with that flat axis first.
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp
+    >>> from jaxhinf.kernels import broadcast_apply
+    >>> def core(A, x):  # one matrix, a flat batch of vectors (M, n) -> (M, n)
+    ...     return x @ A.T
+    >>> A = jnp.stack([jnp.eye(2), 2 * jnp.eye(2), 3 * jnp.eye(2)])  # 3 systems
+    >>> x = jnp.ones((4, 1, 2))                                     # 4 x 1 signals
+    >>> y = broadcast_apply(core, [A], [x], [1])                    # batch (4, 3)
+    >>> y.shape, y[0, :, 0].tolist()
+    ((4, 3, 2), [1.0, 2.0, 3.0])
     """
     sys_batch = jnp.broadcast_shapes(*(m.shape[:-2] for m in mats))
     sig_batch = jnp.broadcast_shapes(*(s.shape[: s.ndim - k] for s, k in zip(sigs, sig_core_ndims)))

@@ -12,6 +12,14 @@ def c2d_zoh(A: jax.Array, B: jax.Array, dt: jax.Array) -> tuple[jax.Array, jax.A
     """ZOH discretization: ``expm([[A, B], [0, 0]] dt) = [[Ad, Bd], [0, I]]``.
 
     Batch dimensions of ``A`` and ``B`` broadcast; ``C`` and ``D`` are unchanged by ZOH.
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp
+    >>> from jaxhinf.kernels import c2d_zoh
+    >>> Ad, Bd = c2d_zoh(jnp.array([[-1.0]]), jnp.array([[1.0]]), 0.5)  # dx/dt = -x + u
+    >>> round(float(Ad[0, 0]), 6), round(float(Bd[0, 0]), 6)  # exp(-0.5), 1 - exp(-0.5)
+    (0.606531, 0.393469)
     """
     batch = jnp.broadcast_shapes(A.shape[:-2], B.shape[:-2])
     n, m = A.shape[-1], B.shape[-1]

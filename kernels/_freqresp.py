@@ -12,6 +12,16 @@ def freqresp(A: jax.Array, B: jax.Array, C: jax.Array, D: jax.Array, s: jax.Arra
 
     For a discrete-time system pass ``s = exp(1j * w)`` (``w`` in rad/sample); for a
     continuous-time one ``s = 1j * w``. Batch dimensions of the matrices and of ``s`` broadcast.
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp
+    >>> from jaxhinf.kernels import freqresp
+    >>> A, B, C, D = (jnp.array([[0.5]]), jnp.array([[1.0]]), jnp.array([[1.0]]),
+    ...               jnp.array([[0.0]]))
+    >>> G = freqresp(A, B, C, D, jnp.exp(1j * jnp.array([0.0, jnp.pi])))  # z = 1 and z = -1
+    >>> G.shape, jnp.round(G[:, 0, 0].real, 6).tolist()  # 1 / (z - 0.5)
+    ((2, 1, 1), [2.0, -0.666667])
     """
     ctype = jnp.result_type(A, B, C, D, s, jnp.complex64)
     A, B, C, D, s = (jnp.asarray(X, ctype) for X in (A, B, C, D, s))

@@ -15,6 +15,14 @@ def golden_section_max(fun, a, b, n_steps):
     the brackets by ``0.618`` at the cost of one call. Returns ``(x, f)``: the better of the
     two final interior points and its value. Finds the maximum of a unimodal function on the
     bracket; the callers make the brackets unimodal (a grid that resolves the peaks).
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp
+    >>> from jaxhinf.kernels import golden_section_max
+    >>> x, f = golden_section_max(lambda x: -(x - 0.3) ** 2, jnp.zeros(2), jnp.array([1.0, 2.0]), 60)
+    >>> jnp.round(x, 6).tolist(), jnp.round(f, 9).tolist()
+    ([0.3, 0.3], [-0.0, -0.0])
     """
     c = b - INV_PHI * (b - a)
     d = a + INV_PHI * (b - a)

@@ -60,6 +60,16 @@ def peak_gain(
     ``0.618^n_refine``). ``chunk`` evaluates the grid that many frequencies at a time (memory
     ``chunk n^2`` per system instead of ``K n^2``; the result is the same). Returns
     ``(gamma, w_peak)`` with the batch shape of the inputs.
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp
+    >>> from jaxhinf.kernels import peak_gain
+    >>> A, B, C, D = (jnp.array([[0.5]]), jnp.array([[1.0]]), jnp.array([[1.0]]),
+    ...               jnp.array([[0.0]]))
+    >>> gamma, w = peak_gain(A, B, C, D, jnp.linspace(0, jnp.pi, 64))
+    >>> round(float(gamma), 9), round(float(w), 9)  # 1 / (z - 0.5): 2 at w = 0
+    (2.0, 0.0)
     """
     batch = jnp.broadcast_shapes(
         A.shape[:-2], B.shape[:-2], C.shape[:-2], D.shape[:-2], w.shape[:-1]

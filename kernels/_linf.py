@@ -86,6 +86,17 @@ def segment_setup(E, A, B, C, D, lo, hi, n_grid=16, n_refine=40):
     Returns ``(model, g, x, scale, c, h, flag)`` where ``model = (Es, As, B, Cs, Ds)`` is the
     model in ``x = (xi - c) / h`` divided by ``scale``, ``g`` the best gain found (scaled,
     about 1), ``x`` where, and ``flag`` 0, ``STATUS_POLE`` or ``STATUS_NONFINITE``.
+
+    Examples
+    --------
+    >>> import numpy as np, jax.numpy as jnp
+    >>> from jaxhinf import kernels
+    >>> E, A = jnp.eye(1, dtype=complex), jnp.array([[0.2 + 0.01j]])  # peak 100 at xi = 0.2
+    >>> B, C, D = jnp.ones((1, 1), complex), jnp.ones((1, 1), complex), jnp.zeros((1, 1), complex)
+    >>> lo, hi = jnp.array(-1.0), jnp.array(1.0)
+    >>> model, g, x, scale, c, h, flag = kernels.segment_setup(E, A, B, C, D, lo, hi)
+    >>> round(float(g * scale), 6), round(float(c + h * x), 6), int(flag)  # unscaled: peak, xi
+    (100.0, 0.2, 0)
     """
     dt = jnp.result_type(E.dtype, A.dtype, B.dtype, C.dtype, D.dtype, jnp.complex64)
     E, A, B, C, D = (jnp.asarray(X, dt) for X in (E, A, B, C, D))
@@ -137,6 +148,18 @@ def segment_levels(model, g, x, done, rtol=1e-10, max_iter=30):
 
     Returns ``(g, x, done, n_iter, singular)``: models not ``done`` after ``max_iter`` steps
     have not converged; ``singular`` marks pencils whose eigenvalues were not finite.
+
+    Examples
+    --------
+    >>> import numpy as np, jax.numpy as jnp
+    >>> from jaxhinf import kernels
+    >>> E, A = jnp.eye(1, dtype=complex), jnp.array([[0.2 + 0.01j]])  # peak 100 at xi = 0.2
+    >>> B, C, D = jnp.ones((1, 1), complex), jnp.ones((1, 1), complex), jnp.zeros((1, 1), complex)
+    >>> lo, hi = jnp.array(-1.0), jnp.array(1.0)
+    >>> model, g, x, scale, c, h, flag = kernels.segment_setup(E, A, B, C, D, lo, hi)
+    >>> g, x, done, n_iter, singular = kernels.segment_levels(model, g, x, flag != 0)
+    >>> bool(done), round(float(g * scale), 6), bool(singular)
+    (True, 100.0, False)
     """
     Es, As, B, Cs, Ds = model
     rdt = g.dtype
@@ -184,7 +207,22 @@ def segment_levels(model, g, x, done, rtol=1e-10, max_iter=30):
 
 
 def segment_finish(g, x, done, singular, scale, c, h, flag, rtol):
-    """Unscaled ``(gamma, xi, upper, status)`` of :func:`segment_peak`."""
+    """Unscaled ``(gamma, xi, upper, status)`` of :func:`segment_peak`.
+
+    Examples
+    --------
+    >>> import numpy as np, jax.numpy as jnp
+    >>> from jaxhinf import kernels
+    >>> E, A = jnp.eye(1, dtype=complex), jnp.array([[0.2 + 0.01j]])  # peak 100 at xi = 0.2
+    >>> B, C, D = jnp.ones((1, 1), complex), jnp.ones((1, 1), complex), jnp.zeros((1, 1), complex)
+    >>> lo, hi = jnp.array(-1.0), jnp.array(1.0)
+    >>> model, g, x, scale, c, h, flag = kernels.segment_setup(E, A, B, C, D, lo, hi)
+    >>> g, x, done, n_iter, singular = kernels.segment_levels(model, g, x, flag != 0)
+    >>> gamma, xi, upper, status = kernels.segment_finish(g, x, done, singular, scale, c, h, flag,
+    ...                                                   1e-10)
+    >>> round(float(gamma), 6), round(float(xi), 6), int(status)
+    (100.0, 0.2, 0)
+    """
     status = jnp.where(flag != 0, flag, jnp.where(singular, STATUS_NONFINITE, 0))
     status = jnp.where((status == 0) & ~done, STATUS_MAX_ITER, status)
     gamma = jnp.where(status == STATUS_POLE, jnp.inf, g * scale)
@@ -219,6 +257,17 @@ def segment_peak(E, A, B, C, D, lo, hi, rtol=1e-10, n_grid=16, n_refine=40, max_
     n_iter : (...) level-set steps taken
     status : (...) int: 0 converged, 1 ``max_iter`` reached, 2 pole on the segment,
         3 non-finite coefficients or a singular pencil
+
+    Examples
+    --------
+    >>> import numpy as np, jax.numpy as jnp
+    >>> from jaxhinf import kernels
+    >>> E, A = jnp.eye(1, dtype=complex), jnp.array([[0.2 + 0.01j]])  # peak 100 at xi = 0.2
+    >>> B, C, D = jnp.ones((1, 1), complex), jnp.ones((1, 1), complex), jnp.zeros((1, 1), complex)
+    >>> lo, hi = jnp.array(-1.0), jnp.array(1.0)
+    >>> gamma, xi, upper, n_iter, status = kernels.segment_peak(E, A, B, C, D, lo, hi)
+    >>> round(float(gamma), 6), round(float(xi), 6), int(status) == kernels.STATUS_CONVERGED
+    (100.0, 0.2, True)
     """
     model, g, x, scale, c, h, flag = segment_setup(E, A, B, C, D, lo, hi, n_grid, n_refine)
     g, x, done, count, singular = segment_levels(model, g, x, flag != 0, rtol, max_iter)

@@ -53,6 +53,16 @@ def lstsq(A, b, solver="qr"):
     column-scaled ``A``) or ``"svd"`` (minimum-norm). Returns the solution ``(..., n, k)``, the
     inverse Gram matrix ``(A^H A)^{-1}`` (for covariances) and whether the scaled problem had
     full column rank.
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp
+    >>> from jaxhinf.kernels import lstsq
+    >>> A = jnp.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
+    >>> b = jnp.array([[1.0], [2.0], [3.0]])
+    >>> t, gram_inv, full_rank = lstsq(A, b)
+    >>> jnp.round(t[:, 0], 8).tolist(), bool(full_rank)
+    ([1.0, 2.0], True)
     """
     scale = jnp.sqrt(jnp.sum(jnp.abs(A) ** 2, axis=-2))
     scale = jnp.where(scale > 0, scale, 1.0)
@@ -166,14 +176,25 @@ def local_fit(
 
     Returns
     -------
-    LocalFit (a NamedTuple) with ``num (..., K, n_num+1, p, q)``, ``den (..., K, n_den+1, p, p)``, ``trans
-    (..., K, n_trans+1, E, p)``, ``noise_cov (..., K, p, p)``, ``frf_cov (..., K, p q, p q)``
+    LocalFit (a NamedTuple) with ``num (..., K, n_num+1, p, q)``, ``den (..., K, n_den+1, p, p)``,
+    ``trans (..., K, n_trans+1, E, p)``, ``noise_cov (..., K, p, p)``, ``frf_cov (..., K, p q, p q)``
     (row-major ``vec``), ``full_rank (..., K)``.
 
     Traced (under ``jit`` or ``vmap``) it is one jitted function. Called with arrays on the
     CPU, the shared-regressor QR fit (matrix denominator, no Sanathanan-Koerner step, ``"qr"``)
     runs as three jitted stages instead, the batched QR as the first operation of its own
     (``fit_split``); the results are the same.
+
+    Examples
+    --------
+    >>> import jax, jax.numpy as jnp
+    >>> from jaxhinf.kernels import local_fit
+    >>> x = jnp.tile(jnp.linspace(-1.0, 1.0, 7), (5, 1))    # 5 bins, windows of 7 lines
+    >>> U = jax.random.normal(jax.random.key(0), (5, 1, 7, 1)) + 0j  # 1 experiment, 1 input
+    >>> Y = (2 + 0.5 * x)[:, None, :, None] * U                      # G(x) = 2 + 0.5 x exactly
+    >>> fit = local_fit(U, Y, x, n_num=1, n_den=0, n_trans=0)
+    >>> jnp.round(fit.num[0, :, 0, 0].real, 8).tolist(), bool(fit.full_rank.all())
+    ([2.0, 0.5], True)
     """
     opts = dict(n_num=n_num, n_den=n_den, n_trans=n_trans)
     opts.update(denominator=denominator, sk_iterations=sk_iterations, solver=solver)
@@ -286,7 +307,17 @@ def _local_fit(
 @jax.jit
 def local_frf(num: jax.Array, den: jax.Array, x: jax.Array) -> jax.Array:
     """Evaluate ``D(x)^{-1} N(x)`` (8): ``num (..., K, a, p, q)``, ``den (..., K, b, p, p)``,
-    ``x (..., K, M)`` -> ``(..., K, M, p, q)`` (batch dimensions broadcast)."""
+    ``x (..., K, M)`` -> ``(..., K, M, p, q)`` (batch dimensions broadcast).
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp
+    >>> from jaxhinf.kernels import local_frf
+    >>> num = jnp.array([[[[2.0]], [[0.5]]]])   # N(x) = 2 + 0.5 x at one bin
+    >>> den = jnp.array([[[[1.0]]]])            # D(x) = 1
+    >>> local_frf(num, den, jnp.array([[0.0, 1.0]]))[0, :, 0, 0].tolist()
+    [2.0, 2.5]
+    """
     pn = powers(x, num.shape[-3] - 1).astype(num.dtype)
     N = jnp.einsum("...kms,...ksij->...kmij", pn, num)
     if den.shape[-3] == 1:  # D = I
@@ -301,6 +332,19 @@ def local_descriptor(num: jax.Array, den: jax.Array) -> tuple:
     ``h_d = c_d``, ``h_s = c_s + x h_{s+1}``, ``0 = c_0 + x h_1`` is a first-order (in ``x``)
     system in ``z = [h_1 .. h_d, y]`` of size ``p (d + 1)``, ``d = max(orders)``; its last block
     row is algebraic, so ``E`` is singular and improper (polynomial) models are covered too.
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp
+    >>> from jaxhinf.kernels import local_descriptor, local_frf
+    >>> num = jnp.array([[[[1.0]], [[0.0]]]], complex)   # N(x) = 1, one bin
+    >>> den = jnp.array([[[[1.0]], [[-2.0]]]], complex)  # D(x) = 1 - 2 x
+    >>> E, A, B, C, D = local_descriptor(num, den)
+    >>> x = 0.1
+    >>> G = C[0] @ jnp.linalg.solve(x * E[0] - A[0], B[0]) + D[0]  # C (x E - A)^-1 B + D
+    >>> G_direct = local_frf(num, den, jnp.full((1, 1), x))[0, 0]   # D(x)^-1 N(x)
+    >>> round(float(G[0, 0].real), 6), round(float(G_direct[0, 0].real), 6)
+    (1.25, 1.25)
     """
     num = jnp.asarray(num)
     den = jnp.asarray(den)

@@ -301,7 +301,18 @@ def promote(U, Y, x):
 
 
 class LocalFit(NamedTuple):
-    """What :func:`local_fit` returns (arrays only: a pytree through ``jit`` and ``vmap``)."""
+    """What :func:`local_fit` returns (arrays only: a pytree through ``jit`` and ``vmap``).
+
+    Examples
+    --------
+    >>> import jax, jax.numpy as jnp
+    >>> from jaxhinf.kernels import LocalFit, local_fit
+    >>> x = jnp.tile(jnp.linspace(-1.0, 1.0, 7), (5, 1))
+    >>> U = jax.random.normal(jax.random.key(0), (5, 1, 7, 1)) + 0j
+    >>> fit = local_fit(U, 3 * U, x, n_num=1, n_den=0, n_trans=0)
+    >>> isinstance(fit, LocalFit), fit.num.shape, fit.noise_cov.shape
+    (True, (5, 2, 1, 1), (5, 1, 1))
+    """
 
     num: jax.Array  # (..., K, n_num+1, p, q)
     den: jax.Array  # (..., K, n_den+1, p, p)

@@ -9,7 +9,15 @@ import jax.numpy as jnp
 
 
 def matrix_powers(A: jax.Array, n: int) -> jax.Array:
-    """``[A^0, A^1, ..., A^{n-1}]`` stacked on a new leading axis, shape ``(n, nx, nx)``."""
+    """``[A^0, A^1, ..., A^{n-1}]`` stacked on a new leading axis, shape ``(n, nx, nx)``.
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp
+    >>> from jaxhinf.kernels import matrix_powers
+    >>> matrix_powers(jnp.array([[2.0]]), 4)[:, 0, 0].tolist()
+    [1.0, 2.0, 4.0, 8.0]
+    """
     eye = jnp.eye(A.shape[-1], dtype=A.dtype)
 
     def step(P, _):
@@ -62,7 +70,16 @@ def markov(A: jax.Array, B: jax.Array, C: jax.Array, D: jax.Array, N: int) -> ja
 
 
 def free_response_core(A: jax.Array, C: jax.Array, x0: jax.Array, N: int) -> jax.Array:
-    """``y_k = C A^k x0`` for a flat batch ``x0`` of shape ``(M, n)``; returns ``(M, p, N)``."""
+    """``y_k = C A^k x0`` for a flat batch ``x0`` of shape ``(M, n)``; returns ``(M, p, N)``.
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp
+    >>> from jaxhinf.kernels import free_response_core
+    >>> A, C = jnp.array([[0.5]]), jnp.array([[1.0]])
+    >>> free_response_core(A, C, jnp.ones((1, 1)), 4).tolist()  # y_k = 0.5^k
+    [[[1.0, 0.5, 0.25, 0.125]]]
+    """
     nx = A.shape[-1]
     L = _block_length(N, nx)
     nb = -(-N // L)

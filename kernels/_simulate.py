@@ -37,6 +37,13 @@ def default_block_length(N: int, n_states: int) -> int:
     The products cost about ``p q L + (p + q) n + n^2 / L`` flops per sample: ``L`` a few times
     the state dimension balances the Toeplitz block against the state update, and 32 or more
     keeps the sequential scan short and the matrix products large.
+
+    Examples
+    --------
+    >>> from jaxhinf.kernels import default_block_length
+    >>> L = default_block_length(4096, 4)
+    >>> isinstance(L, int) and 1 <= L <= 4096
+    True
     """
     return int(min(max(N, 1), max(32, min(128, 4 * n_states))))
 

@@ -12,7 +12,15 @@ import numpy as np
 
 
 def window_starts(n_lines: int, n_window: int, at: np.ndarray) -> np.ndarray:
-    """First line of the window of every bin in ``at``, shifted inwards at the band edges."""
+    """First line of the window of every bin in ``at``, shifted inwards at the band edges.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from jaxhinf.kernels import window_starts
+    >>> window_starts(10, 2, np.array([0, 1, 5, 9])).tolist()  # windows of 5 lines in 0..9
+    [0, 0, 3, 5]
+    """
     width = 2 * n_window + 1
     return np.clip(np.asarray(at) - n_window, 0, n_lines - width)
 
@@ -29,6 +37,16 @@ def shared_window_run(
     ``shared_run``, the run is fitted with one variable. O(K) on the host: the gaps are
     compared through a running count, not window by window. Returns ``(start, stop)`` when
     the run has at least ``min_length`` windows.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from jaxhinf.kernels import shared_window_run, window_starts
+    >>> frequency = np.linspace(0.1, 3.0, 200)                 # a uniform grid of 200 lines
+    >>> at = np.arange(200)
+    >>> index = window_starts(200, 3, at)[:, None] + np.arange(7)
+    >>> shared_window_run(frequency, index, at, tol=1e-12)     # all but the 3 + 3 edge windows
+    (3, 197)
     """
     w, index, at = np.asarray(frequency, float), np.asarray(index), np.asarray(at)
     K, width = index.shape
@@ -52,7 +70,18 @@ def shared_window_run(
 
 
 def gather_windows(X: jax.Array, index: np.ndarray) -> jax.Array:
-    """``X (..., E, c, L)`` -> ``(..., K, E, W, c)`` with ``index (K, W)`` lines per window."""
+    """``X (..., E, c, L)`` -> ``(..., K, E, W, c)`` with ``index (K, W)`` lines per window.
+
+    Examples
+    --------
+    >>> import numpy as np, jax.numpy as jnp
+    >>> from jaxhinf.kernels import gather_windows, window_starts
+    >>> X = jnp.arange(8.0).reshape(1, 1, 8)           # 1 experiment, 1 channel, 8 lines
+    >>> at = np.array([0, 4, 7])
+    >>> index = window_starts(8, 1, at)[:, None] + np.arange(3)  # windows of 3 lines
+    >>> gather_windows(X, index)[..., 0].tolist()
+    [[[0.0, 1.0, 2.0]], [[3.0, 4.0, 5.0]], [[5.0, 6.0, 7.0]]]
+    """
     return _gather_windows(jnp.asarray(X), jnp.asarray(index))
 
 
@@ -71,6 +100,15 @@ def window_excitation(Uw: jax.Array) -> jax.Array:
     singular value of the window's ``(E W, q)`` input matrix over the largest singular value of
     any window's. A window with input at rounding level only (an unexcited band) gives about
     1e-16 even where the column-scaled regression has full rank (scaling blows its columns up).
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp
+    >>> from jaxhinf.kernels import window_excitation
+    >>> Uw = jnp.ones((3, 1, 5, 1))          # 3 windows, 1 experiment, 5 lines, 1 input
+    >>> Uw = Uw.at[2].multiply(1e-20)        # the third window is not excited
+    >>> [float(f"{v:.2g}") for v in window_excitation(Uw)]
+    [1.0, 1.0, 1e-20]
     """
     M = Uw.reshape(*Uw.shape[:-3], -1, Uw.shape[-1])
     if M.shape[-1] == 1:

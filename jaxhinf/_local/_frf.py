@@ -25,6 +25,16 @@ class FrfEstimate:
         Covariance of ``vec(frf)`` (row-major).
     n_averages : int
         Number of records (periods x experiments) that each bin averages.
+
+    Examples
+    --------
+    >>> import jax, jax.numpy as jnp
+    >>> import jaxhinf as jh
+    >>> U = jnp.ones((1, 8, 1, 3), complex)  # 1 experiment, 8 periods, 1 input, 3 lines
+    >>> V = 0.1 * jax.random.normal(jax.random.key(0), (1, 8, 1, 3))
+    >>> est = jh.h1(U, 2 * U + V)
+    >>> est.frf.shape, est.n_averages, est.noise_cov.shape
+    ((3, 1, 1), 8, (3, 1, 1))
     """
 
     frf: jax.Array

@@ -63,6 +63,20 @@ class LocalHinfResult:
         ``realizations`` (how many of each kind), ``failures``.
     time : float
         Wall-clock seconds.
+
+    Examples
+    --------
+    >>> import jax, numpy as np
+    >>> import jaxhinf as jh
+    >>> sys = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]])
+    >>> ms = jh.multisine(128, np.arange(1, 64), key=jax.random.key(0))
+    >>> U, Y = jh.dft(ms.u, ms.bins), jh.dft(jh.simulate(sys, ms.u), ms.bins)
+    >>> models = jh.lrm(U, Y, 3, (1, 1, 1), frequency=2 * np.pi * ms.bins / 128)
+    >>> est = jh.hinf_from_local_models(models)  # the global estimate (5), level sets
+    >>> round(float(est.gamma), 4), est.gamma_k.shape, int(est.bin)  # the norm, 2, is at w = 0
+    (1.9988, (63,), 0)
+    >>> bool(est.gamma_at_grid < est.gamma)  # the first line is at 2 pi / 128, not at 0
+    True
     """
 
     gamma: np.ndarray

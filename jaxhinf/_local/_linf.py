@@ -74,6 +74,16 @@ class LinfResult:
     method : str
     time : float
         Wall-clock seconds of the whole call.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import jaxhinf as jh
+    >>> E, A = np.eye(1), np.array([[0.2 + 0.01j]])  # 1 / (xi - 0.2 - 0.01j): peak 100 at 0.2
+    >>> B, C, D = np.ones((1, 1)), np.ones((1, 1)), np.zeros((1, 1))
+    >>> r = jh.finite_frequency_linf(E, A, B, C, D, -1.0, 1.0)
+    >>> round(float(r.gamma), 6), round(float(r.xi), 6), str(r.status), r.method
+    (100.0, 0.2, 'converged', 'fast')
     """
 
     gamma: np.ndarray

@@ -46,6 +46,18 @@ class Descriptor:
         Validity range (13) of each model in its variable ``xi``.
     variable : str
         ``"linear"`` or ``"bilinear"`` (see :func:`lrm`).
+
+    Examples
+    --------
+    >>> import jax, numpy as np
+    >>> import jaxhinf as jh
+    >>> sys = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]])
+    >>> ms = jh.multisine(128, np.arange(1, 64), key=jax.random.key(0))
+    >>> U, Y = jh.dft(ms.u, ms.bins), jh.dft(jh.simulate(sys, ms.u), ms.bins)
+    >>> models = jh.lrm(U, Y, 3, (1, 1, 1), frequency=2 * np.pi * ms.bins / 128)
+    >>> d = models.descriptor()  # one realization per bin, for Theorem 1
+    >>> d.E.shape, d.B.shape, d.variable
+    ((63, 2, 2), (63, 2, 1), 'bilinear')
     """
 
     E: jax.Array

@@ -37,6 +37,17 @@ class LocalPeakResult:
         ``max_k sigma_max(frf_k)``: the traditional at-grid estimate.
     frequency_at_grid : (...) array
         The bin frequency of the at-grid maximum.
+
+    Examples
+    --------
+    >>> import jax, numpy as np
+    >>> import jaxhinf as jh
+    >>> sys = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]])
+    >>> ms = jh.multisine(128, np.arange(1, 64), key=jax.random.key(0))
+    >>> U, Y = jh.dft(ms.u, ms.bins), jh.dft(jh.simulate(sys, ms.u), ms.bins)
+    >>> pk = jh.local_peak(jh.lrm(U, Y, 3, (1, 1, 1), frequency=2 * np.pi * ms.bins / 128))
+    >>> round(float(pk.gamma), 4), round(float(pk.gamma_at_grid), 4), pk.gamma_k.shape
+    (1.9988, 1.9952, (63,))
     """
 
     gamma: jax.Array

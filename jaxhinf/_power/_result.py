@@ -43,6 +43,20 @@ class PowerIterationResult:
         ``+sigma`` and ``-sigma`` and (17) does not converge to the norm.
     residual : ``lanczos`` only: norm of ``M u - theta u`` for the top Ritz pair.
     method : ``"paper"`` or ``"lanczos"``.
+
+    Examples
+    --------
+    >>> import jax
+    >>> import jaxhinf as jh
+    >>> exp = jh.Experiment.from_system(jh.plants.two_mass(), 1024)
+    >>> u0 = jax.random.normal(jax.random.key(0), (2, 1024))
+    >>> res = jh.power_iteration(exp, u0, n_iter=30, method="lanczos")
+    >>> round(float(res.gamma), 3), res.u.shape, int(res.n_experiments)  # N = 1024 is short
+    (1.337, (2, 1024), 150)
+    >>> str(jh.Status.from_code(res.status)), jh.STATUS_MESSAGES[int(res.status)]
+    ('max_iter', ...)
+    >>> res.history.shape, round(float(res.frequency_hz), 1)
+    ((30,), 8.0)
     """
 
     gamma: jax.Array

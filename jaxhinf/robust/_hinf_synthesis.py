@@ -352,7 +352,7 @@ def hinf_controller(G, n_meas: int, n_con: int, *, timeout: float = 60.0):
     G : discrete generalized plant ``[w; u] -> [z; y]``; ``u`` its last ``n_con`` inputs and
         ``y`` its last ``n_meas`` outputs; ``K`` maps ``y`` to ``u`` (``u = K y``, the
         convention of :func:`jaxhinf.lft`).
-    timeout : seconds before the solver process is killed and :class:`SolverError` raised.
+    timeout : seconds before the solver process is killed and :class:`~jaxhinf.SolverError` raised.
 
     Returns
     -------

@@ -287,7 +287,7 @@ def active_set(active, definition: str = "block") -> tuple:
 
     Parameters
     ----------
-    active : (4, N) boolean mask :attr:`CostEstimate.active`.
+    active : (4, N) boolean mask ``CostEstimate.active``.
     definition : ``"block"`` or ``"sample"``.
 
     Returns

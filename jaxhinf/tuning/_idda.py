@@ -96,7 +96,7 @@ def identify_closed_loop(
     ``model="nn"`` (the paper's) trains the NARX networks (9) by norm-optimal ILC;
     ``model="arx"`` (beyond the paper) fits linear ARX models with the same regressors by
     least squares, optionally on data prefiltered by a Butterworth low-pass (see
-    :mod:`jaxhinf.tuning._arx`): deterministic, and on the twin rotor its gradient stays right
+    ``jaxhinf.tuning._arx``): deterministic, and on the twin rotor its gradient stays right
     near the optimum where the NN's does not.
 
     The loop is at rest before ``k = 0`` (``y = y(0)``, ``r = y(0)``, ``u = u_init``); these rest
