@@ -37,7 +37,16 @@ def freqresp(A: jax.Array, B: jax.Array, C: jax.Array, D: jax.Array, s: jax.Arra
 
 @jax.jit
 def sigma_max(G: jax.Array) -> jax.Array:
-    """Largest singular value of each matrix of a frequency response ``(..., K, p, q)``."""
+    """Largest singular value of each matrix of a frequency response ``(..., K, p, q)``.
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp
+    >>> from jaxhinf.kernels import sigma_max
+    >>> G = jnp.array([[[3.0, 0.0], [0.0, 4.0]], [[1.0, 1.0], [1.0, 1.0]]])  # (K, p, q)
+    >>> jnp.round(sigma_max(G), 12).tolist()
+    [4.0, 2.0]
+    """
     if G.shape[-1] == 1 or G.shape[-2] == 1:
         return jnp.sqrt(jnp.sum(jnp.abs(G) ** 2, axis=(-2, -1)))
     return jnp.linalg.svd(G, compute_uv=False)[..., 0]

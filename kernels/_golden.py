@@ -21,8 +21,8 @@ def golden_section_max(fun, a, b, n_steps):
     >>> import jax.numpy as jnp
     >>> from jaxhinf.kernels import golden_section_max
     >>> x, f = golden_section_max(lambda x: -(x - 0.3) ** 2, jnp.zeros(2), jnp.array([1.0, 2.0]), 60)
-    >>> jnp.round(x, 6).tolist(), jnp.round(f, 9).tolist()
-    ([0.3, 0.3], [-0.0, -0.0])
+    >>> jnp.round(x, 6).tolist(), (jnp.round(f, 9) + 0.0).tolist()  # + 0.0: no -0.0
+    ([0.3, 0.3], [0.0, 0.0])
     """
     c = b - INV_PHI * (b - a)
     d = a + INV_PHI * (b - a)

@@ -37,7 +37,46 @@ from ._golden import golden_section_max
 # symmetric about the real axis); any point not an eigenvalue works.
 _SHIFT = 0.0123 + 0.6180j
 
-STATUS_CONVERGED, STATUS_MAX_ITER, STATUS_POLE, STATUS_NONFINITE = 0, 1, 2, 3
+STATUS_CONVERGED = 0
+"""Status code of :func:`segment_peak`: the final level test proved the peak to ``rtol``.
+
+Examples
+--------
+>>> from jaxhinf import kernels
+>>> kernels.STATUS_CONVERGED
+0
+"""
+STATUS_MAX_ITER = 1
+"""Status code of :func:`segment_peak`: ``max_iter`` level-set steps did not close the bracket.
+
+Examples
+--------
+>>> from jaxhinf import kernels
+>>> kernels.STATUS_MAX_ITER
+1
+"""
+STATUS_POLE = 2
+"""Status code of :func:`segment_peak`: a pole lies on the segment (the peak is ``inf``).
+
+Examples
+--------
+>>> import jax.numpy as jnp
+>>> from jaxhinf import kernels
+>>> E, A = jnp.eye(1, dtype=complex), jnp.array([[0.2 + 0j]])  # a pole at xi = 0.2
+>>> one, zero = jnp.ones((1, 1), complex), jnp.zeros((1, 1), complex)
+>>> out = kernels.segment_peak(E, A, one, one, zero, jnp.array(-1.0), jnp.array(1.0))
+>>> float(out[0]), int(out[-1]) == kernels.STATUS_POLE
+(inf, True)
+"""
+STATUS_NONFINITE = 3
+"""Status code of :func:`segment_peak`: the model gave NaN or Inf.
+
+Examples
+--------
+>>> from jaxhinf import kernels
+>>> kernels.STATUS_NONFINITE
+3
+"""
 
 
 def _sigma_max(E, A, B, C, D, xi):

@@ -58,6 +58,15 @@ def markov(A: jax.Array, B: jax.Array, C: jax.Array, D: jax.Array, N: int) -> ja
 
     These are the entries of the lifted matrix of (13) and (18) of Oomen et al. (2014).
     Batch dimensions of ``A, B, C, D`` lead and broadcast.
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp
+    >>> from jaxhinf import kernels
+    >>> A, B, C, D = (jnp.array([[0.5]]), jnp.array([[1.0]]), jnp.array([[1.0]]),
+    ...               jnp.array([[0.0]]))  # y(k) = 0.5 y(k-1) + u(k-1)
+    >>> kernels.markov(A, B, C, D, 5)[:, 0, 0].tolist()  # D, CB, CAB, ...
+    [0.0, 1.0, 0.5, 0.25, 0.125]
     """
     batch = jnp.broadcast_shapes(A.shape[:-2], B.shape[:-2], C.shape[:-2], D.shape[:-2])
     if batch == ():

@@ -135,6 +135,19 @@ def simulate(
     Returns
     -------
     y : (..., p, N)
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp
+    >>> from jaxhinf import kernels
+    >>> A, B, C, D = (jnp.array([[0.5]]), jnp.array([[1.0]]), jnp.array([[1.0]]),
+    ...               jnp.array([[0.0]]))  # y(k) = 0.5 y(k-1) + u(k-1)
+    >>> u = jnp.array([[1.0, 0.0, 0.0, 0.0]])            # an impulse, (q, N)
+    >>> kernels.simulate(A, B, C, D, u).tolist()          # the Markov parameters again
+    [[0.0, 1.0, 0.5, 0.25]]
+    >>> y = kernels.simulate(A, B, C, D, u, method="scan")
+    >>> bool(jnp.allclose(y, kernels.simulate(A, B, C, D, u)))
+    True
     """
     dtype = jnp.result_type(A, B, C, D, u)
     A, B, C, D, u = (jnp.asarray(X, dtype) for X in (A, B, C, D, u))

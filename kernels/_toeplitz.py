@@ -20,6 +20,16 @@ def lifted_matrix(h: jax.Array, N: int) -> jax.Array:
 
     Returns ``(..., p*N, q*N)``; entry ``[i*N + t, j*N + s] = h[t - s, i, j]`` for ``t >= s``
     and zero otherwise (Markov parameters beyond ``Nh`` are taken as zero).
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp
+    >>> from jaxhinf import kernels
+    >>> A, B, C, D = (jnp.array([[0.5]]), jnp.array([[1.0]]), jnp.array([[1.0]]),
+    ...               jnp.array([[0.0]]))  # y(k) = 0.5 y(k-1) + u(k-1)
+    >>> h = kernels.markov(A, B, C, D, 4)         # (4, 1, 1): 0, 1, 0.5, 0.25
+    >>> kernels.lifted_matrix(h, 4)[:, :].tolist()   # the lower-triangular Toeplitz (13)
+    [[0.0, 0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0], [0.5, 1.0, 0.0, 0.0], [0.25, 0.5, 1.0, 0.0]]
     """
     Nh = h.shape[-3]
     if Nh < N:
@@ -51,6 +61,18 @@ def toeplitz_matvec(h: jax.Array, u: jax.Array, method: str = "fft") -> jax.Arra
     Returns
     -------
     y : (..., p, N)
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp
+    >>> from jaxhinf import kernels
+    >>> A, B, C, D = (jnp.array([[0.5]]), jnp.array([[1.0]]), jnp.array([[1.0]]),
+    ...               jnp.array([[0.0]]))  # y(k) = 0.5 y(k-1) + u(k-1)
+    >>> h = kernels.markov(A, B, C, D, 4)
+    >>> u = jnp.array([[1.0, 2.0, 0.0, 0.0]])
+    >>> y = kernels.toeplitz_matvec(h, u)                 # T(h) u, (13)
+    >>> (jnp.round(y, 12) + 0.0).tolist(), bool(jnp.allclose(y[0], kernels.lifted_matrix(h, 4) @ u[0]))
+    ([[0.0, 1.0, 2.5, 1.25]], True)
     """
     dtype = jnp.result_type(h, u, float)  # integer data are filtered in floating point
     h, u = h.astype(dtype), u.astype(dtype)
@@ -91,5 +113,17 @@ def toeplitz_rmatvec(h: jax.Array, y: jax.Array, method: str = "fft") -> jax.Arr
     Returns
     -------
     x : (..., q, N)
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp
+    >>> from jaxhinf import kernels
+    >>> A, B, C, D = (jnp.array([[0.5]]), jnp.array([[1.0]]), jnp.array([[1.0]]),
+    ...               jnp.array([[0.0]]))  # y(k) = 0.5 y(k-1) + u(k-1)
+    >>> h = kernels.markov(A, B, C, D, 4)
+    >>> y = jnp.array([[0.0, 0.0, 0.0, 1.0]])
+    >>> x = kernels.toeplitz_rmatvec(h, y)                # T(h)^T y by time reversal, (15)
+    >>> (jnp.round(x, 12) + 0.0).tolist(), bool(jnp.allclose(x[0], kernels.lifted_matrix(h, 4).T @ y[0]))
+    ([[0.25, 0.5, 1.0, 0.0]], True)
     """
     return jnp.flip(toeplitz_matvec(jnp.swapaxes(h, -1, -2), jnp.flip(y, -1), method), -1)

@@ -77,6 +77,21 @@ class PowerIterationResult:
 
 
 STATUS_MESSAGES = core.STATUS_MESSAGES
+"""What each termination code of the power iterations means: ``{code: message}``.
+
+The ``status`` field of :class:`PowerIterationResult` (and of Monte Carlo results) is one of
+these integer codes, the :attr:`Status.code` of ``running``, ``converged``, ``max_iter``,
+``max_experiments``, ``max_samples`` and ``nonfinite`` (0-5, in that fixed order: saved
+campaigns store them); :meth:`Status.from_code` gives the :class:`Status` member.
+
+Examples
+--------
+>>> import jaxhinf as jh
+>>> sorted(jh.STATUS_MESSAGES)
+[0, 1, 2, 3, 4, 5]
+>>> jh.STATUS_MESSAGES[2], str(jh.Status.from_code(2))
+('stopped after n_iter iterations', 'max_iter')
+"""
 
 
 def _dominant_frequency(u: jax.Array) -> jax.Array:

@@ -62,7 +62,17 @@ _JACKKNIFE_MAX = 2000  # subsample size for the jackknife of a callable statisti
 
 
 class ConfidenceInterval(NamedTuple):  # a (low, high) pair: unpacks, indexes, serializes
-    """A confidence interval ``(low, high)``; unpacks like a tuple."""
+    """A confidence interval ``(low, high)``; unpacks like a tuple.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from jaxhinf.montecarlo import ConfidenceInterval, bootstrap_ci
+    >>> x = np.random.default_rng(0).standard_normal(400)
+    >>> ci = bootstrap_ci(x, n_bootstrap=200)
+    >>> isinstance(ci, ConfidenceInterval), bool(ci.low < x.mean() < ci.high)
+    (True, True)
+    """
 
     low: float
     high: float

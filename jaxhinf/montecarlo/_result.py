@@ -26,6 +26,16 @@ class MonteCarloResult:
     throughput : computed realizations per second, compilation excluded.
     checkpoint : the checkpoint directory, or ``None``.
     labels : names of the study's integer codes (its ``labels`` attribute), for the summary.
+
+    Examples
+    --------
+    >>> import jax, jax.numpy as jnp
+    >>> from jaxhinf import montecarlo
+    >>> def study(key):  # the sample mean of 10 standard normals
+    ...     return {"mean": jnp.mean(jax.random.normal(key, (10,)))}
+    >>> res = montecarlo.run(study, 64, key=jax.random.key(0), progress=False)
+    >>> res.n, res.results["mean"].shape, res.n_computed, res.n_resumed, res.checkpoint
+    (64, (64,), 64, 0, None)
     """
 
     results: Any

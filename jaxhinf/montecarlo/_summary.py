@@ -76,6 +76,18 @@ class FieldSummary:
         interval is the t-interval of the mean shifted by the truth),
         ``relative_bias = bias / |truth|`` (NaN for a zero truth) and
         ``rmse = sqrt(mean((x - truth)^2))``; otherwise None.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from jaxhinf import montecarlo
+    >>> rng = np.random.default_rng(0)
+    >>> results = {"gamma": 2.0 + 0.1 * rng.standard_normal(500),
+    ...            "status": np.r_[np.ones(5, int), np.zeros(495, int)]}
+    >>> s = montecarlo.summarize(results, truth={"gamma": 2.0}, n_bootstrap=100)
+    >>> g = s.fields["gamma"]  # float fields: moments, intervals, bias and RMSE against truth
+    >>> g.n, round(g.mean, 1), round(g.std, 1), bool(g.mean_ci.low < 2.0 < g.mean_ci.high)
+    (500, 2.0, 0.1, True)
     """
 
     name: str
@@ -112,6 +124,18 @@ class CountSummary:
     """Counts of the values of an integer (or boolean) field, e.g. status codes.
 
     ``labels`` names the values (a status code's meaning) where the study says what they are.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from jaxhinf import montecarlo
+    >>> rng = np.random.default_rng(0)
+    >>> results = {"gamma": 2.0 + 0.1 * rng.standard_normal(500),
+    ...            "status": np.r_[np.ones(5, int), np.zeros(495, int)]}
+    >>> s = montecarlo.summarize(results, truth={"gamma": 2.0}, n_bootstrap=100)
+    >>> c = s.counts["status"]  # integer fields are counted
+    >>> c.name, c.n, c.counts
+    ('status', 500, {0: 495, 1: 5})
     """
 
     name: str
@@ -170,6 +194,19 @@ class Summary:
     counts : dict of name -> :class:`CountSummary` (integer and boolean fields).
     notes : leaves that were skipped, and why.
     confidence, n_bootstrap, method, quantile_levels : the settings used.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from jaxhinf import montecarlo
+    >>> rng = np.random.default_rng(0)
+    >>> results = {"gamma": 2.0 + 0.1 * rng.standard_normal(500),
+    ...            "status": np.r_[np.ones(5, int), np.zeros(495, int)]}
+    >>> s = montecarlo.summarize(results, truth={"gamma": 2.0}, n_bootstrap=100)
+    >>> sorted(s.fields), sorted(s.counts), s.confidence
+    (['gamma'], ['status'], 0.95)
+    >>> print(s.to_markdown().splitlines()[0])
+    Monte Carlo summary: 95% intervals (t for the mean; percentile bootstrap, 100 resamples, ...)
     """
 
     fields: dict[str, FieldSummary]

@@ -166,6 +166,15 @@ class AVISParams(NamedTuple):
         defaults enter the z and phi channels only (assumed), mode 1 with ``psi = (0.032,
         0.105)`` (a peak about 10x above the rigid-body line in each channel,
         ``psi^2 m / (2 zeta) ~ 10``) and mode 2 with ``(0.02, -0.08)``.
+
+    Examples
+    --------
+    >>> from jaxhinf import plants
+    >>> p = plants.avis_params()                    # the figures of avis_setup.json
+    >>> round(float(p.mass), 2), p.stiffness.shape, p.actuator_gains.shape
+    (289.28, (4, 3), (8,))
+    >>> float(p._replace(mass=300.0).mass)           # a NamedTuple: change a field
+    300.0
     """
 
     mass: jnp.ndarray

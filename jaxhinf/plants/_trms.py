@@ -62,6 +62,13 @@ class TRMSParams(NamedTuple):
     u_min, u_max : actuator range of the normalized PWM control (Inteco: -1 .. 1).
     Ts : sample time of the measured output, s. Paper: 0.1.
     n_substeps : classical Runge–Kutta steps per sample (zero-order-hold input).
+
+    Examples
+    --------
+    >>> from jaxhinf import plants
+    >>> p = plants.trms_vertical().params
+    >>> p.J_v, p.l_m, p.gravity
+    (0.02421, 0.2, 1.0)
     """
 
     J_v: float = 0.02421
@@ -106,6 +113,17 @@ class TRMSVertical(NamedTuple):
     ----------
     params : the model's figures, :class:`TRMSParams`.
     alpha0 : pitch angle (rad) of the trim the experiments start from.
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp
+    >>> from jaxhinf import plants
+    >>> plant = plants.trms_vertical()
+    >>> isinstance(plant, plants.TRMSVertical), plant.Ts
+    (True, 0.1)
+    >>> x, u = plant.trim(0.1)                          # the input that holds alpha_v = 0.1 rad
+    >>> bool(jnp.allclose(plant.simulate(jnp.full(20, u), x0=x), 0.1))
+    True
     """
 
     params: TRMSParams

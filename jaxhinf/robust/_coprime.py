@@ -51,6 +51,16 @@ class CoprimeFactorization:
     stacked : ``[N; D]`` (right) or ``[N, D]`` (left) as one realization with shared states
         (the realization the factors ``N`` and ``D`` are read from).
     side : ``"right"`` or ``"left"``.
+
+    Examples
+    --------
+    >>> import numpy as np, jaxhinf as jh, jaxhinf.robust as rb
+    >>> P = jh.StateSpace([[1.2]], [[1.0]], [[1.0]], [[0.0]])  # unstable
+    >>> f = rb.normalized_rcf(P)                               # P = N D^-1, both stable
+    >>> w = np.linspace(0, np.pi, 5)
+    >>> G = jh.freqresp(f.N, w) / jh.freqresp(f.D, w)
+    >>> f.side, bool(jh.is_stable(f.N) and jh.is_stable(f.D)), bool(np.allclose(G, jh.freqresp(P, w)))
+    ('right', True, True)
     """
 
     N: StateSpace

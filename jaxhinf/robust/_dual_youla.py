@@ -37,6 +37,15 @@ class WorstCaseResult:
         a lower bound of ``J_WC``.
     values : (n_samples,) ``J(P(Delta_k), C)``.
     n_samples : number of sampled ``Delta``.
+
+    Examples
+    --------
+    >>> import jaxhinf as jh, jaxhinf.robust as rb
+    >>> P = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]])
+    >>> C = jh.StateSpace([[0.0]], [[0.0]], [[0.0]], [[0.4]])
+    >>> wc = rb.dual_youla(P, C).worst_case(0.3, n_samples=6)  # (26), sampled, and (28)
+    >>> round(wc.nominal, 4), round(wc.bound, 4), bool(wc.sampled <= wc.bound + 1e-9), wc.n_samples
+    (1.7651, 2.0651, True, 6)
     """
 
     nominal: float

@@ -102,6 +102,15 @@ class CriterionResult:
     frequency : frequency of the peak, rad/sample (``nan`` if unstable).
     frequency_hz : the same in Hz (``dt`` of the systems).
     spectral_radius : largest closed-loop pole modulus (``>= 1`` means unstable).
+
+    Examples
+    --------
+    >>> import jaxhinf as jh, jaxhinf.robust as rb
+    >>> P = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]])
+    >>> C = jh.StateSpace([[0.0]], [[0.0]], [[0.0]], [[0.4]])
+    >>> res = rb.criterion(P, C)  # J = ||T(P, C)||_inf of (7)
+    >>> round(float(res.value), 6), res.stable, round(float(res.spectral_radius), 3)
+    (1.765135, True, 0.1)
     """
 
     value: float

@@ -81,6 +81,14 @@ class SynthesisResult:
     generalized_plant : the plant of :func:`four_block_generalized_plant`.
     rcond : SB10AD's reciprocal condition estimates (control and measurement transformations,
         X- and Y-Riccati equations).
+
+    Examples
+    --------
+    >>> import jaxhinf as jh, jaxhinf.robust as rb
+    >>> P = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]])
+    >>> res = rb.hinf_synthesis(P)  # SB10AD on the four-block problem, guarded
+    >>> res.controller.n_inputs, res.criterion.stable, bool(res.gamma >= res.criterion.value - 1e-6)
+    (1, True, True)
     """
 
     controller: StateSpace

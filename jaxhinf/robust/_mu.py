@@ -118,6 +118,15 @@ class RobustPerformance:
     robust_stability : ``gamma * max_w sigma_max(M11)`` on the grid; ``< 1`` means every
         ``P(Delta)`` is stabilized (small gain).
     stable_samples : fraction of the sampled ``P(Delta)`` that the controller stabilizes.
+
+    Examples
+    --------
+    >>> import jaxhinf as jh, jaxhinf.robust as rb
+    >>> P = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]])
+    >>> C = jh.StateSpace([[0.0]], [[0.0]], [[0.0]], [[0.4]])
+    >>> r = rb.worst_case_performance(rb.dual_youla(P, C), C, 0.1, n_samples=4, n_grid=40)
+    >>> round(r.nominal, 4), r.gamma, bool(r.sampled <= r.mu_bound + 1e-6), bool(r.robust_stability < 1)
+    (1.7651, 0.1, True, True)
     """
 
     nominal: float
@@ -139,6 +148,16 @@ class RobustSynthesisResult:
     performance : :class:`RobustPerformance` of ``C^RP``.
     d_scale : the static D-scale of the last D-step.
     history : ``(iteration, hinfsyn gamma, static bound)`` per K-step.
+
+    Examples
+    --------
+    >>> import jaxhinf as jh, jaxhinf.robust as rb
+    >>> P = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]])
+    >>> C = jh.StateSpace([[0.0]], [[0.0]], [[0.0]], [[0.4]])
+    >>> dy = rb.dual_youla(P, C)
+    >>> res = rb.robust_synthesis(dy, 0.2, n_iter=1, n_grid=40, n_samples=4)  # D-K
+    >>> res.controller.n_inputs, type(res.performance).__name__, len(res.history) >= 1
+    (1, 'RobustPerformance', True)
     """
 
     controller: StateSpace

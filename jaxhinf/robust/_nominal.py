@@ -77,6 +77,15 @@ class NominalFit:
         no convergence guarantee for a model of lower order than the data).
     status : ``"ok"``, or ``"; "``-separated reasons why a step was rejected, the refinement
         was skipped or stopped, or the result is doubtful.
+
+    Examples
+    --------
+    >>> import numpy as np, jaxhinf as jh, jaxhinf.robust as rb
+    >>> P = jh.StateSpace([[1.2, -0.5], [1.0, 0.0]], [[1.0], [0.0]], [[0.3, 0.2]], [[0.0]])
+    >>> C = jh.StateSpace(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[0.5]])
+    >>> fit = rb.control_relevant_fit(P, C, order=2, n_grid=100)  # (25)
+    >>> fit.order, fit.P_hat.n_states, bool(fit.weighted_error < 1e-8), fit.status
+    (2, 2, True, 'ok')
     """
 
     P_hat: StateSpace

@@ -35,6 +35,16 @@ class ARXModel(NamedTuple):
     out_rest, r_rest : () rest values the model's signals are deviations from.
     r_lags : reference lags (static).
     n_out : number of past outputs (static).
+
+    Examples
+    --------
+    >>> import jax
+    >>> from jaxhinf import plants, tuning
+    >>> r = tuning.paper_reference()[:300]
+    >>> d = tuning.run_closed_loop(plants.trms_vertical(), [0.012, 0.001], r)
+    >>> m = tuning.identify_closed_loop(d, jax.random.PRNGKey(0), model="arx")
+    >>> isinstance(m.model_y, tuning.ARXModel), m.model_y.n_out, m.model_y.theta.ndim
+    (True, 2, 1)
     """
 
     theta: jax.Array

@@ -125,6 +125,15 @@ class BaselineResult:
     n_experiments : closed-loop experiments spent (IFT: 2 per iteration + the final one;
         SPSA: 2 per iteration + the final one).
     method : ``"ift"`` or ``"spsa"``.
+
+    Examples
+    --------
+    >>> import jax
+    >>> from jaxhinf import plants, tuning
+    >>> res = tuning.ift(plants.trms_vertical(), [0.012, 0.001], tuning.paper_reference()[:300],
+    ...                  n_iter=2, key=jax.random.PRNGKey(0))
+    >>> res.method, res.rho.shape, res.history_J.shape, res.n_experiments
+    ('ift', (2,), (3,), 5)
     """
 
     rho: np.ndarray

@@ -30,6 +30,13 @@ class ClosedLoopData(NamedTuple):
         ``1/delta t``), ``u(-1) = u_init``.
     e : control error ``r - y``.
     u_init : () control before the experiment (the integrator's initial state).
+
+    Examples
+    --------
+    >>> from jaxhinf import plants, tuning
+    >>> d = tuning.run_closed_loop(plants.trms_vertical(), [0.012, 0.001], tuning.paper_reference())
+    >>> isinstance(d, tuning.ClosedLoopData), d.r.shape, d.y.shape, d.u.shape, d.e.shape
+    (True, (900,), (900,), (900,), (900,))
     """
 
     r: jax.Array

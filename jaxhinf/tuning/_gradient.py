@@ -27,6 +27,17 @@ class Sensitivities:
     ddu : (2, N) ``d Delta u / d rho_h`` (32).
     d2y : (2, 2, N) ``d^2 y / d rho_i d rho_j`` (zeros when not requested).
     d2u : (2, 2, N) ``d^2 u / d rho_i d rho_j`` (zeros when not requested).
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp
+    >>> from jaxhinf import tuning
+    >>> N = 4  # two controller parameters, four samples
+    >>> z = jnp.zeros((2, N))
+    >>> sens = tuning.Sensitivities(dr=z, mu=jnp.ones(2), dy=jnp.ones((2, N)), du=z,
+    ...     ddu=z, d2y=jnp.zeros((2, 2, N)), d2u=jnp.zeros((2, 2, N)))
+    >>> sens.dy.shape, sens.d2y.shape
+    ((2, 4), (2, 2, 4))
     """
 
     dr: jax.Array
@@ -255,6 +266,20 @@ class CostEstimate:
     active : (4, N) boolean mask of violated constraints (``u`` upper, lower, ``Delta u``
         upper, lower); :func:`active_set` reduces it to the set of active constraints whose
         changes reset the BFGS matrix.
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp
+    >>> from jaxhinf import tuning
+    >>> N = 4
+    >>> data = tuning.ClosedLoopData(r=jnp.ones(N), y=jnp.zeros(N), u=jnp.zeros(N),
+    ...     du=jnp.array([0.0, 0.03, 0.0, 0.0]), e=jnp.ones(N), u_init=jnp.zeros(()))
+    >>> z = jnp.zeros((2, N))
+    >>> sens = tuning.Sensitivities(dr=z, mu=jnp.ones(2), dy=jnp.ones((2, N)), du=z,
+    ...     ddu=jnp.ones((2, N)), d2y=jnp.zeros((2, 2, N)), d2u=jnp.zeros((2, 2, N)))
+    >>> c = tuning.cost_and_gradient(data, sens, du_bounds=(-0.02, 0.02), penalty=10.0)
+    >>> isinstance(c, tuning.CostEstimate), float(c.J), c.grad.shape, c.active.shape
+    (True, 0.5, (2,), (4, 4))
     """
 
     J_tilde: jax.Array

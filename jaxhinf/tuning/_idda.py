@@ -33,6 +33,19 @@ STATUS = {
     s: s.message
     for s in (Status.CONVERGED, Status.MAX_ITER, Status.UNSTABLE, Status.NO_DECREASE, Status.FILTER)
 }
+"""The statuses :func:`idda` can return, with what each means: ``{Status: message}``.
+
+The keys are :class:`jaxhinf.Status` members (``str`` subclasses, so ``res.status in STATUS``
+and ``res.status == "max_iter"`` both work).
+
+Examples
+--------
+>>> from jaxhinf import tuning
+>>> sorted(str(s) for s in tuning.STATUS)
+['converged', 'filter', 'max_iter', 'no_decrease', 'unstable']
+>>> tuning.STATUS["max_iter"]
+'stopped after n_iter iterations'
+"""
 
 
 @result
@@ -45,6 +58,16 @@ class ClosedLoopModels:
     model_u : ``M_ru`` (7), the same kind.
     error_y : (n_iter + 1,) ILC training-error norms of ``M_ry`` (Fig. 2).
     error_u : (n_iter + 1,) the same for ``M_ru``.
+
+    Examples
+    --------
+    >>> import jax
+    >>> from jaxhinf import plants, tuning
+    >>> r = tuning.paper_reference()[:300]
+    >>> d = tuning.run_closed_loop(plants.trms_vertical(), [0.012, 0.001], r)
+    >>> m = tuning.identify_closed_loop(d, jax.random.PRNGKey(0))  # M_ry (6) and M_ru (7)
+    >>> type(m.model_y).__name__, type(m.model_u).__name__, m.error_y.shape, m.error_u.shape
+    ('NNModel', 'NNModel', (5,), (5,))
     """
 
     model_y: NNModel
@@ -257,6 +280,16 @@ class IDDAResult:
     data : the last normal experiment (:class:`ClosedLoopData`).
     method : ``"sd"`` or ``"bfgs"``.
     cost : ``"J1"``, ``"J2"`` or ``"custom"``.
+
+    Examples
+    --------
+    >>> import jax
+    >>> from jaxhinf import plants, tuning
+    >>> plant = plants.trms_vertical()
+    >>> res = tuning.idda(plant, [0.012, 0.001], tuning.paper_reference(), max_iter=1,
+    ...                   key=jax.random.PRNGKey(0), nn_key=jax.random.PRNGKey(1), exact=False)
+    >>> res.rho.shape, res.n_iterations, res.cost, res.method, res.status in tuning.STATUS
+    ((2,), 1, 'J1', 'sd', True)
     """
 
     rho: np.ndarray

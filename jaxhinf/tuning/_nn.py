@@ -42,6 +42,16 @@ class NNModel(NamedTuple):
     z_mean, z_scale : () scaling of the output.
     r_lags : lags of the reference among the regressors (static).
     n_out : number of past outputs among the regressors (static).
+
+    Examples
+    --------
+    >>> import jax, jax.numpy as jnp
+    >>> from jaxhinf import tuning
+    >>> r = jnp.concatenate([jnp.zeros(6), jnp.full(200, 0.1)])
+    >>> y = jnp.concatenate([jnp.zeros(7), 0.1 * (1 - 0.8 ** jnp.arange(1, 200))])
+    >>> m = tuning.train_narx(y, r, jax.random.PRNGKey(0)).model  # 6 hidden neurons
+    >>> isinstance(m, tuning.NNModel), m.W.shape, m.V.shape, m.r_lags, m.n_out
+    (True, (7,), (6, 4), (2,), 2)
     """
 
     W: jax.Array
@@ -64,6 +74,16 @@ class TrainingResult:
     error_history : (n_iter + 1,) training-error norm ``||E_j||_2`` (output units; scaled
         units for ``scaling="standard"``), entry 0 after the least-squares initialization of
         ``W`` (as in Fig. 2).
+
+    Examples
+    --------
+    >>> import jax, jax.numpy as jnp
+    >>> from jaxhinf import tuning
+    >>> r = jnp.concatenate([jnp.zeros(6), jnp.full(200, 0.1)])
+    >>> y = jnp.concatenate([jnp.zeros(7), 0.1 * (1 - 0.8 ** jnp.arange(1, 200))])
+    >>> res = tuning.train_narx(y, r, jax.random.PRNGKey(0), n_iter=4)
+    >>> type(res.model).__name__, res.error_history.shape  # entry 0: the least-squares start
+    ('NNModel', (5,))
     """
 
     model: NNModel
