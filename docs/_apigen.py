@@ -138,7 +138,7 @@ def _page(package: str, name: str, obj: object) -> str:
     if k == "data":
         doc = docstring(package, name, obj) or ""
         # numpydoc does not process py:data; its section titles become rubrics
-        doc = re.sub(r"^(\w[\w ]*)\n-{3,}$", r".. rubric:: \1", doc, flags=re.M)
+        doc = re.sub(r"^(\w[\w ]*)\n-{3,}$", r".. rubric:: \1\n", doc, flags=re.M)
         lines += [f".. py:data:: {name}", ""]
         lines += [("   " + ln).rstrip() for ln in doc.splitlines()]
     else:

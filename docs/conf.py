@@ -14,12 +14,19 @@ from __future__ import annotations
 import os
 import shutil
 import sys
+import tempfile
 from pathlib import Path
 
 DOCS = Path(__file__).resolve().parent
 ROOT = DOCS.parent
 sys.path.insert(0, str(DOCS))  # _apigen, _gallery_scraper
 os.environ.setdefault("MPLBACKEND", "Agg")
+# the gallery compiles many of the kernels the test suite compiles: share its XLA cache
+# (tests/conftest.py; keys include the program, jax's version and the flags)
+os.environ.setdefault(
+    "JAX_COMPILATION_CACHE_DIR", os.path.join(tempfile.gettempdir(), "jaxhinf-test-xla-cache")
+)
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.2")
 
 import _apigen  # noqa: E402
 

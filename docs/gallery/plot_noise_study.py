@@ -8,13 +8,8 @@ estimate, against the experiment length N and the signal-to-noise ratio, for ``m
 and ``method="lanczos"``.
 
 What follows ran while the site was built: ``python examples/noise_study.py --quick``, its
-printed tables and its figures.
+printed tables and its figures (the whole script is at the end of the page).
 
-The script, ``examples/noise_study.py``:
-
-.. literalinclude:: ../../examples/noise_study.py
-   :language: python
-   :lines: 1-
 """
 
 # sphinx_gallery_thumbnail_number = 1
@@ -22,10 +17,20 @@ import importlib.util
 import tempfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
+# sphinx-gallery runs this in docs/gallery; the checkout is the first folder with examples/
+ROOT = next(p for p in (Path.cwd(), *Path.cwd().parents) if (p / "examples").is_dir())
 spec = importlib.util.spec_from_file_location("noise_study", ROOT / "examples" / "noise_study.py")
 example = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(example)
 
 OUT = Path(tempfile.mkdtemp(prefix="jaxhinf-gallery-"))  # the figures shown below
 example.main(["--quick", "--out", str(OUT)])
+
+# %%
+# The script
+# ----------
+#
+# ``examples/noise_study.py``, as it is in the repository:
+#
+# .. literalinclude:: ../../examples/noise_study.py
+#    :language: python

@@ -11,13 +11,8 @@ experiment of the paper run is recorded with the ask/tell driver
 against SLICOT's value (Fig. 13).
 
 What follows ran while the site was built: ``python examples/power_iteration_mimo.py --quick``,
-its printed tables and its figures.
+its printed tables and its figures (the whole script is at the end of the page).
 
-The script, ``examples/power_iteration_mimo.py``:
-
-.. literalinclude:: ../../examples/power_iteration_mimo.py
-   :language: python
-   :lines: 1-
 """
 
 # sphinx_gallery_thumbnail_number = 2
@@ -25,10 +20,20 @@ import importlib.util
 import tempfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
+# sphinx-gallery runs this in docs/gallery; the checkout is the first folder with examples/
+ROOT = next(p for p in (Path.cwd(), *Path.cwd().parents) if (p / "examples").is_dir())
 spec = importlib.util.spec_from_file_location("power_iteration_mimo", ROOT / "examples" / "power_iteration_mimo.py")
 example = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(example)
 
 OUT = Path(tempfile.mkdtemp(prefix="jaxhinf-gallery-"))  # the figures shown below
 example.main(["--quick", "--out", str(OUT)])
+
+# %%
+# The script
+# ----------
+#
+# ``examples/power_iteration_mimo.py``, as it is in the repository:
+#
+# .. literalinclude:: ../../examples/power_iteration_mimo.py
+#    :language: python

@@ -8,8 +8,10 @@ coarse 3.5 Hz grid: :func:`jaxhinf.lrm` fits a local rational model at every lin
 shows the true largest singular value, the local models and the at-grid points; the table
 compares the at-grid and the inter-grid estimates with SLICOT's norm over noise realizations.
 
-What follows ran while the site was built: ``python examples/local_models.py --quick``, its
-printed tables and its figures.
+Run it with ``python examples/local_models.py --quick`` (small sizes) or without ``--quick``
+for the published sizes; the figure and the table go to ``examples/output/``. It is not run
+while the site is built (its compilations would take the docs build past CI's budget); the slow
+test group runs it.
 
 The script, ``examples/local_models.py``:
 
@@ -18,15 +20,4 @@ The script, ``examples/local_models.py``:
    :lines: 1-
 """
 
-# sphinx_gallery_thumbnail_number = 1
-import importlib.util
-import tempfile
-from pathlib import Path
-
-ROOT = Path(__file__).resolve().parents[2]
-spec = importlib.util.spec_from_file_location("local_models", ROOT / "examples" / "local_models.py")
-example = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(example)
-
-OUT = Path(tempfile.mkdtemp(prefix="jaxhinf-gallery-"))  # the figures shown below
-example.main(["--quick", "--out", str(OUT)])
+# from the root of a checkout:  python examples/local_models.py --quick
