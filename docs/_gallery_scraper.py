@@ -20,12 +20,14 @@ def png_scraper(block, block_vars, gallery_conf, **kwargs):
         return ""
     seen = block_vars.setdefault("jaxhinf_seen_png", set())
     new = sorted(p for p in Path(out).rglob("*.png") if p not in seen)
-    images = []
+    rst = []
     for png, dest in zip(new, block_vars["image_path_iterator"]):
         shutil.copyfile(png, dest)
         seen.add(png)
-        images.append(dest)
-    return figure_rst(images, gallery_conf["src_dir"])
+        # one figure at a time: sphinx-gallery shows a group of figures as small thumbnails,
+        # and the examples' figures are wide multi-panel ones
+        rst.append(figure_rst([dest], gallery_conf["src_dir"], fig_titles=png.stem))
+    return "".join(rst)
 
 
 def _get_sg_image_scraper():

@@ -24,7 +24,7 @@ example = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(example)
 
 OUT = Path(tempfile.mkdtemp(prefix="jaxhinf-gallery-"))  # the figures shown below
-example.main(["--quick", "--out", str(OUT)])
+status = example.main(["--quick", "--out", str(OUT)])  # 0: done
 
 # %%
 # The script
