@@ -168,7 +168,7 @@ def write_pages(outdir: Path) -> list[Path]:
         by_package[package].append((name, obj))
     for package in PACKAGES:
         mod = importlib.import_module(package)
-        title = f"``{package}``"
+        title = package
         lines = [f".. _api-{package}:", "", title, "=" * len(title), ""]
         lines += [f".. py:module:: {package}", "", inspect.getdoc(mod) or "", ""]
         groups: dict[str, list] = {}
