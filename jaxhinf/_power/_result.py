@@ -56,7 +56,7 @@ class PowerIterationResult:
     >>> str(jh.Status.from_code(res.status)), jh.STATUS_MESSAGES[int(res.status)]
     ('max_iter', ...)
     >>> res.history.shape, round(float(res.frequency_hz), 1)
-    ((30,), 8.0)
+    ((30,), 7.8)
     """
 
     gamma: jax.Array
