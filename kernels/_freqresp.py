@@ -12,6 +12,16 @@ def freqresp(A: jax.Array, B: jax.Array, C: jax.Array, D: jax.Array, s: jax.Arra
 
     For a discrete-time system pass ``s = exp(1j * w)`` (``w`` in rad/sample); for a
     continuous-time one ``s = 1j * w``. Batch dimensions of the matrices and of ``s`` broadcast.
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp
+    >>> from jaxhinf.kernels import freqresp
+    >>> A, B, C, D = (jnp.array([[0.5]]), jnp.array([[1.0]]), jnp.array([[1.0]]),
+    ...               jnp.array([[0.0]]))
+    >>> G = freqresp(A, B, C, D, jnp.exp(1j * jnp.array([0.0, jnp.pi])))  # z = 1 and z = -1
+    >>> G.shape, jnp.round(G[:, 0, 0].real, 6).tolist()  # 1 / (z - 0.5)
+    ((2, 1, 1), [2.0, -0.666667])
     """
     ctype = jnp.result_type(A, B, C, D, s, jnp.complex64)
     A, B, C, D, s = (jnp.asarray(X, ctype) for X in (A, B, C, D, s))
@@ -27,7 +37,16 @@ def freqresp(A: jax.Array, B: jax.Array, C: jax.Array, D: jax.Array, s: jax.Arra
 
 @jax.jit
 def sigma_max(G: jax.Array) -> jax.Array:
-    """Largest singular value of each matrix of a frequency response ``(..., K, p, q)``."""
+    """Largest singular value of each matrix of a frequency response ``(..., K, p, q)``.
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp
+    >>> from jaxhinf.kernels import sigma_max
+    >>> G = jnp.array([[[3.0, 0.0], [0.0, 4.0]], [[1.0, 1.0], [1.0, 1.0]]])  # (K, p, q)
+    >>> jnp.round(sigma_max(G), 12).tolist()
+    [4.0, 2.0]
+    """
     if G.shape[-1] == 1 or G.shape[-2] == 1:
         return jnp.sqrt(jnp.sum(jnp.abs(G) ** 2, axis=(-2, -1)))
     return jnp.linalg.svd(G, compute_uv=False)[..., 0]

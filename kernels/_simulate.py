@@ -42,6 +42,13 @@ def default_block_length(N: int, n_states: int) -> int:
     The products cost about ``p q L + (p + q) n + n^2 / L`` flops per sample: ``L`` a few times
     the state dimension balances the Toeplitz block against the state update, and 32 or more
     keeps the sequential scan short and the matrix products large.
+
+    Examples
+    --------
+    >>> from jaxhinf.kernels import default_block_length
+    >>> L = default_block_length(4096, 4)
+    >>> isinstance(L, int) and 1 <= L <= 4096
+    True
     """
     return int(min(max(N, 1), max(32, min(128, 4 * n_states))))
 
@@ -133,6 +140,19 @@ def simulate(
     Returns
     -------
     y : (..., p, N)
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp
+    >>> from jaxhinf import kernels
+    >>> A, B, C, D = (jnp.array([[0.5]]), jnp.array([[1.0]]), jnp.array([[1.0]]),
+    ...               jnp.array([[0.0]]))  # y(k) = 0.5 y(k-1) + u(k-1)
+    >>> u = jnp.array([[1.0, 0.0, 0.0, 0.0]])            # an impulse, (q, N)
+    >>> kernels.simulate(A, B, C, D, u).tolist()          # the Markov parameters again
+    [[0.0, 1.0, 0.5, 0.25]]
+    >>> y = kernels.simulate(A, B, C, D, u, method="scan")
+    >>> bool(jnp.allclose(y, kernels.simulate(A, B, C, D, u)))
+    True
     """
     dtype = jnp.result_type(A, B, C, D, u)
     A, B, C, D, u = (jnp.asarray(X, dtype) for X in (A, B, C, D, u))
