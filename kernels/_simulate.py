@@ -11,7 +11,7 @@ Four algorithms with the same contract ``u (..., q, N), x0 (..., n) -> y (..., p
 * ``dense``: the lifted matrix times the stacked signal (small ``N``; a reference).
 
 The operators the last three reuse (``O_L``, ``R_L``, ``A^L``, the Markov parameters) are
-computed in double-double and rounded once (:mod:`._dd`), so on non-normal, lightly damped
+computed in double-double and rounded once (``kernels/_dd.py``), so on non-normal, lightly damped
 systems every method is as accurate as the recursion (``tests/test_simulate.py``: within 1e-10
 of an 80-bit recursion where ordinary rounding gave 1e-8).
 """
