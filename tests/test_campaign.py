@@ -180,6 +180,12 @@ def test_mat_and_npz_records_written_as_matlab_and_numpy_rigs_would(tmp_path, fm
     np.savez(tmp_path / "evil.npz", theta=np.array([object()], dtype=object), campaign=cid)
     rc, _, err = cli("campaign", "tell", d, tmp_path / "evil.npz")
     assert rc == 2 and ("pickle" in err or "Python objects" in err), err
+    if fmt == "mat":  # a compressed file that declares 8 MB of samples in 10 kB: not loaded
+        scipy.io.savemat(tmp_path / "bomb.mat", {"theta": np.zeros((10**6, 1))},
+                         do_compression=True)  # fmt: skip
+        assert (tmp_path / "bomb.mat").stat().st_size < 20_000
+        rc, _, err = cli("campaign", "tell", d, tmp_path / "bomb.mat")
+        assert rc == 2 and "declares shape (1000000, 1), more than a record of 64" in err, err
 
 
 def test_init_refuses_mistakes_with_one_line(tmp_path):

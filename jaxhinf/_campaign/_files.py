@@ -77,6 +77,7 @@ def write_signals(path, header: dict, signals: dict) -> None:
     header = {**header, "channels": ",".join(names)}
     cols = [np.asarray(signals[n], np.float64).ravel() for n in names]
     if ext == ".csv":
+
         def write(f):
             text = io.StringIO()
             text.write("# jaxhinf signals\n")
@@ -90,11 +91,13 @@ def write_signals(path, header: dict, signals: dict) -> None:
 
         data = {_MAT_NAMES.get(k, k): v for k, v in header.items()}
         data.update({n: c[:, None] for n, c in zip(names, cols)})
+
         def write(f):
             scipy.io.savemat(f, data, format="5", oned_as="column")
     elif ext == ".npz":
         data = {k: np.array(v) for k, v in header.items()}
         data.update(dict(zip(names, cols)))
+
         def write(f):
             np.savez(f, **data)
     else:
@@ -184,9 +187,27 @@ def _scalar(name, key, v):
     raise RecordError(f"{name}: header field {key!r} must be one number or a string")
 
 
+# a header field's text (a campaign id, channel names, a file name) is never longer than this
+_MAX_TEXT = 4096
+
+
 def _read_mat(name, data: bytes, max_samples, max_channels):
     import scipy.io
 
+    # MATLAB's -v7 files are compressed: a small file can declare a huge array. The variables'
+    # declared shapes are read first (whosmat decompresses only their headers), and nothing is
+    # loaded unless each fits a record.
+    try:
+        listing = scipy.io.whosmat(io.BytesIO(data))
+    except Exception as err:  # scipy's parser on arbitrary bytes raises many kinds
+        raise RecordError(f"{name}: cannot read it as a .mat file ({type(err).__name__}: "
+                          f"{err}); save it with save(f, ..., '-v7')") from None  # fmt: skip
+    if len(listing) > max_channels + len(_HEADER_KEYS):
+        raise RecordError(f"{name}: {len(listing)} variables, more than a record holds")
+    for var, shape, _ in listing:
+        if int(np.prod(shape, dtype=object)) > max(max_samples, _MAX_TEXT):
+            raise RecordError(f"{name}: variable {var!r} declares shape {tuple(shape)}, more "
+                              f"than a record of {max_samples} samples")  # fmt: skip
     try:
         raw = scipy.io.loadmat(io.BytesIO(data))
     except Exception as err:  # scipy's parser on arbitrary bytes raises many kinds
