@@ -13,6 +13,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .._errors import InputError
 from .._result import result
@@ -130,7 +131,8 @@ def _free_run(theta, xs0, r_cols, n_hidden, x_mean, x_scale):
 
 
 # damping ladder of the safeguarded step: Q, 10 Q, ... (Q alone can overshoot, see train_narx)
-_LADDER = 10.0 ** jnp.arange(0, 9)
+# a numpy constant: a jnp one would start JAX's backend at import (every command line call)
+_LADDER = 10.0 ** np.arange(0, 9)
 
 
 @partial(jax.jit, static_argnames=("r_lags", "n_out", "n_hidden", "n_iter", "mode", "scaling"))
