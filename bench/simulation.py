@@ -619,6 +619,8 @@ def _exactness(cfg, log) -> dict[str, Any]:
         "|z|~0.999 (w = 0.9..1.05 rad/sample)": [0.9, 0.95, 1.0, 1.05],
         "|z|~0.9999 (w = 0.10..0.16 rad/sample)": [0.10, 0.12, 0.14, 0.16],
     }
+    if cfg["exact_quick"]:
+        cases = {}
     cases["non-normal 2x2, 13 states, |z| <= 0.999, eigenvector cond. 4e3"] = None
     rows, out = [], {}
     for label, om in cases.items():
@@ -630,7 +632,7 @@ def _exactness(cfg, log) -> dict[str, Any]:
             "dlsim": rel_err(dlsim_reference(sys, u), ref),
         }
         mats = [jnp.asarray(X, jnp.float64) for X in sys]
-        for m in ("scan", "lifted", "fft"):
+        for m in ("lifted", "fft") if cfg["exact_quick"] else ("scan", "lifted", "fft"):
             errs[f"jaxhinf {m}"] = rel_err(simulate(*mats, jnp.asarray(u), method=m), ref)
         if N <= 4096:
             errs["jaxhinf dense"] = rel_err(simulate(*mats, jnp.asarray(u), method="dense"), ref)
@@ -660,7 +662,10 @@ def config(quick: bool) -> dict[str, Any]:
         "N": _env_int("BENCH_SIM_N", 1024 if quick else 16384),
         "chunk": _env_int("BENCH_SIM_CHUNK", batch),
         "dtypes": _env_list("BENCH_SIM_DTYPES", "float64"),
-        "methods": _env_list("BENCH_SIM_METHODS", "scan,lifted,fft,dense"),
+        # quick (CI's smoke run): the harness's every path, the fewest compilations
+        "methods": _env_list(
+            "BENCH_SIM_METHODS", "lifted,dense" if quick else "scan,lifted,fft,dense"
+        ),
         "cases": _env_list("BENCH_SIM_CASES", "siso,mimo"),
         "peer_batch": _env_int("BENCH_SIM_PEER_BATCH", min(batch, 1000)),
         "user_methods": _env_list("BENCH_SIM_USER_METHODS", "lifted"),
@@ -669,7 +674,8 @@ def config(quick: bool) -> dict[str, Any]:
         "dense_N": 256 if quick else 1024,
         "dense_batch": 8 if quick else 100,
         "exact": os.environ.get("BENCH_SIM_EXACT", "1") != "0",
-        "exact_N": 1024 if quick else 16384,
+        "exact_N": 256 if quick else 16384,
+        "exact_quick": quick,
         "exact_batch": 2,
         "repeats": _env_int("BENCH_SIM_REPEATS", 3 if quick else 5),
     }

@@ -270,7 +270,17 @@ def main(argv=None) -> int:
     )
     print(f"ask/tell recording: {t_record:.2f} s; total {time.perf_counter() - t_start:.1f} s")
     print(f"figures: {', '.join(sorted(f for f in os.listdir(args.out) if f.startswith('fig1')))}")
-    return 0
+    # the example's claims, checked where it runs (the documentation build runs it too)
+    failed = [] if max(gap, gap22) < 1e-8 else ["ask/tell recording differs"]
+    for method, (res, _) in results.items():
+        if not abs(float(res.gamma) - gamma_N) < 0.05 * gamma_N:
+            failed.append(f"{method}: estimate not within 5 % of ||Delta_N||")
+        if not abs(float(res.frequency_hz) - f_peak) < 2.0:
+            failed.append(f"{method}: dominant frequency not within 2 Hz of the peak")
+        if int(res.n_experiments) != n_iter * 5:
+            failed.append(f"{method}: not 1 + p q = 5 experiments per iteration")
+    print("checks: " + ("; ".join(failed) if failed else "all hold"))
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":

@@ -30,26 +30,6 @@ def run_example(name: str, out: Path) -> str:
     return proc.stdout
 
 
-def test_power_iteration_mimo_quick(tmp_path):
-    out = run_example("power_iteration_mimo.py", tmp_path)
-    for png in ("fig11_signals.png", "fig12_psd.png", "fig13_estimate.png"):
-        assert (tmp_path / png).stat().st_size > 10_000, png
-    rows = {}
-    for method in ("paper", "lanczos"):
-        line = next(ln for ln in out.splitlines() if ln.startswith(f"| {method} |"))
-        rows[method] = [c.strip() for c in line.strip("|").split("|")]
-    gamma_inf = float(re.search(r"\|\|Delta\|\|_inf = ([0-9.]+)", out).group(1))
-    gamma_N = float(re.search(r"\|\|Delta_N\|\|_i2 = ([0-9.]+)", out).group(1))
-    f_peak = float(re.search(r"at ([0-9.]+) Hz \(SLICOT", out).group(1))
-    assert 0 < gamma_N < gamma_inf
-    for cells in rows.values():
-        estimate, f_dom = float(cells[3]), float(cells[6])
-        assert abs(estimate - gamma_N) < 0.05 * gamma_N  # within 5 % after 40 noisy iterations
-        assert abs(f_dom - f_peak) < 2.0  # the input became a sinusoid near the H-inf peak
-        assert int(cells[9]) == 40 * 5  # 1 + p q experiments per iteration
-    assert "MISMATCH" not in out  # ask/tell recording reproduced the functional estimation
-
-
 def test_noise_study_quick(tmp_path):
     out = run_example("noise_study.py", tmp_path)
     assert (tmp_path / "noise_study.png").stat().st_size > 10_000

@@ -27,7 +27,8 @@ example = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(example)
 
 OUT = Path(tempfile.mkdtemp(prefix="jaxhinf-gallery-"))  # the figures shown below
-status = example.main(["--quick", "--out", str(OUT)])  # 0: done
+status = example.main(["--quick", "--out", str(OUT)])
+assert status == 0, "the example's own checks failed (see its last line)"
 
 # %%
 # The script
