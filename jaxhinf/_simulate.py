@@ -95,7 +95,13 @@ def _check_batches(h, x, name: str) -> None:
 
 
 def _signal_arg(name: str, x, channels: int, what: str) -> jax.Array:
-    x = jnp.asarray(x)
+    # a numpy batch goes straight to the device: jnp.asarray took 116 ms for a 131 MB record
+    # batch where device_put takes 76 ms (one copy fewer), a third of jh.simulate's overhead
+    x = (
+        jax.device_put(x)
+        if isinstance(x, np.ndarray) and x.dtype.kind in "biufc"
+        else jnp.asarray(x)
+    )
     check_ndim(name, x, 2, f"(..., {what}, N)")
     if x.shape[-2] != channels:
         raise ShapeError(
