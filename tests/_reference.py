@@ -302,12 +302,25 @@ def non_normal_system(rng: np.random.Generator, n: int = 13, p: int = 2, q: int 
     return A, rng.standard_normal((n, q)), rng.standard_normal((p, n)), rng.standard_normal((p, q))
 
 
-def simulate_longdouble(A, B, C, D, u, x0=None):
-    """The state recursion in 80-bit extended precision (numpy longdouble): ``(p, N)``."""
-    Al, Bl, Cl, Dl, ul = (np.asarray(M, np.longdouble) for M in (A, B, C, D, u))
-    x = np.zeros(Al.shape[0], np.longdouble) if x0 is None else np.asarray(x0, np.longdouble)
-    y = np.zeros((Cl.shape[0], ul.shape[-1]), np.longdouble)
-    for k in range(ul.shape[-1]):
-        y[:, k] = Cl @ x + Dl @ ul[:, k]
-        x = Al @ x + Bl @ ul[:, k]
-    return y
+def as_decimal(M) -> np.ndarray:
+    """``M`` as an object array of exact :class:`decimal.Decimal` values (every float is one)."""
+    import decimal
+
+    M = np.asarray(M, dtype=float)
+    return np.array([decimal.Decimal(v) for v in M.ravel()], dtype=object).reshape(M.shape)
+
+
+def simulate_decimal(A, B, C, D, u, x0=None, digits: int = 50) -> np.ndarray:
+    """The state recursion in ``digits``-digit decimal arithmetic (Python's ``decimal``: the
+    same on every platform, unlike numpy's longdouble), rounded to float64: ``(p, N)``."""
+    import decimal
+
+    with decimal.localcontext() as ctx:
+        ctx.prec = digits
+        Ad, Bd, Cd, Dd, ud = (as_decimal(M) for M in (A, B, C, D, u))
+        x = as_decimal(np.zeros(Ad.shape[0]) if x0 is None else x0)
+        y = np.empty((Cd.shape[0], ud.shape[-1]), dtype=object)
+        for k in range(ud.shape[-1]):
+            y[:, k] = Cd @ x + Dd @ ud[:, k]
+            x = Ad @ x + Bd @ ud[:, k]
+        return y.astype(float)

@@ -28,6 +28,7 @@ import numpy as np
 import pytest
 from _reference import (
     CompileCounter,
+    as_decimal,
     c2d_zoh_scipy,
     dlsim_reference,
     lifted_dense_scipy,
@@ -36,7 +37,7 @@ from _reference import (
     random_stable_continuous,
     random_stable_system,
     rel_err,
-    simulate_longdouble,
+    simulate_decimal,
     simulate_numpy,
 )
 from hypothesis import given, settings
@@ -506,52 +507,59 @@ def test_property_methods_agree_and_adjoint(n, p, q, N, seed, light):
 @pytest.mark.parametrize("seed", [0, 1])
 @pytest.mark.parametrize("with_x0", [False, True])
 def test_every_method_is_as_accurate_as_the_recursion_on_non_normal_systems(method, seed, with_x0):
-    """13 states, poles of radius up to 0.999, eigenvector condition ~4e3, against an 80-bit
+    """13 states, poles of radius up to 0.999, eigenvector condition ~4e3, against a 50-digit
     recursion: every method within 1e-10 relative (the reused powers of the lifted, FFT and
     dense paths lost 2e-9 to 3e-8 here when rounded the ordinary way)."""
-    if np.finfo(np.longdouble).nmant < 60:  # pragma: no cover - platforms without 80-bit
-        pytest.skip("numpy longdouble is not extended precision here")
     rng = np.random.default_rng(seed)
     A, B, C, D = non_normal_system(rng)
     assert np.linalg.cond(np.linalg.eig(A)[1]) > 1e3
     u = rng.standard_normal((2, 256))
     x0 = rng.standard_normal(13) if with_x0 else None
-    ref = simulate_longdouble(A, B, C, D, u, x0)
-    y = np.asarray(jh.simulate(jh.StateSpace(A, B, C, D), u, x0, method=method), np.longdouble)
+    ref = simulate_decimal(A, B, C, D, u, x0)
+    y = np.asarray(jh.simulate(jh.StateSpace(A, B, C, D), u, x0, method=method))
     assert float(np.max(np.abs(y - ref)) / np.max(np.abs(ref))) < 1e-10
 
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_markov_parameters_of_non_normal_systems_are_correctly_rounded(seed):
-    if np.finfo(np.longdouble).nmant < 60:  # pragma: no cover
-        pytest.skip("numpy longdouble is not extended precision here")
+    import decimal
+
     rng = np.random.default_rng(seed)
     A, B, C, D = non_normal_system(rng)
-    h = np.asarray(jh.markov(jh.StateSpace(A, B, C, D), 1000), np.longdouble)
-    Al, Bl, Cl = (np.asarray(M, np.longdouble) for M in (A, B, C))
-    G, ref = Bl, [np.asarray(D, np.longdouble)]
-    for _ in range(999):
-        ref.append(Cl @ G)
-        G = Al @ G
-    ref = np.stack(ref)
+    h = np.asarray(jh.markov(jh.StateSpace(A, B, C, D), 1000))
+    with decimal.localcontext() as ctx:  # 50 digits, the same on every platform
+        ctx.prec = 50
+        Ad, Bd, Cd = (as_decimal(M) for M in (A, B, C))
+        G, ref = Bd, [as_decimal(D)]
+        for _ in range(999):
+            ref.append(Cd @ G)
+            G = Ad @ G
+        ref = np.stack(ref).astype(float)
     assert float(np.max(np.abs(h - ref)) / np.max(np.abs(ref))) < 1e-13
 
 
 def test_double_double_products_are_exact_beyond_float64():
     """The error-free transformations survive XLA's compilation (no reassociation, no lost
-    low parts): a product with heavy cancellation comes out to about 1e-30."""
+    low parts): a product with heavy cancellation, against 50-digit decimal arithmetic."""
+    import decimal
+
     from jaxhinf.kernels import _dd
 
     rng = np.random.default_rng(3)
     X = rng.standard_normal((5, 40)) * np.logspace(0, 8, 40)
     Y = rng.standard_normal((40, 3))
     Y[-1] = -(X[:, :-1] @ Y[:-1])[0] / X[0, -1]  # row 0 of X @ Y cancels to rounding
-    exact = np.asarray(X, np.longdouble) @ np.asarray(Y, np.longdouble)
     hi, lo = jax.jit(lambda a, b: _dd.matmul(_dd.dd(a), _dd.dd(b)))(X, Y)
-    got = np.asarray(hi, np.longdouble) + np.asarray(lo, np.longdouble)
-    scale = np.abs(np.asarray(X, np.longdouble)) @ np.abs(np.asarray(Y, np.longdouble))
-    assert float(np.max(np.abs(got - exact) / scale)) < 1e-18  # longdouble's own resolution
     A = rng.standard_normal((6, 6)) / 3
-    P = np.linalg.matrix_power(np.asarray(A, np.longdouble), 37)
-    got = np.asarray(_dd.rounded(_dd.power(jnp.asarray(A), 37)), np.longdouble)
-    assert float(np.max(np.abs(got - P)) / np.max(np.abs(P))) < 1e-15
+    P37 = np.asarray(_dd.rounded(_dd.power(jnp.asarray(A), 37)))
+    with decimal.localcontext() as ctx:
+        ctx.prec = 50
+        Xd, Yd = as_decimal(X), as_decimal(Y)
+        err = as_decimal(hi) + as_decimal(lo) - Xd @ Yd
+        scale = np.abs(Xd) @ np.abs(Yd)
+        assert float(np.max(np.abs(err) / scale)) < 1e-18  # double-double, not float64 (1e-16)
+        P, Ad = as_decimal(np.eye(6)), as_decimal(A)
+        for _ in range(37):
+            P = P @ Ad
+        P = P.astype(float)
+    assert float(np.max(np.abs(P37 - P)) / np.max(np.abs(P))) < 1e-15
