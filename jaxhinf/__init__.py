@@ -52,6 +52,7 @@ from ._experiment import Experiment as Experiment
 from ._hinf import HinfResult as HinfResult
 from ._hinf import finite_time_norm as finite_time_norm
 from ._hinf import hinf_norm as hinf_norm
+from ._host import aligned_empty as aligned_empty
 from ._local import Descriptor as Descriptor
 from ._local import FrfEstimate as FrfEstimate
 from ._local import LinfResult as LinfResult
@@ -121,6 +122,7 @@ __all__ = [
     "StateSpace",
     "Status",
     "UnstableSystemError",
+    "aligned_empty",
     "append",
     "as_statespace",
     "c2d",

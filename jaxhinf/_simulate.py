@@ -14,6 +14,7 @@ import numpy as np
 from . import kernels
 from ._checks import check_choice, check_finite, check_ndim, check_positive_int
 from ._errors import SampleTimeError, ShapeError
+from ._host import host_signal
 from ._system._statespace import StateSpace, as_statespace
 
 SIMULATION_METHODS = ("auto", "scan", "lifted", "fft", "dense")
@@ -94,14 +95,9 @@ def _check_batches(h, x, name: str) -> None:
         ) from err
 
 
-def _signal_arg(name: str, x, channels: int, what: str) -> jax.Array:
-    # a numpy batch goes straight to the device: jnp.asarray took 116 ms for a 131 MB record
-    # batch where device_put takes 76 ms (one copy fewer), a third of jh.simulate's overhead
-    x = (
-        jax.device_put(x)
-        if isinstance(x, np.ndarray) and x.dtype.kind in "biufc"
-        else jnp.asarray(x)
-    )
+def _signal_arg(name: str, x, channels: int, what: str) -> tuple[jax.Array, bool]:
+    """The checked device array, and whether it aliases the caller's buffer (``_host``)."""
+    x, aliased = host_signal(x)
     check_ndim(name, x, 2, f"(..., {what}, N)")
     if x.shape[-2] != channels:
         raise ShapeError(
@@ -110,7 +106,12 @@ def _signal_arg(name: str, x, channels: int, what: str) -> jax.Array:
     if x.shape[-1] == 0:
         raise ShapeError(f"{name} must have at least one sample (N >= 1), got shape {x.shape}")
     check_finite(name, x)
-    return x
+    return x, aliased
+
+
+def _released(y: jax.Array, aliased: bool) -> jax.Array:
+    # the caller may refill an aliased input as soon as we return
+    return y.block_until_ready() if aliased else y
 
 
 def toeplitz_matvec(h, u, method: str = "fft") -> jax.Array:
@@ -128,10 +129,10 @@ def toeplitz_matvec(h, u, method: str = "fft") -> jax.Array:
     [[0.0, 1.0, 0.5]]
     """
     h = _markov_arg("h", h)
-    u = _signal_arg("u", u, h.shape[-1], "input")
+    u, aliased = _signal_arg("u", u, h.shape[-1], "input")
     _check_batches(h, u, "u")
     check_choice("method", method, ("fft", "dense"))
-    return kernels.toeplitz_matvec(h, u, method)
+    return _released(kernels.toeplitz_matvec(h, u, method), aliased)
 
 
 def toeplitz_rmatvec(h, y, method: str = "fft") -> jax.Array:
@@ -149,10 +150,10 @@ def toeplitz_rmatvec(h, y, method: str = "fft") -> jax.Array:
     [[0.5, 1.0, 0.0]]
     """
     h = _markov_arg("h", h)
-    y = _signal_arg("y", y, h.shape[-2], "output")
+    y, aliased = _signal_arg("y", y, h.shape[-2], "output")
     _check_batches(h, y, "y")
     check_choice("method", method, ("fft", "dense"))
-    return kernels.toeplitz_rmatvec(h, y, method)
+    return _released(kernels.toeplitz_rmatvec(h, y, method), aliased)
 
 
 def auto_method(N: int, n_states: int) -> str:
@@ -195,7 +196,7 @@ def simulate(
     [[0.0, 1.0, 1.5]]
     """
     sys = _discrete(sys)
-    u = _signal_arg("u", u, sys.n_inputs, "input")
+    u, aliased = _signal_arg("u", u, sys.n_inputs, "input")
     check_choice("method", method, SIMULATION_METHODS)
     if x0 is not None:
         x0 = jnp.asarray(x0)
@@ -216,6 +217,7 @@ def simulate(
         block_length = check_positive_int("block_length", block_length)
     if method == "auto":
         method = auto_method(u.shape[-1], sys.n_states)
-    return kernels.simulate(
+    y = kernels.simulate(
         sys.A, sys.B, sys.C, sys.D, u, x0, method=method, block_length=block_length
     )
+    return _released(y, aliased)
