@@ -13,19 +13,26 @@ Where the time goes, and what is reachable on a 2-core CPU (SISO, order n = 8, L
 The lifted method does, per sample, ``2 L`` flops for the Toeplitz block ``T_L`` (a dense
 ``L x L`` GEMM: the zero upper triangle is cheaper to multiply than to skip), ``2 n`` for the
 free response ``O_L x_b`` and ``2 n`` for the block input map ``R_L u_b``, plus ``2 n^2 / L``
-for the block-state recursion: about 96 flops per sample at L = 32, i.e. 1.6 GFLOP for a
-1000 x 16384 batch. At the measured float64 matmul peak of this machine (about 35-42 GFLOP/s,
-2 Zen cores) that alone is 37-45 ms; shorter blocks cut the flops (L = 16: 64 flops/sample,
-25-30 ms at peak) but make the GEMMs too narrow to run near peak and double the sequential
-state recursion. The memory floor is reading the 131 MB input once and writing the 131 MB
-output once: a 131 MB elementwise op (one read, one write) takes about 23 ms here even with
-huge pages, and the lifted method needs at least two passes over ``u`` (the block states must
-be known before the outputs of a block can be formed) plus the output write. The lfilter loop
-costs about 0.18 ms per experiment (180 ms per batch), so 5x would need 36 ms per batch: below
-the flop floor at L = 32 and about at the sum of the flop floor at L = 16 and the bandwidth
-floor, with no room for the sequential part. It is not reachable in float64 on this machine;
-the table reports what is reached, and the lifted method's achieved GFLOP/s against the
-measured matmul peak. On a GPU (``bench/gpu.sh``) the same kernels are bandwidth-bound instead.
+for the block-state recursion: about 100 flops per sample at L = 32, 1.6 GFLOP for a
+1000 x 16384 batch. A direct-form recursion (lfilter) needs ``2 (2 n + 1) = 34``: the lifted
+method buys its parallelism with three times the arithmetic, and on 2 cores parallelism gives
+at most 2x. That is why the kernel reaches about lfilter's speed here and no more; on many
+cores and on a GPU the same kernel is far ahead.
+
+A profile of the kernel on that batch (``jax.profiler``, float64, 2-core EPYC, 4 KiB pages),
+in ms: the GEMM ``u_b [T_L^T | R_L]`` 87-91, the output pass ``y_b = (T_L u_b) + O_L x_b``
+72-75, the block-state scan 19-24, layout copies around the scan (XLA's choice) about 30;
+about 240 in all. With ``GLIBC_TUNABLES=glibc.malloc.hugetlb=1`` the same profile reads 57, 59,
+17 and 19 (172 in all): a third of the time is page faults and TLB misses on XLA's fresh
+buffers, which a library cannot avoid from inside XLA. float32 halves the GEMM (45) but not the
+output pass (59), which XLA's loop emitter does not vectorize well. Structural variants measured
+and dropped (no gain beyond noise): a two-pass form with ``T_L`` and ``O_L`` in one GEMM over
+``[u_b | x_b]``, an elementwise block-state recursion, chunking the batch over experiments or
+over time to keep XLA's temporaries small, and a per-sample recursion vectorized across
+experiments (0.76-3.2 s: XLA's per-step loop overhead).
+
+The memory floor is reading the 131 MB input once and writing the 131 MB output once: about
+35-47 ms for a fresh numpy array here.
 
 Environment overrides (used by ``bench/gpu.sh``; defaults are the sizes above):
 ``BENCH_SIM_BATCH``, ``BENCH_SIM_N``, ``BENCH_SIM_DTYPES`` (comma list, e.g.
@@ -412,6 +419,30 @@ def _case(name, sys, cfg, peak, log) -> dict[str, Any]:
                 f"  user path {method}/{dtype}: {te * 1e3:.4f} ms/exp, x{t_lf_exp / te:.2f} "
                 f"vs the faster lfilter, err {err:.1e}"
             )
+        # The same call on a 64-byte aligned batch (jh.aligned_empty): used in place, no copy.
+        u_aligned = jh.aligned_empty(u_user.shape, dtype)
+        u_aligned[...] = u_user
+
+        def user_aligned(S=S, u_aligned=u_aligned):
+            for _ in range(n_chunks):
+                y = np.asarray(jh.simulate(S, u_aligned))
+            return y
+
+        te = time_fn(user_aligned, repeats=cfg["repeats"], warmup=1)["median"] / M_run
+        res["methods"][f"user/aligned/{dtype}"] = {"ms_per_experiment": te * 1e3}
+        rows.append(
+            _row(
+                f"jh.simulate auto ({dtype}), aligned numpy in",
+                N,
+                M,
+                te,
+                t_lf_exp,
+                t_fr_exp,
+                None,
+                "input from jh.aligned_empty: no copy",
+            )
+        )
+        log(f"  user path, aligned input, {dtype}: {te * 1e3:.4f} ms/exp, x{t_lf_exp / te:.2f}")
         if cfg["hugetlb_row"] and dtype == "float64" and not hugetlb_enabled():
             te = _hugetlb_probe(sys, u_host, cfg["repeats"]) / M_run
             rows.append(
@@ -661,7 +692,7 @@ def config(quick: bool) -> dict[str, Any]:
         "batch": batch,
         "N": _env_int("BENCH_SIM_N", 1024 if quick else 16384),
         "chunk": _env_int("BENCH_SIM_CHUNK", batch),
-        "dtypes": _env_list("BENCH_SIM_DTYPES", "float64"),
+        "dtypes": _env_list("BENCH_SIM_DTYPES", "float64" if quick else "float64,float32"),
         # quick (CI's smoke run): the harness's every path, the fewest compilations
         "methods": _env_list(
             "BENCH_SIM_METHODS", "lifted,dense" if quick else "scan,lifted,fft,dense"

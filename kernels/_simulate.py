@@ -90,9 +90,15 @@ def _lifted_core(A, B, C, D, u, x0, L):
         # y_b = T_L u_b + O_L x_b with the rank-n term as n broadcast multiply-adds: XLA fuses
         # them, the slice of G and the final layout change into a single output pass (no
         # (M, nb, p*L) temporary for O_L x_b and no separate add).
-        y = yT
-        for k in range(nx):
-            y = y + jnp.swapaxes(X[:, :, k], 0, 1)[:, :, None] * obs[:, k]
+        if yT.dtype == jnp.float32:
+            # XLA vectorizes the float32 reduction better than the chain (1000 x 16384,
+            # 2 cores: SISO order 8 122 -> 105 ms, 2x2 order 16 355 -> 283 ms); in float64 the
+            # chain is faster (194 against 325 ms).
+            y = yT + jnp.sum(jnp.swapaxes(X, 0, 1)[:, :, None, :] * obs, axis=-1)
+        else:
+            y = yT
+            for k in range(nx):
+                y = y + jnp.swapaxes(X[:, :, k], 0, 1)[:, :, None] * obs[:, k]
     else:
         y = yT + jnp.einsum("bmn,ln->mbl", X, obs)
     y = jnp.swapaxes(y.reshape(M, nb, p, L), 1, 2).reshape(M, p, nb * L)
