@@ -14,10 +14,12 @@ The lifted method does, per sample, ``2 L`` flops for the Toeplitz block ``T_L``
 ``L x L`` GEMM: the zero upper triangle is cheaper to multiply than to skip), ``2 n`` for the
 free response ``O_L x_b`` and ``2 n`` for the block input map ``R_L u_b``, plus ``2 n^2 / L``
 for the block-state recursion: about 100 flops per sample at L = 32, 1.6 GFLOP for a
-1000 x 16384 batch. A direct-form recursion (lfilter) needs ``2 (2 n + 1) = 34``: the lifted
-method buys its parallelism with three times the arithmetic, and on 2 cores parallelism gives
-at most 2x. That is why the kernel reaches about lfilter's speed here and no more; on many
-cores and on a GPU the same kernel is far ahead.
+1000 x 16384 batch. A direct-form recursion (lfilter) needs ``2 (2 n + 1) = 34``, run one
+sample after the other at about 2.6 GFLOP/s on one core (latency-bound, 13 ns per sample). The
+lifted method buys its parallelism with three times the arithmetic, so on 2 cores it ties with
+lfilter at about 20 % of the measured matmul peak and is 2x faster only at about 45 %. XLA's
+tall, narrow GEMM (K = 32) and its output pass reach about 20 % here, page faults included;
+on more cores and on a GPU the same kernel pulls ahead.
 
 A profile of the kernel on that batch (``jax.profiler``, float64, 2-core EPYC, 4 KiB pages),
 in ms: the GEMM ``u_b [T_L^T | R_L]`` 87-91, the output pass ``y_b = (T_L u_b) + O_L x_b``

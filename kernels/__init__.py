@@ -2,6 +2,10 @@
 
 Nothing here imports the rest of ``jaxhinf``; the user-facing wrappers (argument checks, systems,
 results) live in ``jaxhinf`` itself.
+
+Pass JAX arrays. A numpy argument whose data are 64-byte aligned is used in place on the CPU
+while the kernel runs asynchronously (jax-ml/jax#37830), so refilling it before the result is
+ready changes the result; the ``jaxhinf`` wrappers take care of this (``jaxhinf/_host.py``).
 """
 
 from ._batch import broadcast_apply as broadcast_apply
