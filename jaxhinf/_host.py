@@ -34,6 +34,18 @@ def aligned_empty(shape, dtype=np.float64) -> np.ndarray:
     Filling such an array and passing it to :func:`jaxhinf.simulate` (or any function that
     takes signals) hands it to the CPU device without a copy.
 
+    Parameters
+    ----------
+    shape : int or tuple of int
+        The array's shape.
+    dtype : numpy dtype, optional
+        Its element type (float64 by default).
+
+    Returns
+    -------
+    numpy.ndarray
+        Writeable, C-contiguous, uninitialised.
+
     Examples
     --------
     >>> from jaxhinf import aligned_empty
