@@ -478,7 +478,7 @@ def _case(name, sys, cfg, peak, log) -> dict[str, Any]:
         )
     )
     res["floors"] = {"memory_ms_per_experiment": t_mem / M_run * 1e3}
-    L = default_block_length(N, n)
+    L = default_block_length(N, n, p, q)
     for dtype in cfg["dtypes"]:
         if peak.get(dtype):
             t_ar = lifted_flops(M_run, N, n, p, q, L) / (peak[dtype] * 1e9) / M_run
@@ -521,7 +521,7 @@ def _case(name, sys, cfg, peak, log) -> dict[str, Any]:
                 "dtype": dtype,
             }
             if method == "lifted":
-                L = default_block_length(N, n)
+                L = default_block_length(N, n, p, q)
                 fl = lifted_flops(M_run, N, n, p, q, L)
                 entry.update(
                     block_length=L,

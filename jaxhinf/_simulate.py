@@ -182,7 +182,8 @@ def simulate(
         matrix products over chunks of ``block_length`` samples), ``"fft"`` (Toeplitz product
         by FFT from the Markov parameters), ``"dense"`` (lifted matrix times stacked signal,
         small ``N``) or ``"auto"``. All are exact to rounding.
-    block_length : chunk length of ``"lifted"`` (default chosen from ``N`` and the order).
+    block_length : chunk length of ``"lifted"`` (default chosen from ``N``, the order and the
+        numbers of inputs and outputs: ``kernels.default_block_length``).
 
     Returns
     -------

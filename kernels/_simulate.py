@@ -36,21 +36,38 @@ def _scan_core(A, B, C, D, u, x0):
     return jnp.moveaxis(y, 0, -1)
 
 
-def default_block_length(N: int, n_states: int) -> int:
-    """Chunk length of the lifted recursion.
+def default_block_length(N: int, n_states: int, n_outputs: int = 1, n_inputs: int = 1) -> int:
+    """Chunk length ``L`` of the lifted recursion.
 
-    The products cost about ``p q L + (p + q) n + n^2 / L`` flops per sample: ``L`` a few times
-    the state dimension balances the Toeplitz block against the state update, and 32 or more
-    keeps the sequential scan short and the matrix products large.
+    The products cost about ``p q L + (p + q) n + n^2 / L`` multiply-adds per time step, least
+    at ``L = n / sqrt(p q)``; four times that keeps the matrix products efficient and the
+    sequential scan over ``N / L`` block states short, within ``[32, 128]`` (and at most
+    ``N``). The Toeplitz term ``p q L`` grows with the number of channels, so MIMO systems get
+    shorter blocks. Measured medians, 2 cores, float64, 1000 experiments of 16384 samples:
+    3x3 order 24 1354 ms at ``L = 32`` against 2135 ms at the former ``L = 4 n = 96``; 4x4 order
+    16 1400 against 1871 ms (``L = 32``, 64); 2x2 order 16 536 against 568 ms; SISO order 8
+    216 ms at 32 against 276 ms at 16 (``bench/simulation.py`` and the closing note of issue 19).
+
+    Parameters
+    ----------
+    N : number of samples.
+    n_states : state dimension ``n``.
+    n_outputs, n_inputs : ``p`` and ``q`` (default 1, SISO).
+
+    Returns
+    -------
+    L : int, ``1 <= L <= max(N, 1)``.
 
     Examples
     --------
     >>> from jaxhinf.kernels import default_block_length
-    >>> L = default_block_length(4096, 4)
-    >>> isinstance(L, int) and 1 <= L <= 4096
-    True
+    >>> default_block_length(16384, 8), default_block_length(16384, 16, 2, 2)
+    (32, 32)
+    >>> default_block_length(16384, 32), default_block_length(100, 64)
+    (128, 100)
     """
-    return int(min(max(N, 1), max(32, min(128, 4 * n_states))))
+    L = round(4 * n_states / max(1, n_outputs * n_inputs) ** 0.5)
+    return int(min(max(N, 1), max(32, min(128, L))))
 
 
 # Below this state dimension the free response ``O_L x_b`` is added by an unrolled elementwise
@@ -167,7 +184,7 @@ def simulate(
     if method == "scan":
         core = _scan_core
     elif method == "lifted":
-        L = block_length or default_block_length(u.shape[-1], A.shape[-1])
+        L = block_length or default_block_length(u.shape[-1], A.shape[-1], *D.shape[-2:])
         core = partial(_lifted_core, L=L)
     elif method == "fft":
         core = partial(_fft_core, use_x0=use_x0)

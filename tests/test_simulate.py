@@ -129,6 +129,29 @@ def test_lifted_block_length(rng, block_length):
     assert rel_err(y, dlsim_reference(A, B, C, D, u, x0)) <= RTOL
 
 
+def test_default_block_length_shrinks_with_channels():
+    from jaxhinf.kernels import default_block_length
+
+    # SISO: 4 n within [32, 128]; MIMO: 4 n / sqrt(p q), so the Toeplitz term p q L stays small
+    assert [default_block_length(16384, n) for n in (2, 8, 16, 32, 64)] == [32, 32, 64, 128, 128]
+    assert default_block_length(16384, 16, 2, 2) == 32
+    assert default_block_length(16384, 32, 2, 2) == 64
+    assert default_block_length(16384, 24, 3, 3) == 32
+    assert default_block_length(16384, 64, 1, 4) == 128
+    assert default_block_length(20, 16, 1, 1) == 20  # never longer than the signal
+    assert default_block_length(0, 4) == 1
+
+
+def test_lifted_default_block_length_mimo(rng):
+    # 3x3 of order 24: the default block is 32 samples and N = 100 leaves a partial last block
+    A, B, C, D = random_stable_system(rng, 24, 3, 3, lightly_damped=2, near_unit=1)
+    u = rng.standard_normal((2, 3, 100))
+    x0 = rng.standard_normal(24)
+    y = jh.simulate(jh.StateSpace(A, B, C, D), u, x0=x0, method="lifted")
+    for k in range(2):
+        assert rel_err(y[k], dlsim_reference(A, B, C, D, u[k], x0)) <= RTOL
+
+
 @pytest.mark.parametrize("method", METHODS)
 def test_zero_feedthrough(rng, method):
     A, B, C, _ = random_stable_system(rng, 5, 3, 2, lightly_damped=1)
