@@ -10,7 +10,14 @@
 # Memory guard: one float64 array of 1e5 x 65536 is 52 GB, so the batch is run as consecutive
 # chunks of GPU_CHUNK experiments (default: what fits in about a quarter of the free GPU memory
 # for input + output + the lifted temporaries); the reported time is the total over all chunks.
-# Budget: about 6 minutes (install ~1-2 min, then the runs; reduce GPU_BATCH if the card is slow).
+# Then, unless GPU_CPU_RUN=0, the same user path on the host's CPU cores (JAX_PLATFORMS=cpu) at
+# the sizes of issue 19 (1000 x 16384, SISO order 8 and 2x2 order 16, lifted, float64 and
+# float32, against lfilter in the same run): the 2-core development machine cannot say whether
+# the lifted method's lead over the single-threaded lfilter grows with the core count.
+# Output: bench/results/simulation_gpu.json and bench/results/simulation_cpu_host.json.
+# Budget: about 6 minutes for the GPU part (install ~1-2 min, then the runs; reduce GPU_BATCH if
+# the card is slow), at most GPU_CPU_TIMEOUT (default 240 s) for the CPU part (2 min 11 s on
+# 2 cores).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -53,13 +60,25 @@ export BENCH_SIM_BATCH="$GPU_BATCH" BENCH_SIM_N="$GPU_N" BENCH_SIM_CHUNK="$GPU_C
   BENCH_SIM_OUT="${BENCH_SIM_OUT:-bench/results/simulation_gpu.json}"
 
 timeout "${GPU_TIMEOUT:-330}" python -m bench.simulation
+outs=("$BENCH_SIM_OUT")
 
-python - "$BENCH_SIM_OUT" <<'PY'
+if [[ "${GPU_CPU_RUN:-1}" != "0" ]]; then
+  cpu_out=bench/results/simulation_cpu_host.json
+  if [[ "${GPU_QUICK:-0}" == "1" ]]; then cpu_batch=8 cpu_n=1024; else cpu_batch=1000 cpu_n=16384; fi
+  echo "== the same user path on the host CPU ($(nproc) cores), batch $cpu_batch, N $cpu_n" >&2
+  JAX_PLATFORMS=cpu BENCH_SIM_BATCH=$cpu_batch BENCH_SIM_N=$cpu_n BENCH_SIM_CHUNK=$cpu_batch \
+    BENCH_SIM_DTYPES=float64,float32 BENCH_SIM_METHODS=lifted BENCH_SIM_PEER_BATCH=$cpu_batch \
+    BENCH_SIM_OUT=$cpu_out timeout "${GPU_CPU_TIMEOUT:-240}" python -m bench.simulation
+  outs+=("$cpu_out")
+fi
+
+for out in "${outs[@]}"; do
+python - "$out" <<'PY'
 import json, sys
 d = json.load(open(sys.argv[1]))
 m = d["machine"]
-print(f"\n{m['device']} ({m['platform']}), jax {m['jax']}, batch {d['config']['batch']}, "
-      f"N {d['config']['N']}, chunk {d['config']['chunk']}")
+print(f"\n{m['device']} ({m['platform']}, {m['cores']} host cores), jax {m['jax']}, "
+      f"batch {d['config']['batch']}, N {d['config']['N']}, chunk {d['config']['chunk']}")
 print(f"{'case':10s} {'method':52s} {'ms/exp':>10s} {'x lfilter':>10s} {'rel err':>9s}")
 for t in d["tables"]:
     for r in t["rows"]:
@@ -68,3 +87,4 @@ for t in d["tables"]:
             err = f"{r[6]:9.1e}" if r[6] is not None else "        -"
             print(f"{t['title'].split(':')[0]:10s} {r[0]:52s} {r[3]:10.4f} {sp:>10s} {err}")
 PY
+done

@@ -341,6 +341,14 @@ def test_bench_lists_and_rejects_unknown_names(capfd):
     )
 
 
+def test_gpu_script_parses_and_runs_the_host_cpu_part_too():
+    # bench/gpu.sh runs only where a device is lent; a syntax error there would waste that run
+    script = Path(__file__).resolve().parent.parent / "bench" / "gpu.sh"
+    subprocess.run(["bash", "-n", script], check=True, timeout=SUBPROCESS_TIMEOUT)
+    text = script.read_text()
+    assert "JAX_PLATFORMS=cpu" in text and "simulation_cpu_host.json" in text
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", cli_bench.bench_names(Path(__file__).resolve().parent.parent))
 def test_bench_harness_runs_at_quick_sizes(name):
