@@ -33,6 +33,24 @@ and dropped (no gain beyond noise): a two-pass form with ``T_L`` and ``O_L`` in 
 over time to keep XLA's temporaries small, and a per-sample recursion vectorized across
 experiments (0.76-3.2 s: XLA's per-step loop overhead).
 
+Why the page faults stay: ``strace`` shows two fresh ``mmap`` per call, the 131 MB output and a
+229 MB temporary arena (88,019 minor faults, 140-190 ms of system time over both threads). XLA
+allocates them on its worker threads, whose glibc arenas map blocks above 64 MB directly:
+``mallopt(M_MMAP_MAX, 0)`` with an unlimited ``M_TRIM_THRESHOLD`` left the count at 88,019.
+Chunking only the output pass inside the jitted function (a ``fori_loop`` over 20-125
+experiments writing into the result) cut the faults to 48,006 and the system time to 85 ms, but
+the wall time rose from 205 to 223-239 ms. Outside XLA the picture is the same: the three
+products by numpy/OpenBLAS, ``R_L u_b`` 22.5 ms, ``T_L u_b`` by ``dgemm`` into the output 65 ms
+and ``O_L x_b`` accumulated into it by ``dgemm`` 19 ms, plus a Python loop for the block states
+(53 ms), took 213 ms against 198 ms for the lfilter loop in the same run; the 107 ms of GEMMs
+alone would be 1.85x lfilter. Twice lfilter in float64 on 2 cores takes one fused pass (read
+``u`` once, write ``y`` once) in compiled code, which this pure-Python package does not ship.
+
+MIMO is different: the Toeplitz block costs ``2 p q L`` flops per time step and the GEMM is
+compute-bound (2x2, order 16, L = 64: 368 ms at 26 GFLOP/s, 78 % of the matmul peak), so the
+block length shrinks with ``sqrt(p q)`` (``kernels.default_block_length``; 3x3 order 24:
+``jh.simulate`` 2.00x -> 3.08x lfilter).
+
 The memory floor is reading the 131 MB input once and writing the 131 MB output once: about
 35-47 ms for a fresh numpy array here.
 
