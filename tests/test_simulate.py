@@ -142,6 +142,25 @@ def test_default_block_length_shrinks_with_channels():
     assert default_block_length(0, 4) == 1
 
 
+@pytest.mark.parametrize("method", METHODS)
+def test_kernel_writes_into_a_donated_input(rng, method):
+    # docs/concepts/systems.rst promises this for p = q: y takes u's buffer, even with a partial
+    # last block (N = 100, L = 32) that the lifted recursion pads and cuts
+    from functools import partial
+
+    from jaxhinf import kernels
+
+    A, B, C, D = random_stable_system(rng, 24, 3, 3, lightly_damped=1)
+    u_np = rng.standard_normal((4, 3, 100))
+    sim = jax.jit(partial(kernels.simulate, A, B, C, D, method=method), donate_argnums=0)
+    u = jnp.asarray(u_np)
+    ptr = u.unsafe_buffer_pointer()
+    y = sim(u)
+    assert u.is_deleted() and y.unsafe_buffer_pointer() == ptr
+    for k in range(4):
+        assert rel_err(y[k], dlsim_reference(A, B, C, D, u_np[k], np.zeros(24))) <= RTOL
+
+
 def test_lifted_default_block_length_mimo(rng):
     # 3x3 of order 24: the default block is 32 samples and N = 100 leaves a partial last block
     A, B, C, D = random_stable_system(rng, 24, 3, 3, lightly_damped=2, near_unit=1)
