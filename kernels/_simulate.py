@@ -46,7 +46,8 @@ def default_block_length(N: int, n_states: int, n_outputs: int = 1, n_inputs: in
     shorter blocks. Measured medians, 2 cores, float64, 1000 experiments of 16384 samples:
     3x3 order 24 1354 ms at ``L = 32`` against 2135 ms at the former ``L = 4 n = 96``; 4x4 order
     16 1400 against 1871 ms (``L = 32``, 64); 2x2 order 16 536 against 568 ms; SISO order 8
-    216 ms at 32 against 276 ms at 16 (``bench/simulation.py`` and the closing note of issue 19).
+    216 ms at 32 against 276 ms at 16 (``block_length`` given explicitly, one process, medians of
+    9; the GEMM profile behind the rule is in ``bench/simulation.py``'s docstring).
 
     Parameters
     ----------
