@@ -144,31 +144,23 @@ def test_default_block_length_shrinks_with_channels():
 
 @pytest.mark.parametrize("method", METHODS)
 def test_kernel_writes_into_a_donated_input(rng, method):
-    # docs/concepts/systems.rst promises this for p = q: y takes u's buffer, even with a partial
-    # last block (N = 100, L = 32) that the lifted recursion pads and cuts
+    # docs/concepts/systems.rst promises this for p = q: y takes u's buffer. 3x3 of order 24 with
+    # N = 100 also covers the MIMO default block (32 samples) and its partial last block, which
+    # the lifted recursion pads and cuts.
     from functools import partial
 
     from jaxhinf import kernels
 
-    A, B, C, D = random_stable_system(rng, 24, 3, 3, lightly_damped=1)
+    A, B, C, D = random_stable_system(rng, 24, 3, 3, lightly_damped=2, near_unit=1)
     u_np = rng.standard_normal((4, 3, 100))
-    sim = jax.jit(partial(kernels.simulate, A, B, C, D, method=method), donate_argnums=0)
+    x0 = rng.standard_normal(24)
+    sim = jax.jit(partial(kernels.simulate, A, B, C, D, x0=x0, method=method), donate_argnums=0)
     u = jnp.asarray(u_np)
     ptr = u.unsafe_buffer_pointer()
     y = sim(u)
     assert u.is_deleted() and y.unsafe_buffer_pointer() == ptr
     for k in range(4):
-        assert rel_err(y[k], dlsim_reference(A, B, C, D, u_np[k], np.zeros(24))) <= RTOL
-
-
-def test_lifted_default_block_length_mimo(rng):
-    # 3x3 of order 24: the default block is 32 samples and N = 100 leaves a partial last block
-    A, B, C, D = random_stable_system(rng, 24, 3, 3, lightly_damped=2, near_unit=1)
-    u = rng.standard_normal((2, 3, 100))
-    x0 = rng.standard_normal(24)
-    y = jh.simulate(jh.StateSpace(A, B, C, D), u, x0=x0, method="lifted")
-    for k in range(2):
-        assert rel_err(y[k], dlsim_reference(A, B, C, D, u[k], x0)) <= RTOL
+        assert rel_err(y[k], dlsim_reference(A, B, C, D, u_np[k], x0)) <= RTOL
 
 
 @pytest.mark.parametrize("method", METHODS)
