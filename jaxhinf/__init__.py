@@ -59,6 +59,8 @@ from ._local import LinfResult as LinfResult
 from ._local import LocalHinfResult as LocalHinfResult
 from ._local import LocalModels as LocalModels
 from ._local import LocalPeakResult as LocalPeakResult
+from ._local import ModelSensitivity as ModelSensitivity
+from ._local import PeriodicityResult as PeriodicityResult
 from ._local import etfe as etfe
 from ._local import finite_frequency_linf as finite_frequency_linf
 from ._local import h1 as h1
@@ -66,6 +68,8 @@ from ._local import hinf_from_local_models as hinf_from_local_models
 from ._local import local_peak as local_peak
 from ._local import lpm as lpm
 from ._local import lrm as lrm
+from ._local import model_sensitivity as model_sensitivity
+from ._local import periodicity_test as periodicity_test
 from ._power import STATUS_MESSAGES as STATUS_MESSAGES
 from ._power import PowerIteration as PowerIteration
 from ._power import PowerIterationResult as PowerIterationResult
@@ -110,10 +114,12 @@ __all__ = [
     "LocalHinfResult",
     "LocalModels",
     "LocalPeakResult",
+    "ModelSensitivity",
     "Multisine",
     "NonFiniteError",
     "NumericalError",
     "OrderError",
+    "PeriodicityResult",
     "PowerIteration",
     "PowerIterationResult",
     "SampleTimeError",
@@ -145,9 +151,11 @@ __all__ = [
     "lpm",
     "lrm",
     "markov",
+    "model_sensitivity",
     "montecarlo",
     "multisine",
     "parallel",
+    "periodicity_test",
     "plants",
     "power_iteration",
     "robust",

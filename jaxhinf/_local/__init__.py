@@ -3,7 +3,8 @@
 Nonparametric FRFs (``_frf``); local rational/polynomial models (``_models`` the container,
 ``_fit`` the fits (8)-(13)); the finite-frequency L-infinity norm of each (``_linf``, with the
 generalized-KYP LMIs of Theorem 1 in ``_kyp`` run by ``_executor``); per-bin peaks (``_peak``)
-and the global estimate (5) (``_global``).
+and the global estimate (5) (``_global``); whether it can be trusted: the period-to-period
+drift test (``_periodicity``) and the spread over model choices (``_sensitivity``).
 """
 
 from ._fit import lpm as lpm
@@ -19,3 +20,7 @@ from ._models import Descriptor as Descriptor
 from ._models import LocalModels as LocalModels
 from ._peak import LocalPeakResult as LocalPeakResult
 from ._peak import local_peak as local_peak
+from ._periodicity import PeriodicityResult as PeriodicityResult
+from ._periodicity import periodicity_test as periodicity_test
+from ._sensitivity import ModelSensitivity as ModelSensitivity
+from ._sensitivity import model_sensitivity as model_sensitivity
