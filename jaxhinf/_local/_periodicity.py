@@ -56,7 +56,13 @@ class PeriodicityResult:
 
     Examples
     --------
-    See :func:`periodicity_test`.
+    >>> import numpy as np
+    >>> import jaxhinf as jh
+    >>> x = np.tile(np.sin(2 * np.pi * np.arange(64) / 16), 5)      # 5 periods of 64 samples
+    >>> x = x + 1e-3 * np.random.default_rng(1).standard_normal(x.size)
+    >>> r = jh.periodicity_test(x[None], 5, lines=(0, 4))           # the mean and line 4
+    >>> r.p_values.shape, r.period_means.shape, r.n_tests, bool(r.periodic)
+    ((1, 2), (5, 1), 2, True)
     """
 
     periodic: np.ndarray

@@ -70,7 +70,24 @@ class ModelSensitivity:
 
     Examples
     --------
-    See :func:`model_sensitivity`.
+    >>> import numpy as np, scipy.signal
+    >>> import jaxhinf as jh
+    >>> rng = np.random.default_rng(0)
+    >>> N, P, lines = 64, 3, np.arange(1, 25)                    # 3 steady-state periods
+    >>> spec = np.zeros(N // 2 + 1, complex)
+    >>> spec[lines] = np.exp(2j * np.pi * rng.random(lines.size))
+    >>> u = np.tile(np.fft.irfft(spec, N), P + 1)                # + a transient period
+    >>> y = scipy.signal.lfilter([0.0, 0.5], [1.0, -0.5], u)     # first order
+    >>> y = y + 1e-3 * rng.standard_normal(y.size)
+    >>> cut = lambda x: np.fft.fft(x[N:].reshape(1, P, 1, N), axis=-1)[..., lines] / np.sqrt(N)
+    >>> s = jh.model_sensitivity(cut(u), cut(y), 4, frequency=2 * np.pi * lines / N,
+    ...                          orders=(1, 1, 1))
+    >>> s.names
+    ('lrm 1,1,1', 'lrm 1,1,none', 'lrm 2,2,2', 'lpm 1,1')
+    >>> s.counted                          # the LPM does not fit the pole to the noise level
+    (True, True, True, False)
+    >>> bool(s.spread < s.threshold * s.noise_uncertainty) == (not s.sensitive)
+    True
     """
 
     spread: np.ndarray
@@ -268,16 +285,17 @@ def model_sensitivity(U, Y, n_window, *, frequency, method="lrm", orders=None, d
     >>> import numpy as np, scipy.signal
     >>> import jaxhinf as jh
     >>> rng = np.random.default_rng(0)
-    >>> N, P, lines = 256, 4, np.arange(3, 60)
+    >>> N, P, lines = 64, 3, np.arange(1, 25)                    # 3 steady-state periods
     >>> spec = np.zeros(N // 2 + 1, complex)
     >>> spec[lines] = np.exp(2j * np.pi * rng.random(lines.size))
-    >>> u = np.tile(np.fft.irfft(spec, N), P + 1)
-    >>> y = scipy.signal.lfilter([0.0, 0.2], [1.0, -0.8], u)     # first order, steady state
-    >>> y = y + 1e-4 * rng.standard_normal(y.size)
+    >>> u = np.tile(np.fft.irfft(spec, N), P + 1)                # + a transient period
+    >>> y = scipy.signal.lfilter([0.0, 0.5], [1.0, -0.5], u)     # first order
+    >>> y = y + 1e-3 * rng.standard_normal(y.size)
     >>> cut = lambda x: np.fft.fft(x[N:].reshape(1, P, 1, N), axis=-1)[..., lines] / np.sqrt(N)
-    >>> s = jh.model_sensitivity(cut(u), cut(y), 4, frequency=2 * np.pi * lines / N)
-    >>> s.names[:2], bool(s.sensitive)
-    (('lrm 2,2,2', 'lrm 2,2,none'), False)
+    >>> s = jh.model_sensitivity(cut(u), cut(y), 4, frequency=2 * np.pi * lines / N,
+    ...                          orders=(1, 1, 1))
+    >>> bool(s.sensitive), s.reference
+    (False, 'period-to-period noise')
     """
     check_choice("method", method, ("lrm", "lpm"))
     n_window = check_positive_int("n_window", n_window)
