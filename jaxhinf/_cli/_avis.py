@@ -49,7 +49,7 @@ def add_avis(subparsers):
 
 
 def run_avis(args) -> int:
-    from ._avis_study import run_study, write_report
+    from ._avis_study import QUICK_LINE, run_study, write_report
 
     if not args.snr > 0:
         raise InputError(f"--snr must be > 0, got {args.snr}")
@@ -64,15 +64,22 @@ def run_avis(args) -> int:
         opts["N"] = args.N
     if args.iterations:
         opts["n_iter"] = args.iterations
-    r = run_study(**opts, snr=args.snr, fit=args.fit, lmi=not args.no_lmi,
+    if args.quick:
+        print(f"{QUICK_LINE}.", flush=True)
+    r = run_study(**opts, snr=args.snr, fit=args.fit, lmi=not args.no_lmi, quick=args.quick,
                   log=lambda m: print(m, flush=True))  # fmt: skip
-    print("\n| method | estimate | error | frequency [Hz] | experiments | samples | time [s] |")
-    print("|---|---|---|---|---|---|---|")
+    print("\n| method | estimate | error | vs ||Delta_o,N|| | frequency [Hz] | experiments | "
+          "samples | time [s] | converged |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|")
     for row in r["rows"]:
-        f = row.get("frequency_hz")
+        f, e = row.get("frequency_hz"), row.get("error_finite_time")
         print(f"| {row['method']} | {row['estimate']:.6g} | {row['error']:+.2%} | "
-              f"{'' if f is None else f'{f:.2f}'} | {row['experiments']} | {row['samples']} | "
-              f"{row['seconds']:.1f} |")  # fmt: skip
+              f"{'' if e is None else f'{e:+.3%}'} | {'' if f is None else f'{f:.2f}'} | "
+              f"{row['experiments']} | {row['samples']} | {row['seconds']:.1f} | "
+              f"{row['convergence']} |")  # fmt: skip
+    ftn = r["finite_time_norm"]
+    print(f"||Delta_o,N||_i2 = {ftn['value']:.6g} at N = {ftn['N']}, "
+          f"{ftn['below_hinf_percent']:.3g} % below ||Delta_o||_inf = {r['gamma']:.6g}")  # fmt: skip
     print(f"total {r['seconds']:.1f} s")
     if out is None:
         return 0
@@ -80,5 +87,6 @@ def run_avis(args) -> int:
     doc = write_report(r, out, n_samples=args.samples, rp_options=rp,
                        log=lambda m: print(m, flush=True))  # fmt: skip
     print("\n" + doc["markdown"].split("## Table I", 1)[1])
-    print(f"wrote {out}/avis.md, avis.json and figures (Figs. 4, 10-13)")
+    print(f"wrote {out}/avis.md, avis.json and figures (Figs. 4, 10-13)"
+          + (f"; {QUICK_LINE.lower()}" if args.quick else ""))  # fmt: skip
     return 0
