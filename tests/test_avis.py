@@ -477,3 +477,53 @@ def test_bad_options_are_rejected():
         plants.avis({"mass": 1.0})
     with pytest.raises(ValueError, match="kind must be one of"):
         plants.avis_controller("xyz")
+
+
+# ------------------------------------------------------------------------- the study's report
+
+
+def _lifted_numpy(sys, N):
+    """The ``(p N, q N)`` channel-major block-Toeplitz matrix from numpy Markov parameters."""
+    A, B, C, D = (np.asarray(X) for X in (sys.A, sys.B, sys.C, sys.D))
+    p, q = D.shape
+    h, X = [D], B
+    for _ in range(1, N):
+        h.append(C @ X)
+        X = A @ X
+    h = np.array(h)
+    lag = np.arange(N)[:, None] - np.arange(N)[None, :]
+    T = np.where(lag[:, :, None, None] >= 0, h[np.clip(lag, 0, None)], 0.0)  # (N, N, p, q)
+    return T.transpose(2, 0, 3, 1).reshape(p * N, q * N)
+
+
+@pytest.mark.slow
+def test_study_finite_time_norm_is_the_lifted_matrix_norm():
+    """The finite-time norm beside the H-infinity norm in Fig. 13 and the report: the largest
+    singular value of the lifted Delta_o, by a dense numpy SVD; the value the report checker
+    expects at the quick N; below ||Delta_o||_inf, and closer to it for the longer record."""
+    from check_avis_report import FINITE_TIME_NORM, GAMMA
+
+    from jaxhinf._cli import _avis_study as study
+
+    s = study.setup()
+    delta, gamma = s["delta"], float(s["truth"].gamma)
+    assert gamma == pytest.approx(GAMMA, rel=1e-4)
+    dense = np.linalg.svd(_lifted_numpy(delta, 256), compute_uv=False)[0]
+    assert jh.finite_time_norm(delta, 256) == pytest.approx(dense, rel=1e-10)
+    quick = jh.finite_time_norm(delta, 1024)
+    assert quick == pytest.approx(FINITE_TIME_NORM[1024], rel=1e-4)
+    assert dense < quick < FINITE_TIME_NORM[4096] < gamma
+
+
+def test_study_convergence_is_said_in_words():
+    from jaxhinf._cli._avis_study import power_convergence
+
+    g = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]])
+    u0 = np.random.default_rng(0).standard_normal((1, 64))
+    exp = jh.Experiment.from_system(g, 64)
+    fixed = power_convergence(jh.power_iteration(exp, u0, n_iter=3, method="lanczos"))
+    assert fixed["status"] == "max_iter" and fixed["converged"] is False
+    assert fixed["convergence"].startswith("no: max_iter (")
+    done = power_convergence(jh.power_iteration(exp, u0, n_iter=60, rtol=1e-8, method="lanczos"))
+    assert done["status"] == "converged" and done["converged"] is True
+    assert done["convergence"].startswith("yes: converged (") and done["last_change"] < 1e-8
