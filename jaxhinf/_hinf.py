@@ -38,6 +38,8 @@ class HinfResult:
     (1.4465, 8.01, True, 'slicot')
     """
 
+    _summary = ("gamma", "frequency", "frequency_hz", "stable", "method")
+
     gamma: np.ndarray
     frequency: np.ndarray
     frequency_hz: np.ndarray

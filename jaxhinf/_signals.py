@@ -40,6 +40,8 @@ class Multisine:
     ((2, 2, 64), [1, 2, 3], (2, 2, 3), 64)
     """
 
+    _summary = ("N", "bins", "u")
+
     u: jax.Array
     bins: np.ndarray
     spectrum: jax.Array

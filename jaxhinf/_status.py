@@ -76,6 +76,90 @@ class Status(enum.StrEnum):
 
 _ORDER = tuple(Status)
 
+BUDGETS = (Status.MAX_ITER, Status.MAX_EXPERIMENTS, Status.MAX_SAMPLES)
+"""The statuses of an iteration that stopped on a budget rather than on its stopping test."""
+
+
+def status_word(value) -> str:
+    """The word of one status: a :class:`Status`, an integer code or a string.
+
+    A string is kept as it is, up to a colon (``"failed: ..."`` is ``"failed"``); an integer
+    that is no code stays a number.
+
+    Examples
+    --------
+    >>> from jaxhinf._status import status_word
+    >>> status_word(2), status_word("failed: modal/clarabel: infeasible"), status_word(99)
+    ('max_iter', 'failed', '99')
+    """
+    if isinstance(value, str | np.str_):
+        return str(value).split(":", 1)[0]
+    if isinstance(value, int | np.integer) and not isinstance(value, bool | np.bool_):
+        return str(_ORDER[value]) if 0 <= value < len(_ORDER) else str(int(value))
+    return str(value)
+
+
+def status_counts(values) -> dict[str, int]:
+    """How often each status occurs in ``values`` (codes, words or members), by word.
+
+    Words of the table come first, in its order; other values follow in sorted order.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from jaxhinf._status import status_counts
+    >>> status_counts(np.array([2, 1, 2, 2]))
+    {'converged': 1, 'max_iter': 3}
+    """
+    arr = np.asarray(values)
+    if arr.dtype.kind in "iu":
+        words = [status_word(int(v)) for v in arr.ravel()]
+    else:
+        words = [status_word(v) for v in arr.ravel().tolist()]
+    counts: dict[str, int] = {}
+    for w in words:
+        counts[w] = counts.get(w, 0) + 1
+    rank = {str(s): i for i, s in enumerate(_ORDER)}
+    return dict(sorted(counts.items(), key=lambda kv: (rank.get(kv[0], len(rank)), kv[0])))
+
+
+def format_counts(counts) -> str:
+    """``"converged: 1, max_iter: 3"``: the one way counts of statuses are printed."""
+    return ", ".join(f"{word}: {n}" for word, n in counts.items())
+
+
+def outcome(counts, converged: int | None = None) -> str | None:
+    """How many converged and how many stopped on a budget (or otherwise), in one line.
+
+    ``None`` when ``counts`` (word -> number, as :func:`status_counts` gives) holds no outcome
+    of an iteration (neither ``converged`` nor a budget). ``converged``: the number that
+    converged by a test of their own (a result's ``converged`` field) in place of the count of
+    the ``converged`` status.
+
+    Examples
+    --------
+    >>> from jaxhinf._status import outcome
+    >>> outcome({"max_iter": 200})
+    'converged: 0 of 200; stopped by max_iter: 200'
+    >>> outcome({"converged": 190, "max_iter": 7, "nonfinite": 3})
+    'converged: 190 of 200; stopped by max_iter: 7; nonfinite: 3'
+    >>> outcome({"max_iter": 200}, converged=180)
+    'converged: 180 of 200; stopped by max_iter: 200'
+    """
+    counts = {str(k): int(v) for k, v in counts.items()}
+    budgets = {str(b) for b in BUDGETS}
+    if Status.CONVERGED not in counts and not budgets & set(counts):
+        return None
+    total = sum(counts.values())
+    if converged is None:
+        converged = counts.get(Status.CONVERGED, 0)
+    parts = [f"converged: {int(converged)} of {total}"]
+    for word, n in counts.items():
+        if word != Status.CONVERGED:
+            parts.append(f"stopped by {word}: {n}" if word in budgets else f"{word}: {n}")
+    return "; ".join(parts)
+
+
 MESSAGES = {
     Status.RUNNING: "running",
     Status.CONVERGED: "converged: the estimator's stopping test passed (power iterations: the "

@@ -37,6 +37,8 @@ class FrfEstimate:
     ((3, 1, 1), 8, (3, 1, 1))
     """
 
+    _summary = ("frf", "n_averages")
+
     frf: jax.Array
     noise_cov: jax.Array | None
     frf_cov: jax.Array | None

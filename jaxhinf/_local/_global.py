@@ -79,6 +79,8 @@ class LocalHinfResult:
     True
     """
 
+    _summary = ("gamma", "gamma_lower", "frequency", "status", "n_certified", "method")
+
     gamma: np.ndarray
     gamma_lower: np.ndarray
     bin: np.ndarray

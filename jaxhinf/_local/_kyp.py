@@ -72,6 +72,8 @@ class Realization(NamedTuple):
 class LmiSolve:
     """One LMI answer for one model: ``gamma`` and how it was obtained."""
 
+    _summary = ("gamma", "certified", "status", "realization", "solver", "n_solves")
+
     gamma: float  # certified upper bound (nan if not certified)
     certified: bool
     status: str  # "certified", "certified-wide", "infeasible", "failed: ...", "pole"

@@ -86,6 +86,8 @@ class LinfResult:
     (100.0, 0.2, 'converged', 'fast')
     """
 
+    _summary = ("gamma", "status", "certified", "n_solves", "method")
+
     gamma: np.ndarray
     lower: np.ndarray
     upper: np.ndarray

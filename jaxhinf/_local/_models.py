@@ -60,6 +60,8 @@ class Descriptor:
     ((63, 2, 2), (63, 2, 1), 'bilinear')
     """
 
+    _summary = ("A", "lower", "upper", "variable")
+
     E: jax.Array
     A: jax.Array
     B: jax.Array
@@ -126,6 +128,8 @@ class LocalModels:
     >>> bool(np.max(abs(Gi - Gt) / abs(Gt)) < 1e-9)
     True
     """
+
+    _summary = ("frf", "full_rank", "method", "orders", "n_window", "dt")
 
     frf: jax.Array
     num: jax.Array

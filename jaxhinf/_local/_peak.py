@@ -50,6 +50,8 @@ class LocalPeakResult:
     (1.9988, 1.9952, (63,))
     """
 
+    _summary = ("gamma", "frequency", "frequency_hz", "gamma_at_grid")
+
     gamma: jax.Array
     frequency: jax.Array
     frequency_hz: jax.Array | None

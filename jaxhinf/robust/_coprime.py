@@ -63,6 +63,8 @@ class CoprimeFactorization:
     ('right', True, True)
     """
 
+    _summary = ("side", "stacked")
+
     N: StateSpace
     D: StateSpace
     X: StateSpace

@@ -48,6 +48,8 @@ class WorstCaseResult:
     (1.7651, 2.0651, True, 6)
     """
 
+    _summary = ("gamma", "nominal", "bound", "lft_bound", "sampled", "n_samples")
+
     nominal: float
     gamma: float
     bound: float

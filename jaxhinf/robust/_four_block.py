@@ -113,6 +113,8 @@ class CriterionResult:
     (1.765135, True, 0.1)
     """
 
+    _summary = ("value", "stable", "frequency_hz", "spectral_radius")
+
     value: float
     stable: bool
     frequency: float

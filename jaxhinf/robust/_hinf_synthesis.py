@@ -91,6 +91,8 @@ class SynthesisResult:
     (1, True, True)
     """
 
+    _summary = ("gamma", "controller")
+
     controller: StateSpace
     gamma: float
     criterion: CriterionResult

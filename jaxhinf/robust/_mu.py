@@ -129,6 +129,8 @@ class RobustPerformance:
     (1.7651, 0.1, True, True)
     """
 
+    _summary = ("gamma", "nominal", "mu_bound", "static_bound", "robust_stability")
+
     nominal: float
     gamma: float
     sampled: float
@@ -159,6 +161,8 @@ class RobustSynthesisResult:
     >>> res.controller.n_inputs, type(res.performance).__name__, len(res.history) >= 1
     (1, 'RobustPerformance', True)
     """
+
+    _summary = ("controller", "d_scale", "performance")
 
     controller: StateSpace
     performance: RobustPerformance

@@ -88,6 +88,8 @@ class NominalFit:
     (2, 2, True, 'ok')
     """
 
+    _summary = ("order", "weighted_error", "criterion_data", "status")
+
     P_hat: StateSpace
     order: int
     frequencies: np.ndarray

@@ -136,6 +136,8 @@ class BaselineResult:
     ('ift', (2,), (3,), 5)
     """
 
+    _summary = ("rho", "n_experiments", "method")
+
     rho: np.ndarray
     history_rho: np.ndarray
     history_J: np.ndarray

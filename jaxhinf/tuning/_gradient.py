@@ -282,6 +282,8 @@ class CostEstimate:
     (True, 0.5, (2,), (4, 4))
     """
 
+    _summary = ("J", "J_tilde", "phi", "active")
+
     J_tilde: jax.Array
     J: jax.Array
     phi: jax.Array

@@ -70,6 +70,8 @@ class ClosedLoopModels:
     ('NNModel', 'NNModel', (5,), (5,))
     """
 
+    _summary = ("error_y", "error_u")
+
     model_y: NNModel
     model_u: NNModel
     error_y: jax.Array
@@ -291,6 +293,8 @@ class IDDAResult:
     >>> res.rho.shape, res.n_iterations, res.cost, res.method, res.status in tuning.STATUS
     ((2,), 1, 'J1', 'sd', True)
     """
+
+    _summary = ("rho", "status", "n_iterations", "n_experiments", "method", "cost")
 
     rho: np.ndarray
     n_iterations: int

@@ -87,6 +87,8 @@ class TrainingResult:
     ('NNModel', (5,))
     """
 
+    _summary = ("error_history", "model")
+
     model: NNModel
     error_history: jax.Array
 
