@@ -361,7 +361,9 @@ def test_power_iteration_study_names_its_status_and_the_bar_shows_compilation(ca
     res = jh.montecarlo.run(study, 16, key=jax.random.key(0), progress=True, batch_size=4)
     err = capsys.readouterr().err
     assert "monte carlo (compiling)" in err and "4.00/16.0" in err and "16.0/16.0" in err
-    assert "2 (max_iter): 16" in res.summary(n_bootstrap=10).to_markdown()
+    md = res.summary(n_bootstrap=10).to_markdown()
+    assert "- `status` (n=16) counts: max_iter: 16" in md
+    assert "- `status` outcome: converged: 0 of 16; stopped by max_iter: 16" in md
 
 
 def test_checkpoint_writes_never_follow_a_planted_symlink(tmp_path):

@@ -296,7 +296,7 @@ def test_markdown_report():
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert len(cells) == len(header.strip("|").split("|"))
     assert cells[1] == "400" and cells[3].startswith(f"{s.fields['gamma'].mean:.4g} ± ")
-    assert "- `status` (n=400) counts: 0: 400" in lines
+    assert "- `status` (n=400) counts: running: 400" in lines  # code 0 of the status table
     no_truth = summarize(results, n_bootstrap=100).to_markdown()
     assert "bias" not in no_truth and "RMSE" not in no_truth
 
@@ -462,5 +462,5 @@ def test_markdown_prints_enough_digits_to_show_each_interval():
 def test_counts_are_named_where_the_study_names_them():
     s = summarize({"g": np.ones(4), "status": np.array([1, 2, 2, 2])},
                   labels={"status": {1: "converged", 2: "max_iter"}}, n_bootstrap=10)  # fmt: skip
-    assert "- `status` (n=4) counts: 1 (converged): 1, 2 (max_iter): 3" in s.to_markdown()
+    assert "- `status` (n=4) counts: converged: 1, max_iter: 3" in s.to_markdown()
     assert s.to_dict()["counts"]["status"]["labels"] == {"1": "converged", "2": "max_iter"}

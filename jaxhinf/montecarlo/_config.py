@@ -178,6 +178,7 @@ def run_config(config, *, base_dir=None, progress=True, n_bootstrap=1000, **over
     config = {**config, **{k: v for k, v in overrides.items() if v is not None}}
     study, n, key, truth, field, harness = study_from_config(config, base_dir or ".")
     res = run(study, n, key=key, progress=progress, description=config["study"], **harness)
-    summary = summarize(res.results, truth=None if truth is None else {field: truth},
+    # the MonteCarloResult, not its bare results: the study's labels name the status codes
+    summary = summarize(res, truth=None if truth is None else {field: truth},
                         n_bootstrap=n_bootstrap)  # fmt: skip
     return res, summary, field

@@ -6,7 +6,13 @@ import functools
 from dataclasses import dataclass, field
 from typing import Any
 
+import jax
+import numpy as np
+
+from .._result import describe
 from . import _summary
+
+_NAMES = 8  # fields of the results named in the repr
 
 
 @dataclass(frozen=True)
@@ -52,6 +58,22 @@ class MonteCarloResult:
     checkpoint: str | None = None
     info: dict = field(default_factory=dict)
     labels: dict = field(default_factory=dict)
+
+    def __repr__(self) -> str:
+        """One line: the fields of the results (not their values), status counts, the timing."""
+        leaves = jax.tree_util.tree_flatten_with_path(self.results)[0]
+        names = [jax.tree_util.keystr(path, simple=True, separator=".") for path, _ in leaves]
+        shown = names[:_NAMES] + ([f"+{len(names) - _NAMES} more"] if len(names) > _NAMES else [])
+        parts = [f"n={self.n}", f"fields=[{', '.join(shown)}]"]
+        by_name = dict(zip(names, (leaf for _, leaf in leaves)))
+        if by_name.get("status") is not None:
+            parts.append(f"status={describe(by_name['status'], status=True)}")
+        converged = by_name.get("converged")
+        if converged is not None and np.asarray(converged).dtype.kind == "b":
+            parts.append(f"converged={int(np.sum(converged))} of {np.size(converged)}")
+        parts += [f"n_devices={self.n_devices}", f"throughput={self.throughput:.3g}/s",
+                  f"elapsed={self.elapsed:.3g} s"]  # fmt: skip
+        return f"MonteCarloResult({', '.join(parts)})"
 
     def summary(self, truth=None, **kwargs):
         """:func:`jaxhinf.montecarlo.summarize` of the results (keyword arguments pass on; the

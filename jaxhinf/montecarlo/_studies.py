@@ -16,6 +16,7 @@ from .._errors import InputError
 from .._experiment import Experiment
 from .._power._core import STATUS_NAMES
 from .._power._functional import power_iteration
+from .._status import Status
 from .._system._statespace import as_statespace
 
 
@@ -47,7 +48,9 @@ def power_iteration_study(
 
     Returns
     -------
-    study : ``key -> {"gamma", "status", "n_experiments", "n_samples"}``.
+    study : ``key -> {"gamma", "status", "converged", "n_experiments", "n_samples"}``
+        (``converged``: the result's own ``converged`` where it has one, else ``status`` is
+        ``converged``; the summary counts it beside the status).
 
     Examples
     --------
@@ -75,9 +78,13 @@ def power_iteration_study(
 
     def study(key):
         r = power_iteration(exp, u0, n_iter=n_iter, method=method, key=key, throw=False, **kwargs)
+        converged = getattr(r, "converged", None)
+        if converged is None:
+            converged = r.status == Status.CONVERGED.code
         return {
             "gamma": r.gamma,
             "status": r.status,
+            "converged": jnp.asarray(converged, bool),
             "n_experiments": r.n_experiments,
             "n_samples": r.n_samples,
         }

@@ -22,6 +22,7 @@ import numpy as np
 from scipy import special
 
 from .._errors import InputError, InputTypeError
+from .._status import Status, format_counts, outcome
 from ._bootstrap import (
     ConfidenceInterval,
     Statistic,
@@ -123,7 +124,12 @@ class FieldSummary:
 class CountSummary:
     """Counts of the values of an integer (or boolean) field, e.g. status codes.
 
-    ``labels`` names the values (a status code's meaning) where the study says what they are.
+    ``labels`` names the values where the study says what they are; a field named ``status``
+    names its codes by the one status table (:class:`jaxhinf.Status`) unless told otherwise,
+    a boolean field ``false`` and ``true``. The markdown of a status says how many realizations
+    converged and how many stopped on a budget; ``converged`` is the count of a boolean
+    ``converged`` field beside the status (a result's own convergence test), which it then
+    reports in place of the count of the ``converged`` status.
 
     Examples
     --------
@@ -136,21 +142,39 @@ class CountSummary:
     >>> c = s.counts["status"]  # integer fields are counted
     >>> c.name, c.n, c.counts
     ('status', 500, {0: 495, 1: 5})
+    >>> s = montecarlo.summarize({"status": np.r_[np.ones(5, int), np.full(15, 2)]})
+    >>> print(s.counts["status"].to_markdown())
+    - `status` (n=20) counts: converged: 5, max_iter: 15
+    - `status` outcome: converged: 5 of 20; stopped by max_iter: 15
     """
 
     name: str
     n: int
     counts: dict[int, int]
     labels: dict[int, str] = field(default_factory=dict)
+    converged: int | None = None
 
     def to_dict(self) -> dict:
-        return _jsonable({"name": self.name, "n": self.n, "counts": self.counts,
-                          "labels": self.labels})  # fmt: skip
+        out = {"name": self.name, "n": self.n, "counts": self.counts, "labels": self.labels}
+        if self.converged is not None:
+            out["converged"] = self.converged
+        return _jsonable(out)
+
+    def words(self) -> dict[str, int]:
+        """The counts keyed by each value's label (its number where it has none)."""
+        return {self.labels.get(k, str(k)): v for k, v in self.counts.items()}
+
+    def outcome(self) -> str | None:
+        """For a status field: ``"converged: 190 of 200; stopped by max_iter: 10"``, else None."""
+        if not self.labels or not set(self.labels.values()) <= set(Status):
+            return None
+        return outcome(self.words(), self.converged)
 
     def to_markdown(self) -> str:
-        parts = [f"{k} ({self.labels[k]}): {v}" if k in self.labels else f"{k}: {v}"
-                 for k, v in self.counts.items()]  # fmt: skip
-        return f"- `{self.name}` (n={self.n}) counts: {', '.join(parts)}"
+        """``- `status` (n=200) counts: max_iter: 200``, and the outcome line of a status."""
+        line = f"- `{self.name}` (n={self.n}) counts: {format_counts(self.words())}"
+        result = self.outcome()
+        return line if result is None else f"{line}\n- `{self.name}` outcome: {result}"
 
 
 def _fmt(value, digits: int = 4) -> str:
@@ -393,6 +417,36 @@ def _summarize_field(name, values, truth, levels, confidence, n_bootstrap, metho
     return FieldSummary(**out)
 
 
+def _default_labels(name: str, values) -> dict[int, str]:
+    """``false``/``true`` for a boolean field; the words of the status codes for a field
+    named ``status`` whose every value is a code (other integers are no status of ours)."""
+    values = np.asarray(values)
+    if values.dtype.kind == "b":
+        return {int(v): str(bool(v)).lower() for v in values}
+    if name.rsplit(".", 1)[-1] != "status" or values.dtype.kind not in "iu":
+        return {}
+    if not all(0 <= int(v) < len(Status) for v in values):
+        return {}
+    return {int(v): str(Status.from_code(v)) for v in values}
+
+
+def _converged_beside(counts: dict) -> dict:
+    """Give each status the count of a boolean ``converged`` field beside it, if there is one.
+
+    ``"status"`` pairs with ``"converged"``, ``"a.status[1]"`` with ``"a.converged[1]"``.
+    """
+    out = dict(counts)
+    for elem, c in counts.items():
+        prefix, dot, last = elem.rpartition(".")
+        if not last.startswith("status") or c.outcome() is None:
+            continue
+        partner = counts.get(f"{prefix}{dot}converged{last[len('status') :]}")
+        if partner is not None and set(partner.labels.values()) <= {"false", "true"}:
+            if partner.n == c.n and partner.labels:
+                out[elem] = dataclasses.replace(c, converged=partner.counts.get(1, 0))
+    return out
+
+
 def _select(leaves: dict, fields) -> dict:
     if fields is None:
         return leaves
@@ -488,9 +542,14 @@ def summarize(
     method : {"percentile", "bca"}, default "percentile"
         Bootstrap interval for the mean, std and quantiles (see :func:`bootstrap_ci`).
     labels : dict, optional
-        Names of integer values per field, ``{"status": {2: "max_iter", ...}}``, shown beside
-        the counts (the studies of :mod:`jaxhinf.montecarlo` give theirs to
-        :meth:`MonteCarloResult.summary`).
+        Names of integer values per field, ``{"status": {2: "max_iter", ...}}``, shown in
+        place of the numbers (the studies of :mod:`jaxhinf.montecarlo` give theirs to
+        :meth:`MonteCarloResult.summary`). Without labels, a field named ``status`` (or
+        ``"a.status"``) whose values are all status codes is named by the status table
+        (:meth:`jaxhinf.Status.from_code`), and a boolean field by ``false`` and ``true``; a
+        status's count line is followed by an outcome line (how many converged, by the
+        boolean ``converged`` field beside it where there is one, and how many stopped on a
+        budget).
 
     Returns
     -------
@@ -581,7 +640,9 @@ def summarize(
             column = arr[(slice(None), *index)]
             if name in integers:
                 values, freq = np.unique(column, return_counts=True)
-                names = (labels or {}).get(elem) or (labels or {}).get(name) or {}
+                names = (labels or {}).get(elem) or (labels or {}).get(name)
+                if names is None:
+                    names = _default_labels(name, values)
                 counts[elem] = CountSummary(
                     elem, int(column.size), {int(v): int(c) for v, c in zip(values, freq)},
                     {int(k): str(v) for k, v in names.items()},
@@ -599,7 +660,7 @@ def summarize(
                 )
     return Summary(
         fields=summaries,
-        counts=counts,
+        counts=_converged_beside(counts),
         notes=tuple(notes),
         confidence=confidence,
         n_bootstrap=n_bootstrap,
