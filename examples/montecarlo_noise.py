@@ -233,7 +233,7 @@ def power_rows(results, N, q, method, sv, throughput):
             nonfinite[name] = int(np.sum(~np.isfinite(g)))
             data[name] = np.where(g == 0, np.nan, g)
         codes, counts = np.unique(results[f"status_{tag(snr)}"], return_counts=True)
-        status[tag(snr)] = {int(c): int(k) for c, k in zip(codes, counts)}
+        status[tag(snr)] = {str(jh.Status.from_code(c)): int(k) for c, k in zip(codes, counts)}
     summary = jh.montecarlo.summarize(data, truth=dict.fromkeys(data, gamma_N),
                                       confidence=CONFIDENCE, quantiles=(0.5,))  # fmt: skip
     rows = []
