@@ -58,19 +58,22 @@ def test_siso_paper_converges_when_the_top_eigenvalue_is_isolated():
     assert int(res.n_experiments) == 400  # Procedure 1: one experiment per iteration
 
 
-def test_siso_paper_failure_mode_is_detected_and_lanczos_is_not_fooled():
-    # A pure delay of 3 samples: T_N Delta is a permutation with eigenvalues +1 and -1.
+def test_siso_paper_estimator_17_fails_on_a_delay_and_the_reported_ratio_does_not():
+    # A pure delay of 3 samples: T_N Delta is a permutation with eigenvalues +1 and -1, so the
+    # published Rayleigh quotient (17) stays away from the norm 1; the norm ratio of the same
+    # experiments (what gamma reports) is the norm once the iterate avoids the last 3 samples.
     A = np.diag(np.ones(2), -1)
     sys = jh.StateSpace(A, [[1.0], [0.0], [0.0]], [[0.0, 0.0, 1.0]], [[0.0]])
     N = 64
     u0 = np.random.default_rng(0).standard_normal((1, N))
     exp = jh.Experiment.from_system(sys, N)
-    with pytest.warns(RuntimeWarning, match="oscillates"):
-        res = jh.power_iteration(exp, u0, n_iter=50)
+    res = jh.power_iteration(exp, u0, n_iter=50)
     assert bool(res.oscillating)
-    assert abs(float(res.gamma)) < 0.9  # (17) stays away from the norm 1
+    assert np.max(np.abs(np.asarray(res.paper_history))) < 0.9  # (17) never nears the norm 1
+    assert abs(float(res.gamma) - 1.0) < 1e-10 and bool(res.converged)
     lan = jh.power_iteration(exp, u0, n_iter=50, method="lanczos")
     assert abs(float(lan.gamma) - 1.0) < 1e-10 and not bool(lan.oscillating)
+    assert np.all(np.isnan(np.asarray(lan.paper_history)))  # no published estimator there
 
 
 def test_lanczos_needs_at_most_a_fifth_of_the_experiments():

@@ -18,7 +18,9 @@ from .._serial import serialized
 from . import _core as core
 from ._result import PowerIterationResult, check_resolution, make_config, result_from_state
 
-_FORMAT = "jaxhinf.PowerIteration/1"
+_FORMAT = "jaxhinf.PowerIteration/2"
+# /1 (before the norm-ratio estimate of Procedure 1) had no paper_history, frequency_history
+_OLD_FORMATS = ("jaxhinf.PowerIteration/1",)
 
 
 def _integral(x):
@@ -224,6 +226,12 @@ class PowerIteration:
             header = json.loads(str(arrays["header"]))
         except json.JSONDecodeError as err:
             raise bad(f"the header is not JSON ({err})") from None
+        if isinstance(header, dict) and header.get("format") in _OLD_FORMATS:
+            raise InputError(
+                f"{name}: saved by an older jaxhinf (format {header['format']!r}, before "
+                f"{_FORMAT!r}) whose SISO estimate was the Rayleigh quotient (17); it cannot be "
+                "resumed: start the estimation again"
+            )
         if not isinstance(header, dict) or header.get("format") != _FORMAT:
             fmt = header.get("format") if isinstance(header, dict) else None
             raise InputError(f"{name}: not a saved PowerIteration (format {fmt!r})")

@@ -15,8 +15,13 @@ iteration the forward experiment and, for MIMO, the ``p q`` transposed experimen
 update). The functional :func:`power_iteration` runs it under ``jit``/``vmap``; the ask/tell
 :class:`~jaxhinf.PowerIteration` drives it one hardware experiment at a time.
 
-Methods: ``"paper"`` is Procedure 1 (SISO, estimator (17)) and Procedure 2 (MIMO, estimator
-(22)) exactly as published. ``"lanczos"`` applies symmetric Lanczos with full
+Methods: ``"paper"`` is Procedure 1 (SISO) and Procedure 2 (MIMO, estimator (22)) with the
+experiments exactly as published. Procedure 1 reports the norm ratio ``||Delta u|| / ||u||`` of
+each experiment rather than the Rayleigh quotient (17), which is kept in ``paper_history``:
+``T_N Delta`` is symmetric with eigenvalues ``+-sigma`` of equal magnitude (a resonance gives
+both), the iterate keeps a share of each, and (17) oscillates between them without reaching the
+norm, while the ratio is the square root of a Rayleigh quotient of ``(T_N Delta)^2 = Delta^T
+Delta`` and so converges monotonically from below. ``"lanczos"`` applies symmetric Lanczos with full
 reorthogonalization to the same operator (``T_N Delta`` for SISO, ``Delta^T Delta`` for MIMO,
 i.e. Golub-Kahan bidiagonalization in exact arithmetic), restarted every ``krylov_dim``
 products with the current Ritz vector.
@@ -99,12 +104,14 @@ class State(NamedTuple):
     residual: jax.Array  # norm of the residual M u - theta u of the top Ritz pair (lanczos)
     gamma: jax.Array  # current estimate
     history: jax.Array  # (n_iter,) estimate after every iteration (nan before)
+    paper_history: jax.Array  # (n_iter,) the published estimator: (17) signed, (22); nan lanczos
+    frequency_history: jax.Array  # (n_iter,) dominant frequency of u_best (rad/sample)
     u_best: jax.Array  # (q, N) unit worst-case input direction (Ritz vector / iterate)
     y_best: jax.Array  # (p, N) its measured output Delta u_best
     iteration: jax.Array
     n_experiments: jax.Array
     status: jax.Array
-    oscillating: jax.Array  # SISO paper: (17) is far from the norm ratio (+-sigma mixing)
+    oscillating: jax.Array  # SISO paper: (17) is below the norm ratio (+-sigma mixing)
     level: jax.Array  # constraint level of (23) (energy, rms power or amplitude)
 
 
@@ -147,6 +154,8 @@ def init(u0: jax.Array, level: jax.Array, cfg: Config) -> State:
         residual=jnp.full((), jnp.inf, dtype),
         gamma=jnp.zeros((), dtype),
         history=jnp.full((cfg.n_iter,), jnp.nan, dtype),
+        paper_history=jnp.full((cfg.n_iter,), jnp.nan, dtype),
+        frequency_history=jnp.full((cfg.n_iter,), jnp.nan, dtype),
         u_best=v,
         y_best=jnp.zeros((p, N), dtype),
         iteration=zeros_i,
@@ -229,6 +238,11 @@ def _update(state: State, Mv: jax.Array, y: jax.Array, cfg: Config, n) -> State:
     it = state.iteration
     gamma = jnp.where(finite, new.gamma, state.gamma)
     history = state.history.at[it].set(jnp.where(finite, new.history_value, jnp.nan))
+    paper_history = state.paper_history.at[it].set(jnp.where(finite, new.paper_value, jnp.nan))
+    u_best = jnp.where(finite, new.state.u_best, state.u_best)
+    frequency_history = state.frequency_history.at[it].set(
+        jnp.where(finite, dominant_frequency(u_best), jnp.nan)
+    )
     prev = jnp.where(it > 0, state.gamma, jnp.nan)
     change = jnp.abs(gamma - prev) / jnp.maximum(jnp.abs(gamma), jnp.finfo(gamma.dtype).tiny)
     n_exp = state.n_experiments
@@ -250,39 +264,50 @@ def _update(state: State, Mv: jax.Array, y: jax.Array, cfg: Config, n) -> State:
     keep = lambda a, b: jnp.where(finite, a, b)  # noqa: E731
     return new.state._replace(
         residual=keep(new.state.residual, state.residual),
-        u_best=keep(new.state.u_best, state.u_best),
+        u_best=u_best,
         y_best=keep(new.state.y_best, state.y_best),
         gamma=gamma,
         history=history,
+        paper_history=paper_history,
+        frequency_history=frequency_history,
         iteration=it + 1,
         status=status,
     )
+
+
+def dominant_frequency(u: jax.Array) -> jax.Array:
+    """Frequency (rad/sample) of the peak of the periodogram of ``u`` (..., q, N), summed over
+    channels: a multiple of the resolution ``2 pi / N``."""
+    spectrum = jnp.sum(jnp.abs(jnp.fft.rfft(u, axis=-1)) ** 2, axis=-2)
+    return 2 * jnp.pi * jnp.argmax(spectrum, axis=-1).astype(u.dtype) / u.shape[-1]
 
 
 class _Update(NamedTuple):
     state: State
     gamma: jax.Array
     history_value: jax.Array
+    paper_value: jax.Array
 
 
 def _paper_update(state: State, Mv, y, cfg: Config) -> _Update:
     v = state.v
     rayleigh = jnp.vdot(v, Mv) / jnp.vdot(v, v)
     if cfg.symmetric:
-        value = rayleigh  # estimator (17), signed as published
-        gamma = jnp.abs(rayleigh)
-        # ||T Delta v|| / ||v|| is the norm ratio of the same experiment; (17) falls below it
-        # when v mixes eigenvectors of +sigma and -sigma (the iteration then oscillates).
-        ratio = jnp.sqrt(jnp.vdot(Mv, Mv) / jnp.vdot(v, v))
-        oscillating = gamma < (1 - 1e-3) * ratio
+        paper = rayleigh  # estimator (17), signed as published
+        # The norm ratio of the same experiment, ||Delta v|| / ||v|| (T_N is orthogonal). (17)
+        # is v^T M v for M = T_N Delta; when v mixes eigenvectors of +sigma and -sigma their
+        # contributions cancel in (17) but add in ||M v||^2 = v^T M^2 v, so the ratio converges
+        # (from below, monotonically without noise) where (17) oscillates.
+        gamma = jnp.sqrt(jnp.vdot(Mv, Mv) / jnp.vdot(v, v))
+        oscillating = jnp.abs(rayleigh) < (1 - 1e-3) * gamma
     else:
-        value = jnp.sqrt(jnp.maximum(rayleigh, 0.0))  # estimator (22)
-        gamma = value
+        paper = jnp.sqrt(jnp.maximum(rayleigh, 0.0))  # estimator (22)
+        gamma = paper
         oscillating = state.oscillating
     norm = jnp.sqrt(jnp.vdot(Mv, Mv))
     v_next = Mv / jnp.where(norm > 0, norm, 1.0)  # steps 4/6, normalized ((23), energy)
     new = state._replace(v=v_next, u_best=v, y_best=y, oscillating=oscillating)
-    return _Update(new, gamma, value)
+    return _Update(new, gamma, gamma, paper)
 
 
 def _lanczos_update(state: State, Mv, cfg: Config, k) -> _Update:
@@ -337,4 +362,4 @@ def _lanczos_update(state: State, Mv, cfg: Config, k) -> _Update:
 
     Q, W, Y, H = jax.lax.cond(k + 1 >= m, restart, extend, None)
     new = state._replace(v=v_next, Q=Q, W=W, Y=Y, H=H, u_best=ritz, y_best=ritz_y, residual=rnorm)
-    return _Update(new, gamma, gamma)
+    return _Update(new, gamma, gamma, jnp.full_like(gamma, jnp.nan))

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import warnings
 from functools import partial
 
 import jax
@@ -22,6 +21,8 @@ _REPORTED = frozenset(
     (
         "gamma",
         "history",
+        "paper_history",
+        "frequency_history",
         "u_best",
         "y_best",
         "iteration",
@@ -185,16 +186,38 @@ def power_iteration(
         raises if ``N`` is too short for it.
     dt : sample time, for Hz (default: the experiment's system's ``dt``).
     throw : raise :class:`NonFiniteError` if an experiment returned NaN/Inf (else the status
-        says so); warn if the SISO paper iteration oscillates. It acts on concrete values only:
+        says so). It acts on concrete values only:
         under ``jit``/``vmap`` (a Monte Carlo study) nothing can be raised, so read ``status``
         (:class:`jaxhinf.Status` codes) instead.
 
     Returns
     -------
     PowerIterationResult
+        with ``converged``, ``shortfall`` and ``warnings`` saying whether ``gamma`` can be
+        trusted.
 
     Notes
     -----
+    SISO ``paper`` (Procedure 1) runs the published experiments (one per iteration, on
+    ``T_N Delta``) but reports the norm ratio ``||Delta u|| / ||u||`` of each, not the Rayleigh
+    quotient (17), which ``paper_history`` keeps. ``T_N Delta`` is symmetric with eigenvalues
+    ``+-sigma_k`` (a lightly damped mode gives a pair of nearly equal magnitude); the normalized
+    iterate keeps a share ``a`` of the ``+sigma`` and ``b`` of the ``-sigma`` eigenvector, and
+    (17) is ``sigma (a^2 - b^2)``, which alternates and need not approach ``sigma``, while
+    ``||M v||^2 = sigma^2 (a^2 + b^2)`` is a Rayleigh quotient of ``M^2 = Delta^T Delta``: without
+    noise the ratio rises monotonically to ``sigma_max`` and never exceeds it. With output noise
+    ``e`` of energy ``epsilon ||u||^2`` per experiment (white noise of variance ``s^2`` on each
+    of ``p`` outputs: ``epsilon = p N s^2 / ||u||^2``) the ratio is biased upward by at most
+    the noise energy: in expectation ``sigma_N^2 <= E[gamma^2] <= sigma_N^2 + epsilon`` once
+    converged (the noise adds ``epsilon`` to ``||y||^2``; the share of noise in the iterate lowers
+    ``||Delta u||^2`` by at least as much as the noise share of the iterate can give back, since
+    ``||Delta||_2`` over white inputs is at most ``sigma``), so ``sqrt(gamma^2 - epsilon)`` is a
+    conservative correction, and the relative bias is below ``epsilon / (2 gamma^2)``, one over
+    twice the output SNR at the worst-case input. MIMO ``paper`` (22) and ``lanczos`` are Rayleigh
+    quotients of the positive semidefinite ``Delta^T Delta`` (no cancelling signs); with noise the
+    iterate carries noise whose image is smaller than the signal's, so they are biased *down*
+    by about the same relative amount.
+
     ``lanczos``: in exact arithmetic and without noise, every estimate is a Ritz value of the
     finite-time operator, hence a lower bound of ``||Delta||_i2`` that does not decrease from one
     iteration to the next; ``residual`` bounds the distance of that Ritz value to *an*
@@ -270,12 +293,5 @@ def power_iteration(
         if bool(jnp.any(res.status == core.NONFINITE)):
             raise NonFiniteError(
                 "an experiment returned NaN or Inf outputs; pass throw=False to get the partial result"
-            )
-        if bool(jnp.any(res.oscillating)):
-            warnings.warn(
-                "the SISO power iteration on T_N Delta oscillates between eigenvalues +sigma and -sigma;"
-                " estimator (17) does not converge to the norm. Use method='lanczos'.",
-                RuntimeWarning,
-                stacklevel=2,
             )
     return res

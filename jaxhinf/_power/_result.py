@@ -17,6 +17,8 @@ from .._checks import check_choice, check_positive_int
 from .._errors import InputError
 from .._result import result
 from . import _core as core
+from . import _record_length
+from ._warnings import result_warnings as _warnings
 
 
 @result(static=("method",))
@@ -25,24 +27,54 @@ class PowerIterationResult:
 
     Attributes
     ----------
-    gamma : final estimate of ``||Delta||_i2`` (12), which tends to the H-infinity norm.
-    history : (n_iter,) estimate after every iteration, ``nan`` after the stop. For SISO
-        ``"paper"`` it is estimator (17) with its sign, as published.
+    gamma : final estimate of ``||Delta||_i2`` (12), the finite-time norm at ``N``, which tends
+        to the H-infinity norm from below as ``N`` grows (see ``shortfall``). SISO ``"paper"``
+        (Procedure 1): the norm ratio ``||y|| / ||u||`` of the last experiment, not the
+        Rayleigh quotient (17) (see ``paper_history`` and the Notes of :func:`power_iteration`).
+    history : (n_iter,) the estimate after every iteration, ``nan`` after the stop.
+    paper_history : (n_iter,) the published estimator after every iteration: (17) with its sign
+        for SISO ``"paper"`` (it oscillates when the iterate mixes ``+sigma`` and ``-sigma``),
+        (22) for MIMO ``"paper"`` (equal to ``history``), ``nan`` for ``"lanczos"``.
     u : (q, N) worst-case input found, scaled to the input constraint (23).
     y : (p, N) the output ``Delta u`` measured for it.
     input_direction : (q,) share of the energy of ``u`` in every input channel.
     output_direction : (p,) share of the energy of ``y`` in every output channel.
-    frequency : dominant frequency of ``u`` (rad/sample), the peak of its periodogram.
+    frequency : dominant frequency of ``u`` (rad/sample), the peak of its periodogram; the
+        worst-case frequency only once ``frequency_stable``.
     frequency_hz : the same in Hz when the experiment's sample time is known, else ``nan``.
+    frequency_history : (n_iter,) the dominant frequency (rad/sample) after every iteration.
     n_iterations : iterations done (operator products).
     n_experiments : experiments spent (1 per SISO iteration, ``1 + p q`` per MIMO one).
     n_samples : samples spent (experiments times ``N``).
     status : termination code, see ``STATUS_MESSAGES``.
-    oscillating : SISO ``"paper"`` only: estimator (17) is below the norm ratio of the same
-        experiment, the sign of the iteration of ``T_N Delta`` alternates between eigenvalues
-        ``+sigma`` and ``-sigma`` and (17) does not converge to the norm.
+    oscillating : SISO ``"paper"`` only: (17) is below the norm ratio of the same experiment
+        (the iterate mixes the eigenvectors of ``+sigma`` and ``-sigma``; ``gamma`` is not
+        affected, ``paper_history`` is).
     residual : ``lanczos`` only: norm of ``M u - theta u`` for the top Ritz pair.
+    converged : ``status`` is ``converged`` (the ``rtol`` rule fired), or ``error_estimate`` is
+        at most ``CONVERGENCE_RTOL`` (1 %) and the dominant frequency stayed within one
+        frequency bin over the last ``CONVERGENCE_WINDOW`` (3) iterations.
+    relative_change : largest relative change of the estimate between consecutive iterations
+        over the last ``CONVERGENCE_WINDOW`` iterations (``inf`` before there are that many).
+        A power iteration moves slowly while still far off (the singular values near a peak
+        cluster as ``N`` grows), so a small change alone does not mean converged.
+    error_estimate : estimated relative distance of ``gamma`` from the value the iteration
+        converges to: twice the geometric (Aitken) extrapolation of the last two changes (the
+        tail of an error falling like ``1 / n``, as it does when singular values cluster),
+        the last change when the changes alternate (noise), ``inf`` when they grow. A
+        heuristic, not a bound: on the random resonant systems of the tests it is within a
+        factor of 5 of the true error. ``"lanczos"``: the residual bound of the top Ritz
+        value, ``residual / gamma`` (``residual / (2 gamma^2)`` MIMO), the distance to *an*
+        eigenvalue, usually well above the true error.
+    frequency_stable : the dominant frequency stayed within one bin (``2 pi / N``) over the last
+        ``CONVERGENCE_WINDOW`` iterations.
+    shortfall : estimated ``1 - ||Delta||_i2 / ||G||_oo``, how far below the H-infinity norm the
+        finite-time norm at this ``N`` lies, from the lag of ``y`` behind ``u`` and a one-pole
+        model of the peak (:mod:`jaxhinf._power._record_length`); ``warnings`` names records
+        too short for the peak (shortfall above 1 %).
     method : ``"paper"`` or ``"lanczos"``.
+
+    ``warnings`` (a property, not a field) gives these verdicts as sentences.
 
     Examples
     --------
@@ -61,19 +93,40 @@ class PowerIterationResult:
 
     gamma: jax.Array
     history: jax.Array
+    paper_history: jax.Array
     u: jax.Array
     y: jax.Array
     input_direction: jax.Array
     output_direction: jax.Array
     frequency: jax.Array
     frequency_hz: jax.Array
+    frequency_history: jax.Array
     n_iterations: jax.Array
     n_experiments: jax.Array
     n_samples: jax.Array
     status: jax.Array
     oscillating: jax.Array
     residual: jax.Array
+    converged: jax.Array
+    relative_change: jax.Array
+    error_estimate: jax.Array
+    frequency_stable: jax.Array
+    shortfall: jax.Array
     method: str
+
+    _summary = ("gamma", "converged", "error_estimate", "status", "frequency_hz", "shortfall",
+                "method")  # fmt: skip
+
+    @property
+    def warnings(self) -> tuple[str, ...]:
+        """What could make ``gamma`` wrong, as sentences (empty when nothing is known to).
+
+        Not converged (with the change over the last iterations and the budget that stopped
+        it), dominant frequency not settled, record too short for the peak, a non-finite
+        experiment. A batch of results gives one sentence per verdict with its count. Traced
+        results (inside ``jit``) have none.
+        """
+        return _warnings(self)
 
 
 STATUS_MESSAGES = core.STATUS_MESSAGES
@@ -94,9 +147,47 @@ Examples
 """
 
 
-def _dominant_frequency(u: jax.Array) -> jax.Array:
-    spectrum = jnp.sum(jnp.abs(jnp.fft.rfft(u, axis=-1)) ** 2, axis=-2)
-    return 2 * jnp.pi * jnp.argmax(spectrum, axis=-1) / u.shape[-1]
+#: Iterations over which ``converged`` compares the estimate and the dominant frequency.
+CONVERGENCE_WINDOW = 3
+#: Largest estimated relative error (``error_estimate``) for ``converged``.
+CONVERGENCE_RTOL = 1e-2
+
+
+def _window(history: jax.Array, n: jax.Array) -> jax.Array:
+    """The last ``CONVERGENCE_WINDOW`` entries before iteration ``n``, (..., W), newest first
+    (``nan`` where there are fewer)."""
+    back = n[..., None] - 1 - jnp.arange(CONVERGENCE_WINDOW)
+    picked = jnp.take_along_axis(history, jnp.clip(back, 0, history.shape[-1] - 1), axis=-1)
+    return jnp.where(back >= 0, picked, jnp.nan)
+
+
+def _convergence(state: core.State, cfg: core.Config):
+    """``(converged, relative_change, error_estimate, frequency_stable)`` of a (batched) state."""
+    h = _window(state.history, state.iteration)  # newest first
+    gamma = jnp.abs(h[..., 0])
+    scale = jnp.maximum(gamma, jnp.finfo(h.dtype).tiny)
+    d = -jnp.diff(h, axis=-1)  # d[..., 0] the last change, d[..., 1] the one before
+    change = jnp.max(jnp.abs(d), axis=-1) / scale
+    change = jnp.where(jnp.isnan(change), jnp.inf, change)
+    # Geometric extrapolation of the last two changes (Aitken): d q / (1 - q), q = d_n / d_n-1.
+    # When singular values cluster at the peak (long records) the error falls more like 1/n,
+    # for which the geometric tail is half the true one: twice the tail is the estimate.
+    q = d[..., 0] / jnp.where(d[..., 1] != 0, d[..., 1], jnp.inf)
+    contracting = (q > 0) & (q < 1)
+    tail = 2 * jnp.abs(d[..., 0]) * q / jnp.where(contracting, 1 - q, 1.0)
+    fluctuation = jnp.max(jnp.abs(d), axis=-1)  # q <= 0: the changes alternate (noise)
+    error = jnp.where(contracting, tail, jnp.where(q <= 0, fluctuation, jnp.inf)) / scale
+    if cfg.method == "lanczos":
+        # Restarts make its progress irregular (no geometric tail); the residual r of the top
+        # Ritz pair bounds the distance |theta - lambda| to an eigenvalue of M (T_N Delta,
+        # theta = gamma; or Delta^T Delta, theta = gamma^2, so |gamma - sigma| <~ r / 2 gamma).
+        error = state.residual / (scale if cfg.symmetric else 2 * scale**2)
+    error = jnp.where(jnp.isnan(error) | (state.iteration < CONVERGENCE_WINDOW), jnp.inf, error)
+    f = _window(state.frequency_history, state.iteration)
+    spread = jnp.max(f, axis=-1) - jnp.min(f, axis=-1)
+    stable = spread <= (2 * jnp.pi / cfg.N) * (1 + 1e-6)  # nan (too few) compares False
+    settled = (error <= CONVERGENCE_RTOL) & stable & (state.status != core.NONFINITE)
+    return (state.status == core.CONVERGED) | settled, change, error, stable
 
 
 def result_from_state(
@@ -110,10 +201,12 @@ def result_from_state(
     y = mu[..., None, None] * state.y_best
     eu = jnp.sum(u**2, axis=-1)
     ey = jnp.sum(y**2, axis=-1)
-    w = _dominant_frequency(u)
+    w = core.dominant_frequency(u)
+    converged, change, error, stable = _convergence(state, cfg)
     return PowerIterationResult(
         gamma=state.gamma,
         history=state.history,
+        paper_history=state.paper_history,
         u=u,
         y=y,
         input_direction=eu / jnp.sum(eu, axis=-1, keepdims=True),
@@ -121,12 +214,18 @@ def result_from_state(
         / jnp.maximum(jnp.sum(ey, axis=-1, keepdims=True), jnp.finfo(ey.dtype).tiny),
         frequency=w,
         frequency_hz=w / (2 * jnp.pi * dt) if dt else jnp.full_like(w, jnp.nan),
+        frequency_history=state.frequency_history,
         n_iterations=state.iteration,
         n_experiments=state.n_experiments,
         n_samples=state.n_experiments * cfg.N,
         status=state.status,
         oscillating=state.oscillating,
         residual=state.residual,
+        converged=converged,
+        relative_change=change,
+        error_estimate=error,
+        frequency_stable=stable,
+        shortfall=_record_length.shortfall(u, y),
         method=cfg.method,
     )
 
