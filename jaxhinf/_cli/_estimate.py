@@ -2,7 +2,10 @@
 
 Local rational (or polynomial) models at every excited DFT line (Tacx & Oomen, Sec. IV), then
 the inter-grid peak (5) of those models over their validity ranges, next to the traditional
-at-grid peak of the frequency-response estimate.
+at-grid peak (the models' value at the lines) and the measured ETFE at the lines. What the
+number rests on is checked and said: whether the record is periodic (no period-to-period drift
+beyond the noise, :func:`jaxhinf.periodicity_test`) and how much the peak depends on the choice
+of local model (:func:`jaxhinf.model_sensitivity`); either failing is a warning.
 """
 
 from __future__ import annotations
@@ -108,6 +111,13 @@ def add_estimate(subparsers):
         help="the peak between the lines: level sets (fast, default), a sub-grid (grid), or "
         "level sets certified by verified KYP LMIs (lmi)",
     )
+    g.add_argument(
+        "--no-sensitivity",
+        action="store_true",
+        help="skip the model-sensitivity check (the refits of the alternative local models: "
+        "transient term off, orders one lower and higher, the other family), which costs "
+        "their compilation on a first run; the report then says it was not checked",
+    )
     g.add_argument("--json", metavar="OUT", help="also write the report as JSON to OUT")
     g.add_argument(
         "--plot",
@@ -199,6 +209,143 @@ def band_edge_warning(bins, N, k: int, w_peak: float, dt) -> str | None:
             "excite a wider band (--bins or a new measurement)")  # fmt: skip
 
 
+#: False-alarm rate of the periodicity check on a periodic record with independent noise: half
+#: for the drift of the period means (line 0), half for changes at the excited lines.
+PERIODICITY_ALPHA = 0.01
+
+
+def _channel_names(names, n):
+    """One name per channel: the variable names when each gave one channel."""
+    if len(names) == n:
+        return list(names)
+    return [f"{','.join(names)}[{i}]" for i in range(n)]
+
+
+def check_periodicity(d, P, drop, N, bins, alpha=PERIODICITY_ALPHA):
+    """``(report entry, warnings)``: the drift test of the periods that are averaged.
+
+    Every output and input channel is tested (:func:`jaxhinf.periodicity_test`) at line 0 (the
+    period mean: a drift) at level ``alpha / 2`` and at the excited lines (the system or the
+    excitation changing over the periods) at ``alpha / 2``. Needs three periods.
+    """
+    import jaxhinf as jh
+
+    used = P - drop
+    if used < 3:
+        why = "one period" if P == 1 else f"{used} steady-state period(s)"
+        return {"tested": False, "reason": f"{why}; the test needs at least 3"}, []
+    x = np.concatenate([d.y, d.u], axis=1)[..., drop * N :]
+    chans = [("output", n) for n in _channel_names(d.output, d.y.shape[1])]
+    chans += [("input", n) for n in _channel_names(d.input, d.u.shape[1])]
+    drift = jh.periodicity_test(x, used, lines=(0,), alpha=alpha / 2)
+    change = jh.periodicity_test(x, used, lines=tuple(int(b) for b in bins), alpha=alpha / 2)
+    means = np.asarray(drift.period_means)  # (E, used, channels)
+    unit = "Hz" if d.dt is not None else "rad/sample"
+    entry = {
+        "tested": True,
+        "periods": used,
+        "alpha": alpha,
+        "degree": drift.degree,
+        "periodic": bool(drift.periodic and change.periodic),
+        "p_value": min(1.0, 2 * min(float(drift.p_value), float(change.p_value))),
+        "drift_p_value": min(1.0, 2 * float(drift.p_value)),
+        "change_p_value": min(1.0, 2 * float(change.p_value)),
+        "channels": {
+            name: {
+                "signal": what,
+                "period_mean_min": float(means[..., c].min()),
+                "period_mean_max": float(means[..., c].max()),
+                "drift": float(np.max(np.asarray(drift.drift)[..., c, 0])),
+                "noise": float(np.max(np.asarray(drift.noise)[..., c, 0])),
+                "drift_p_value": min(
+                    1.0, float(np.min(np.asarray(drift.p_values)[..., c, :])) * 2 * drift.n_tests
+                ),
+                "change_p_value": min(
+                    1.0, float(np.min(np.asarray(change.p_values)[..., c, :])) * 2 * change.n_tests
+                ),
+            }
+            for c, (what, name) in enumerate(chans)
+        },
+    }
+    warnings = []
+    for r, kind in ((drift, "drift"), (change, "change")):
+        if bool(r.periodic):
+            continue
+        pv = np.asarray(r.p_values)
+        e, c, j = np.unravel_index(int(np.argmin(pv)), pv.shape)
+        what, name = chans[c]
+        tr, nz = float(np.asarray(r.drift)[e, c, j]), float(np.asarray(r.noise)[e, c, j])
+        p_adj = entry[f"{kind}_p_value"]
+        exp = f" of experiment {e + 1}" if d.u.shape[0] > 1 else ""
+        if kind == "drift":
+            m = means[e, :, c]
+            warnings.append(
+                f"the record is not periodic: the period mean of the {what} {name}{exp} drifts "
+                f"from {m[0]:.6g} to {m[-1]:.6g} over the {used} periods averaged (range "
+                f"{m.min():.6g} .. {m.max():.6g}; trend rms {tr:.3g} against a noise of {nz:.3g} "
+                f"per period, p = {p_adj:.2g} < {alpha:g}); the local models assume a periodic "
+                "steady state, so the drift leaks into the lines and the estimate may be off: "
+                "remove the drift (let the set-up settle, or detrend the record) or measure again"
+            )
+        else:
+            line = r.lines[j]
+            f, _ = _freq(2 * np.pi * line / N, d.dt)
+            warnings.append(
+                f"the record is not periodic: the {what} {name}{exp} at line {line} "
+                f"({f:.6g} {unit}) changes from period to period beyond its noise (trend rms "
+                f"{tr:.3g} against {nz:.3g} per period, p = {p_adj:.2g} < {alpha:g}): the system "
+                "or its excitation is not the same in every period, and the models of the "
+                "averaged periods describe neither"
+            )
+    return entry, warnings
+
+
+def check_sensitivity(Up, Yp, args, orders, w, dt):
+    """``(report entry, warnings)``: the spread of the peak over the local-model choices."""
+    import jaxhinf as jh
+
+    if args.no_sensitivity:
+        return {"tested": False, "reason": "--no-sensitivity"}, []
+    s = jh.model_sensitivity(
+        Up, Yp, args.window, frequency=w, method=args.method, orders=tuple(orders), dt=dt
+    )
+    entry = {"tested": True, **s.as_dict()}
+    if not bool(s.sensitive):
+        return entry, []
+    peaks = ", ".join(
+        f"{n} {g:.4g}" for n, g, c in zip(s.names, s.estimates, s.counted, strict=True) if c
+    )
+    fit = ""
+    if not bool(s.fits_noise):
+        r = np.asarray(s.residual_ratio)
+        fit = (
+            f"; no model fits the lines at its peak to the {s.reference} (residual variance "
+            f"{r.min():.3g} to {r.max():.3g} times it: nonlinear distortion, drift or orders too "
+            "low), so all of them count"
+        )
+    return entry, [
+        f"the estimate depends on the choice of local model: the peaks {peaks} spread by "
+        f"{float(s.spread):.3g} ({100 * float(s.relative_spread):.0f} % of the estimate), more "
+        f"than {s.threshold:g} times the noise-level standard deviation of the peak, "
+        f"{float(s.noise_uncertainty):.3g}{fit}; the number is this model's peak, not one the "
+        "data fix: widen the excited band, add periods, or compare --method and --orders"
+    ]
+
+
+def measured_at_grid(U, Y):
+    """``(gamma, line index)`` of the ETFE (averaged ``Y U^-1``) at the lines, or ``None``
+    when the experiments do not determine it (fewer experiments than inputs, singular)."""
+    import jaxhinf as jh
+
+    try:
+        G = np.asarray(jh.etfe(U, Y).frf)
+    except InputError:
+        return None
+    s = np.linalg.svd(G, compute_uv=False)[..., 0]
+    k = int(np.argmax(s))
+    return float(s[k]), k
+
+
 def _freq(w, dt):
     """rad/sample -> (value, unit) for the report."""
     return (float(w) / (2 * np.pi * dt), "Hz") if dt is not None else (float(w), "rad/sample")
@@ -273,7 +420,8 @@ def estimate(args) -> tuple[dict, object, object]:
         bins, source = _detect_bins(U, args.threshold), "detected from the input spectrum"
         if bins.size == 0:
             raise DataError(f"the input {','.join(d.input)} is zero: no excited line")
-    U, Y = U.mean(axis=1)[..., bins], Y.mean(axis=1)[..., bins]  # (E, channels, K)
+    Up, Yp = U[..., bins], Y[..., bins]  # (E, periods, channels, K)
+    U, Y = Up.mean(axis=1), Yp.mean(axis=1)  # (E, channels, K)
     K = bins.size
     width = 2 * args.window + 1
     if width > K:
@@ -295,11 +443,25 @@ def estimate(args) -> tuple[dict, object, object]:
         raise DataError(f"the local {args.method} models cannot be fitted: {err}") from err
     t_peak = time.perf_counter()
     est = jh.hinf_from_local_models(models, method=args.peak)
+    t_checks = time.perf_counter()
+    periodicity, warn_p = check_periodicity(d, P, drop, N, bins)
+    sensitivity, warn_s = check_sensitivity(Up, Yp, args, orders, w, d.dt)
+    measured = measured_at_grid(U, Y)
     end = time.perf_counter()
 
     k = int(est.bin)
     gamma, gamma_grid = float(est.gamma), float(est.gamma_at_grid)
-    warnings = [w for w in (band_edge_warning(bins, N, k, float(est.frequency), d.dt),) if w]
+    edge = band_edge_warning(bins, N, k, float(est.frequency), d.dt)
+    warnings = ([edge] if edge else []) + warn_p + warn_s
+    if measured is not None:
+        g_m, k_m = measured
+        measured = {
+            "gamma": g_m,
+            "dB": _db(g_m),
+            "frequency": _freq(w[k_m], d.dt)[0],
+            "frequency_rad_per_sample": float(w[k_m]),
+            "what": "sigma_max of the ETFE (averaged Y U^-1) at the lines: the measured FRF",
+        }
     unit = "Hz" if d.dt is not None else "rad/sample"
     report = {
         "file": d.path,
@@ -328,7 +490,10 @@ def estimate(args) -> tuple[dict, object, object]:
             "dB": _db(gamma_grid),
             "frequency": _freq(est.frequency_at_grid, d.dt)[0],
             "frequency_rad_per_sample": float(est.frequency_at_grid),
+            "what": "sigma_max of the local models at the lines: the models' value, not the "
+            "measured FRF",
         },
+        "measured_at_grid": measured,
         "inter_grid": {
             "gamma": gamma,
             "gamma_lower": float(est.gamma_lower),
@@ -336,15 +501,21 @@ def estimate(args) -> tuple[dict, object, object]:
             "frequency": _freq(est.frequency, d.dt)[0],
             "frequency_rad_per_sample": float(est.frequency),
             "line": int(bins[k]),
+            "what": "the peak (5) of the local models between the lines",
         },
         "certified": bool(est.certified[k]),
+        "certifies": "an upper bound on the local models' peak (5), by KYP LMIs; not on the "
+        "system's H-infinity norm, which also depends on the models being right",
         "status": str(est.status[k]),
         "n_certified": int(est.n_certified),
+        "periodicity": periodicity,
+        "model_sensitivity": sensitivity,
         "warnings": warnings,
         "time_s": {
             "read": t_fit - start,
             "fit": t_peak - t_fit,
-            "peak": end - t_peak,
+            "peak": t_checks - t_peak,
+            "checks": end - t_checks,
             "total": end - start,
         },
     }
@@ -369,12 +540,37 @@ def format_report(r: dict) -> str:
     peak_how = {"fast": "level sets", "grid": "sub-grid", "lmi": "level sets + KYP LMIs"}
     if r["peak_method"] == "lmi":
         cert = (
-            f"{'yes' if r['certified'] else 'no'} (status {r['status']}; "
+            f"{'yes' if r['certified'] else 'no'}, the local models' peak (status {r['status']}; "
             f"{r['n_certified']} model(s) certified)"
         )
     else:
-        cert = f"no (status {r['status']}; --peak lmi certifies the peak)"
-    ag, ig = r["at_grid"], r["inter_grid"]
+        cert = f"no (status {r['status']}; --peak lmi certifies the local models' peak)"
+    ag, ig, me = r["at_grid"], r["inter_grid"], r["measured_at_grid"]
+    measured = []
+    if me is not None:
+        measured = [
+            f"  measured   {me['gamma']:.6g} ({me['dB']:.2f} dB) at {me['frequency']:.6g} {unit}: "
+            "the ETFE at the lines"
+        ]
+    pe = r["periodicity"]
+    if not pe["tested"]:
+        periodic = f"not tested ({pe['reason']})"
+    elif pe["periodic"]:
+        periodic = (
+            f"yes: no drift beyond the noise over {pe['periods']} periods (p = {pe['p_value']:.2g})"
+        )
+    else:
+        periodic = f"no: drift beyond the noise (p = {pe['p_value']:.2g} < {pe['alpha']:g})"
+    se = r["model_sensitivity"]
+    if not se["tested"]:
+        sens = f"not checked ({se['reason']})"
+    else:
+        n = len(se["counted"])
+        sens = (
+            f"spread {se['spread']:.3g} ({100 * se['relative_spread']:.0f} %) over {n} "
+            f"model{'s' * (n != 1)}, noise-level sd {se['noise_uncertainty']:.3g}: "
+            + ("model-dependent" if se["sensitive"] else "within the noise")
+        )
     return "\n".join(
         [
             f"jaxhinf estimate: {r['file']}",
@@ -388,19 +584,23 @@ def format_report(r: dict) -> str:
             + f"{lines_hz}, {r['bins_source']}",
             f"  model      {r['method']}, orders {tuple(r['orders'])}, window {r['window']} "
             f"({2 * r['window'] + 1} lines), {r['dof']} residual degrees of freedom",
-            f"  at grid    {ag['gamma']:.6g} ({ag['dB']:.2f} dB) at {ag['frequency']:.6g} {unit}",
+            f"  at grid    {ag['gamma']:.6g} ({ag['dB']:.2f} dB) at {ag['frequency']:.6g} {unit}: "
+            "the local models at the lines",
+            *measured,
             f"  inter-grid {ig['gamma']:.6g} ({ig['dB']:.2f} dB) at {ig['frequency']:.6g} {unit}"
-            f" ({peak_how[r['peak_method']]})",
+            f" ({peak_how[r['peak_method']]}): the local models' peak",
             f"  certified  {cert}",
+            f"  periodic   {periodic}",
+            f"  models     {sens}",
             f"  time       {r['time_s']['total']:.2f} s (fit {r['time_s']['fit']:.2f} s, peak "
-            f"{r['time_s']['peak']:.2f} s)",
+            f"{r['time_s']['peak']:.2f} s, checks {r['time_s']['checks']:.2f} s)",
             *(f"  warning    {w}" for w in r["warnings"]),
         ]
     )
 
 
 def plot_estimate(report, models, est, path) -> None:
-    """Save the figure: sigma_max at the lines, every local model over its range, the peaks."""
+    """Save the figure: the models at the lines, every local model over its range, the peaks."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -425,7 +625,7 @@ def plot_estimate(report, models, est, path) -> None:
         ".",
         ms=3,
         color="k",
-        label="sigma_max at the lines",
+        label="local models at the lines (at grid)",
     )
     ag, ig = report["at_grid"], report["inter_grid"]
     ax.plot(ag["frequency"], ag["dB"], "o", mfc="none", color="tab:green", label="at-grid peak")

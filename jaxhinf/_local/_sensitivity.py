@@ -21,6 +21,9 @@ from ._models import to_variable
 #: deviations of the peak.
 SPREAD_THRESHOLD = 3.0
 
+#: Relative noise level below which the fit test takes the data as exact (rounding): 1e4 eps.
+ROUNDING_FLOOR = 1e4 * np.finfo(float).eps
+
 
 @result(static=("names", "counted", "skipped", "reference", "threshold", "alpha"))
 class ModelSensitivity:
@@ -341,12 +344,16 @@ def model_sensitivity(U, Y, n_window, *, frequency, method="lrm", orders=None, d
         dof = max(models.dof * (1 if models.denominator == "scalar" else p), 1)
         fits.append((_name(m, o, tr), models, gamma, where, k, sse / dof, dof, gain, lines))
 
+    # rounding: exact (noise-free, steady-state) data leave residuals of ~10 eps^2 |Y|^2; a
+    # noise below ROUNDING_FLOOR |Y| is taken as that floor, so exact data do not fail the test
+    floor = ROUNDING_FLOOR**2 * np.mean(np.abs(Ym) ** 2, axis=(0, 1))  # (K,)
     ratios, ok = [], []
     if P >= 2:
         reference = "period-to-period noise"
         dev = Y - Ym[:, None]
         # (K,): noise variance of one averaged line of one output and experiment
         var_line = np.sum(np.abs(dev) ** 2, axis=(0, 1, 2)) / (E * (P - 1) * P * p)
+        var_line = np.maximum(var_line, floor)
         for *_, var, dof, gain, lines in fits:
             # the equation error's expected variance if the model were right: the noise
             # variance of every line, scaled by the model's denominator there
@@ -357,7 +364,10 @@ def model_sensitivity(U, Y, n_window, *, frequency, method="lrm", orders=None, d
     else:
         reference = "best model"
         # each model's estimate of the output-noise variance, its denominator divided out
-        noise = [var / float(np.mean(gain)) for *_, var, _, gain, _ in fits]
+        noise = [
+            max(var / float(np.mean(gain)), float(np.mean(floor[lines])))
+            for *_, var, _, gain, lines in fits
+        ]
         j = int(np.argmin(noise))
         for v, (*_, dof, _, _) in zip(noise, fits, strict=True):
             ratio = v / noise[j] if noise[j] > 0 else (np.inf if v > 0 else 1.0)
