@@ -34,7 +34,9 @@ class LocalHinfResult:
     Attributes
     ----------
     gamma : (...) array
-        The estimate ``max_k gamma_k`` (5); for the LMI methods the certified upper bound.
+        The estimate ``max_k gamma_k`` (5); for the LMI methods the certified upper bound of
+        the local models' peak (a bound on the models, not on the system: how well they fit is
+        what :func:`model_sensitivity` and :func:`periodicity_test` look at).
         Models from a rank-deficient local regression (``models.full_rank`` False: a line the
         input does not excite) are left out, with status ``"rank-deficient"`` and a warning;
         ``nan`` when no model is left.
@@ -49,7 +51,9 @@ class LocalHinfResult:
         ``certified``, the fast path's value elsewhere.
     frequency_k : (..., K) array
     gamma_at_grid, frequency_at_grid : (...) arrays
-        The traditional estimate: ``max_k sigma_max`` at the bins only.
+        The traditional estimate: ``max_k sigma_max`` of the local models' FRF
+        (``models.frf``) at the bins only: the models' value at the lines, not the measured
+        FRF (:func:`etfe`).
     certified : (..., K) bool array
         Which ``gamma_k`` carry a verified LMI certificate.
     status : (..., K) array of str
