@@ -177,7 +177,8 @@ def grid_peak(models, n_grid=17, n_refine=2):
     the best point's neighbours)."""
     g = np.asarray(models.validity_grid(n_grid))  # (K, n)
     s = _sigma(np.asarray(models.evaluate(g)))
-    s = np.where(np.asarray(models.full_rank)[:, None], s, -np.inf)
+    # a model with a pole on its range peaks at inf (a finding); nan (0 / 0) is no peak
+    s = np.where(np.asarray(models.full_rank)[:, None] & ~np.isnan(s), s, -np.inf)
     k, j = np.unravel_index(int(np.argmax(s)), s.shape)
     best, where = float(s[k, j]), float(g[k, j])
     row = g[k]
