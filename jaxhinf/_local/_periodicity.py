@@ -65,6 +65,8 @@ class PeriodicityResult:
     ((1, 2), (5, 1), 2, True)
     """
 
+    _summary = ("periodic", "p_value", "n_tests", "lines")
+
     periodic: np.ndarray
     p_value: np.ndarray
     statistic: np.ndarray

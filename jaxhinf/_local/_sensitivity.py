@@ -93,6 +93,8 @@ class ModelSensitivity:
     True
     """
 
+    _summary = ("sensitive", "spread", "noise_uncertainty", "estimates", "names")
+
     spread: np.ndarray
     relative_spread: np.ndarray
     estimates: np.ndarray
