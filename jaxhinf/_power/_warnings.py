@@ -11,6 +11,7 @@ import numpy as np
 from .._checks import is_concrete
 from . import _core as core
 from . import _record_length
+from ._convergence import CONVERGENCE_RTOL, CONVERGENCE_WINDOW
 
 
 def _frequency(w: float, dt) -> str:
@@ -23,8 +24,6 @@ def _count(mask: np.ndarray, n: int, what: str) -> str:
 
 def result_warnings(res) -> tuple[str, ...]:
     """Sentences naming what could make ``res.gamma`` wrong; see ``PowerIterationResult``."""
-    from ._result import CONVERGENCE_RTOL, CONVERGENCE_WINDOW
-
     leaves = (res.gamma, res.status, res.converged, res.relative_change, res.shortfall)
     if not all(is_concrete(x) for x in leaves):
         return ()
