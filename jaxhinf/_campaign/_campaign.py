@@ -17,6 +17,7 @@ import numpy as np
 
 from .._errors import InputError, OrderError
 from .._power import STATUS_MESSAGES, PowerIteration
+from .._status import status_word
 from ._files import read_signals, validate_record, write_signals
 from ._spec import CampaignSpec
 from ._store import (
@@ -245,9 +246,11 @@ class Campaign:
         return np.stack(out) if out else np.zeros((0, s.n_outputs, s.samples_per_record))
 
     def summary(self) -> dict:
-        """Where the campaign stands: the estimate, its history, the dominant frequency and
-        directions, experiments and samples used (power campaigns), or the multisine's
-        progress."""
+        """Where the campaign stands: the estimate, whether it has converged (``converged``,
+        ``error_estimate``, ``warnings``: sentences naming what could make it wrong, as
+        :attr:`PowerIterationResult.warnings`), its history, the dominant frequency (and whether
+        it has settled) and directions, experiments and samples used (power campaigns), or the
+        multisine's progress."""
         s = self.spec
         base = {"campaign": s.id, "kind": s.kind, "procedure": s.procedure,
                 "n_inputs": s.n_inputs, "n_outputs": s.n_outputs, "N": s.N, "dt": s.dt}  # fmt: skip
@@ -261,13 +264,22 @@ class Campaign:
         est = self.iteration()
         r = est.result()  # one load: done and n_experiments below come from the same state
         history = np.asarray(r.history)
+        seen = np.isfinite(history)
         status = int(r.status)
-        return base | {
+        stable = bool(r.frequency_stable)
+        out = base | {
             "method": s.method,
             "gamma": float(r.gamma),
             "dB": float(20 * np.log10(r.gamma)) if r.gamma > 0 else None,  # JSON has no -inf
-            "history": [float(h) for h in history[np.isfinite(history)]],
+            "converged": bool(r.converged),
+            "error_estimate": _finite_or_none(r.error_estimate),
+            "relative_change": _finite_or_none(r.relative_change),
+            "history": [float(h) for h in history[seen]],
             "frequency_hz": float(r.frequency_hz),
+            "frequency_stable": stable,
+            "frequency_history_hz": [float(w / (2 * np.pi * s.dt))
+                                     for w in np.asarray(r.frequency_history)[seen]],
+            "shortfall": float(r.shortfall),
             "input_direction": np.asarray(r.input_direction).tolist(),
             "output_direction": np.asarray(r.output_direction).tolist(),
             "n_iterations": int(r.n_iterations),
@@ -275,8 +287,20 @@ class Campaign:
             "n_samples": est.n_experiments * s.N,
             "max_iterations": s.n_iter,
             "done": est.done,
-            "status": STATUS_MESSAGES[status] if est.done else "running",
-        }
+            "status": status_word(status),
+            "stopped_by": STATUS_MESSAGES[status] if est.done else None,
+            "warnings": list(r.warnings) if int(r.n_iterations) else [],
+        }  # fmt: skip
+        if s.method == "paper" and s.n_inputs * s.n_outputs == 1:
+            # Procedure 1's published estimator (17), for comparison with the reported ratio
+            out["paper_history"] = [float(h) for h in np.asarray(r.paper_history)[seen]]
+        return out
+
+
+def _finite_or_none(x) -> float | None:
+    """A float for JSON: ``None`` for inf/nan (JSON has neither)."""
+    x = float(x)
+    return x if np.isfinite(x) else None
 
 
 def json_obj(spec: CampaignSpec) -> dict:

@@ -214,9 +214,11 @@ def _tell(args) -> int:
     seq = c.tell(args.record)
     s = c.summary()
     if c.spec.kind == "power":
-        state = "finished: " + s["status"] if s["done"] else f"next is experiment {seq + 1}"
-        so_far = (f"estimate {s['gamma']:.6g} after {s['n_iterations']} iteration(s)"
-                  if s["n_iterations"] else "no estimate before the first iteration completes")
+        state = (f"finished ({s['status']}: {s['stopped_by']})" if s["done"]
+                 else f"next is experiment {seq + 1}")  # fmt: skip
+        so_far = (f"estimate {s['gamma']:.6g} after {s['n_iterations']} iteration(s), "
+                  + _verdict(s) if s["n_iterations"]
+                  else "no estimate before the first iteration completes")  # fmt: skip
         print(f"experiment {seq} accepted; {so_far}; {state}")
     else:
         left = s["experiments_needed"] - s["n_experiments"]
@@ -254,23 +256,37 @@ def _format_status(s: dict, c) -> str:
     if len(s["history"]) > 8:
         hist = "..., " + hist
     direction = lambda v: "[" + ", ".join(f"{x:.3f}" for x in v) + "]"  # noqa: E731
-    return "\n".join([
+    settled = "" if s["frequency_stable"] else " (not settled: the peak of the current input)"
+    lines = [
         head + f" (Procedure {s['procedure']}, {s['method']}, {s['n_outputs']}x{s['n_inputs']}, "
         f"N = {s['N']}, dt = {s['dt']:g} s)",
         f"  estimate   {s['gamma']:.6g} ("
         + (f"{s['dB']:.2f} dB" if s["dB"] is not None else "no estimate yet")
         + f") after {s['n_iterations']} of "
         f"{s['max_iterations']} iteration(s)",
+        f"  converged  {_verdict(s)}",
         f"  history    {hist}",
-        f"  dominant   {s['frequency_hz']:.6g} Hz; input direction {direction(s['input_direction'])}, "
-        f"output direction {direction(s['output_direction'])}",
+        f"  dominant   {s['frequency_hz']:.6g} Hz{settled}; input direction "
+        f"{direction(s['input_direction'])}, output direction {direction(s['output_direction'])}",
         f"  used       {s['n_experiments']} experiment(s), {s['n_samples']} samples",
-        "  status     " + (f"finished: {s['status']}" if s["done"]
+        "  status     " + (f"finished ({s['status']}: {s['stopped_by']})" if s["done"]
                            else f"waits for experiment {s['n_experiments'] + 1}"),
-    ])  # fmt: skip
+    ]  # fmt: skip
+    lines += [f"  warning    {w}" for w in s["warnings"]]
+    return "\n".join(lines)
+
+
+def _verdict(s: dict) -> str:
+    """``yes``/``no`` and the estimated distance from the limit, the same words everywhere."""
+    if not s["n_iterations"]:
+        return "no (no iteration yet)"
+    err = s["error_estimate"]
+    how = f"estimated {err:.2%} from its limit" if err is not None else "no error estimate yet"
+    return ("yes" if s["converged"] else "no") + f" ({how})"
 
 
 def _plot_convergence(s: dict, path: Path) -> None:
+    """The estimate over the iterations (and, for Procedure 1, the published (17))."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -280,14 +296,65 @@ def _plot_convergence(s: dict, path: Path) -> None:
     FigureCanvasAgg(fig)
     ax = fig.add_subplot()
     h = s["history"]
-    ax.plot(np.arange(1, len(h) + 1), h, "o-", ms=3)
+    it = np.arange(1, len(h) + 1)
+    ax.plot(it, h, "o-", ms=3, label="reported estimate")
+    if "paper_history" in s:
+        ax.plot(it, s["paper_history"], "x--", ms=3, lw=0.8, color="0.5",
+                label="Rayleigh quotient (17), as published")  # fmt: skip
+        ax.axhline(0.0, color="0.8", lw=0.5)
     ax.set_xlabel("iteration")
     ax.set_ylabel("estimate of ||Delta||")
+    verdict = "converged" if s["converged"] else "not converged"
     ax.set_title(f"campaign {s['campaign']}: {s['gamma']:.5g} after {s['n_experiments']} "
-                 "experiments", fontsize=9)  # fmt: skip
+                 f"experiments ({verdict})", fontsize=9)  # fmt: skip
     ax.grid(True, alpha=0.3)
+    if len(h):
+        ax.legend(fontsize=8, loc="best")
     fig.tight_layout()
     atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=100))
+
+
+def _power_report(c, s: dict, figure: str) -> str:
+    """``report.md`` of a power campaign: the estimate and its verdict, warnings, the history
+    table, the convergence figure and the campaign's settings."""
+    spec = c.spec
+    err = s["error_estimate"]
+    lines = [
+        f"Procedure {spec.procedure} ({spec.method}) on a {spec.n_outputs}x{spec.n_inputs} "
+        f"system, N = {spec.N} samples per experiment, dt = {spec.dt:g} s.",
+        "",
+        "| | |",
+        "|---|---|",
+        f"| estimate of the finite-time norm | {s['gamma']:.6g}"
+        + (f" ({s['dB']:.2f} dB)" if s["dB"] is not None else "") + " |",
+        f"| converged | {'yes' if s['converged'] else '**no**'}"
+        + (f" (estimated {err:.2%} from its limit)" if err is not None else "") + " |",
+        f"| iterations | {s['n_iterations']} of {s['max_iterations']} |",
+        f"| status | {s['status']}"
+        + (f": {s['stopped_by']}" if s["stopped_by"] else "") + " |",
+        f"| dominant frequency | {s['frequency_hz']:.6g} Hz"
+        + ("" if s["frequency_stable"] else " (not settled)") + " |",
+        f"| record length | estimated {s['shortfall']:.2%} below the H-infinity norm at N = "
+        f"{spec.N} |",
+        f"| experiments | {s['n_experiments']} ({s['n_samples']} samples) |",
+        "",
+    ]  # fmt: skip
+    lines += ["## Warnings", ""]
+    lines += [f"- {w}" for w in s["warnings"]] or ["None."]
+    lines += ["", "## History", ""]
+    paper = s.get("paper_history")
+    freq = s["frequency_history_hz"]
+    if paper is not None:
+        lines += ["| iteration | estimate | (17) as published | dominant Hz |", "|---|---|---|---|"]
+        lines += [f"| {k + 1} | {h:.6g} | {p:.6g} | {f:.4g} |"
+                  for k, (h, p, f) in enumerate(zip(s["history"], paper, freq))]  # fmt: skip
+    else:
+        lines += ["| iteration | estimate | dominant Hz |", "|---|---|---|"]
+        lines += [f"| {k + 1} | {h:.6g} | {f:.4g} |"
+                  for k, (h, f) in enumerate(zip(s["history"], freq))]  # fmt: skip
+    lines += ["", f"![convergence]({figure})", "", "## Settings", ""]
+    lines += [f"- `{k}`: {v}" for k, v in s["settings"].items()]
+    return "\n".join(lines) + "\n"
 
 
 def _report(args) -> int:
@@ -302,19 +369,26 @@ def _report(args) -> int:
     with c.directory.locked():  # it writes into the directory: one writer at a time
         if c.spec.kind == "multisine":
             report, text = _multisine_report(c, args)
+            md = f"# Campaign {c.spec.id}\n\n{text}\n"
+            if report.get("warnings"):
+                md += "\n" + "\n".join(f"- warning: {w}" for w in report["warnings"]) + "\n"
         else:
             report = c.summary()
-            text = "```\n" + _format_status(report, c) + "\n```"
-        md = f"# Campaign {c.spec.id}\n\n{text}\n"
-        if report.get("warnings"):
-            md += "\n" + "\n".join(f"- warning: {w}" for w in report["warnings"]) + "\n"
+            multisine_only = ("id", "format", "bins", "periods", "design", "rms")
+            report["settings"] = {k: v for k, v in json.loads(c.spec.to_json()).items()
+                                  if k not in multisine_only}  # fmt: skip
+            text = _format_status(report, c)
+            figure = "convergence.png"
+            _plot_convergence(report, out / figure)
+            md = f"# Campaign {c.spec.id}\n\n" + _power_report(c, report, figure)
         atomic_write(out / "report.md", lambda f: f.write(md.encode()))
         atomic_write(out / "report.json",
                      lambda f: f.write((json.dumps(report, indent=2) + "\n").encode()))  # fmt: skip
     for w in report.get("warnings", ()):
         print(f"jaxhinf campaign: warning: {w}", file=sys.stderr)
     print(text.strip("`\n"))
-    print(f"  wrote      {out / 'report.md'}, {out / 'report.json'}")
+    print(f"  wrote      {out / 'report.md'}, {out / 'report.json'}"
+          + ("" if c.spec.kind == "multisine" else f", {out / 'convergence.png'}"))  # fmt: skip
     return 0
 
 
@@ -336,7 +410,7 @@ def _multisine_report(c, args):
     ns = argparse.Namespace(
         data=str(data), input="u", output="y", dt=None, periods=s.periods, keep_transient=False,
         bins=None, threshold=60.0, method="lrm", window=args.window, orders=args.orders,
-        peak=args.peak, json=None, plot=None, quiet=True,
+        peak=args.peak, json=None, plot=None, quiet=True, no_sensitivity=False,
     )  # fmt: skip
     report, _, _ = estimate(ns)
     report["campaign"] = s.id
