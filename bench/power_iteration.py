@@ -127,11 +127,8 @@ def _convergence_set(label: str, p: int, q: int, cfg, rng, log) -> dict[str, Any
         }
         for method, cap in caps.items():
             t0 = time.perf_counter()
-            with warnings.catch_warnings():
-                # the SISO paper iteration may oscillate (+sigma/-sigma); recorded below
-                warnings.simplefilter("ignore", RuntimeWarning)
-                res = jh.power_iteration(exp, u0, n_iter=cap, method=method)
-                hist = np.asarray(jax.block_until_ready(res.history))
+            res = jh.power_iteration(exp, u0, n_iter=cap, method=method)
+            hist = np.asarray(jax.block_until_ready(res.history))
             t_est[method] += time.perf_counter() - t0
             e = {"final_rel_err": float(abs(abs(hist[-1]) - truth) / truth)}
             for tol in TOLERANCES:
@@ -194,10 +191,11 @@ def _convergence_set(label: str, p: int, q: int, cfg, rng, log) -> dict[str, Any
     ]
     if p == q == 1:
         notes.append(
-            f"SISO paper = Procedure 1 on T_N Delta with estimator (17) (accuracy measured on "
-            f"|(17)|): res.oscillating in {n_osc} / {len(systems)} systems (the iterate mixes "
-            "the eigenvalues +sigma and -sigma of T_N Delta and (17) need not converge to the "
-            "norm)."
+            f"SISO paper = Procedure 1's experiments on T_N Delta, reporting the norm ratio "
+            f"||Delta u|| / ||u|| (res.history); the published Rayleigh quotient (17) "
+            f"(res.paper_history) fell below it in {n_osc} / {len(systems)} systems "
+            "(res.oscillating: the iterate mixes the eigenvalues +sigma and -sigma of T_N Delta "
+            "and (17) need not converge to the norm)."
         )
     return {
         "systems": systems,
