@@ -254,3 +254,26 @@ def test_saved_state_of_the_old_format_is_refused_with_a_reason(tmp_path):
     np.savez(path, **arrays)
     with pytest.raises(jh.InputError, match=r"older jaxhinf.*start the estimation again"):
         jh.PowerIteration.load(path)
+
+
+def test_procedure4_through_the_closed_loop_gives_the_norm_of_delta_o():
+    # Procedure 4 is Procedure 1 on Delta_o run through the loop (30)-(31): the same +-sigma
+    # class. Model and plant: a lightly damped mode, the plant's 6 % higher; C a small gain.
+    import jaxhinf.robust as rb
+
+    def mode(w0, zeta):
+        r, th = np.exp(-zeta * w0), w0 * np.sqrt(1 - zeta**2)
+        A = r * np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+        return jh.StateSpace(A, [[1.0], [0.0]], [[0.0, 0.2]], [[0.0]])
+
+    P_hat, P_o = mode(0.5, 0.03), mode(0.53, 0.03)
+    C = jh.StateSpace([[0.0]], [[0.0]], [[0.0]], [[0.05]])
+    exp = rb.DualYoulaExperiment(P_hat, C, rb.closed_loop_experiment(P_o, C))
+    d = exp.model_set.delta_from_plant(P_o)
+    N = 400
+    s, _ = _sigma(tuple(np.asarray(M) for M in (d.A, d.B, d.C, d.D)), N)
+    u0 = np.random.default_rng(0).standard_normal((1, N))
+    res = jh.power_iteration(exp, u0, n_iter=40, n_outputs=1)
+    assert 0.98 * s <= float(res.gamma) <= s * (1 + 1e-9)
+    assert np.all(np.asarray(res.history) <= s * (1 + 1e-9))
+    assert abs(float(res.paper_history[-1])) < 0.9 * s  # (17) here: -5.74 for a norm of 7.50
