@@ -41,6 +41,10 @@ def demo_numbers(N: int = 4096, n_iter: int = 100, seed: int = 0) -> dict:
         "power_history": np.asarray(paper.history),
         "lanczos_history": np.asarray(lanczos.history),
         "power_frequency_hz": float(paper.frequency_hz),
+        "power_converged": bool(paper.converged),
+        "power_error_estimate": float(paper.error_estimate),
+        "lanczos_converged": bool(lanczos.converged),
+        "warnings": list(paper.warnings),
         "experiments": int(paper.n_experiments),
         "samples": int(paper.n_samples),
         "N": N,
@@ -62,7 +66,12 @@ def print_demo() -> int:
     print("  iteration   Procedure 2 (paper)   Lanczos (same experiments)")
     for k in (0, 4, 9, 19, 39, len(r["power_history"]) - 1):
         print(f"  {k + 1:9d}   {r['power_history'][k]:.12f}        {r['lanczos_history'][k]:.12f}")
+    print(f"  converged: Procedure 2 {'yes' if r['power_converged'] else 'no'} (estimated "
+          f"{100 * r['power_error_estimate']:.2g} % from its limit), Lanczos "
+          f"{'yes' if r['lanczos_converged'] else 'no'}")  # fmt: skip
     print(f"  dominant frequency of the worst-case input: {r['power_frequency_hz']:.3f} Hz")
+    for w in r["warnings"]:
+        print(f"  warning: {w}")
     print(f"  {r['experiments']} experiments of N = {r['N']} samples in {r['seconds']:.2f} s")
     print(f"  relative gap to the finite-time norm: {rel_n:.2e}; to the H-infinity norm: {rel:.2e}")
     tol = 1e-9
