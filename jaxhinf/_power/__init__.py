@@ -3,8 +3,9 @@
 ``_core`` is the pure state machine (configuration, state, updates (17) and (22), Lanczos);
 ``_result`` builds the configuration and the result; ``_functional`` runs it on an experiment
 (:func:`power_iteration`); ``_asktell`` drives it one experiment at a time (:class:`PowerIteration`).
-Whether a result can be trusted: ``_convergence`` (settled or not), ``_record_length`` (how far below the H-infinity norm the
-finite-time norm at ``N`` lies) and ``_warnings`` (the verdicts as sentences).
+Whether a result can be trusted: ``_convergence`` (settled or not), ``_record_length`` (how
+far below the H-infinity norm the finite-time norm at ``N`` lies) and ``_warnings`` (the
+verdicts as sentences).
 """
 
 from ._asktell import PowerIteration as PowerIteration

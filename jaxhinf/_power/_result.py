@@ -71,8 +71,8 @@ class PowerIterationResult:
         ``CONVERGENCE_WINDOW`` iterations.
     shortfall : estimated ``1 - ||Delta||_i2 / ||G||_oo``, how far below the H-infinity norm the
         finite-time norm at this ``N`` lies, from the lag of ``y`` behind ``u`` and a one-pole
-        model of the peak (:mod:`jaxhinf._power._record_length`); ``warnings`` names records
-        too short for the peak (shortfall above 1 %).
+        model of the peak (the rule and its table: "Record length" in the power-iteration concept
+        page); ``warnings`` names records too short for the peak (shortfall above 1 %).
     method : ``"paper"`` or ``"lanczos"``.
 
     ``warnings`` (a property, not a field) gives these verdicts as sentences.
