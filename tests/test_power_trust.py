@@ -277,3 +277,16 @@ def test_procedure4_through_the_closed_loop_gives_the_norm_of_delta_o():
     assert 0.98 * s <= float(res.gamma) <= s * (1 + 1e-9)
     assert np.all(np.asarray(res.history) <= s * (1 + 1e-9))
     assert abs(float(res.paper_history[-1])) < 0.9 * s  # (17) here: -5.74 for a norm of 7.50
+
+
+def test_saved_labels_come_back_and_bad_labels_are_refused(tmp_path):
+    est = jh.PowerIteration(1, 1, 16, key=jax.random.PRNGKey(0), n_iter=3)
+    path = tmp_path / "state.npz"
+    est.save(path, meta={"campaign": "abc", "spec_sha256": "0" * 64})
+    back = jh.PowerIteration.load(path)
+    assert back.meta == {"campaign": "abc", "spec_sha256": "0" * 64}
+    back.save(path)  # keeps its labels
+    assert jh.PowerIteration.load(path).meta["campaign"] == "abc"
+    for bad in ({"k": 1}, {"k": "x" * 300}, ["k"]):
+        with pytest.raises(jh.InputError, match="meta"):
+            est.save(path, meta=bad)

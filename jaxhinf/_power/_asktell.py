@@ -23,6 +23,20 @@ _FORMAT = "jaxhinf.PowerIteration/2"
 _OLD_FORMATS = ("jaxhinf.PowerIteration/1",)
 
 
+_META_LIMIT = 256  # characters of a meta key or value (a header is read before it is trusted)
+
+
+def _check_meta(meta, what: str) -> None:
+    """``meta`` must be a dict of short strings (at most 32 entries)."""
+    if not isinstance(meta, dict) or len(meta) > 32:
+        raise InputError(f"{what} must be a dict of at most 32 strings")
+    for k, v in meta.items():
+        if not (isinstance(k, str) and isinstance(v, str)):
+            raise InputError(f"{what} keys and values must be strings")
+        if len(k) > _META_LIMIT or len(v) > _META_LIMIT:
+            raise InputError(f"{what} keys and values must have at most {_META_LIMIT} characters")
+
+
 def _integral(x):
     """``max_samples`` is kept as a float (it may be inf); a finite one is a whole number."""
     return int(x) if isinstance(x, float) and x.is_integer() else x
@@ -114,6 +128,7 @@ class PowerIteration:
         if not float(level) > 0:
             raise InputError(f"level must be > 0, got {level!r}")
         self._dt = dt
+        self._meta: dict[str, str] = {}
         self._state = core.init(u0, level, self._cfg)
         self._phase = 0
         self._pending = None  # inputs of the current phase, (k, q, N)
@@ -172,15 +187,29 @@ class PowerIteration:
         return jax.tree_util.tree_map(lambda a: a[0], r)
 
     # ------------------------------------------------------------------ persistence
-    def save(self, path: str | os.PathLike) -> None:
+    @property
+    def meta(self) -> dict[str, str]:
+        """The labels saved with the state (``save(path, meta=...)``; empty by default)."""
+        return dict(self._meta)
+
+    def save(self, path: str | os.PathLike, meta: dict[str, str] | None = None) -> None:
         """Write the whole state to ``path`` (``.npz`` with a JSON header; written atomically:
-        a fresh temporary file in the same directory, fsynced, then renamed over ``path``)."""
+        a fresh temporary file in the same directory, fsynced, then renamed over ``path``).
+
+        ``meta``: labels kept in the header and given back by :attr:`meta` after ``load``
+        (string keys and values of at most 256 characters, e.g. a campaign's id and the hash
+        of its specification); default: the labels the state was loaded or saved with.
+        """
+        if meta is not None:
+            _check_meta(meta, "meta")
+            self._meta = dict(meta)
         header = {
             "format": _FORMAT,
             "config": self._cfg._asdict(),
             "dt": self._dt,
             "phase": self._phase,
             "n_received": len(self._received),
+            "meta": self._meta,
         }
         arrays = {f"state_{k}": np.asarray(v) for k, v in self._state._asdict().items()}
         arrays["received"] = (
@@ -235,7 +264,7 @@ class PowerIteration:
         if not isinstance(header, dict) or header.get("format") != _FORMAT:
             fmt = header.get("format") if isinstance(header, dict) else None
             raise InputError(f"{name}: not a saved PowerIteration (format {fmt!r})")
-        fields = {"format", "config", "dt", "phase", "n_received"}
+        fields = {"format", "config", "dt", "phase", "n_received", "meta"}
         if set(header) != fields:
             raise bad(f"the header must have the fields {sorted(fields)}, got {sorted(header)}")
         c = header["config"]
@@ -255,6 +284,10 @@ class PowerIteration:
         if cfg != core.Config(**c):
             raise bad(f"config {c} is not one PowerIteration builds")
         dt, phase, n_received = header["dt"], header["phase"], header["n_received"]
+        try:
+            _check_meta(header["meta"], "meta")
+        except InputError as err:
+            raise bad(str(err)) from None
         if dt is not None and not (isinstance(dt, int | float) and np.isfinite(dt) and dt > 0):
             raise bad(f"dt must be a positive number or null, got {dt!r}")
         if phase not in ((0,) if cfg.symmetric else (0, 1)) or isinstance(phase, bool):
@@ -289,6 +322,7 @@ class PowerIteration:
                       f"{received.shape} {received.dtype}")  # fmt: skip
         obj = cls.__new__(cls)
         obj._cfg, obj._dt, obj._state, obj._phase = cfg, dt, state, phase
+        obj._meta = dict(header["meta"])
         obj._received = [np.array(r, np.result_type(float)) for r in received]
         obj._pending = _inputs(state, phase, cfg) if obj._received else None
         return obj
