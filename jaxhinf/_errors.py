@@ -224,3 +224,28 @@ def stage_of(err: BaseException) -> str | None:
         if note.startswith("stage: "):
             return note[len("stage: ") :]
     return None
+
+
+def token(value, limit: int = 40) -> str:
+    """``repr(value)``, cut to about ``limit`` characters: how a message quotes what it was given.
+
+    A message names the file and the position (line, column, key) and quotes a value only
+    through this: escaped (``repr`` shows control characters, terminal escapes and invisible
+    formatting characters as ``\\x1b``, ``\\u202e``), and short, so that neither a 5000-character
+    id nor a line of an unexpected file is copied into a terminal or a log. A cut value says
+    how long it was.
+
+    Examples
+    --------
+    >>> token("c1")
+    "'c1'"
+    >>> token("\\x1b[2J")
+    "'\\\\x1b[2J'"
+    >>> token("x" * 5000)
+    "'xxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxx... (5000 characters)"
+    """
+    text = repr(value)
+    if len(text) <= limit:
+        return text
+    size = f" ({len(value)} characters)" if isinstance(value, (str, bytes)) else ""
+    return text[:limit] + "..." + size

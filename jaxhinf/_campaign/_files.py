@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import io
 import os
+import stat
 import zipfile
 from pathlib import Path
 from typing import NamedTuple
@@ -105,25 +106,63 @@ def write_signals(path, header: dict, signals: dict) -> None:
     atomic_write(os.fspath(path), write)
 
 
-def read_signals(path, max_samples: int, max_channels: int) -> SignalFile:
+def read_signals(source, max_samples: int, max_channels: int) -> SignalFile:
     """Read an excitation or record file, refusing one larger than ``max_channels`` channels
-    of ``max_samples`` samples could need before reading it (see :func:`write_signals`)."""
-    name = os.fspath(path)
-    p = Path(name)
-    ext = p.suffix.lower()
+    of ``max_samples`` samples could need before reading it (see :func:`write_signals`).
+
+    ``source`` is a path, or a binary file object opened by the caller (e.g. relative to a
+    directory file descriptor) whose ``.name`` names it in messages and whose extension gives
+    the format; it is read from its current position and not closed.
+    """
+    if hasattr(source, "read"):
+        name = _display_name(source)
+        ext = Path(name).suffix.lower()
+        _check_format(name, ext)
+        try:
+            st = os.fstat(source.fileno())
+        except (AttributeError, OSError, io.UnsupportedOperation):
+            st = None  # an in-memory file: its size is checked while reading
+        if st is not None and not stat.S_ISREG(st.st_mode):
+            raise RecordError(f"{name}: not a regular file")
+        limit = _size_limit(max_samples, max_channels)
+        if st is not None:
+            _check_size(name, st.st_size, limit, max_samples, max_channels)
+        data = source.read(limit + 1)
+        _check_size(name, len(data), limit, max_samples, max_channels)
+    else:
+        name = os.fspath(source)
+        p = Path(name)
+        ext = p.suffix.lower()
+        _check_format(name, ext)
+        if not p.is_file():
+            raise RecordError(f"{name}: no such file")
+        limit = _size_limit(max_samples, max_channels)
+        _check_size(name, p.stat().st_size, limit, max_samples, max_channels)
+        data = p.read_bytes()
+    reader = {".csv": _read_csv, ".mat": _read_mat, ".npz": _read_npz}[ext]
+    header, signals = reader(name, data, max_samples, max_channels)
+    return SignalFile(_parse_header(name, header), signals)
+
+
+def _display_name(f) -> str:
+    name = getattr(f, "name", None)
+    return os.fsdecode(name) if isinstance(name, (str, bytes, os.PathLike)) else "(file object)"
+
+
+def _check_format(name, ext):
     if ext not in (".csv", ".mat", ".npz"):
         raise RecordError(f"{name}: unknown file format {ext or '(no extension)'!r}; expected "
                           ".csv, .mat or .npz")  # fmt: skip
-    if not p.is_file():
-        raise RecordError(f"{name}: no such file")
-    limit = _HEADER_BYTES + (max_channels + 2) * (max_samples + 16) * _BYTES_PER_VALUE
-    size = p.stat().st_size
+
+
+def _size_limit(max_samples, max_channels):
+    return _HEADER_BYTES + (max_channels + 2) * (max_samples + 16) * _BYTES_PER_VALUE
+
+
+def _check_size(name, size, limit, max_samples, max_channels):
     if size > limit:
         raise RecordError(f"{name}: {size} bytes, more than a record of {max_channels} channel(s) "
                           f"of {max_samples} samples can take ({limit})")  # fmt: skip
-    reader = {".csv": _read_csv, ".mat": _read_mat, ".npz": _read_npz}[ext]
-    header, signals = reader(name, p.read_bytes(), max_samples, max_channels)
-    return SignalFile(_parse_header(name, header), signals)
 
 
 def _parse_header(name, raw: dict) -> dict:
