@@ -2,7 +2,10 @@
 
 The campaign reads the controller and the nominal model of Procedure 4 and the simulated rig's
 plant from such files; MATLAB users write them with ``save(f, 'A', 'B', 'C', 'D', 'dt')`` as a
-``.mat`` file, which is read the same way. Never unpickled; shapes are checked before use.
+``.mat`` file (``Ts``, the name of MATLAB's ``ss`` property, is read as ``dt``; a file with only
+``A, B, C, D`` takes its sample time from ``dt=``), which is read the same way. Never
+unpickled; shapes are checked before use. ``jaxhinf campaign systems`` writes the files of
+Procedure 4 from such files or from the built-in AVIS plant.
 """
 
 from __future__ import annotations
@@ -20,28 +23,46 @@ from .._system import StateSpace, as_statespace
 MAX_STATES = 2000
 
 
-def save_system(path, system) -> None:
+def save_system(path, system, dt=None) -> None:
     """Write a discrete-time system to ``path`` (``.npz``: arrays ``A, B, C, D`` and ``dt``).
 
     Parameters
     ----------
     path : str or Path
         The file to write (atomically: a reader sees the old file or the new one).
-    system : StateSpace or anything :func:`jaxhinf.as_statespace` takes
-        A discrete-time system (``dt`` set): campaigns run on sampled data.
+    system : StateSpace, control.StateSpace, control.TransferFunction, scipy dlti, or tuple
+        A discrete-time system, anything :func:`jaxhinf.as_statespace` takes: campaigns run on
+        sampled data. A continuous-time one is refused (discretize it first: :func:`jaxhinf.c2d`
+        for a zero-order hold, ``control.c2d(sys, dt, "tustin")`` for a controller).
+    dt : float, optional
+        The sample time in seconds where the system has none of its own (python-control's
+        ``dt=True``, an ``(A, B, C, D)`` tuple); where it has one, ``dt`` must agree with it.
 
     Examples
     --------
-    >>> import os, tempfile, jaxhinf as jh
+    >>> import os, tempfile, control, jaxhinf as jh
     >>> with tempfile.TemporaryDirectory() as d:
     ...     f = os.path.join(d, "c.npz")
-    ...     jh.save_system(f, jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]], dt=0.01))
+    ...     jh.save_system(f, control.tf([0.2], [1.0, -0.5], 0.01))  # python-control
     ...     print(jh.load_system(f).dt)
     0.01
     """
-    sys = as_statespace(system)
+    if dt is not None:
+        dt = float(dt)
+        if not (np.isfinite(dt) and dt > 0):
+            raise InputError(f"dt must be a positive number of seconds, got {dt!r}")
+    if _unspecified_dt(system):
+        if dt is None:
+            raise InputError("system: its sample time is unspecified (python-control's dt=True "
+                             "or an (A, B, C, D) tuple): pass dt=SECONDS")  # fmt: skip
+        sys = as_statespace(system, dt=dt)
+    else:
+        sys = as_statespace(system)
+        if dt is not None and sys.dt is not None and abs(sys.dt - dt) > 1e-9 * dt:
+            raise InputError(f"system: sample time {sys.dt} s, but dt={dt}")
     if sys.dt is None:
-        raise InputError("system: a saved system must be discrete-time (dt set)")
+        raise InputError("system: a saved system must be discrete-time (dt set); discretize it "
+                         "first (jh.c2d(sys, dt): zero-order hold)")  # fmt: skip
     if np.ndim(sys.A) != 2:
         raise InputError("system: a saved system must be one system, not a batch")
     arrays = {k: np.asarray(getattr(sys, k), float) for k in "ABCD"}
@@ -49,13 +70,25 @@ def save_system(path, system) -> None:
     atomic_write(os.fspath(path), lambda f: np.savez(f, **arrays))
 
 
-def load_system(path) -> StateSpace:
+def _unspecified_dt(system) -> bool:
+    """python-control's ``dt=True`` (discrete, sample time unspecified) or an ``(A, B, C, D)``
+    tuple: :func:`as_statespace` would give both a sample time of 1 s without a word."""
+    if isinstance(system, tuple | list):
+        return len(system) == 4
+    return getattr(system, "dt", None) is True
+
+
+def load_system(path, dt=None) -> StateSpace:
     """Read a system written by :func:`save_system` (or a ``.mat`` with ``A, B, C, D, dt``).
 
     Parameters
     ----------
     path : str or Path
-        The ``.npz`` or ``.mat`` file (read without pickle; the matrices are checked).
+        The ``.npz`` or ``.mat`` file (read without pickle; the matrices are checked). A
+        ``.mat`` file's sample time may be named ``Ts`` (as MATLAB's ``ss`` calls it).
+    dt : float, optional
+        The sample time in seconds of a file that holds only ``A, B, C, D`` (the matrices of
+        a discrete-time system); a file's own sample time must agree with it.
 
     Raises :class:`jaxhinf.InputError` naming the file when it is not such a system.
 
@@ -69,8 +102,16 @@ def load_system(path) -> StateSpace:
     (2, 2)
     """
     name = os.fspath(path)
+    given = None if dt is None else float(dt)
     arrays = _read_arrays(name)
+    if "dt" not in arrays and "Ts" in arrays and name.lower().endswith(".mat"):
+        arrays["dt"] = arrays["Ts"]
+    if "dt" not in arrays and dt is not None:
+        arrays["dt"] = np.asarray(dt)
     missing = [k for k in ("A", "B", "C", "D", "dt") if k not in arrays]
+    if missing == ["dt"]:
+        raise InputError(f"{name}: no sample time: no variable dt (or Ts); pass dt= "
+                         "(jaxhinf campaign systems: --dt SECONDS)")  # fmt: skip
     if missing:
         raise InputError(f"{name}: not a saved system: no variable(s) {', '.join(missing)}")
     A, B, C, D = (np.atleast_2d(np.asarray(arrays[k])) for k in "ABCD")
@@ -85,6 +126,8 @@ def load_system(path) -> StateSpace:
     dt = np.ravel(arrays["dt"])
     if dt.size != 1 or dt.dtype.kind not in "biuf" or not (np.isfinite(dt[0]) and dt[0] > 0):
         raise InputError(f"{name}: dt must be one positive number of seconds")
+    if given is not None and abs(float(dt[0]) - given) > 1e-9 * given:
+        raise InputError(f"{name}: sample time {float(dt[0]):g} s, but dt = {given:g} s was given")
     try:
         return StateSpace(A, B, C, D, dt=float(dt[0]))
     except InputError as err:
