@@ -116,10 +116,22 @@ def add_campaign(subparsers):
     q.add_argument("--seed", type=int, default=0, help="the noise seed")
     q.add_argument("--clip", type=positive_float, metavar="LEVEL", help="clip outputs at +-LEVEL")
     q.add_argument("--drop", type=int, default=0, metavar="K", help="drop the last K samples")
+    q = sub.add_parser("watch", help="one process: tell each record as the rig writes it and "
+                       "write the next excitation at once, until the campaign finishes")
+    q.add_argument("dir", metavar="DIR")
+    q.add_argument("--timeout", type=positive_float, metavar="SECONDS",
+                   help="give up (exit 3) when no record was accepted for SECONDS")
+    q.add_argument("--poll", type=positive_float, default=0.02, metavar="SECONDS",
+                   help="how often to look for the record (default 0.02)")
+    q.add_argument("--settle", type=positive_float, default=0.05, metavar="SECONDS",
+                   help="a record written in place is complete once unchanged this long "
+                   "(default 0.05; a record renamed into place is taken after this too)")
     return p
 
 
 def run_campaign(args) -> int:
+    if args.action == "watch":
+        return _watch(args)
     return {"init": _init, "next": _next, "tell": _tell, "status": _status,
             "report": _report, "simulate": _simulate}[args.action](args)  # fmt: skip
 
@@ -225,6 +237,44 @@ def _tell(args) -> int:
         print(f"experiment {seq} accepted; "
               + (f"{left} more to measure" if left else "all measured: write the report"))
     return 0
+
+
+def _watch(args) -> int:
+    import signal
+    import threading
+
+    from .._campaign import Campaign
+    from .._campaign._watch import LOG, watch
+
+    stop, caught = threading.Event(), []
+
+    def on_signal(signum, frame):  # between two steps: a step is never cut (nor need it be)
+        caught.append(signum)
+        stop.set()
+
+    signals = (signal.SIGINT, signal.SIGTERM)
+    main_thread = threading.current_thread() is threading.main_thread()
+    old = {s: signal.signal(s, on_signal) for s in signals} if main_thread else {}
+    try:
+        r = watch(args.dir, poll=args.poll, settle=args.settle, timeout=args.timeout, stop=stop)
+    finally:
+        for s, handler in old.items():
+            signal.signal(s, handler)
+    if r.refused:
+        print(f"jaxhinf campaign watch: {r.refused} record(s) refused (see "
+              f"{Path(args.dir) / LOG})", file=sys.stderr)  # fmt: skip
+    if r.finished:
+        c = Campaign(args.dir)
+        print(_format_status(c.summary(), c))
+        return 0
+    again = f"; run 'jaxhinf campaign watch {args.dir}' to go on"
+    if r.stopped == "timeout":
+        print(f"jaxhinf campaign watch: no record accepted for {args.timeout:g} s{again}",
+              file=sys.stderr)  # fmt: skip
+        return 3
+    print(f"jaxhinf campaign watch: stopped by signal {caught[0] if caught else '?'}{again}",
+          file=sys.stderr)  # fmt: skip
+    return 128 + (caught[0] if caught else 0)
 
 
 def _status(args) -> int:
