@@ -63,11 +63,14 @@ class _HeldDirectory(CampaignDirectory):
     _depth = 0
 
     @contextlib.contextmanager
-    def locked(self, shared: bool = False):
+    def locked(self, shared: bool = False, **options):
         if self._depth:
+            check = getattr(self, "check_layout", None)
+            if check is not None:
+                check()  # what every locked step checks first, at every step of the watch
             yield self
             return
-        with super().locked(shared=shared) as held:
+        with super().locked(shared=shared, **options) as held:
             self._depth = 1
             try:
                 yield held
@@ -160,7 +163,8 @@ def watch(path, *, poll: float = 0.02, settle: float = 0.05, timeout: float | No
                 except InputError as e:  # refused: the record stays for the user to see
                     refused += 1
                     refused_version = version
-                    line = f"refused {exc.record.name}: {' '.join(str(e).split())}"
+                    why = " ".join(str(e).split()).removeprefix(f"{exc.record}: ")
+                    line = f"refused {exc.record.name}: {why}"
                     log.write(line)
                     print(f"jaxhinf campaign watch: {line}; waiting for a new version of it",
                           file=err, flush=True)  # fmt: skip
