@@ -154,7 +154,7 @@ def test_a_second_watch_or_tell_is_refused_while_watch_runs_and_the_directory_is
     _wait_for(exc.exists, exc)
     jh.CampaignRig(small_plant()).answer(exc, tmp_path / "rec-0001.csv")  # outside records/
     before = _state_digest(d)
-    for argv in (("tell", d, tmp_path / "rec-0001.csv"), ("watch", d), ("next", d)):
+    for argv in (("tell", d, tmp_path / "rec-0001.csv"), ("watch", d), ("next", d), ("status", d)):
         rc, out, err = cli("campaign", *argv)
         assert rc == 2 and out == "", (argv, rc, out, err)
         assert err.startswith("jaxhinf campaign: error: ") and "another jaxhinf campaign" in err, err
@@ -231,3 +231,48 @@ def test_watch_gives_up_after_timeout_and_stops_cleanly_on_sigterm(tmp_path):
     assert err.strip().splitlines()[-1].startswith("jaxhinf campaign watch: stopped by signal"), err
     assert "Traceback" not in err
     assert "experiment 1 (" in ok("campaign", "next", d)  # the lock was released
+
+
+def _documented_rig_loop() -> str:
+    """The five-line rig loop of docs/concepts/cli.rst (the block after 'needs no Python')."""
+    text = (Path(__file__).resolve().parents[1] / "docs" / "concepts" / "cli.rst").read_text()
+    block = text.split("The rig's side needs no Python", 1)[1].split("::\n\n", 1)[1]
+    lines = []
+    for line in block.splitlines():
+        if line and not line.startswith("      "):
+            break
+        lines.append(line[6:])
+    loop = "\n".join(lines).strip()
+    assert len(loop.splitlines()) == 5, loop
+    return loop
+
+
+@pytest.mark.slow
+def test_the_documented_five_line_rig_loop_drives_watch_without_python(tmp_path):
+    """The loop as documented, with a DAQ tool in awk (y1 = 2 u1, y2 = u2 / 2: a static plant,
+    so the record is the excitation scaled), drives a whole campaign through watch."""
+    d = tmp_path / "run1"
+    _init(d, iterations=1, samples=64)
+    daq = tmp_path / "daq_run"
+    daq.write_text("#!/bin/sh\nawk -F, '/^#/ {next} !h {print \"y1,y2\"; h=1; next} "
+                   "{printf \"%.17g,%.17g\\n\", 2*$1, $2/2}' \"$1\"\n")  # fmt: skip
+    daq.chmod(0o755)
+    loop = _documented_rig_loop().replace("d=run1;", f"d='{d}';", 1)
+    assert f"d='{d}';" in loop
+    env = dict(os.environ, PATH=f"{tmp_path}{os.pathsep}{os.environ['PATH']}")
+    rig = subprocess.Popen(["sh", "-c", loop], env=env, start_new_session=True,
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    try:
+        t, _, result, err = _watch_in_thread(d)
+        t.join(timeout=300)
+    finally:
+        os.killpg(rig.pid, signal.SIGTERM)  # the loop we started: it does not end by itself
+        _, rig_err = rig.communicate(timeout=60)
+    assert result and result[0].finished and result[0].told == 5, (result, err.getvalue(), rig_err)
+    assert result[0].refused == 0, err.getvalue()
+    y = jh.Campaign(d).accepted_records()  # (5, 2, 64)
+    for k in range(1, 6):  # the static plant's answer to each excitation, exactly (x2, /2)
+        rows = [ln for ln in (d / "excitations" / f"exc-{k:04d}.csv").read_text().splitlines()
+                if not ln.startswith("#")][1:]  # the samples, after the column row  # fmt: skip
+        u = np.array([[float(v) for v in ln.split(",")] for ln in rows]).T
+        np.testing.assert_array_equal(y[k - 1], [2 * u[0], u[1] / 2])
