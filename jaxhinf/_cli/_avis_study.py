@@ -36,6 +36,9 @@ PAPER_TABLE_I = {"C_exp": (14.3, 16.3), "C_NP": (1.87, float("inf")), "C_RP": (4
 CHANNELS = ("z", "phi")
 _TEX = {"z": "z", "phi": r"\phi"}
 QUICK_LINE = "Quick run (--quick): small sizes, not the paper's figures"
+#: what this study estimates, named apart from the unweighted Delta_o (W = V = I) that the
+#: Procedure 4 of ``jaxhinf campaign`` estimates
+WEIGHTED = "the weighted Delta_o (29): dual-Youla set of (P^, C_exp) with W, V of Sec. II-C"
 
 
 def power_convergence(res) -> dict:
@@ -170,10 +173,12 @@ def run_study(
     s = setup(fit=fit)
     dt = s["P_o"].dt
     gamma = float(s["truth"].gamma)
-    log(f"P_o: {s['P_o'].n_states} states; P^: {s['fit']}; Delta_o: {s['delta'].n_states} states")
+    log(f"P_o: {s['P_o'].n_states} states; P^: {s['fit']}; Delta_o: {s['delta'].n_states} states, "
+        f"{WEIGHTED}")  # fmt: skip
     if s["fit_status"] != "ok":
         log(f"note: the nominal fit reports: {s['fit_status']}")
-    log(f"||Delta_o||_inf = {gamma:.6g} at {float(s['truth'].frequency_hz):.2f} Hz (SLICOT AB13DD)")
+    log(f"||Delta_o||_inf = {gamma:.6g} at {float(s['truth'].frequency_hz):.2f} Hz (SLICOT AB13DD; "
+        "weighted)")  # fmt: skip
     log(f"J(P_o, C^exp) = {s['J_true']:.4g}, J(P^, C^exp) = {s['J_nominal']:.4g}, bound (28): "
         f"{s['J_nominal'] + gamma:.4g}")  # fmt: skip
     # the noise level: SNR relative to the closed-loop output of a white u_Delta
@@ -487,8 +492,9 @@ def report_markdown(r, t1, n_samples) -> str:
         "# AVIS uncertainty modelling (Oomen et al. 2014) on the jaxhinf AVIS model", "",
         *head,
         f"- true plant: `jaxhinf.plants.avis(output='zphi')`, {s['P_o'].n_states} states; "
-        f"nominal model: {s['fit']} (status: {s['fit_status']}); Delta_o (29): "
-        f"{s['delta'].n_states} states",
+        f"nominal model: {s['fit']} (status: {s['fit_status']}); Delta_o: "
+        f"{s['delta'].n_states} states, {WEIGHTED} (a campaign's Procedure 4 estimates the "
+        "unweighted one, W = V = I)",
         f"- ||Delta_o||_inf = {r['gamma']:.6g} at {float(s['truth'].frequency_hz):.2f} Hz "
         "(SLICOT AB13DD); the paper's set-up: FRF peak 1.95 at 296 Hz, power iterations 1.997",
         f"- finite-time norm ||Delta_o,N||_i2 = {ftn['value']:.6g} at N = {ftn['N']} (the "
@@ -554,6 +560,7 @@ def write_report(r, out, n_samples=100, log=print, rp_options=None) -> dict:
            "finite_time_norm": r["finite_time_norm"],
            "J_true": s["J_true"], "J_nominal": s["J_nominal"],
            "bound_28": s["J_nominal"] + r["gamma"], "nominal_model": s["fit"],
-           "options": r["options"], "rows": r["rows"], "table_I": t1}  # fmt: skip
+           "options": r["options"], "rows": r["rows"], "table_I": t1,
+           "delta": WEIGHTED}  # fmt: skip
     (out / "avis.json").write_text(json.dumps(doc, indent=1, default=float))
     return {"markdown": text, **doc}

@@ -10,6 +10,7 @@ any point and to rerun; the state is the library's ``PowerIteration`` (``DIR/sta
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import sys
 from pathlib import Path
@@ -20,6 +21,10 @@ from .._errors import InputError
 from ._argtypes import int_list, line_range, positive_float, positive_int
 
 _PLANTS = ("avis", "two_mass")
+
+#: what Procedure 4 of a campaign estimates, named apart from the weighted Delta_o of
+#: ``jaxhinf avis`` (the dual-Youla set with the loop-shaping weights W, V of Sec. II-C)
+UNWEIGHTED = "the unweighted Delta_o (29): dual-Youla set of (P^, C) with W = V = I"
 
 
 def _band(text: str) -> tuple[float, float]:
@@ -107,6 +112,11 @@ def add_campaign(subparsers):
     q.add_argument("--orders", type=int_list, metavar="ORDERS", help="multisine: lrm orders")
     q.add_argument("--peak", choices=("fast", "grid", "lmi"), default="lmi",
                    help="multisine: the inter-grid peak (default lmi: certified)")
+    q.add_argument("--reference-plant", metavar="NAME|FILE",
+                   help=f"power campaigns: a model of the true plant ({' or '.join(_PLANTS)} or a "
+                   "saved system): the report adds the norm of what was estimated (Procedure 4: "
+                   "the unweighted Delta_o of this plant) by SLICOT AB13DD")
+    _add_systems(sub)
     q = sub.add_parser("simulate", help="answer the waiting excitation with a simulated rig")
     q.add_argument("dir", metavar="DIR")
     q.add_argument("--plant", required=True, metavar="NAME|FILE",
@@ -129,11 +139,35 @@ def add_campaign(subparsers):
     return p
 
 
+def _add_systems(sub) -> None:
+    q = sub.add_parser(
+        "systems", help="Procedure 4: write the controller, model and plant files for init",
+        description="Write OUTDIR/controller.npz and OUTDIR/model.npz (and OUTDIR/plant.npz "
+        "with --plant) for 'init --procedure 4', from the built-in AVIS plant or from saved "
+        "systems (.npz, or .mat with A, B, C, D and dt or Ts; --dt for a file without), check "
+        "that the controller stabilizes the model (and the plant), and print the norm of the "
+        "unweighted Delta_o (29) of the plant, the value Procedure 4 estimates.")
+    q.add_argument("outdir", metavar="OUTDIR")
+    q.add_argument("--plant", metavar="NAME|FILE",
+                   help="avis (the 2x2 z/phi AVIS model, with its controller C_exp), two_mass, or "
+                   "a saved system: the true plant, or the best model of it at hand")
+    q.add_argument("--controller", metavar="FILE",
+                   help="the controller C implemented on the rig (default with --plant avis: "
+                   "C_exp of the set-up)")
+    q.add_argument("--model", metavar="FILE", help="the nominal model P^ of the dual-Youla set")
+    q.add_argument("--order", type=positive_int, metavar="K",
+                   help="P^ = the balanced truncation (SLICOT AB09AD) of --plant to K states "
+                   "(instead of --model)")
+    q.add_argument("--dt", type=positive_float, metavar="SECONDS",
+                   help="the sample time of files that hold only A, B, C, D (discrete-time)")
+
+
 def run_campaign(args) -> int:
     if args.action == "watch":
         return _watch(args)
     return {"init": _init, "next": _next, "tell": _tell, "status": _status,
-            "report": _report, "simulate": _simulate}[args.action](args)  # fmt: skip
+            "report": _report, "simulate": _simulate,
+            "systems": _systems}[args.action](args)  # fmt: skip
 
 
 # ----------------------------------------------------------------------------- actions
@@ -322,8 +356,21 @@ def _format_status(s: dict, c) -> str:
         "  status     " + (f"finished ({s['status']}: {s['stopped_by']})" if s["done"]
                            else f"waits for experiment {s['n_experiments'] + 1}"),
     ]  # fmt: skip
+    if s["procedure"] == 4:
+        lines.insert(1, f"  estimates  {UNWEIGHTED}")
+    if "reference" in s:
+        lines.insert(2 if s["procedure"] == 4 else 1, "  reference  " + _reference_text(s))
     lines += [f"  warning    {w}" for w in s["warnings"]]
     return "\n".join(lines)
+
+
+def _reference_text(s: dict) -> str:
+    ref = s["reference"]
+    norm = "||Delta_o||_inf" if s["procedure"] == 4 else "||P||_inf"
+    ratio = ref["estimate_over_hinf_norm"]
+    return (f"{norm} = {ref['hinf_norm']:.6g} at {ref['frequency_hz']:.4g} Hz ({ref['method']} "
+            f"on --reference-plant {ref['plant']}), finite-time norm {ref['finite_time_norm']:.6g} "
+            f"at N = {ref['N']}" + (f"; the estimate is {ratio:.4g} of it" if ratio else ""))
 
 
 def _verdict(s: dict) -> str:
@@ -371,7 +418,9 @@ def _power_report(c, s: dict, figure: str) -> str:
     err = s["error_estimate"]
     lines = [
         f"Procedure {spec.procedure} ({spec.method}) on a {spec.n_outputs}x{spec.n_inputs} "
-        f"system, N = {spec.N} samples per experiment, dt = {spec.dt:g} s.",
+        f"system, N = {spec.N} samples per experiment, dt = {spec.dt:g} s. It estimates "
+        + (f"{UNWEIGHTED} (not the weighted Delta_o of `jaxhinf avis`)." if spec.procedure == 4
+           else "the norm of the rig's system from the excitation to the record."),
         "",
         "| | |",
         "|---|---|",
@@ -387,8 +436,10 @@ def _power_report(c, s: dict, figure: str) -> str:
         f"| record length | estimated {s['shortfall']:.2%} below the H-infinity norm at N = "
         f"{spec.N} |",
         f"| experiments | {s['n_experiments']} ({s['n_samples']} samples) |",
-        "",
     ]  # fmt: skip
+    if "reference" in s:
+        lines.append(f"| reference | {_reference_text(s)} |")
+    lines.append("")
     lines += ["## Warnings", ""]
     lines += [f"- {w}" for w in s["warnings"]] or ["None."]
     lines += ["", "## History", ""]
@@ -414,6 +465,9 @@ def _report(args) -> int:
     out = Path(args.out) if args.out else c.directory.path
     if not out.is_dir():
         raise InputError(f"--out {out}: no such directory")
+    if args.reference_plant and c.spec.kind != "power":
+        raise InputError("--reference-plant is for power campaigns (--procedure)")
+    ref = _reference(c, args.reference_plant) if args.reference_plant else None
     from .._atomic import atomic_write
 
     with c.directory.locked():  # it writes into the directory: one writer at a time
@@ -424,6 +478,14 @@ def _report(args) -> int:
                 md += "\n" + "\n".join(f"- warning: {w}" for w in report["warnings"]) + "\n"
         else:
             report = c.summary()
+            report["estimated"] = (UNWEIGHTED if c.spec.procedure == 4
+                                   else "the rig's system, excitation to record")  # fmt: skip
+            if ref is not None:
+                g = report["gamma"]
+                report["reference"] = ref | {
+                    "estimate_over_hinf_norm": g / ref["hinf_norm"] if ref["hinf_norm"] else None,
+                    "estimate_over_finite_time_norm": (g / ref["finite_time_norm"]
+                                                       if ref["finite_time_norm"] else None)}  # fmt: skip
             multisine_only = ("id", "format", "bins", "periods", "design", "rms")
             report["settings"] = {k: v for k, v in json.loads(c.spec.to_json()).items()
                                   if k not in multisine_only}  # fmt: skip
@@ -468,18 +530,12 @@ def _multisine_report(c, args):
 
 
 def _simulate(args) -> int:
-    from .. import plants
     from .._campaign import Campaign, CampaignRig, load_system
 
     c = Campaign(args.dir)
     if args.drop < 0:
         raise InputError(f"--drop must be >= 0, got {args.drop}")
-    if args.plant == "avis":
-        plant = plants.avis(output="zphi")
-    elif args.plant == "two_mass":
-        plant = plants.two_mass()
-    else:
-        plant = load_system(args.plant)
+    plant = _plant(args.plant)
     if plant.shape != (c.spec.n_outputs, c.spec.n_inputs):
         raise InputError(f"--plant {args.plant} is {plant.shape[0]}x{plant.shape[1]}, the "
                          f"campaign {c.spec.n_outputs}x{c.spec.n_inputs} (outputs x inputs)")  # fmt: skip
@@ -496,3 +552,103 @@ def _simulate(args) -> int:
     rig.answer(exc, rec)
     print(f"experiment {seq}: the simulated rig wrote {rec}")
     return 0
+
+
+def _plant(name: str, dt=None):
+    """``--plant``: a built-in plant by name, or a saved system."""
+    from .._campaign import load_system
+
+    return _builtin_plant(name) if name in _PLANTS else load_system(name, dt=dt)
+
+
+@functools.cache
+def _builtin_plant(name: str):
+    """The AVIS model takes seconds to build: once per process (a StateSpace is immutable)."""
+    from .. import plants
+
+    return plants.avis(output="zphi") if name == "avis" else plants.two_mass()
+
+
+def _systems(args) -> int:
+    """Check and write the systems of a Procedure 4 campaign (nothing is written on a refusal)."""
+    from .. import plants, robust
+    from .._campaign import load_system, save_system
+    from .._errors import UnstableSystemError
+    from .._hinf import hinf_norm
+
+    if (args.model is None) == (args.order is None):
+        raise InputError("give --model FILE, or --order K for P^ = the balanced truncation of "
+                         "--plant")  # fmt: skip
+    if args.order is not None and args.plant is None:
+        raise InputError("--order K reduces --plant: give --plant NAME|FILE")
+    if args.controller is None and args.plant != "avis":
+        raise InputError("--controller FILE is needed (only --plant avis has a built-in one)")
+    plant = _plant(args.plant, args.dt) if args.plant else None
+    C = (load_system(args.controller, dt=args.dt) if args.controller
+         else plants.avis_controller("zphi"))  # fmt: skip
+    if args.order is not None:
+        P_hat = robust.balanced_truncation(plant, args.order)
+        model = f"balanced truncation of --plant {args.plant} to {P_hat.n_states} states"
+    else:
+        P_hat = load_system(args.model, dt=args.dt)
+        model = f"--model {args.model}"
+    p, q = P_hat.shape
+    named = [("--controller", C, (q, p))] + ([("--plant", plant, (p, q))] if plant else [])
+    for what, sys_, shape in named:
+        if sys_.shape != shape:
+            raise InputError(f"{what} is {sys_.shape[0]}x{sys_.shape[1]}, but the model P^ is "
+                             f"{p}x{q}: need {shape[0]}x{shape[1]}")  # fmt: skip
+        if abs(sys_.dt - P_hat.dt) > 1e-9 * P_hat.dt:
+            raise InputError(f"{what}: sample time {sys_.dt:g} s, the model's {P_hat.dt:g} s")
+    try:
+        model_set = robust.dual_youla(P_hat, C)
+        delta = model_set.delta_from_plant(plant) if plant is not None else None
+    except UnstableSystemError as err:
+        raise InputError(f"Procedure 4 needs a controller that stabilizes the model and the "
+                         f"plant: {err}") from None  # fmt: skip
+    truth = hinf_norm(delta) if delta is not None else None
+    out = Path(args.outdir)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out}: not a directory")
+    out.mkdir(parents=True, exist_ok=True)
+    files = [("controller.npz", C), ("model.npz", P_hat)] + ([("plant.npz", plant)] if plant else [])
+    for name, sys_ in files:
+        save_system(out / name, sys_)
+    print(f"wrote {', '.join(str(out / n) for n, _ in files)}")
+    print(f"  controller C: {C.n_states} states; model P^: {model}; {p} output(s), {q} input(s), "
+          f"dt = {P_hat.dt:g} s")
+    if truth is not None:
+        print(f"  ||Delta_o||_inf = {float(truth.gamma):.6g} at {float(truth.frequency_hz):.4g} Hz "
+              f"(SLICOT AB13DD), {UNWEIGHTED}")
+    print(f"  next: jaxhinf campaign init DIR --procedure 4 --inputs {q} --outputs {p} --samples N "
+          f"--dt {P_hat.dt:g} --controller {out / 'controller.npz'} --model {out / 'model.npz'}")
+    return 0
+
+
+def _reference(c, name: str) -> dict:
+    """``report --reference-plant``: the norm of what the campaign estimates, from a model of
+    the true plant (Procedure 4: the unweighted Delta_o of that plant, (29))."""
+    from .. import robust
+    from .._campaign import load_system
+    from .._hinf import finite_time_norm, hinf_norm
+
+    spec = c.spec
+    plant = _plant(name)
+    if plant.shape != (spec.n_outputs, spec.n_inputs):
+        raise InputError(f"--reference-plant {name} is {plant.shape[0]}x{plant.shape[1]}, the "
+                         f"campaign {spec.n_outputs}x{spec.n_inputs} (outputs x inputs)")  # fmt: skip
+    if abs(plant.dt - spec.dt) > 1e-6 * spec.dt:
+        raise InputError(f"--reference-plant {name}: sample time {plant.dt:g} s, the campaign's "
+                         f"{spec.dt:g} s")  # fmt: skip
+    if spec.procedure == 4:
+        C = load_system(c.directory.file("controller.npz"))
+        P_hat = load_system(c.directory.file("model.npz"))
+        system = robust.dual_youla(P_hat, C).delta_from_plant(plant)
+        what = UNWEIGHTED
+    else:
+        system, what = plant, "the plant (excitation to record)"
+    truth = hinf_norm(system)
+    ftn = finite_time_norm(system, spec.N)
+    return {"system": what, "plant": name, "hinf_norm": float(truth.gamma),
+            "frequency_hz": float(truth.frequency_hz), "method": "SLICOT AB13DD",
+            "finite_time_norm": ftn, "N": spec.N}  # fmt: skip
