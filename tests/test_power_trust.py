@@ -290,3 +290,27 @@ def test_saved_labels_come_back_and_bad_labels_are_refused(tmp_path):
     for bad in ({"k": 1}, {"k": "x" * 300}, ["k"]):
         with pytest.raises(jh.InputError, match="meta"):
             est.save(path, meta=bad)
+
+
+def test_the_stored_one_pole_table_is_the_exact_one():
+    # recomputed here from its definition with scipy (eigh_tridiagonal of B B^T, lfilter)
+    import scipy.linalg
+    import scipy.signal
+
+    from jaxhinf._power._record_length import one_pole_table
+
+    x, lag, ratio = one_pole_table()
+    N = 4096
+    t = np.arange(N)
+    for k in range(0, 64, 7):
+        rho = np.exp(-1.0 / (x[k] * N))
+        d = np.full(N, 1.0 + rho**2)
+        d[0] = 1.0
+        w, V = scipy.linalg.eigh_tridiagonal(d, np.full(N - 1, -rho), select="i",
+                                             select_range=(0, 0))  # fmt: skip
+        u = V[:, 0]
+        y = scipy.signal.lfilter([1.0], [1.0, -rho], u)
+        np.testing.assert_allclose(ratio[k], (1 - rho) / np.sqrt(w[0]), rtol=1e-9)
+        np.testing.assert_allclose(lag[k], (t @ y**2 / (y @ y) - t @ u**2 / (u @ u)) / N,
+                                   rtol=1e-8)  # fmt: skip
+    assert np.all(np.diff(lag) > 0) and np.all(np.diff(ratio) < 0)

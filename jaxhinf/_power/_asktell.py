@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import os
 import zipfile
-from functools import partial
 
 import jax
 import jax.numpy as jnp
@@ -37,21 +36,46 @@ def _check_meta(meta, what: str) -> None:
             raise InputError(f"{what} keys and values must have at most {_META_LIMIT} characters")
 
 
+def _expected_state(cfg: core.Config) -> core.State:
+    """Shapes and dtypes of the state ``cfg`` gives (``ShapeDtypeStruct``s; nothing allocated:
+    a header's sizes are checked before the arrays they describe are trusted)."""
+    q, p, N, m, n = cfg.n_inputs, cfg.n_outputs, cfg.N, cfg.basis_size, cfg.n_iter
+    f, i = np.dtype(jnp.result_type(float)), np.dtype(np.int32)
+    shapes = {"v": (q, N), "x": (p, N), "Q": (m, q, N), "Y": (m, p, N), "W": (m, q, N),
+              "H": (m, m), "history": (n,), "paper_history": (n,), "frequency_history": (n,),
+              "u_best": (q, N), "y_best": (p, N)}  # fmt: skip
+    ints = ("iteration", "n_experiments", "status")
+    return core.State(**{
+        k: jax.ShapeDtypeStruct(shapes.get(k, ()),
+                                i if k in ints else np.dtype(bool) if k == "oscillating" else f)
+        for k in core.State._fields
+    })  # fmt: skip
+
+
 def _integral(x):
     """``max_samples`` is kept as a float (it may be inf); a finite one is a whole number."""
     return int(x) if isinstance(x, float) and x.is_integer() else x
 
 
-@partial(jax.jit, static_argnames=("phase", "cfg"))
+# The ask/tell driver runs the state machine in numpy (its state holds numpy arrays, so every
+# core function computes with numpy): one experiment's update is a few vector operations on
+# N samples, which numpy does in microseconds while compiling it would cost seconds in every
+# campaign command.
+
+
 def _inputs(state, phase, cfg):
     if phase == 0:
         return core.forward_input(state, cfg)
     return core.transposed_inputs(state, cfg)
 
 
-@partial(jax.jit, static_argnames=("cfg", "phase"))
 def _advance(state, Y, cfg, phase):
     return core.after_forward(state, Y, cfg) if phase == 0 else core.after_transposed(state, Y, cfg)
+
+
+def _n_inputs(phase, cfg) -> int:
+    """Experiments in a phase: the forward one, or the ``q p`` transposed ones."""
+    return 1 if phase == 0 else cfg.n_inputs * cfg.n_outputs
 
 
 class PowerIteration:
@@ -116,15 +140,15 @@ class PowerIteration:
             if key is None:
                 raise InputError("give an initial input u0 or a key to draw white noise from")
             u0 = jax.random.normal(key, (q, N))
-        u0 = jnp.asarray(u0, jnp.result_type(float))
+        u0 = np.asarray(u0, jnp.result_type(float))
         if u0.shape != (q, N):
             raise ShapeError(f"u0 must have shape ({q}, {N}) (n_inputs, N), got {u0.shape}")
-        if not bool(jnp.all(jnp.isfinite(u0))):
+        if not bool(np.all(np.isfinite(u0))):
             raise NonFiniteError("u0 must be finite; it contains NaN or Inf")
         measure = core.constraint_measure(u0, constraint)
         if not float(measure) > 0:
             raise InputError("u0 must be nonzero (a zero input excites nothing)")
-        level = measure if level is None else jnp.asarray(level, u0.dtype)
+        level = measure if level is None else np.asarray(level, u0.dtype)
         if not float(level) > 0:
             raise InputError(f"level must be > 0, got {level!r}")
         self._dt = dt
@@ -146,7 +170,7 @@ class PowerIteration:
         return int(self._state.n_experiments) + len(self._received)
 
     @serialized
-    def ask(self) -> jax.Array:
+    def ask(self) -> np.ndarray:
         """Input ``(q, N)`` of the next experiment, scaled to the input constraint."""
         if self.done:
             raise OrderError(
@@ -174,8 +198,7 @@ class PowerIteration:
             raise NonFiniteError("y must be finite; the experiment returned NaN or Inf (repeat it)")
         self._received.append(y)
         if len(self._received) == self._pending.shape[0]:
-            Y = jnp.asarray(np.stack(self._received))
-            self._state = _advance(self._state, Y, self._cfg, self._phase)
+            self._state = _advance(self._state, np.stack(self._received), self._cfg, self._phase)
             self._phase = 0 if (self._phase == 1 or self._cfg.symmetric) else 1
             self._pending, self._received = None, []
 
@@ -294,7 +317,7 @@ class PowerIteration:
             raise bad(f"phase {phase!r} (a {'SISO' if cfg.symmetric else 'MIMO'} campaign has "
                       f"phase {'0' if cfg.symmetric else '0 or 1'})")  # fmt: skip
         # the state: exactly the arrays, shapes and dtypes this configuration gives
-        expected = jax.eval_shape(lambda: core.init(jnp.ones((cfg.n_inputs, cfg.N)), 1.0, cfg))
+        expected = _expected_state(cfg)
         want = {f"state_{k}": v for k, v in expected._asdict().items()}
         extra = set(arrays) - set(want) - {"header", "received"}
         missing = set(want) - set(arrays) | ({"received"} - set(arrays))
@@ -305,13 +328,13 @@ class PowerIteration:
             if a.shape != spec.shape or a.dtype != spec.dtype:
                 raise bad(f"{k} has shape {a.shape} and dtype {a.dtype}, the configuration "
                           f"gives {spec.shape} and {spec.dtype}")  # fmt: skip
-        state = core.State(**{k: jnp.asarray(arrays[f"state_{k}"]) for k in core.State._fields})
+        state = core.State(**{k: np.array(arrays[f"state_{k}"]) for k in core.State._fields})
         if int(state.status) not in core.STATUS_MESSAGES:
             raise bad(f"status {int(state.status)} is not a status code")
         floats = [state.v, state.x, state.Q, state.Y, state.W, state.u_best, state.y_best]
-        if not all(bool(jnp.all(jnp.isfinite(x))) for x in floats):
+        if not all(bool(np.all(np.isfinite(x))) for x in floats):
             raise bad("the state's signals are not finite")
-        k_pending = jax.eval_shape(lambda: _inputs(state, phase, cfg)).shape[0]
+        k_pending = _n_inputs(phase, cfg)
         received = arrays["received"]
         shape = (n_received, cfg.n_outputs, cfg.N)
         if (not isinstance(n_received, int) or isinstance(n_received, bool)

@@ -13,7 +13,9 @@ experiments; products with ``Delta^T`` are experiments on time-reversed signals:
 Both estimators are written as one state machine over experiments (``init``, then per
 iteration the forward experiment and, for MIMO, the ``p q`` transposed experiments, then an
 update). The functional :func:`power_iteration` runs it under ``jit``/``vmap``; the ask/tell
-:class:`~jaxhinf.PowerIteration` drives it one hardware experiment at a time.
+:class:`~jaxhinf.PowerIteration` drives it one hardware experiment at a time, in numpy: every
+function here takes its array namespace from its arguments (numpy arrays in, numpy out), so a
+campaign command advances the state in milliseconds without compiling anything.
 
 Methods: ``"paper"`` is Procedure 1 (SISO) and Procedure 2 (MIMO, estimator (22)) with the
 experiments exactly as published. Procedure 1 reports the norm ratio ``||Delta u|| / ||u||`` of
@@ -33,6 +35,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .._status import Status
 
@@ -46,6 +49,22 @@ STATUS_NAMES = {s.code: str(s) for s in _CODES}
 STATUS_MESSAGES = {s.code: s.message for s in _CODES}
 METHODS = ("paper", "lanczos")
 CONSTRAINTS = ("energy", "power", "amplitude")
+
+
+def namespace(*arrays):
+    """``numpy`` when every argument is a numpy array or scalar, else ``jax.numpy``."""
+    return np if all(isinstance(a, np.ndarray | np.generic) for a in arrays) else jnp
+
+
+def _put(a, index, value, drop: bool = False):
+    """``a`` with ``a[index] = value`` (a copy; ``drop``: ignore an index past the end)."""
+    if isinstance(a, np.ndarray):
+        if drop and not int(index) < a.shape[0]:
+            return a
+        a = a.copy()
+        a[index] = value
+        return a
+    return a.at[index].set(value, mode="drop") if drop else a.at[index].set(value)
 
 
 class Config(NamedTuple):
@@ -84,7 +103,8 @@ def basis_index(n, cfg: Config):
     the restart is a real branch, not a select over the whole batch.
     """
     m, keep = cfg.krylov_dim, n_keep(cfg)
-    return jnp.where(n < m, n, keep + (n - m) % (m - keep)).astype(jnp.int32)
+    xp = namespace(n)
+    return xp.asarray(xp.where(n < m, n, keep + (n - m) % (m - keep))).astype(xp.int32)
 
 
 def n_keep(cfg: Config) -> int:
@@ -116,12 +136,14 @@ class State(NamedTuple):
 
 
 def constraint_measure(u: jax.Array, constraint: str) -> jax.Array:
-    """The quantity (23) constrains: energy ``||u||_2``, rms power or peak amplitude."""
+    """The quantity (23) constrains, of the record(s) ``u`` (..., k, N) (batch dimensions lead):
+    energy ``||u||_2``, rms power or peak amplitude."""
+    xp = namespace(u)
     if constraint == "energy":
-        return jnp.sqrt(jnp.sum(u**2))
+        return xp.sqrt(xp.sum(u**2, axis=(-2, -1)))
     if constraint == "power":  # mean power over samples, summed over channels
-        return jnp.sqrt(jnp.sum(u**2) / u.shape[-1])
-    return jnp.max(jnp.abs(u))  # amplitude
+        return xp.sqrt(xp.sum(u**2, axis=(-2, -1)) / u.shape[-1])
+    return xp.max(xp.abs(u), axis=(-2, -1))  # amplitude
 
 
 def scaling(raw: jax.Array, level: jax.Array, cfg: Config) -> jax.Array:
@@ -130,39 +152,42 @@ def scaling(raw: jax.Array, level: jax.Array, cfg: Config) -> jax.Array:
     A zero record gets ``mu = 0`` (its experiment contributes nothing; see ``unscale``).
     """
     m = constraint_measure(raw, cfg.constraint)
-    return jnp.where(m > 0, level / jnp.where(m > 0, m, 1.0), 0.0)
+    xp = namespace(m)
+    return xp.where(m > 0, level / xp.where(m > 0, m, 1.0), 0.0)
 
 
 def unscale(y: jax.Array, mu: jax.Array) -> jax.Array:
     """Undo (23) by linearity: ``Delta raw = (Delta (mu raw)) / mu``."""
-    return jnp.where(mu > 0, y / jnp.where(mu > 0, mu, 1.0), 0.0)
+    xp = namespace(y, mu)
+    return xp.where(mu > 0, y / xp.where(mu > 0, mu, 1.0), 0.0)
 
 
 def init(u0: jax.Array, level: jax.Array, cfg: Config) -> State:
     """Initial state from one initial input ``u0`` (q, N) and the constraint level."""
     q, p, N, m = cfg.n_inputs, cfg.n_outputs, cfg.N, cfg.basis_size
+    xp = namespace(u0)
     dtype = u0.dtype
-    v = u0 / jnp.sqrt(jnp.sum(u0**2))
-    zeros_i = jnp.zeros((), jnp.int32)
+    v = u0 / xp.sqrt(xp.sum(u0**2))
+    zeros_i = xp.zeros((), xp.int32)
     return State(
         v=v,
-        x=jnp.zeros((p, N), dtype),
-        Q=jnp.zeros((m, q, N), dtype).at[0].set(v) if m else jnp.zeros((0, q, N), dtype),
-        Y=jnp.zeros((m, p, N), dtype),
-        W=jnp.zeros((m, q, N), dtype),
-        H=jnp.zeros((m, m), dtype),
-        residual=jnp.full((), jnp.inf, dtype),
-        gamma=jnp.zeros((), dtype),
-        history=jnp.full((cfg.n_iter,), jnp.nan, dtype),
-        paper_history=jnp.full((cfg.n_iter,), jnp.nan, dtype),
-        frequency_history=jnp.full((cfg.n_iter,), jnp.nan, dtype),
+        x=xp.zeros((p, N), dtype),
+        Q=_put(xp.zeros((m, q, N), dtype), 0, v) if m else xp.zeros((0, q, N), dtype),
+        Y=xp.zeros((m, p, N), dtype),
+        W=xp.zeros((m, q, N), dtype),
+        H=xp.zeros((m, m), dtype),
+        residual=xp.full((), xp.inf, dtype),
+        gamma=xp.zeros((), dtype),
+        history=xp.full((cfg.n_iter,), xp.nan, dtype),
+        paper_history=xp.full((cfg.n_iter,), xp.nan, dtype),
+        frequency_history=xp.full((cfg.n_iter,), xp.nan, dtype),
         u_best=v,
-        y_best=jnp.zeros((p, N), dtype),
+        y_best=xp.zeros((p, N), dtype),
         iteration=zeros_i,
-        n_experiments=zeros_i,
-        status=zeros_i,
-        oscillating=jnp.zeros((), bool),
-        level=jnp.asarray(level, dtype),
+        n_experiments=zeros_i.copy(),
+        status=zeros_i.copy(),
+        oscillating=xp.zeros((), bool),
+        level=xp.asarray(level, dtype),
     )
 
 
@@ -177,14 +202,14 @@ def forward_input(state: State, cfg: Config) -> jax.Array:
 def _transposed_scaling(state: State, cfg: Config) -> jax.Array:
     """``mu`` of (23) for the transposed experiments, (p,): experiment (i, j) carries ``x_j``
     alone, so its constraint measure is that of ``x_j`` whatever the input channel ``i``."""
-    return jax.vmap(lambda xj: scaling(xj[None], state.level, cfg))(state.x)
+    return scaling(state.x[:, None], state.level, cfg)  # each x_j a record of its own
 
 
 def transposed_inputs(state: State, cfg: Config) -> jax.Array:
     """Step 4 of Procedure 2: the record ``x_j`` (scaled) on input ``i`` for every (i, j), (qp, q, N)."""
     q, p = cfg.n_inputs, cfg.n_outputs
     scaled = _transposed_scaling(state, cfg)[:, None] * state.x  # (p, N)
-    eye_q = jnp.eye(q, dtype=state.x.dtype)
+    eye_q = namespace(state.x).eye(q, dtype=state.x.dtype)
     # experiment (i, j) has x_j on input channel i and zeros elsewhere (Fig. 6)
     return (eye_q[:, None, :, None] * scaled[None, :, None, :]).reshape(q * p, q, cfg.N)
 
@@ -195,12 +220,13 @@ def after_forward(state: State, Y0: jax.Array, cfg: Config, n=None) -> State:
     ``n`` is the iteration (default: the state's own count; batched drivers pass a shared one).
     """
     n = state.iteration if n is None else n
+    xp = namespace(state.v, Y0)
     y = unscale(Y0[0], scaling(state.v, state.level, cfg))
-    state = state._replace(x=jnp.flip(y, -1), n_experiments=state.n_experiments + 1)
+    state = state._replace(x=xp.flip(y, -1), n_experiments=state.n_experiments + 1)
     if cfg.method == "lanczos":
-        state = state._replace(Y=state.Y.at[basis_index(n, cfg)].set(y))
+        state = state._replace(Y=_put(state.Y, basis_index(n, cfg), y))
     if cfg.symmetric:
-        return _update(state, jnp.flip(y, -1), y, cfg, n)
+        return _update(state, xp.flip(y, -1), y, cfg, n)
     return state
 
 
@@ -211,17 +237,18 @@ def after_transposed(state: State, Y1: jax.Array, cfg: Config, n=None) -> State:
     ``j`` read from experiment ``(i, j)``, ``(qp, N)``.
     """
     q, p = cfg.n_inputs, cfg.n_outputs
+    xp = namespace(state.v, Y1)
     if Y1.ndim == 2:  # (qp, N): each experiment reported only the output j that is read
         picked = Y1.reshape(q, p, cfg.N)
     else:
-        picked = jnp.einsum(
+        picked = xp.einsum(
             "ijjn->ijn", Y1.reshape(q, p, p, cfg.N)
         )  # output j of experiment (i, j)
     mu = _transposed_scaling(state, cfg)
-    z = jnp.sum(unscale(picked, mu[None, :, None]), axis=1)
+    z = xp.sum(unscale(picked, mu[None, :, None]), axis=1)
     state = state._replace(n_experiments=state.n_experiments + q * p)
     n = state.iteration if n is None else n
-    return _update(state, jnp.flip(z, -1), jnp.flip(state.x, -1), cfg, n)
+    return _update(state, xp.flip(z, -1), xp.flip(state.x, -1), cfg, n)
 
 
 # ------------------------------------------------------------------ estimator updates
@@ -229,39 +256,41 @@ def after_transposed(state: State, Y1: jax.Array, cfg: Config, n=None) -> State:
 
 def _update(state: State, Mv: jax.Array, y: jax.Array, cfg: Config, n) -> State:
     """One operator product ``Mv`` is known: update the estimate and the next vector."""
-    finite = jnp.all(jnp.isfinite(Mv))
-    Mv = jnp.where(finite, Mv, 0.0)
+    xp = namespace(state.v, Mv)
+    finite = xp.all(xp.isfinite(Mv))
+    Mv = xp.where(finite, Mv, 0.0)
     if cfg.method == "paper":
         new = _paper_update(state, Mv, y, cfg)
     else:
         new = _lanczos_update(state, Mv, cfg, basis_index(n, cfg))
     it = state.iteration
-    gamma = jnp.where(finite, new.gamma, state.gamma)
-    history = state.history.at[it].set(jnp.where(finite, new.history_value, jnp.nan))
-    paper_history = state.paper_history.at[it].set(jnp.where(finite, new.paper_value, jnp.nan))
-    u_best = jnp.where(finite, new.state.u_best, state.u_best)
-    frequency_history = state.frequency_history.at[it].set(
-        jnp.where(finite, dominant_frequency(u_best), jnp.nan)
+    gamma = xp.where(finite, new.gamma, state.gamma)
+    history = _put(state.history, it, xp.where(finite, new.history_value, xp.nan))
+    paper_history = _put(state.paper_history, it, xp.where(finite, new.paper_value, xp.nan))
+    u_best = xp.where(finite, new.state.u_best, state.u_best)
+    frequency_history = _put(
+        state.frequency_history, it, xp.where(finite, dominant_frequency(u_best), xp.nan)
     )
-    prev = jnp.where(it > 0, state.gamma, jnp.nan)
-    change = jnp.abs(gamma - prev) / jnp.maximum(jnp.abs(gamma), jnp.finfo(gamma.dtype).tiny)
+    prev = xp.where(it > 0, state.gamma, xp.nan)
+    change = xp.abs(gamma - prev) / xp.maximum(xp.abs(gamma), xp.finfo(gamma.dtype).tiny)
     n_exp = state.n_experiments
     next_exp = n_exp + cfg.experiments_per_iteration
-    status = jnp.select(
+    wide = np.float64 if xp is np or jax.config.jax_enable_x64 else np.float32
+    status = xp.select(
         [
             ~finite,
             (it > 0) & (change < cfg.rtol),
             it + 1 >= cfg.n_iter,
             next_exp > cfg.max_experiments,
-            next_exp.astype(jnp.float64 if jax.config.jax_enable_x64 else jnp.float32) * cfg.N
+            next_exp.astype(wide) * cfg.N
             > cfg.max_samples,
         ],
         [NONFINITE, CONVERGED, MAX_ITERATIONS, MAX_EXPERIMENTS, MAX_SAMPLES],
         RUNNING,
-    ).astype(jnp.int32)
+    ).astype(xp.int32)
     # A non-finite product stops the estimation: the reported fields keep their last finite
     # values (the basis is not used again, so it is not worth copying).
-    keep = lambda a, b: jnp.where(finite, a, b)  # noqa: E731
+    keep = lambda a, b: xp.where(finite, a, b)  # noqa: E731
     return new.state._replace(
         residual=keep(new.state.residual, state.residual),
         u_best=u_best,
@@ -278,8 +307,9 @@ def _update(state: State, Mv: jax.Array, y: jax.Array, cfg: Config, n) -> State:
 def dominant_frequency(u: jax.Array) -> jax.Array:
     """Frequency (rad/sample) of the peak of the periodogram of ``u`` (..., q, N), summed over
     channels: a multiple of the resolution ``2 pi / N``."""
-    spectrum = jnp.sum(jnp.abs(jnp.fft.rfft(u, axis=-1)) ** 2, axis=-2)
-    return 2 * jnp.pi * jnp.argmax(spectrum, axis=-1).astype(u.dtype) / u.shape[-1]
+    xp = namespace(u)
+    spectrum = xp.sum(xp.abs(xp.fft.rfft(u, axis=-1)) ** 2, axis=-2)
+    return 2 * np.pi * xp.argmax(spectrum, axis=-1).astype(u.dtype) / u.shape[-1]
 
 
 class _Update(NamedTuple):
@@ -291,21 +321,22 @@ class _Update(NamedTuple):
 
 def _paper_update(state: State, Mv, y, cfg: Config) -> _Update:
     v = state.v
-    rayleigh = jnp.vdot(v, Mv) / jnp.vdot(v, v)
+    xp = namespace(v, Mv)
+    rayleigh = xp.vdot(v, Mv) / xp.vdot(v, v)
     if cfg.symmetric:
         paper = rayleigh  # estimator (17), signed as published
         # The norm ratio of the same experiment, ||Delta v|| / ||v|| (T_N is orthogonal). (17)
         # is v^T M v for M = T_N Delta; when v mixes eigenvectors of +sigma and -sigma their
         # contributions cancel in (17) but add in ||M v||^2 = v^T M^2 v, so the ratio converges
         # (from below, monotonically without noise) where (17) oscillates.
-        gamma = jnp.sqrt(jnp.vdot(Mv, Mv) / jnp.vdot(v, v))
-        oscillating = jnp.abs(rayleigh) < (1 - 1e-3) * gamma
+        gamma = xp.sqrt(xp.vdot(Mv, Mv) / xp.vdot(v, v))
+        oscillating = xp.abs(rayleigh) < (1 - 1e-3) * gamma
     else:
-        paper = jnp.sqrt(jnp.maximum(rayleigh, 0.0))  # estimator (22)
+        paper = xp.sqrt(xp.maximum(rayleigh, 0.0))  # estimator (22)
         gamma = paper
         oscillating = state.oscillating
-    norm = jnp.sqrt(jnp.vdot(Mv, Mv))
-    v_next = Mv / jnp.where(norm > 0, norm, 1.0)  # steps 4/6, normalized ((23), energy)
+    norm = xp.sqrt(xp.vdot(Mv, Mv))
+    v_next = Mv / xp.where(norm > 0, norm, 1.0)  # steps 4/6, normalized ((23), energy)
     new = state._replace(v=v_next, u_best=v, y_best=y, oscillating=oscillating)
     return _Update(new, gamma, gamma, paper)
 
@@ -321,45 +352,50 @@ def _lanczos_update(state: State, Mv, cfg: Config, k) -> _Update:
     restart, Wu & Simon 2000), so no experiment is repeated.
     """
     m, keep = cfg.krylov_dim, n_keep(cfg)
+    xp = namespace(state.v, Mv)
     Q, Y = state.Q, state.Y
-    W = state.W.at[k].set(Mv)
-    active = jnp.arange(m) <= k
-    column = 0.5 * (jnp.einsum("mqn,qn->m", Q, Mv) + jnp.einsum("mqn,qn->m", W, state.v))
-    column = jnp.where(active, column, 0.0)
-    H = state.H.at[:, k].set(column).at[k, :].set(column)
-    theta, S = jnp.linalg.eigh(H)
+    W = _put(state.W, k, Mv)
+    active = xp.arange(m) <= k
+    column = 0.5 * (xp.einsum("mqn,qn->m", Q, Mv) + xp.einsum("mqn,qn->m", W, state.v))
+    column = xp.where(active, column, 0.0)
+    H = _put(_put(state.H, (slice(None), k), column), k, column)
+    theta, S = xp.linalg.eigh(H)
     # Only eigenpairs of the active block count: the zero rows/columns of the unused basis
     # slots add eigenvalues 0 whose eigenvectors live there. They must not rank first when
     # noise makes the active block indefinite (then an all-zero Ritz vector would stop the
     # iteration).
-    in_block = jnp.sum(jnp.where(active[:, None], S**2, 0.0), axis=0) > 0.5
-    score = jnp.where(in_block, jnp.abs(theta) if cfg.symmetric else theta, -jnp.inf)
-    order = jnp.argsort(-score)
-    S = jnp.where(active[:, None], S[:, order], 0.0)
+    in_block = xp.sum(xp.where(active[:, None], S**2, 0.0), axis=0) > 0.5
+    score = xp.where(in_block, xp.abs(theta) if cfg.symmetric else theta, -xp.inf)
+    order = xp.argsort(-score, stable=True)
+    S = xp.where(active[:, None], S[:, order], 0.0)
     theta = theta[order]
     top, s = theta[0], S[:, 0]
-    ritz = jnp.einsum("m,mqn->qn", s, Q)
-    ritz_y = jnp.einsum("m,mpn->pn", s, Y)
-    r = jnp.einsum("m,mqn->qn", s, W) - top * ritz
+    ritz = xp.einsum("m,mqn->qn", s, Q)
+    ritz_y = xp.einsum("m,mpn->pn", s, Y)
+    r = xp.einsum("m,mqn->qn", s, W) - top * ritz
     for _ in range(2):  # full reorthogonalization against the active basis
-        coef = jnp.where(active, jnp.einsum("mqn,qn->m", Q, r), 0.0)
-        r = r - jnp.einsum("m,mqn->qn", coef, Q)
-    rnorm = jnp.sqrt(jnp.vdot(r, r))
-    v_next = r / jnp.where(rnorm > 0, rnorm, 1.0)
-    gamma = jnp.abs(top) if cfg.symmetric else jnp.sqrt(jnp.maximum(top, 0.0))
+        coef = xp.where(active, xp.einsum("mqn,qn->m", Q, r), 0.0)
+        r = r - xp.einsum("m,mqn->qn", coef, Q)
+    rnorm = xp.sqrt(xp.vdot(r, r))
+    v_next = r / xp.where(rnorm > 0, rnorm, 1.0)
+    gamma = xp.abs(top) if cfg.symmetric else xp.sqrt(xp.maximum(top, 0.0))
 
     def extend(_):
-        return Q.at[k + 1].set(v_next, mode="drop"), W, Y, H
+        return _put(Q, k + 1, v_next, drop=True), W, Y, H
 
     def restart(_):
         # thick restart: the n_keep best Ritz vectors span the new basis; H becomes diagonal
         Sk = S[:, :keep]
-        Q_r = jnp.zeros_like(Q).at[:keep].set(jnp.einsum("ml,mqn->lqn", Sk, Q)).at[keep].set(v_next)
-        W_r = jnp.zeros_like(W).at[:keep].set(jnp.einsum("ml,mqn->lqn", Sk, W))
-        Y_r = jnp.zeros_like(Y).at[:keep].set(jnp.einsum("ml,mpn->lpn", Sk, Y))
-        H_r = jnp.zeros_like(H).at[:keep, :keep].set(Sk.T @ H @ Sk)
+        Q_r = _put(_put(xp.zeros_like(Q), slice(None, keep), xp.einsum("ml,mqn->lqn", Sk, Q)),
+                   keep, v_next)  # fmt: skip
+        W_r = _put(xp.zeros_like(W), slice(None, keep), xp.einsum("ml,mqn->lqn", Sk, W))
+        Y_r = _put(xp.zeros_like(Y), slice(None, keep), xp.einsum("ml,mpn->lpn", Sk, Y))
+        H_r = _put(xp.zeros_like(H), (slice(None, keep), slice(None, keep)), Sk.T @ H @ Sk)
         return Q_r, W_r, Y_r, H_r
 
-    Q, W, Y, H = jax.lax.cond(k + 1 >= m, restart, extend, None)
+    if xp is np:  # a Python branch; under jit a real one (the index is shared by the batch)
+        Q, W, Y, H = restart(None) if k + 1 >= m else extend(None)
+    else:
+        Q, W, Y, H = jax.lax.cond(k + 1 >= m, restart, extend, None)
     new = state._replace(v=v_next, Q=Q, W=W, Y=Y, H=H, u_best=ritz, y_best=ritz_y, residual=rnorm)
-    return _Update(new, gamma, gamma, jnp.full_like(gamma, jnp.nan))
+    return _Update(new, gamma, gamma, xp.full_like(gamma, xp.nan))

@@ -10,7 +10,6 @@ from __future__ import annotations
 import math
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from .._checks import check_choice, check_positive_int
@@ -151,14 +150,13 @@ Examples
 def result_from_state(
     state: core.State, cfg: core.Config, dt: float | None
 ) -> PowerIterationResult:
-    """Assemble the user-facing result (pure; works on batched states)."""
-    mu = jax.vmap(lambda u, lv: core.scaling(u, lv, cfg))(
-        state.u_best.reshape((-1,) + state.u_best.shape[-2:]), state.level.reshape(-1)
-    ).reshape(state.level.shape)
+    """Assemble the user-facing result (pure; works on batched states, numpy or JAX)."""
+    xp = core.namespace(state.u_best, state.level)
+    mu = core.scaling(state.u_best, state.level, cfg)  # one per (batched) estimation
     u = mu[..., None, None] * state.u_best
     y = mu[..., None, None] * state.y_best
-    eu = jnp.sum(u**2, axis=-1)
-    ey = jnp.sum(y**2, axis=-1)
+    eu = xp.sum(u**2, axis=-1)
+    ey = xp.sum(y**2, axis=-1)
     w = core.dominant_frequency(u)
     converged, change, error, stable = _convergence(state, cfg)
     return PowerIterationResult(
@@ -167,11 +165,11 @@ def result_from_state(
         paper_history=state.paper_history,
         u=u,
         y=y,
-        input_direction=eu / jnp.sum(eu, axis=-1, keepdims=True),
+        input_direction=eu / xp.sum(eu, axis=-1, keepdims=True),
         output_direction=ey
-        / jnp.maximum(jnp.sum(ey, axis=-1, keepdims=True), jnp.finfo(ey.dtype).tiny),
+        / xp.maximum(xp.sum(ey, axis=-1, keepdims=True), xp.finfo(ey.dtype).tiny),
         frequency=w,
-        frequency_hz=w / (2 * jnp.pi * dt) if dt else jnp.full_like(w, jnp.nan),
+        frequency_hz=w / (2 * np.pi * dt) if dt else xp.full_like(w, xp.nan),
         frequency_history=state.frequency_history,
         n_iterations=state.iteration,
         n_experiments=state.n_experiments,
