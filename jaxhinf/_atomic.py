@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
+import re
+import secrets
 import signal
 import tempfile
 from pathlib import Path
@@ -53,6 +56,61 @@ def atomic_write(path, write) -> None:
         Path(tmp).unlink(missing_ok=True)
         raise
     _fsync_directory(path.parent)
+
+
+#: the random part of a temporary's name: ``tempfile.mkstemp``'s alphabet (CPython draws 8 of
+#: these); :func:`atomic_write_at` draws its own from the same alphabet
+_RANDOM_CHARS = "abcdefghijklmnopqrstuvwxyz0123456789_"
+
+
+def temporary_pattern(names: str) -> re.Pattern:
+    r"""The names of the temporary files :func:`atomic_write` and :func:`atomic_write_at` create
+    for targets whose names match the regular expression ``names``: ``.NAME.RANDOM.tmp``.
+
+    Examples
+    --------
+    >>> t = temporary_pattern(r"state\.npz")
+    >>> bool(t.fullmatch(".state.npz.k2x_9a0q.tmp")), bool(t.fullmatch(".other.npz.k2x_9a0q.tmp"))
+    (True, False)
+    """
+    return re.compile(rf"\.(?:{names})\.[{_RANDOM_CHARS}]{{1,64}}\.tmp")
+
+
+def atomic_write_at(dir_fd: int, name: str, write) -> None:
+    """:func:`atomic_write` of the file ``name`` in the directory open as ``dir_fd``.
+
+    Nothing is resolved by path: the temporary file ``.NAME.RANDOM.tmp`` is created in that
+    directory with ``O_CREAT | O_EXCL | O_NOFOLLOW`` (mode 0600, as ``mkstemp``), renamed over
+    ``name`` relative to the same descriptor (a symlink at ``name`` is replaced, not followed),
+    and the directory is fsynced. The crash points are those of :func:`atomic_write`.
+    """
+    if not name or "/" in name or name in (".", ".."):
+        raise ValueError(f"atomic_write_at: {name!r} is not a file name")
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0)
+    for _ in range(100):
+        tmp = f".{name}.{''.join(secrets.choice(_RANDOM_CHARS) for _ in range(8))}.tmp"
+        try:
+            fd = os.open(tmp, flags, 0o600, dir_fd=dir_fd)
+            break
+        except FileExistsError:
+            continue
+    else:
+        raise FileExistsError(f"no free temporary name for {name!r}")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+            f.flush()
+            crash_point()
+            os.fsync(f.fileno())
+        crash_point()
+        os.replace(tmp, name, src_dir_fd=dir_fd, dst_dir_fd=dir_fd)
+        crash_point()
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp, dir_fd=dir_fd)
+        raise
+    with contextlib.suppress(OSError):
+        os.fsync(dir_fd)
 
 
 def _fsync_directory(directory: Path) -> None:

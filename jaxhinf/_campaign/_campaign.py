@@ -9,13 +9,17 @@ the command line started and the command line resumes one the library saved.
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
+import os
 import secrets
+from pathlib import Path
 from typing import NamedTuple
 
 import jax
 import numpy as np
 
-from .._errors import InputError, OrderError
+from .._errors import InputError, OrderError, token
 from .._power import STATUS_MESSAGES, PowerIteration
 from .._status import status_word
 from ._files import read_signals, validate_record, write_signals
@@ -23,10 +27,10 @@ from ._spec import CampaignSpec
 from ._store import (
     ACCEPTED,
     CONTROLLER,
-    EXCITATIONS,
+    JSON_LIMITS,
+    LOCK,
     MODEL,
     PROGRESS,
-    RECORDS,
     SPEC,
     STATE,
     CampaignDirectory,  # fmt: skip
@@ -75,11 +79,18 @@ class Campaign:
     """
 
     def __init__(self, path):
-        self.directory = CampaignDirectory(path)
-        self.directory.check_exists()
-        with self.directory.locked(shared=True):
-            text = self.directory.file(SPEC).read_text()
-        self.spec = CampaignSpec.from_json(text, str(self.directory.file(SPEC)))
+        self.directory = cd = CampaignDirectory(path)
+        cd.check_exists()
+        with cd.locked(shared=True):
+            data = cd.read_bytes(SPEC, JSON_LIMITS[SPEC])
+        try:
+            text = data.decode("utf-8")
+        except UnicodeDecodeError as err:
+            raise InputError(f"{cd.file(SPEC)}: not UTF-8 text (byte {err.start})") from None
+        self.spec = CampaignSpec.from_json(text, str(cd.file(SPEC)))
+        #: the campaign id and the hash of its description, as the state must carry them
+        self.meta = {"campaign": self.spec.id, "spec_sha256": spec_sha256(self.spec)}
+        self._accepted()  # refuse at once a state of another campaign or another description
 
     # ------------------------------------------------------------------ creation
     @classmethod
@@ -89,29 +100,49 @@ class Campaign:
         Procedure 4 needs the ``controller`` C implemented on the rig and the nominal ``model``
         P^ (systems or saved-system files): the rig's excitation is the reference of (30),
         its record the plant output from which (31) gives the output of ``Delta_o``.
+
+        Everything is checked before the directory is touched (the specification, the
+        systems and the power iteration are built in memory first); an init that fails all
+        the same removes what it made, so that the same init can be run again.
         """
-        cd = CampaignDirectory(path)
-        if cd.path.exists() and any(p.name != ".lock" for p in cd.path.iterdir()):
-            raise InputError(f"{cd.path}: not empty; a campaign starts in a new or empty directory"
-                             + ("" if cd.file(SPEC).exists() else " (an interrupted init? remove "
-                                "the directory and run init again)"))  # fmt: skip
         spec = spec.checked()
         if (spec.procedure == 4) != (controller is not None and model is not None):
             raise InputError("--controller and --model are needed for --procedure 4, and only there")
-        with cd.locked():
-            for sub in (EXCITATIONS, RECORDS, ACCEPTED):
-                (cd.path / sub).mkdir(exist_ok=True)
-            if spec.procedure == 4:
-                C, P_hat = (load_system(s) if isinstance(s, str | bytes) or hasattr(s, "__fspath__")
-                            else s for s in (controller, model))  # fmt: skip
-                _check_procedure4(spec, C, P_hat)
-                save_system(cd.file(CONTROLLER), C)
-                save_system(cd.file(MODEL), P_hat)
-            if spec.kind == "power":
-                _new_iteration(spec).save(cd.file(STATE))
-            else:
-                cd.write_json(PROGRESS, {"accepted": 0})
-            cd.write_json(SPEC, json_obj(spec))  # last: a campaign exists once its spec does
+        systems = {}
+        if spec.procedure == 4:
+            C, P_hat = (load_system(s) if isinstance(s, str | bytes) or hasattr(s, "__fspath__")
+                        else s for s in (controller, model))  # fmt: skip
+            _check_procedure4(spec, C, P_hat)
+            systems = {CONTROLLER: C, MODEL: P_hat}
+        meta = {"campaign": spec.id, "spec_sha256": spec_sha256(spec)}
+        est = _new_iteration(spec) if spec.kind == "power" else None
+        cd = CampaignDirectory(path)
+        _check_empty(cd)
+        # the directories this init creates (DIR and missing parents), removed if it fails
+        created = [p for p in (cd.path, *cd.path.parents) if not os.path.lexists(p)]
+        cd.path.mkdir(parents=True, exist_ok=True)
+        lock_made = not os.path.lexists(cd.file(LOCK))
+        made, subdirectories, owned = [], [], False
+        try:
+            with cd.locked(creating=True):
+                _check_empty(cd)  # again, under the lock: a second init at the same time
+                owned = True  # from here on, what is in the directory is this init's
+                subdirectories = cd.make_subdirectories()
+                for name, system in systems.items():
+                    made.append(name)
+                    save_system(cd.file(name), system)
+                if est is not None:
+                    made.append(STATE)
+                    est.save(cd.file(STATE), meta=meta)
+                else:
+                    made.append(PROGRESS)
+                    cd.write_json(PROGRESS, {"accepted": 0, **meta})
+                made.append(SPEC)
+                cd.write_bytes(SPEC, spec.to_json().encode())  # last: a campaign exists once its spec does
+        except BaseException:
+            # a second init holding the lock, or one that finished first, keeps its files
+            _undo_init(cd, made, subdirectories, lock_made and owned, created)
+            raise
         return cls(path)
 
     @staticmethod
@@ -121,19 +152,44 @@ class Campaign:
 
     # ------------------------------------------------------------------ progress
     def iteration(self) -> PowerIteration:
-        """The power campaign's :class:`~jaxhinf.PowerIteration`, as last saved."""
+        """The power campaign's :class:`~jaxhinf.PowerIteration`, as last saved; refused
+        (one line naming the file) unless it is this campaign's state for this very
+        description: the campaign id and the hash of ``campaign.json`` it was saved with."""
         if self.spec.kind != "power":
             raise OrderError("a multisine campaign has no power iteration")
-        return PowerIteration.load(self.directory.file(STATE))
+        path = self.directory.check_file(STATE)
+        try:
+            est = PowerIteration.load(path)
+        except FileNotFoundError:
+            raise InputError(f"{path}: missing; the campaign directory is incomplete") from None
+        self._check_meta(path, est.meta)
+        return est
+
+    def _check_meta(self, path, meta: dict) -> None:
+        """The state at ``path`` carries this campaign's id and the hash of its description."""
+        cid = meta.get("campaign")
+        if cid is None:
+            raise InputError(f"{path}: carries no campaign id; not the state of a campaign (or "
+                             "saved by a jaxhinf before 0.x)")  # fmt: skip
+        if cid != self.spec.id:
+            raise InputError(f"{path}: the state of campaign {token(cid)}, not of this campaign "
+                             f"{token(self.spec.id)} (restore this campaign's file)")  # fmt: skip
+        if meta.get("spec_sha256") != self.meta["spec_sha256"]:
+            raise InputError(f"{self.directory.file(SPEC)}: changed since init (its hash is not "
+                             f"the one in {Path(path).name}); restore the description the "
+                             "campaign was started with")  # fmt: skip
 
     def _accepted(self) -> int:
         if self.spec.kind == "power":
             return self.iteration().n_experiments
+        path = self.directory.file(PROGRESS)
         n = self.directory.read_json(PROGRESS)
         total = self.spec.n_multisine_experiments
-        if not (isinstance(n, dict) and isinstance(n.get("accepted"), int)
+        if not (isinstance(n, dict) and set(n) <= {"accepted", "campaign", "spec_sha256"}
+                and isinstance(n.get("accepted"), int) and not isinstance(n["accepted"], bool)
                 and 0 <= n["accepted"] <= total):  # fmt: skip
-            raise InputError(f"{self.directory.file(PROGRESS)}: not a valid progress file")
+            raise InputError(f"{path}: not a valid progress file")
+        self._check_meta(path, n)
         return n["accepted"]
 
     @property
@@ -169,12 +225,14 @@ class Campaign:
             path, record = cd.excitation(seq, s.file_format), cd.record(seq, s.file_format)
             header = {"campaign": s.id, "sequence": seq, "dt": float(s.dt),
                       "return": record.name, "return_channels": ",".join(s.record_channels)}  # fmt: skip
+            cd.remove_stale_temporaries()
             write_signals(path, header, dict(zip(s.excitation_channels, u)))
         return Excitation(seq, path, record, s.record_channels)
 
     def tell(self, record) -> int:
         """Validate the rig's record of the experiment waited for and advance; returns its
-        sequence number. A refused record leaves the directory unchanged."""
+        sequence number. A refused record leaves the directory unchanged: the new state is
+        computed in memory before anything is written."""
         s, cd = self.spec, self.directory
         with cd.locked():
             est, seq = self._waiting(f"{record}: the campaign has finished; no experiment waits")
@@ -184,14 +242,17 @@ class Campaign:
                 channels=s.record_channels, allowed=s.excitation_channels,
                 n_samples=s.samples_per_record, output_range=s.output_range,
             )  # fmt: skip
-            # the accepted copy first, then the commit (one rename; see _store)
-            write_signals(cd.accepted(seq), rec.header, dict(zip(s.record_channels, y)))
             if s.kind == "power":
                 est.ask()  # the state machine's protocol: the input of what is told
-                est.tell(self._iteration_output(est, y))
-                est.save(cd.file(STATE))
+                est.tell(self._iteration_output(est, y))  # in memory; nothing written yet
+            accepted = cd.accepted(seq)
+            cd.remove_stale_temporaries()
+            # the accepted copy first, then the commit (one rename; see _store)
+            write_signals(accepted, rec.header, dict(zip(s.record_channels, y)))
+            if s.kind == "power":
+                est.save(cd.file(STATE), meta=self.meta)
             else:
-                cd.write_json(PROGRESS, {"accepted": seq})
+                cd.write_json(PROGRESS, {"accepted": seq, **self.meta})
         return seq
 
     def _waiting(self, finished: str):
@@ -231,8 +292,8 @@ class Campaign:
     def _procedure4(self, loop):
         from ..robust import DualYoulaExperiment
 
-        C = load_system(self.directory.file(CONTROLLER))
-        P_hat = load_system(self.directory.file(MODEL))
+        C = load_system(self.directory.check_file(CONTROLLER))
+        P_hat = load_system(self.directory.check_file(MODEL))
         return DualYoulaExperiment(P_hat, C, loop)
 
     # ------------------------------------------------------------------ results
@@ -241,7 +302,8 @@ class Campaign:
         s = self.spec
         out = []
         for k in range(1, self._accepted() + 1):
-            rec = read_signals(self.directory.accepted(k), s.samples_per_record, s.n_outputs)
+            with self.directory.open_file(f"rec-{k:04d}.npz", ACCEPTED) as f:
+                rec = read_signals(f, s.samples_per_record, s.n_outputs)
             out.append(np.stack([rec.signals[c] for c in s.record_channels]))
         return np.stack(out) if out else np.zeros((0, s.n_outputs, s.samples_per_record))
 
@@ -301,6 +363,40 @@ def _finite_or_none(x) -> float | None:
     """A float for JSON: ``None`` for inf/nan (JSON has neither)."""
     x = float(x)
     return x if np.isfinite(x) else None
+
+
+def spec_sha256(spec: CampaignSpec) -> str:
+    """The hash of a campaign's description (of its canonical JSON: an edit that changes no
+    field, such as re-indenting, keeps it), which the state carries."""
+    return hashlib.sha256(spec.to_json().encode()).hexdigest()
+
+
+def _check_empty(cd: CampaignDirectory) -> None:
+    """A campaign starts in a new or empty directory (a lock file alone counts as empty)."""
+    if not os.path.lexists(cd.path):
+        return
+    if not cd.path.is_dir():
+        raise InputError(f"{cd.path}: not a directory")
+    if any(name != LOCK for name in os.listdir(cd.path)):
+        raise InputError(f"{cd.path}: not empty; a campaign starts in a new or empty directory"
+                         + ("" if os.path.lexists(cd.file(SPEC)) else " (an interrupted init? "
+                            "remove the directory and run init again)"))  # fmt: skip
+
+
+def _undo_init(cd, made, subdirectories, lock_made, created) -> None:
+    """Remove what a failed init made, in reverse: its files (and their temporaries), its
+    subdirectories, its lock, the directories it created."""
+    if made or subdirectories:
+        with contextlib.suppress(OSError, InputError):
+            cd.remove_stale_temporaries()
+        with contextlib.suppress(OSError, InputError):
+            cd.remove(made[::-1], subdirectories[::-1])
+    if lock_made:
+        with contextlib.suppress(OSError):
+            os.unlink(cd.file(LOCK))
+    for d in created:  # deepest first; only if empty, so nothing else is ever removed
+        with contextlib.suppress(OSError):
+            os.rmdir(d)
 
 
 def json_obj(spec: CampaignSpec) -> dict:

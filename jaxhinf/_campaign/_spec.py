@@ -16,7 +16,7 @@ import dataclasses
 import json
 import math
 
-from .._errors import InputError
+from .._errors import InputError, token
 
 FORMAT = "jaxhinf.Campaign/1"
 PROCEDURES = (1, 2, 4)
@@ -113,12 +113,12 @@ class CampaignSpec:
 
         def positive_int(name, v):
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
-                bad(f"{name} must be a positive integer, got {v!r}")
+                bad(f"{name} must be a positive integer, got {token(v)}")
 
-        if not isinstance(self.id, str) or not self.id.isalnum():
-            bad(f"campaign id must be alphanumeric, got {self.id!r}")
+        if not isinstance(self.id, str) or not self.id.isalnum() or len(self.id) > 64:
+            bad(f"campaign id must be alphanumeric, at most 64 characters, got {token(self.id)}")
         if self.kind not in ("power", "multisine"):
-            bad(f"kind must be 'power' or 'multisine', got {self.kind!r}")
+            bad(f"kind must be 'power' or 'multisine', got {token(self.kind)}")
         positive_int("--inputs", self.n_inputs)
         positive_int("--outputs", self.n_outputs)
         positive_int("--samples", self.N)
@@ -128,22 +128,24 @@ class CampaignSpec:
             bad(f"--samples: records of {self.samples_per_record} samples are too long "
                 f"(at most {MAX_SAMPLES})")  # fmt: skip
         if not (isinstance(self.dt, int | float) and math.isfinite(self.dt) and self.dt > 0):
-            bad(f"--dt must be a positive number of seconds, got {self.dt!r}")
+            bad(f"--dt must be a positive number of seconds, got {token(self.dt)}")
         if self.file_format not in FILE_FORMATS:
-            bad(f"--format must be one of {', '.join(FILE_FORMATS)}, got {self.file_format!r}")
+            bad(f"--format must be one of {', '.join(FILE_FORMATS)}, got {token(self.file_format)}")
         if self.output_range is not None and not (
             isinstance(self.output_range, int | float) and self.output_range > 0
         ):
-            bad(f"--range must be a positive number, got {self.output_range!r}")
+            bad(f"--range must be a positive number, got {token(self.output_range)}")
         if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
-            bad(f"--seed must be an integer >= 0, got {self.seed!r}")
+            bad(f"--seed must be an integer >= 0, got {token(self.seed)}")
         for what, names, n in (("--input-names", self.excitation_channels, self.n_inputs),
                                ("--output-names", self.record_channels, self.n_outputs)):  # fmt: skip
+            if not all(isinstance(c, str) for c in names):
+                bad(f"{what}: channel names must be strings, got {token(list(names))}")
             if len(names) != n or len(set(names)) != n:
-                bad(f"{what} must give {n} distinct channel names, got {','.join(names)!r}")
+                bad(f"{what} must give {n} distinct channel names, got {token(list(names))}")
             for c in names:
                 if not (isinstance(c, str) and c.isidentifier()):
-                    bad(f"{what}: channel name {c!r} must be a letter or _ followed by letters, "
+                    bad(f"{what}: channel name {token(c)} must be a letter or _ followed by letters, "
                         "digits or _ (a MATLAB and CSV column name)")  # fmt: skip
         if set(self.excitation_channels) & set(self.record_channels):
             bad("--input-names and --output-names must differ")
@@ -155,7 +157,7 @@ class CampaignSpec:
 
     def _check_power(self, bad):
         if self.procedure not in PROCEDURES:
-            bad(f"--procedure must be 1, 2 or 4, got {self.procedure!r}")
+            bad(f"--procedure must be 1, 2 or 4, got {token(self.procedure)}")
         siso = self.n_inputs == 1 and self.n_outputs == 1
         if self.procedure == 1 and not siso:
             bad(f"--procedure 1 is for SISO systems (Procedure 1, estimator (17)); with "
@@ -164,29 +166,29 @@ class CampaignSpec:
             bad("--procedure 2 is the MIMO procedure (estimator (22)); a 1x1 system is "
                 "--procedure 1")  # fmt: skip
         if self.method not in METHODS:
-            bad(f"--method must be one of {', '.join(METHODS)}, got {self.method!r}")
+            bad(f"--method must be one of {', '.join(METHODS)}, got {token(self.method)}")
         if self.constraint not in CONSTRAINTS.values():
-            bad(f"--constraint must be one of {', '.join(CONSTRAINTS)}, got {self.constraint!r}")
+            bad(f"--constraint must be one of {', '.join(CONSTRAINTS)}, got {token(self.constraint)}")
         if self.level is not None and not (
             isinstance(self.level, int | float) and math.isfinite(self.level) and self.level > 0
         ):
-            bad(f"--constraint LEVEL must be a positive number, got {self.level!r}")
+            bad(f"--constraint LEVEL must be a positive number, got {token(self.level)}")
 
     def _check_multisine(self, bad):
         if self.procedure is not None:
             bad("--design multisine and --procedure exclude each other")
         if self.design not in MIMO_DESIGNS:
-            bad(f"--mimo must be one of {', '.join(MIMO_DESIGNS)}, got {self.design!r}")
+            bad(f"--mimo must be one of {', '.join(MIMO_DESIGNS)}, got {token(self.design)}")
         b = self.bins
         if not b or any(not isinstance(k, int) for k in b) or list(b) != sorted(set(b)):
-            bad(f"the excited lines must be increasing integers, got {list(b)[:5]}")
+            bad(f"the excited lines must be increasing integers, got {token(list(b)[:5])}")
         if b[0] < 1 or 2 * b[-1] >= self.N:
             bad(f"the excited lines must lie in 1..{(self.N - 1) // 2} (below Nyquist for "
                 f"--samples {self.N}), got {b[0]}..{b[-1]}")  # fmt: skip
         if self.design == "zippered" and len(b) < self.n_inputs:
             bad(f"a zippered design needs at least {self.n_inputs} lines, got {len(b)}")
         if not (isinstance(self.rms, int | float) and math.isfinite(self.rms) and self.rms > 0):
-            bad(f"--rms must be a positive number, got {self.rms!r}")
+            bad(f"--rms must be a positive number, got {token(self.rms)}")
 
     # ------------------------------------------------------------------ persistence
     def to_json(self) -> str:
@@ -205,7 +207,7 @@ class CampaignSpec:
             raise InputError(f"{name}: not a jaxhinf campaign (format {FORMAT!r} expected)")
         fields = {f.name for f in dataclasses.fields(cls)}
         if set(d) != fields:
-            raise InputError(f"{name}: fields {sorted(set(d) ^ fields)} missing or unexpected")
+            raise InputError(f"{name}: fields {token(sorted(set(d) ^ fields))} missing or unexpected")
         for k in ("excitation_channels", "record_channels", "bins"):
             if not isinstance(d[k], list):
                 raise InputError(f"{name}: {k} must be a list")
