@@ -114,7 +114,9 @@ def _step_latencies(d: Path, rig, n: int) -> list[float]:
     """``jaxhinf campaign tell`` + ``next`` as two commands, after each of ``n`` records."""
     run = lambda *a: subprocess.run([sys.executable, "-m", "jaxhinf", "campaign", *map(str, a)],  # noqa: E731
                                     check=True, capture_output=True, text=True)  # fmt: skip
-    run("next", d)
+    import jaxhinf as jh
+
+    jh.Campaign(d).next_excitation()  # the first excitation: not timed, no command needed
     out = []
     for k in range(1, n + 1):
         told = _answer(rig, d, k)

@@ -133,8 +133,14 @@ def _watch_in_thread(d, **options):
     import io
 
     stop, result, err = threading.Event(), [], io.StringIO()
-    t = threading.Thread(target=lambda: result.append(
-        watch(d, stop=stop, out=io.StringIO(), err=err, timeout=120, **options)), daemon=True)  # fmt: skip
+
+    def run():
+        try:
+            result.append(watch(d, stop=stop, out=io.StringIO(), err=err, timeout=120, **options))
+        except Exception as e:  # for the test to see
+            result.append(e)
+
+    t = threading.Thread(target=run, daemon=True)
     t.start()
     return t, stop, result, err
 
@@ -193,6 +199,19 @@ def test_a_refused_record_is_logged_once_left_in_place_and_its_new_version_is_ta
     t.join(timeout=60)
     assert result[0].told == 1 and result[0].refused == 1, result
     assert "accepted rec-0001.csv" in log.read_text()
+
+
+def test_an_error_that_is_not_the_records_ends_the_watch(tmp_path):
+    d = tmp_path / "c"
+    _init(d, iterations=1, samples=64)
+    t, _, result, err = _watch_in_thread(d)
+    exc = d / "excitations" / "exc-0001.csv"
+    _wait_for(exc.exists, exc)
+    (d / "state.npz").write_bytes(b"not a state")  # not the record's fault: waiting would not help
+    jh.CampaignRig(small_plant()).answer(exc, d / "records" / "rec-0001.csv")
+    t.join(timeout=60)
+    assert isinstance(result[0], jh.InputError) and "state.npz" in str(result[0]), result
+    assert "refused" not in err.getvalue()
 
 
 def test_a_record_written_in_place_is_taken_once_complete(tmp_path):

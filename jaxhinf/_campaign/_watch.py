@@ -14,7 +14,8 @@ way: the rig writes ``rec-0005.csv.tmp`` then renames it), or, for a rig that wr
 unchanged (inode, size, modification time) for ``settle`` seconds. A refused record is left
 where it is, the refusal is one line on stderr and in ``DIR/watch.log``, and the watch waits
 for a new version of that file (another inode, size or modification time) instead of refusing
-the same bytes again.
+the same bytes again. Any other error (one that does not name the record: an edited
+``campaign.json``, a state of another campaign) ends the watch with that error.
 """
 
 from __future__ import annotations
@@ -160,8 +161,10 @@ def watch(path, *, poll: float = 0.02, settle: float = 0.05, timeout: float | No
                     return WatchResult(told, refused, False, why)
                 try:
                     c.tell(exc.record)
-                except InputError as e:  # refused: the record stays for the user to see
-                    refused += 1
+                except InputError as e:
+                    if exc.record.name not in str(e):
+                        raise  # not the record (an edited campaign.json, a foreign state): stop
+                    refused += 1  # the record is refused: it stays for the user to see
                     refused_version = version
                     why = " ".join(str(e).split()).removeprefix(f"{exc.record}: ")
                     line = f"refused {exc.record.name}: {why}"
