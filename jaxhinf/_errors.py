@@ -55,6 +55,29 @@ class InputError(JaxhinfError, ValueError):
     """
 
 
+class RecordError(InputError):
+    """A data or record file cannot be read, or is not what was asked of it.
+
+    Raised by the reader of untrusted records (``jaxhinf estimate --data``, a campaign's
+    records). The message names the file and the position (a line and column, a variable, a
+    byte offset) and quotes the file only through :func:`token`.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> import jaxhinf as jh
+    >>> from jaxhinf._records import Limits, read_record
+    >>> path = os.path.join(tempfile.mkdtemp(), "r.csv")
+    >>> with open(path, "w") as f:
+    ...     _ = f.write("u,y\\n1,2\\n3,oops\\n")
+    >>> try:
+    ...     read_record(path, Limits(max_bytes=1000))
+    ... except jh.InputError as err:
+    ...     print(type(err).__name__, str(err).replace(path, "r.csv"))
+    RecordError r.csv: line 3, column 2: cannot read it as a .csv file (the samples are not numbers: could not convert string 'oops')
+    """
+
+
 class InputTypeError(InputError, TypeError):
     """An argument has the wrong type.
 
