@@ -28,10 +28,7 @@ if _os.environ.get("JAXHINF_X64", "1") != "0":
     _jax.config.update("jax_enable_x64", True)
 
 from . import kernels as kernels
-from . import montecarlo as montecarlo
 from . import plants as plants
-from . import robust as robust
-from . import tuning as tuning
 from ._campaign import Campaign as Campaign
 from ._campaign import CampaignRig as CampaignRig
 from ._campaign import CampaignSpec as CampaignSpec
@@ -168,6 +165,25 @@ __all__ = [
     "toeplitz_rmatvec",
     "tuning",
 ]
+
+# Subpackages imported on first use (PEP 562): robust, tuning and montecarlo pull in scipy.signal,
+# cvxpy and friends (about a second), which the campaign commands and most scripts never need.
+_LAZY = ("montecarlo", "robust", "tuning")
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        import importlib
+
+        module = importlib.import_module(f".{name}", __name__)
+        globals()[name] = module
+        return module
+    raise AttributeError(f"module 'jaxhinf' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))
+
 
 try:
     __version__ = _version("jaxhinf")
