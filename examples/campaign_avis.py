@@ -5,15 +5,17 @@ excitation file (the reference ``r`` of (30) for the loop with ``C^exp``), the r
 writes a record (the measured plant outputs), the campaign validates the record and computes the
 output of ``Delta_o`` by (31). Here the rig is :class:`jaxhinf.CampaignRig` on the 2x2 (z, phi)
 AVIS model with measurement noise, so no array passes between the estimator and the "rig" except
-through the CSV files in ``--out``. The same campaign from the command line::
+through the CSV files in ``--out``. The same campaign from the command line (``campaign systems``
+writes the controller and the order-8 model this script writes, and the plant)::
 
+    jaxhinf campaign systems SYS --plant avis --order 8
     jaxhinf campaign init DIR --procedure 4 --inputs 2 --outputs 2 --samples 1024 --dt 0.001 \\
-        --controller controller.npz --model model.npz --iterations 10
+        --controller SYS/controller.npz --model SYS/model.npz --iterations 10
     jaxhinf campaign next DIR          # writes DIR/excitations/exc-0001.csv
     jaxhinf campaign simulate DIR --plant avis --noise 1e-5   # the rig: DIR/records/rec-0001.csv
     jaxhinf campaign tell DIR DIR/records/rec-0001.csv
     ...                                 # until tell says finished
-    jaxhinf campaign status DIR && jaxhinf campaign report DIR
+    jaxhinf campaign status DIR && jaxhinf campaign report DIR --reference-plant avis
 
 At the end the estimate of ``||Delta_o||_inf`` is printed beside SLICOT's value for the model.
 ``Delta_o`` here is that of the unweighted dual-Youla set (``jaxhinf.robust.dual_youla(P^, C)``,
@@ -65,7 +67,8 @@ def main(argv=None) -> int:
           f"{s['frequency_hz']:.3g} Hz from {s['n_experiments']} experiments ({s['n_samples']} "
           f"samples)")  # fmt: skip
     print(f"SLICOT on the model:       ||Delta_o||_inf = {float(truth.gamma):.5g} at "
-          f"{float(truth.frequency_hz):.3g} Hz (N = {N} is a finite-time lower bound)")  # fmt: skip
+          f"{float(truth.frequency_hz):.3g} Hz, the unweighted Delta_o (W = V = I; N = {N} "
+          "is a finite-time lower bound)")  # fmt: skip
     print(f"campaign directory: {out / 'campaign'}")
     return 0
 
