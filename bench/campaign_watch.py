@@ -6,8 +6,8 @@
 (``CampaignRig``, the two-mass plant of ``jaxhinf.plants.two_mass``) into a hidden file of
 ``records/`` and renames that into ``rec-K.csv``. The latency of experiment K is the time from
 that rename to the moment ``exc-(K+1).csv`` is seen: what the rig waits between two experiments.
-The first record's latency (its ``tell`` is the process's first, which compiles) is reported
-apart from the median of the others. Peer, measured in the same run on a copy of the same
+The first record's latency (its ``tell`` is the process's first: a compilation would show
+there) is reported apart from the median of the others. Peer, measured in the same run on a copy of the same
 campaign: the step-by-step commands a script would run instead, ``jaxhinf campaign tell DIR
 REC`` then ``jaxhinf campaign next DIR`` (each its own interpreter). Before timing, the watched
 campaign's ``state.npz`` is checked to be byte-identical to the same campaign told in this
@@ -165,10 +165,11 @@ def run(quick: bool = False) -> dict[str, Any]:
         "rows": rows,
         "notes": [
             "watch: from the rig's rename of rec-K.csv to exc-(K+1).csv seen (polled every 1"
-            " ms), default --poll 0.02 --settle 0.05 (a record renamed into place is taken"
-            " once unchanged for 50 ms: most of the median). 'first': the first record of the"
-            " run, whose tell is the process's first (it compiles); median and max over the"
-            " others. Target (issue 28): median under 0.5 s.",
+            " ms), default --poll 0.02 --settle 0.05: a record is taken once unchanged for 50"
+            " ms (half a poll more on average), then tell, the next excitation's ask and their"
+            " fsynced writes take the rest. 'first': the run's first record, whose tell is the"
+            " process's first (it would show a compilation; the campaign path compiles"
+            " nothing); median and max over the others. Target (issue 28): median under 0.5 s.",
             f"tell + next commands: the median over {n_peer} experiment(s) of the two commands"
             " run one after the other, each a new interpreter that imports JAX.",
             "'watch run': the whole watched campaign, interpreter start and import included.",
