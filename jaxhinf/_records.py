@@ -31,6 +31,7 @@ import re
 import stat
 import struct
 import zipfile
+import zlib
 from pathlib import Path
 from typing import NamedTuple
 
@@ -360,7 +361,8 @@ def read_npz(name: str, data: bytes, limits: Limits) -> dict:
                 _check_npy(name, key, shape, dtype, held, limits)
                 with z.open(info) as fp:
                     out[key] = np.lib.format.read_array(fp, allow_pickle=False)
-    except (zipfile.BadZipFile, ValueError, EOFError, OSError, NotImplementedError) as err:
+    except (zipfile.BadZipFile, zlib.error, ValueError, EOFError, OSError, NotImplementedError,
+            RuntimeError) as err:  # RuntimeError: an "encrypted" member  # fmt: skip
         if isinstance(err, RecordError):
             raise
         raise RecordError(f"{name}: cannot read it as a .npz file "
@@ -458,8 +460,6 @@ def _mat_error(name, err):
 def _check_mat5(name, data: bytes, limits: Limits) -> None:
     """Walk a MATLAB v5 file's top-level elements and check every declared size against the
     bytes that hold it and against ``limits`` before scipy allocates anything."""
-    import zlib
-
     order = "<" if data[126:128] == b"IM" else ">"
     pos, total, max_bytes = 128, 0, limits.max_bytes
     while pos + 8 <= len(data):
@@ -482,10 +482,18 @@ def _check_mat5(name, data: bytes, limits: Limits) -> None:
                 if inner_bytes > max_bytes:
                     raise RecordError(f"{name}: a compressed element at byte {pos} declares "
                                       f"{inner_bytes} bytes (more than {max_bytes})")  # fmt: skip
+                if inner == 14:  # within max_bytes: the whole matrix, for its parts
+                    try:
+                        full = zlib.decompressobj().decompress(body, inner_bytes + 8)
+                    except zlib.error:
+                        raise RecordError(f"{name}: a compressed element at byte {pos} is "
+                                          "corrupt") from None  # fmt: skip
+                    _check_parts(name, pos, full[8 : 8 + inner_bytes], order)
         else:
             total += nbytes
             if kind == 14:
                 _check_matrix(name, pos, body, order, nbytes, limits)
+                _check_parts(name, pos, body, order)
         if total > max_bytes:
             raise RecordError(f"{name}: the variables declare more than {max_bytes} bytes")
         pos += 8 + nbytes + (0 if kind == 15 else -nbytes % 8)  # compressed: no padding
@@ -499,8 +507,10 @@ def _check_matrix(name, pos, body, order, nbytes, limits, compressed=False):
         return
     _, _, flags, _ = struct.unpack(order + "IIII", body[:16])
     dim_kind, dim_bytes = struct.unpack(order + "II", body[16:24])
-    if dim_kind != 5 or dim_bytes % 4 or len(body) < 24 + dim_bytes:
-        return  # not the layout scipy reads either; scipy's own error follows
+    if dim_kind != 5 or dim_bytes % 4 or dim_bytes < 8 or len(body) < 24 + dim_bytes:
+        # scipy's reader trusts this layout (a dimensions element of 94 bytes crashed it)
+        raise RecordError(f"{name}: the variable at byte {pos} has no valid dimensions "
+                          "element")  # fmt: skip
     dims = struct.unpack(order + f"{dim_bytes // 4}i", body[24 : 24 + dim_bytes])
     count = int(np.prod([max(d, 0) for d in dims], dtype=object))
     cls = flags & 0xFF
@@ -522,6 +532,64 @@ def _check_matrix(name, pos, body, order, nbytes, limits, compressed=False):
     if count > nbytes or count * item > limits.max_bytes:
         raise RecordError(f"{name}: a variable at byte {pos} declares dimensions {dims} "
                           f"({count} elements) but its element holds {nbytes} bytes")  # fmt: skip
+
+
+# MATLAB v5 data types -> bytes per element (miINT8 ... miUINT64)
+_MI_BYTES = {1: 1, 2: 1, 3: 2, 4: 2, 5: 4, 6: 4, 7: 4, 9: 8, 12: 8, 13: 8}
+
+
+def _subelement(body, at, order):
+    """``(type, size, where its data starts, where the next one starts)`` of the sub-element
+    at ``at``, or None when its tag does not fit."""
+    if len(body) < at + 8:
+        return None
+    tag, n = struct.unpack(order + "II", body[at : at + 8])
+    if tag >> 16:  # small data element: the size in the upper half, the data in 4 bytes
+        return tag & 0xFFFF, tag >> 16, at + 4, at + 8
+    return tag, n, at + 8, at + 8 + n + (-n % 8)
+
+
+def _check_parts(name, pos, body, order):
+    """The parts of a numeric miMATRIX (flags, dimensions, name, real part, imaginary part when
+    the complex flag is set) must each lie inside it and hold what the dimensions declare:
+    scipy's reader trusts them (a complex flag without an imaginary part crashed it)."""
+    parts, at = [], 0
+    while len(parts) < 5:
+        part = _subelement(body, at, order)
+        if part is None:
+            break
+        _, size, start, _ = part
+        if (start == at + 4 and size > 4) or start + size > len(body):  # scipy trusts sizes
+            raise RecordError(f"{name}: part {len(parts) + 1} of the variable at byte {pos} "
+                              f"declares {size} bytes, beyond its element")  # fmt: skip
+        parts.append(part)
+        at = part[3]
+    if len(parts) < 3 or parts[0][1] < 8 or parts[1][0] != 5:
+        return  # not a numeric matrix scipy reads as one; its own error follows
+    flags = struct.unpack(order + "I", body[parts[0][2] : parts[0][2] + 4])[0]
+    char = (flags & 0xFF) == 4  # mxCHAR: its data may be UTF-8, -16 or -32 text
+    if not char and (flags & 0xFF) not in _MAT_CLASS_BYTES:
+        return  # cells, structs, sparse: not records (their errors are scipy's)
+    _, size, start, _ = parts[1]
+    if start + size > len(body):
+        return  # the dimensions are checked by _check_matrix; scipy's own error follows
+    dims = struct.unpack(order + f"{size // 4}i", body[start : start + size // 4 * 4])
+    count = int(np.prod([max(d, 0) for d in dims], dtype=object))
+    needed = 5 if flags & 0x800 else 4  # 0x800: the complex flag
+    for k, role in ((3, "real part"), (4, "imaginary part"))[: needed - 3]:
+        if len(parts) <= k or parts[k][2] + parts[k][1] > len(body):
+            raise RecordError(f"{name}: the variable at byte {pos} has no {role} inside its "
+                              "element")  # fmt: skip
+        item = _MI_BYTES.get(parts[k][0])
+        if char and (item is not None or parts[k][0] in (16, 17, 18)):
+            continue  # text: a known type inside the element (UTF-8 has no fixed size)
+        if item is None:
+            raise RecordError(f"{name}: the {role} of the variable at byte {pos} has data of "
+                              f"an unknown type ({parts[k][0]})")  # fmt: skip
+        if parts[k][1] != count * item:
+            raise RecordError(f"{name}: the {role} of the variable at byte {pos} holds "
+                              f"{parts[k][1]} bytes, not the {count} elements of its "
+                              "dimensions")  # fmt: skip
 
 
 def _matrix_name(body, at, order):

@@ -300,6 +300,17 @@ def test_mat_refusals(tmp_path):
     refused(read_record, r"a variable at byte 128 declares dimensions \(1, 1000000\) \(1000000 "
             r"elements\) but its element holds", planted("dims.mat", bad),
             lim._replace(max_elements=None))  # fmt: skip
+    # parts that scipy's reader trusts (each of these, found by fuzzing, crashed the process)
+    col = _mat(tmp_path, "col.mat", {"u": np.ones((4, 1))}, do_compression=False)
+    for where, value, pattern in (
+        (144, 0x806, r"the variable at byte 128 has no imaginary part inside its element"),
+        (176, 42, r"the real part of the variable at byte 128 has data of an unknown type \(42\)"),
+        (156, 94, r"the variable at byte 128 has no valid dimensions element"),
+        (180, 3200, r"part 4 of the variable at byte 128 declares 3200 bytes, beyond its element"),
+    ):
+        bad = bytearray(col)
+        struct.pack_into("<I", bad, where, value)
+        refused(read, pattern, planted("part.mat", bad))
     big = _mat(tmp_path, "big.mat", {"u": np.ones((9, 1))}, do_compression=False)
     refused(read, r"variable 'u' declares shape \(9, 1\), more than a record of 8 samples",
             planted("big.mat", big))  # fmt: skip
