@@ -310,6 +310,27 @@ def test_procedure4_reproduces_delta_o_noise_free():
     assert np.max(np.abs(T_meas - T_ref)) < 1e-10 * np.max(np.abs(T_ref))
 
 
+def test_procedure4_numpy_filters_reproduce_delta_o():
+    # method="numpy" (what campaign commands use: nothing compiled) against a plain float64
+    # recursion of Delta_o's own realization (tests/_reference.simulate_numpy)
+    from _reference import simulate_numpy
+
+    P_hat, C = stable_setup(1)
+    p, q = P_hat.shape
+    dy = rb.dual_youla(P_hat, C, *weights(p, q))
+    P_o = dy.plant(rb.random_delta(0.3, p, q, 1.0, 2, seed=5)[1])
+    truth = rb.closed_loop_experiment(P_o, C)
+    loop = lambda r: np.asarray(truth(r)[1])  # noqa: E731  (the rig: measured y only)
+    exp = rb.DualYoulaExperiment(P_hat, C, loop, model_set=dy, method="numpy")
+    u = np.random.default_rng(2).standard_normal((3, q, 400))
+    y = exp(u)
+    assert isinstance(y, np.ndarray) and y.shape == (3, p, 400)
+    d = dy.delta_from_plant(P_o)
+    mats = [np.asarray(M) for M in (d.A, d.B, d.C, d.D)]
+    ref = np.stack([simulate_numpy(*mats, x) for x in u])
+    assert np.max(np.abs(y - ref)) / np.max(np.abs(ref)) < 1e-10
+
+
 def test_procedure4_with_noise_and_tuple_free_experiment():
     P_hat, C = stable_setup(1)
     p, q = P_hat.shape

@@ -133,7 +133,9 @@ class DualYoulaExperiment:
     W, V : the weights of (7) that define the factorizations (see :func:`dual_youla`).
     model_set : a :class:`DualYoula` to use instead of building one from ``P_hat, C, W, V``.
     method : simulation method of the filters (:func:`jaxhinf.simulate`); ``"scan"`` compiles
-        fastest, which matters when the experiment is driven from Python with a few shapes.
+        fastest, which matters when the experiment is driven from Python with a few shapes;
+        ``"numpy"`` runs them as a plain numpy recursion and compiles nothing (one record at a
+        time from Python, as a campaign command does: milliseconds instead of a compilation).
 
     Attributes
     ----------
@@ -183,7 +185,7 @@ class DualYoulaExperiment:
             raise InputTypeError(
                 f"experiment must be a callable r -> (u, y), got {type(experiment).__name__}"
             )
-        check_choice("method", method, SIMULATION_METHODS)
+        check_choice("method", method, (*SIMULATION_METHODS, "numpy"))
         self.model_set = model_set
         self.experiment = experiment
         P_hat, C = model_set.P_hat, model_set.C
@@ -232,7 +234,7 @@ class DualYoulaExperiment:
         u = jnp.asarray(u)
         if u.ndim < 2 or u.shape[-2] != self.n_inputs:
             raise ShapeError(f"u_Delta must have shape (..., {self.n_inputs}, N), got {u.shape}")
-        ra = simulate(self._input_side, u, method=self.method)
+        ra = self._filter(self._input_side, u)
         r, a = ra[..., : self.n_inputs, :], ra[..., self.n_inputs :, :]
         out = self.experiment(r)
         y = out[1] if isinstance(out, tuple | list) else out
@@ -246,4 +248,24 @@ class DualYoulaExperiment:
         self.n_experiments += int(np.prod(r.shape[:-2])) if r.ndim > 2 else 1
         # (31) by linearity: D_c^{-1} y - D_c^{-1} P^ (I + C P^)^{-1} r, the second term
         # computed with r above
-        return simulate(self.output_filter, y, method=self.method) - a
+        return self._filter(self.output_filter, y) - a
+
+    def _filter(self, sys, u):
+        if self.method != "numpy":
+            return simulate(sys, u, method=self.method)
+        return _lsim_numpy(sys, np.asarray(u))
+
+
+def _lsim_numpy(sys, u: np.ndarray) -> np.ndarray:
+    """``sys`` applied to ``u`` (..., q, N) from rest: ``x+ = A x + B u, y = C x + D u``, by a
+    numpy recursion over the samples (every record of the batch at once)."""
+    A, B, C, D = (np.asarray(M, dtype=np.result_type(u.dtype, float)) for M in mats(sys))
+    batch, N = u.shape[:-2], u.shape[-1]
+    flat = u.reshape((-1,) + u.shape[-2:])  # (b, q, N)
+    x = np.zeros((flat.shape[0], A.shape[0]), A.dtype)
+    y = np.empty((flat.shape[0], C.shape[0], N), A.dtype)
+    for t in range(N):
+        ut = flat[:, :, t]
+        y[:, :, t] = x @ C.T + ut @ D.T
+        x = x @ A.T + ut @ B.T
+    return y.reshape(batch + y.shape[-2:])
