@@ -36,6 +36,8 @@ def _tree(directory) -> dict:
                 out[rel] = "-> " + os.readlink(p)
             elif p.is_dir():
                 out[rel] = "dir"
+            elif not p.is_file():
+                out[rel] = "special"
             else:
                 out[rel] = hashlib.sha256(p.read_bytes()).hexdigest()
     return out
@@ -301,3 +303,14 @@ def test_a_long_id_in_an_edited_description_is_quoted_short(campaign):
     line = _refused(r"campaign\.json: campaign id must be alphanumeric, at most 64 characters",
                     "campaign", "next", d)  # fmt: skip
     assert "a" * 60 not in line and len(line) < 200 + len(str(d)), line
+
+
+@pytest.mark.parametrize("kind", ["fifo", "directory"])
+def test_a_lock_that_is_not_a_file_is_refused_without_waiting(campaign, kind):
+    d, _, _ = campaign
+    (d / ".lock").unlink()
+    os.mkfifo(d / ".lock") if kind == "fifo" else (d / ".lock").mkdir()
+    before = _tree(d)
+    _refused(r"\.lock: not a regular file", "campaign", "next", d)
+    _refused(r"\.lock: not a regular file", "campaign", "tell", d, d / "records" / "rec-0002.csv")
+    assert _tree(d) == before

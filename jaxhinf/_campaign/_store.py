@@ -233,6 +233,8 @@ class CampaignDirectory:
         try:
             fd = os.open(LOCK, flags, 0o644, dir_fd=root)
         except OSError as err:
+            if err.errno == errno.EISDIR:
+                raise InputError(f"{self.file(LOCK)}: not a regular file") from None
             if err.errno != errno.ELOOP:
                 raise
             raise InputError(f"{self.file(LOCK)}: a symbolic link; the campaign's lock must be "
