@@ -169,8 +169,9 @@ class Campaign:
         """The state at ``path`` carries this campaign's id and the hash of its description."""
         cid = meta.get("campaign")
         if cid is None:
-            raise InputError(f"{path}: carries no campaign id; not the state of a campaign (or "
-                             "saved by a jaxhinf before 0.x)")  # fmt: skip
+            raise InputError(f"{path}: carries no campaign id; not the state of a campaign "
+                             "(or of one begun before states carried their campaign's id: "
+                             "start it again)")  # fmt: skip
         if cid != self.spec.id:
             raise InputError(f"{path}: the state of campaign {token(cid)}, not of this campaign "
                              f"{token(self.spec.id)} (restore this campaign's file)")  # fmt: skip
@@ -294,7 +295,8 @@ class Campaign:
 
         C = load_system(self.directory.check_file(CONTROLLER))
         P_hat = load_system(self.directory.check_file(MODEL))
-        return DualYoulaExperiment(P_hat, C, loop)
+        # numpy filters: one record from Python, nothing to compile (issue 28, item 1)
+        return DualYoulaExperiment(P_hat, C, loop, method="numpy")
 
     # ------------------------------------------------------------------ results
     def accepted_records(self) -> np.ndarray:
