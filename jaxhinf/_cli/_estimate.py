@@ -180,6 +180,10 @@ def detect_periods(u, min_period: int = 8) -> int:
     """
     u = np.asarray(u, float)
     n = u.shape[-1]
+    peak = np.max(np.abs(u)) if u.size else 0.0
+    if not np.isfinite(peak) or not peak > 0:
+        return 1
+    u = u / peak  # squares of samples near 1e308 would overflow
     scale = np.sqrt(np.mean(u**2))
     if not scale > 0:
         return 1
