@@ -43,7 +43,6 @@ from typing import NamedTuple
 
 import numpy as np
 import scipy.linalg
-import scipy.optimize
 
 from .._errors import InputError, NonFiniteError, ShapeError, SolverError, UnstableSystemError
 from .._hinf import frequency_grid
@@ -578,6 +577,8 @@ def control_relevant_fit(
                 X = np.linalg.solve(zI * np.eye(par.n) - A, np.broadcast_to(B, (K, *B.shape)))
                 E = _weighted_error(Cm @ X + D, Cf, Wf, Vf, T_o) * np.sqrt(weights)[:, None, None]
                 return np.concatenate([E.real.ravel(), E.imag.ravel()])
+
+            import scipy.optimize  # here, not at the top: campaign commands import this module
 
             weights = np.ones(K) / K
             theta = par.theta0
