@@ -60,6 +60,25 @@ def test_keys_are_fold_in_and_chunking_does_not_change_a_bit():
     assert ref.n_computed == 300 and ref.n_resumed == 0 and ref.n_devices == jax.device_count()
 
 
+def test_the_chunk_size_does_not_change_the_arithmetic_done():
+    """A small chunk used to pad each chunk to the default block (n = 200, chunk 20: 10 blocks
+    of 256 evaluated). Now a chunk is whole steps and the default block is at most n: only the
+    last block is padded, whatever the chunk, and the bits do not depend on the chunk."""
+    key = jax.random.key(4)
+    ref = jh.montecarlo.run(_gauss, 200, key=key, progress=False)
+    step = ref.batch_size * ref.n_devices
+    assert ref.batch_size <= 200 and ref.n_evaluated == -(-200 // step) * step < 200 + step
+    for chunk in (1, 20, 37, 64, 200, 1000):
+        res = jh.montecarlo.run(_gauss, 200, key=key, chunk_size=chunk, progress=False)
+        assert res.batch_size == ref.batch_size and res.chunk_size == -(-chunk // step) * step
+        assert res.n_evaluated == ref.n_evaluated and res.n_computed == 200, (chunk, res)
+        assert jax.tree.all(jax.tree.map(np.array_equal, ref.results, res.results))
+    # an explicit block: a chunk of 20 with blocks of 8 is 3 steps of 8 (and 4 with 2 devices)
+    small = jh.montecarlo.run(_gauss, 200, key=key, batch_size=8, chunk_size=20, progress=False)
+    assert small.chunk_size == -(-20 // (8 * small.n_devices)) * 8 * small.n_devices
+    assert small.n_evaluated == -(-200 // (8 * small.n_devices)) * 8 * small.n_devices
+
+
 def test_raw_prngkey_keys_reach_the_study_raw():
     seen = []
 

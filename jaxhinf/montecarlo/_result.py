@@ -25,9 +25,11 @@ class MonteCarloResult:
         realization ``i`` in row ``i``.
     n : number of realizations.
     batch_size : realizations per device per step (the compiled block).
-    chunk_size : realizations per checkpointed chunk.
+    chunk_size : realizations per checkpointed chunk (a whole number of steps).
     n_devices, n_processes : devices and processes the run was sharded over.
     n_computed : realizations computed by this call; ``n_resumed`` came from the checkpoint.
+    n_evaluated : realizations the compiled steps evaluated in this call, the padding of short
+        last blocks included (``n_computed`` rounded up to whole steps per computed range).
     elapsed : wall time of the call in seconds; ``compile_time`` of it went to compilation.
     throughput : computed realizations per second, compilation excluded.
     checkpoint : the checkpoint directory, or ``None``.
@@ -42,6 +44,8 @@ class MonteCarloResult:
     >>> res = montecarlo.run(study, 64, key=jax.random.key(0), progress=False)
     >>> res.n, res.results["mean"].shape, res.n_computed, res.n_resumed, res.checkpoint
     (64, (64,), 64, 0, None)
+    >>> res.batch_size * res.n_devices <= res.chunk_size, res.n_evaluated
+    (True, 64)
     """
 
     results: Any
@@ -52,6 +56,7 @@ class MonteCarloResult:
     n_processes: int
     n_computed: int
     n_resumed: int
+    n_evaluated: int
     elapsed: float
     compile_time: float
     throughput: float

@@ -6,6 +6,11 @@ How the work is cut, and why the results do not depend on it:
 * every device evaluates ``vmap(study)`` over a block of exactly ``batch_size`` keys, the same
   compiled computation whatever the number of devices, hosts or the chunk size (a short last
   block is padded with copies of its last key and the copies are dropped);
+* a chunk is a whole number of steps (the chunk size is rounded up to one): only the last
+  block of a run (or of a range left by a resumed checkpoint) is padded, so a run does the
+  same arithmetic for any chunk size (``MonteCarloResult.n_evaluated`` counts the
+  realizations evaluated, padding included); the block size does not depend on the chunk
+  size, so neither do the bits;
 * a *step* hands one block to each device of a 1-d mesh over ``jax.devices()`` (``shard_map``);
   with several processes (``jax.distributed.initialize`` called first) the mesh spans all hosts,
   every process runs the same steps and the results are gathered with
@@ -94,8 +99,9 @@ def _fingerprint(base, data, typed) -> str:
     return h.hexdigest()[:32]
 
 
-def _next_pow2(n: int) -> int:
-    return 1 << max(0, (n - 1).bit_length())
+def _prev_pow2(n: int) -> int:
+    """The largest power of two ``<= n`` (``n >= 1``)."""
+    return 1 << (n.bit_length() - 1)
 
 
 def _missing(n: int, done: list[tuple[int, int]]) -> list[tuple[int, int]]:
@@ -132,11 +138,16 @@ def run(
         shape ``(n,)`` or raw uint32 key data ``(n, k)``).
     key : base key for ``n``; typed (``jax.random.key``) or raw (``PRNGKey``): the study gets
         keys of the same kind.
-    batch_size : realizations per device per step. Default: the largest power of two up to
-        1024 (and up to ``n``) whose compiled step needs at most ``memory_limit`` bytes per
-        device. Results are bitwise reproducible for a fixed ``batch_size``; the default does
-        not depend on the number of devices or hosts.
-    chunk_size : realizations per checkpoint (default: 8 steps, at least 1/64 of ``n``).
+    batch_size : realizations per device per step. Default: the largest power of two that is
+        at most 1024 and at most ``n`` whose compiled step needs at most ``memory_limit``
+        bytes per device. Results are bitwise reproducible for a fixed ``batch_size``; the
+        default does not depend on the number of devices, hosts or the chunk size. Across
+        block sizes results agree to rounding (XLA may vectorize a reduction differently).
+    chunk_size : realizations per checkpoint, rounded up to a whole number of steps (a step
+        is ``batch_size`` realizations on each device): a chunk smaller than a step would pad
+        every chunk to a full step. The result's ``chunk_size`` is the value used; to
+        checkpoint more often than a default step allows, give a smaller ``batch_size``.
+        Default: 8 steps, at least 1/64 of ``n``.
     checkpoint : directory for checkpoints; a run with the same keys, ``n`` and batch size
         resumes from it (``resume=True``) and computes only the realizations not yet on disk.
     resume : continue a run found in ``checkpoint`` (``False``: refuse a non-empty directory).
@@ -215,13 +226,15 @@ def run(
         compiled = (
             None  # with a known batch size, compiled on first use (not at all on a full resume)
         )
+        if chunk_size is not None:
+            chunk_size = check_positive_int("chunk_size", chunk_size)
         if batch_size is not None:
             b = check_positive_int("batch_size", batch_size)
         elif ckpt_batch is not None:
             b = ckpt_batch
         else:
             limit = memory_limit if memory_limit is not None else _default_memory_limit(devices[0])
-            b = min(MAX_BATCH, _next_pow2(n))
+            b = min(MAX_BATCH, _prev_pow2(n))
             while True:
                 compiled = compile_step(b)
                 if b == 1 or _step_bytes(compiled, n_dev) <= limit:
@@ -232,7 +245,7 @@ def run(
         step = n_dev * b
         if chunk_size is None:
             chunk_size = max(8 * step, math.ceil(n / 64))
-        chunk_size = check_positive_int("chunk_size", chunk_size)
+        chunk_size = -(-chunk_size // step) * step  # whole steps: no padding in every chunk
 
         fingerprint = _fingerprint(base, data, typed)
         header = {
@@ -273,7 +286,10 @@ def run(
                     compile_time += time.perf_counter() - t
                 return compiled
 
+            n_evaluated = 0  # padding included
+
             def compute(a, bb):  # realizations [a, bb) -> list of leaves
+                nonlocal n_evaluated
                 parts = []
                 for s in range(a, bb, step):
                     e = min(s + step, bb)
@@ -284,6 +300,7 @@ def run(
                         raw.shape, in_sharding, lambda idx, r=raw: r[idx]
                     )
                     res = step_program()(arr)
+                    n_evaluated += step
                     if multi:
                         from jax.experimental import multihost_utils
 
@@ -319,6 +336,7 @@ def run(
                 n_processes=jax.process_count(),
                 n_computed=n_computed,
                 n_resumed=n_resumed,
+                n_evaluated=n_evaluated,
                 elapsed=time.perf_counter() - t_start,
                 compile_time=compile_time,
                 throughput=n_computed / work if work > 0 and n_computed else float("nan"),
