@@ -109,6 +109,15 @@ def main(argv=None) -> int:
             args._parser.error(f"unrecognized arguments: {' '.join(extra)}")
     except SystemExit as stop:  # --help, --version and parse errors: status, already printed
         return stop.code if isinstance(stop.code, int) else int(stop.code is not None)
+    import warnings
+
+    from .._compile_cache import enable_compilation_cache
+
+    with warnings.catch_warnings(record=True) as seen:  # one line each, not a source excerpt
+        warnings.simplefilter("always")
+        enable_compilation_cache()  # compiled kernels kept between commands (JAXHINF_NO_...=1: off)
+    for w in seen:
+        print(f"jaxhinf: warning: {w.message}", file=sys.stderr)
     try:
         return args._run(args)
     except (InputError, OSError) as err:

@@ -126,6 +126,7 @@ def run(
     memory_limit: int | None = None,
     devices=None,
     description: str | None = None,
+    compilation_cache: bool = True,
 ) -> MonteCarloResult:
     """Evaluate ``study(key)`` for ``n`` keys, in batches, over all devices and hosts.
 
@@ -156,6 +157,12 @@ def run(
         memory, 1 GiB on the CPU).
     devices : the devices to shard over (default ``jax.devices()``, all hosts).
     description : label of the progress bar.
+    compilation_cache : keep the compiled study in JAX's persistent compilation cache, so that
+        the next run of the same study in a new process (a rerun, a resume, the other hosts of
+        a job sharing the directory) loads it instead of compiling; in the user's cache
+        directory (``~/.cache/jaxhinf/jax``, ``$JAXHINF_CACHE_DIR``; off with
+        ``JAXHINF_NO_COMPILATION_CACHE=1``; see :doc:`/concepts/compilation_cache`). A
+        ``jax_compilation_cache_dir`` of the user's own is left as it is.
 
     Returns
     -------
@@ -177,6 +184,10 @@ def run(
     """
     if not callable(study):
         raise InputTypeError(f"study must be a callable key -> pytree, got {study!r}")
+    if compilation_cache:
+        from .._compile_cache import enable_compilation_cache
+
+        enable_compilation_cache()
     n, base, data, typed = _keys(n_or_keys, key)
     t_start = time.perf_counter()
     devices = list(jax.devices() if devices is None else devices)
