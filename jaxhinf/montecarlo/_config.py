@@ -13,6 +13,9 @@ Keys (unknown keys are an error, so a typo does not silently fall back to a defa
 ``truth``         ``"hinf"`` (SLICOT, the default), a number, or ``"none"``
 ``batch_size``, ``chunk_size``, ``checkpoint``   harness settings (a relative checkpoint path is
                   relative to the file)
+``distributed``   ``true``: join the SLURM / Open MPI job the process runs in (as
+                  ``--distributed``; see :mod:`jaxhinf.montecarlo._distributed`)
+``distributed_timeout``   seconds after which a silent process counts as lost (``--timeout``)
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ import numpy as np
 from .._errors import InputError
 
 COMMON = {"study", "system", "n", "seed", "N", "noise_std", "truth", "batch_size", "chunk_size",
-          "checkpoint"}  # fmt: skip
+          "checkpoint", "distributed", "distributed_timeout"}  # fmt: skip
 STUDY_KEYS = {
     "power_iteration": COMMON | {"snr", "n_iter", "method", "krylov_dim"},
     "lrm_peak": COMMON | {"n_window", "orders"},
@@ -94,6 +97,26 @@ def _system(spec, base: Path):
     )
 
 
+def distributed_options(config: dict) -> dict:
+    """``{"distributed": bool, "timeout": seconds or None}`` of a config's settings.
+
+    Examples
+    --------
+    >>> from jaxhinf.montecarlo._config import distributed_options
+    >>> distributed_options({"distributed": True, "distributed_timeout": 30})
+    {'distributed': True, 'timeout': 30}
+    """
+    flag = config.get("distributed", False)
+    if not isinstance(flag, bool):
+        raise InputError(f"distributed must be true or false, got {flag!r}")
+    timeout = config.get("distributed_timeout")
+    if timeout is not None and (
+        isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or not timeout >= 1
+    ):
+        raise InputError(f"distributed_timeout must be a number of seconds >= 1, got {timeout!r}")
+    return {"distributed": flag, "timeout": timeout}
+
+
 def study_from_config(config: dict, base_dir=".") -> tuple:
     """``(study, n, key, truth, main field, harness options)`` of a config dict."""
     import jax
@@ -154,6 +177,8 @@ def run_config(config, *, base_dir=None, progress=True, n_bootstrap=1000, **over
     progress : show the progress bar.
     n_bootstrap : resamples of the bootstrap intervals of the summary.
     overrides : settings that replace the file's (e.g. ``n=100``, ``checkpoint=...``).
+        With ``distributed = true`` the process joins its SLURM / Open MPI job first (unless
+        ``jax.distributed`` is initialized already), so call it before any JAX computation.
 
     Returns
     -------
@@ -176,6 +201,14 @@ def run_config(config, *, base_dir=None, progress=True, n_bootstrap=1000, **over
         config = load_config(path)
         base_dir = path.parent if base_dir is None else base_dir
     config = {**config, **{k: v for k, v in overrides.items() if v is not None}}
+    options = distributed_options(config)
+    if options["distributed"]:
+        import jax
+
+        from ._distributed import initialize
+
+        if not jax.distributed.is_initialized():  # before the truth touches a device
+            initialize(distributed=True, timeout=options["timeout"])
     study, n, key, truth, field, harness = study_from_config(config, base_dir or ".")
     res = run(study, n, key=key, progress=progress, description=config["study"], **harness)
     # the MonteCarloResult, not its bare results: the study's labels name the status codes

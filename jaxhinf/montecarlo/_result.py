@@ -30,7 +30,9 @@ class MonteCarloResult:
     n_computed : realizations computed by this call; ``n_resumed`` came from the checkpoint.
     n_evaluated : realizations the compiled steps evaluated in this call, the padding of short
         last blocks included (``n_computed`` rounded up to whole steps per computed range).
-    elapsed : wall time of the call in seconds; ``compile_time`` of it went to compilation.
+    elapsed : wall time of the call in seconds; ``compile_time`` of it went to compilation
+        (with several processes also the first gather of results: compiling it and waiting
+        for the slowest process to finish compiling).
     throughput : computed realizations per second, compilation excluded.
     checkpoint : the checkpoint directory, or ``None``.
     labels : names of the study's integer codes (its ``labels`` attribute), for the summary.

@@ -279,6 +279,8 @@ def run(
                         o[a:bb] = v
                     n_resumed += bb - a
             todo = _missing(n, store.done() if store is not None else [])
+            if multi and store is not None:
+                _check_same_work(todo, checkpoint)
 
             def raw_keys(a, bb):
                 if data is not None:
@@ -299,8 +301,10 @@ def run(
 
             n_evaluated = 0  # padding included
 
+            gathered = []
+
             def compute(a, bb):  # realizations [a, bb) -> list of leaves
-                nonlocal n_evaluated
+                nonlocal n_evaluated, compile_time
                 parts = []
                 for s in range(a, bb, step):
                     e = min(s + step, bb)
@@ -315,7 +319,13 @@ def run(
                     if multi:
                         from jax.experimental import multihost_utils
 
+                        t = time.perf_counter()
                         res = multihost_utils.process_allgather(res, tiled=True)
+                        if not gathered:
+                            # the first gather compiles the gather and waits for the slowest
+                            # process's compilation: counted as compilation, not as work
+                            gathered.append(True)
+                            compile_time += time.perf_counter() - t
                     parts.append(
                         [np.asarray(leaf)[: e - s] for leaf in jax.tree_util.tree_leaves(res)]
                     )
@@ -360,6 +370,24 @@ def run(
                 store.close()  # the directory's lock
     finally:
         bar.close()
+
+
+def _check_same_work(todo: list[tuple[int, int]], checkpoint) -> None:
+    """Refuse a job whose processes would compute different ranges.
+
+    Every process reads the checkpoint itself; one that sees another manifest (a directory
+    that is not shared, or not the same path) would run other steps than its peers, and the
+    gathered blocks would silently mix realizations. One small collective compares them.
+    """
+    from jax.experimental import multihost_utils
+
+    mine = np.frombuffer(hashlib.sha256(repr(todo).encode()).digest()[:8], np.uint32)
+    every = np.asarray(multihost_utils.process_allgather(mine))
+    if not (every == mine).all():
+        raise InputError(
+            f"the processes of this job see different checkpoints in {str(checkpoint)!r}: "
+            "every process must be given the same directory, on a file system they all share"
+        )
 
 
 @functools.partial(jax.jit, static_argnums=0)
