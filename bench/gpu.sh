@@ -14,7 +14,11 @@
 # the sizes of issue 19 (1000 x 16384, SISO order 8 and 2x2 order 16, lifted, float64 and
 # float32, against lfilter in the same run): the 2-core development machine cannot say whether
 # the lifted method's lead over the single-threaded lfilter grows with the core count.
-# Output: bench/results/simulation_gpu.json and bench/results/simulation_cpu_host.json.
+# Then, unless GPU_MC_RUN=0, the Monte Carlo study of bench/montecarlo_scaling.py (Procedure 2,
+# two-mass, N = 1024) run by `jaxhinf montecarlo` on every device of the machine, GPU_MC_N
+# realizations (default 4096), at most GPU_MC_TIMEOUT (default 180 s).
+# Output: bench/results/simulation_gpu.json, bench/results/simulation_cpu_host.json and
+# bench/results/montecarlo_scaling_gpu.json.
 # Budget: about 6 minutes for the GPU part (install ~1-2 min, then the runs; reduce GPU_BATCH if
 # the card is slow), at most GPU_CPU_TIMEOUT (default 240 s) for the CPU part (2 min 11 s on
 # 2 cores).
@@ -70,6 +74,12 @@ if [[ "${GPU_CPU_RUN:-1}" != "0" ]]; then
     BENCH_SIM_DTYPES=float64,float32 BENCH_SIM_METHODS=lifted BENCH_SIM_PEER_BATCH=$cpu_batch \
     BENCH_SIM_OUT=$cpu_out timeout "${GPU_CPU_TIMEOUT:-240}" python -m bench.simulation
   outs+=("$cpu_out")
+fi
+
+if [[ "${GPU_MC_RUN:-1}" != "0" ]]; then
+  if [[ "${GPU_QUICK:-0}" == "1" ]]; then mc_n=64; else mc_n=${GPU_MC_N:-4096}; fi
+  echo "== the Monte Carlo study on every device, n = $mc_n" >&2
+  BENCH_MCS_N=$mc_n timeout "${GPU_MC_TIMEOUT:-180}" python -m bench.montecarlo_scaling
 fi
 
 for out in "${outs[@]}"; do
