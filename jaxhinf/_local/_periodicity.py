@@ -178,9 +178,9 @@ def periodicity_test(x, n_periods, *, lines=(0,), degree=2, alpha=0.01) -> Perio
     with np.errstate(divide="ignore", invalid="ignore"):
         F = np.where(resid_ss > 0, (trend_ss / dof1) / (resid_ss / dof2), np.inf)
     F = np.where(visible, F, 0.0)
-    from scipy.stats import f as f_dist
+    from scipy.special import fdtrc  # the F survival function; scipy.stats costs 0.5 s to import
 
-    p = np.where(visible, f_dist.sf(np.where(np.isfinite(F), F, 0.0), dof1, dof2), 1.0)
+    p = np.where(visible, fdtrc(dof1, dof2, np.where(np.isfinite(F), F, 0.0)), 1.0)
     p = np.where(np.isinf(F), 0.0, p)
     n_tests = int(p.size)
     p_value = min(1.0, float(p.min()) * n_tests)

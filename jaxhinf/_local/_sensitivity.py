@@ -327,7 +327,7 @@ def model_sensitivity(U, Y, n_window, *, frequency, method="lrm", orders=None, d
         raise InputError(f"threshold must be positive, got {threshold!r}")
     if not 0 < alpha < 1:
         raise InputError(f"alpha must lie strictly between 0 and 1, got {alpha!r}")
-    from scipy.stats import f as f_dist
+    from scipy.special import fdtri  # the F quantile; scipy.stats costs 0.5 s to import
 
     E, P = U.shape[:2]
     p = Y.shape[-2]
@@ -363,7 +363,7 @@ def model_sensitivity(U, Y, n_window, *, frequency, method="lrm", orders=None, d
             v_ref = float(np.mean(var_line[lines] * gain))
             ratio = var / v_ref if v_ref > 0 else (np.inf if var > 0 else 1.0)
             ratios.append(ratio)
-            ok.append(bool(ratio <= f_dist.isf(alpha, 2 * dof, 2 * E * (P - 1) * p * lines.size)))
+            ok.append(bool(ratio <= fdtri(2 * dof, 2 * E * (P - 1) * p * lines.size, 1 - alpha)))
     else:
         reference = "best model"
         # each model's estimate of the output-noise variance, its denominator divided out
@@ -375,7 +375,7 @@ def model_sensitivity(U, Y, n_window, *, frequency, method="lrm", orders=None, d
         for v, (*_, dof, _, _) in zip(noise, fits, strict=True):
             ratio = v / noise[j] if noise[j] > 0 else (np.inf if v > 0 else 1.0)
             ratios.append(ratio)
-            ok.append(bool(ratio <= f_dist.isf(alpha, 2 * dof, 2 * fits[j][6])))
+            ok.append(bool(ratio <= fdtri(2 * dof, 2 * fits[j][6], 1 - alpha)))
     fits_noise = any(ok)
     counted = tuple(ok) if fits_noise else (True,) * len(fits)
     est = np.array([f[2] for f in fits])
