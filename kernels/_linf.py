@@ -245,6 +245,7 @@ def segment_levels(model, g, x, done, rtol=1e-10, max_iter=30):
     return g, x, done, count, singular
 
 
+@jax.jit
 def segment_finish(g, x, done, singular, scale, c, h, flag, rtol):
     """Unscaled ``(gamma, xi, upper, status)`` of :func:`segment_peak`.
 

@@ -46,6 +46,7 @@ def _regressor(U, Y, x, n_num, n_den, n_trans, matrix_den):
     return A.reshape(*A.shape[:-3], -1, A.shape[-1])  # rows (E, W) flattened
 
 
+@partial(jax.jit, static_argnames="solver")  # one program, not twenty eager ones per shape
 def lstsq(A, b, solver="qr"):
     """Column-scaled least squares ``min ||A t - b||`` per batch, with ``(A^H A)^{-1}``.
 
@@ -325,6 +326,7 @@ def local_frf(num: jax.Array, den: jax.Array, x: jax.Array) -> jax.Array:
     return jnp.linalg.solve(_den_matrix(den, x), N)
 
 
+@jax.jit  # one program: its dozens of scatters run eagerly cost a compilation each
 def local_descriptor(num: jax.Array, den: jax.Array) -> tuple:
     """Descriptor realization ``C (x E - A)^{-1} B + 0`` of ``D(x)^{-1} N(x)`` (Theorem 1's (20)).
 

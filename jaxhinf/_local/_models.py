@@ -22,6 +22,8 @@ def to_variable(omega, center, spacing, variable, xp=jnp):
     """
     if variable == "linear":
         return (omega - center) / spacing
+    if xp is jnp:
+        return _to_bilinear(omega, center, spacing)
     return xp.tan((omega - center) / 2) / xp.tan(spacing / 2)
 
 
@@ -29,6 +31,18 @@ def from_variable(xi, center, spacing, variable):
     """Inverse of :func:`to_variable`."""
     if variable == "linear":
         return center + xi * spacing
+    return _from_bilinear(xi, center, spacing)
+
+
+# jitted: eagerly, each of the four operations is a program of its own to compile (or to load
+# from the persistent cache) for every shape, and a command calls these at a dozen shapes
+@jax.jit
+def _to_bilinear(omega, center, spacing):
+    return jnp.tan((omega - center) / 2) / jnp.tan(spacing / 2)
+
+
+@jax.jit
+def _from_bilinear(xi, center, spacing):
     return center + 2 * jnp.arctan(xi * jnp.tan(spacing / 2))
 
 
