@@ -33,7 +33,13 @@ def check_finite(name: str, x) -> None:
         return
     # small arrays (system matrices) are cheaper to check on the host than to compile for
     large = isinstance(x, jax.Array) and x.size > 1 << 16
-    ok = _all_finite(x) if large else np.all(np.isfinite(np.asarray(x)))
+    if large:
+        # now, on the value: inside a user's jit (x closed over by the traced function) a plain
+        # call would be staged into their program and hand back a tracer
+        with jax.ensure_compile_time_eval():
+            ok = _all_finite(x)
+    else:
+        ok = np.all(np.isfinite(np.asarray(x)))
     if not bool(ok):
         raise NonFiniteError(f"{name} must be finite; it contains NaN or Inf")
 

@@ -336,6 +336,35 @@ def test_grad_matches_finite_differences(rng, method):
         assert _norm_rel(grads[i], fd) <= GRAD_RTOL, name
 
 
+@pytest.mark.parametrize("n_samples", [1000, 70_000])  # below and above the device-side check
+def test_jit_grad_with_a_closed_over_input(rng, n_samples):
+    """``jit(grad(loss))`` through ``jh.simulate`` with the input closed over (a concrete array
+    inside the trace): equal to the un-jitted gradient and to central differences of a numpy
+    simulation; a NaN in the closed-over input is still reported."""
+    A, B, C, D = random_stable_system(rng, 2, 1, 1, radius=(0.3, 0.8))
+    u = jnp.asarray(rng.standard_normal((1, n_samples)))
+
+    def loss(a):
+        sys = jh.StateSpace(jnp.asarray(A).at[0, 0].add(a), B, C, D)
+        return jnp.sum(jh.simulate(sys, u) ** 2) / n_samples
+
+    g_jit = float(jax.jit(jax.grad(loss))(0.0))
+    assert g_jit == pytest.approx(float(jax.grad(loss)(0.0)), rel=1e-12)
+
+    def f_np(a):
+        Aa = A.copy()
+        Aa[0, 0] += a
+        return float(np.sum(simulate_numpy(Aa, B, C, D, np.asarray(u)) ** 2) / n_samples)
+
+    step = 1e-6
+    assert g_jit == pytest.approx((f_np(step) - f_np(-step)) / (2 * step), rel=1e-5)
+
+    bad = u.at[0, n_samples // 2].set(jnp.nan)
+    with pytest.raises(jh.NonFiniteError, match="u must be finite"):
+        jax.jit(jax.grad(lambda a: jnp.sum(jh.simulate(jh.StateSpace(A * (1 + a), B, C, D),
+                                                       bad))))(0.0)  # fmt: skip
+
+
 def test_grad_through_c2d(rng):
     Ac, Bc, Cc, Dc = random_stable_continuous(rng, 3, 2, 1)
     u = rng.standard_normal((1, 50))
