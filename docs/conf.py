@@ -11,24 +11,17 @@ ships MathJax 3's files) instead of loading it from a CDN.
 
 from __future__ import annotations
 
-import atexit
 import os
 import shutil
 import sys
-import tempfile
 from pathlib import Path
 
 DOCS = Path(__file__).resolve().parent
 ROOT = DOCS.parent
 sys.path.insert(0, str(DOCS))  # _apigen, _gallery_scraper
 os.environ.setdefault("MPLBACKEND", "Agg")
-# the gallery's examples compile in the build's own XLA cache (a fresh directory, locked by JAX
-# because it has a size bound; see conftest.py), not in the user's
-if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
-    os.environ["JAX_COMPILATION_CACHE_DIR"] = tempfile.mkdtemp(prefix="jaxhinf-docs-xla-cache-")
-    atexit.register(shutil.rmtree, os.environ["JAX_COMPILATION_CACHE_DIR"], ignore_errors=True)
-    os.environ.setdefault("JAX_COMPILATION_CACHE_MAX_SIZE", str(4 << 30))
-os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.2")
+# the gallery's examples compile without a persistent cache, as the test suite does (conftest.py)
+os.environ.setdefault("JAXHINF_NO_COMPILATION_CACHE", "1")
 
 import _apigen  # noqa: E402
 
