@@ -11,4 +11,24 @@ os.environ.setdefault("JAXHINF_X64", "1")
 # their own. JAX_COMPILATION_CACHE_DIR or JAXHINF_NO_COMPILATION_CACHE set by the caller wins.
 os.environ.setdefault("JAXHINF_NO_COMPILATION_CACHE", "1")
 
+import gc
+
+import pytest
+
 import jaxhinf  # noqa: F401  (enables float64 before any test or example builds arrays)
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _release_compiled_programs():
+    """Drop every compiled program after each test module.
+
+    A worker of the full suite compiles thousands of programs, and JAX keeps each one (and its
+    machine code) for the life of the process; four CI runs crashed one worker each late in
+    the suite inside XLA (compiling, serializing or loading a program), none reproducibly.
+    Tests that check recompilation do so within one module.
+    """
+    yield
+    import jax
+
+    jax.clear_caches()
+    gc.collect()
