@@ -4,11 +4,10 @@ import os
 
 os.environ.setdefault("JAXHINF_X64", "1")
 # No persistent XLA compilation cache in the test session, in process or in the subprocesses
-# (they inherit the environment): three CI runs that shared one between the workers crashed
-# with a segmentation fault inside JAX's cache (writing an entry twice, loading one once), each
-# after hundreds of tests in the same worker, and none reproduced alone. The tests of the cache
-# itself (tests/test_compile_cache.py) run their commands in fresh processes with a cache of
-# their own. JAX_COMPILATION_CACHE_DIR or JAXHINF_NO_COMPILATION_CACHE set by the caller wins.
+# (they inherit the environment): every run compiles from scratch, as on a new machine, and
+# reads nothing another run or a process killed by a test left. The tests of the cache itself
+# (tests/test_compile_cache.py) run their commands in fresh processes with a cache of their
+# own. JAX_COMPILATION_CACHE_DIR or JAXHINF_NO_COMPILATION_CACHE set by the caller wins.
 os.environ.setdefault("JAXHINF_NO_COMPILATION_CACHE", "1")
 
 import gc
