@@ -162,3 +162,28 @@ def test_avis_fit_and_table_one_are_insensitive_to_rounding(seed, table_one_refe
     assert np.isinf(t["C_NP"]["J_wc_bound"]) and t["C_NP"]["destabilized"] > 0
     assert t["C_RP"]["destabilized"] == 0 and np.isfinite(t["C_RP"]["J_wc_bound"])
     assert t["C_NP"]["J_nominal"] < t["C_RP"]["J_nominal"] < t["C_exp"]["J_nominal"]
+
+
+@pytest.mark.slow
+def test_sb10ads_own_controller_is_refused_whenever_it_misses_its_level():
+    """``margin=0`` (SB10AD's near-optimal controller as it is) on the AVIS four-block problem
+    under the same perturbations: whatever this CPU's rounding makes of it, a controller is
+    either refused (SolverError) or reaches its level; before the check, one of these
+    perturbations returned a stable controller with J(P^, C) = 22.8 at gamma = 2.01. The
+    default margin gives every perturbation a controller, within 1e-6 of the unperturbed J."""
+    from jaxhinf._cli import _avis_study as study
+
+    refused, values = 0, []
+    for seed in range(11):
+        s = study.setup(params=perturbed_params(seed))
+        P, W, V = s["P_hat"], s["W"], s["V"]
+        try:
+            res = rb.hinf_synthesis(P, W, V, margin=0.0)
+        except SolverError as err:
+            assert "above its level" in str(err)
+            refused += 1
+        else:
+            assert res.criterion.value <= res.gamma * (1 + 1e-6)
+        values.append(rb.hinf_synthesis(P, W, V).criterion.value)
+    assert refused < 11
+    np.testing.assert_allclose(values, values[0], rtol=1e-6)

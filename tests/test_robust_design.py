@@ -158,6 +158,48 @@ def test_hinf_synthesis_mimo(mimo):
     assert res.criterion.value < rb.criterion(P, K).value
 
 
+def test_controller_at_the_margin_above_python_controls_optimum(siso, mimo):
+    """gamma_optimal is SB10AD's optimum as python-control's hinfsyn finds it on the same
+    (bilinear-mapped, D22-free) continuous plant; the controller is built for
+    (1 + margin) gamma_optimal and AB13DD's norm of the closed loop lies between the two."""
+    import control
+
+    for P, W, V, margin in ((siso[0], siso[2], siso[3], 1e-3), (mimo[0], None, None, 1e-2)):
+        res = rb.hinf_synthesis(P, W, V, margin=margin)
+        G = rb.four_block_generalized_plant(P, W, V)
+        A, B, C, D = syn._d2c(*(np.asarray(X) for X in (G.A, G.B, G.C, G.D)))
+        p, q = P.shape
+        D = D.copy()
+        D[-p:, -q:] = 0.0  # the loop shift: the optimal level does not depend on D22
+        _, _, ref, _ = control.hinfsyn(control.ss(A, B, C, D), p, q)
+        assert res.gamma_optimal == pytest.approx(ref, rel=1e-6)
+        assert res.gamma == pytest.approx((1 + margin) * ref, rel=1e-6)
+        J = res.criterion.value
+        assert res.criterion.stable and ref * (1 - 1e-6) <= J <= res.gamma * (1 + 1e-6)
+        assert J > ref * (1 + margin / 10)  # built for the level asked, not the optimum
+
+
+def test_a_controller_that_misses_its_level_is_refused(siso, monkeypatch):
+    """SB10AD's answer is checked by AB13DD: a level it does not reach raises, never returns."""
+    P, _, W, V = siso
+    real = syn._run_sb10ad
+
+    def claims_too_much(*args):
+        gam, gam_opt, *rest = real(*args)
+        return (gam / 2, gam_opt / 2, *rest)
+
+    monkeypatch.setattr(syn, "_run_sb10ad", claims_too_much)
+    with pytest.raises(SolverError, match=r"above its level gamma = .*use a larger margin"):
+        rb.hinf_synthesis(P, W, V)
+
+
+@pytest.mark.parametrize("margin", [-1e-3, 1.0, True, "0.01", float("nan")])
+def test_margin_must_be_in_zero_one(siso, margin):
+    P, _, W, V = siso
+    with pytest.raises(jh.InputError, match=r"margin must be a number in \[0, 1\)"):
+        rb.hinf_synthesis(P, W, V, margin=margin)
+
+
 def test_ill_posed_rejected_before_solver(siso, monkeypatch):
     P, _, _, _ = siso
 

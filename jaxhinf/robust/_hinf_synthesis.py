@@ -42,12 +42,16 @@ from .._errors import (
     ShapeError,
     SolverError,
 )
+from .._hinf import hinf_norm
 from .._result import result
 from .._system._interconnect import lft
 from .._system._statespace import StateSpace
 from ._dual_youla import DualYoula
 from ._four_block import CriterionResult, criterion
 from ._util import check_system, check_weight, connect, mats, spectral_radius, ss, swap
+
+#: the default ``margin`` of :func:`hinf_controller`: controllers at ``1.001 gamma_opt``
+DEFAULT_MARGIN = 1e-3
 
 # The worker imports only numpy and slycot (python-control costs 2 s to import, and the
 # parent's JAX threads must not be forked): matrices in on stdin, the controller out on stdout.
@@ -57,14 +61,18 @@ import numpy as np
 from slycot import sb10ad
 d = np.load(io.BytesIO(sys.stdin.buffer.read()))
 A, B, C, D = d["A"], d["B"], d["C"], d["D"]
+dims = (A.shape[0], B.shape[1], C.shape[0], int(d["ncon"]), int(d["nmeas"]))
 try:
-    out = sb10ad(A.shape[0], B.shape[1], C.shape[0], int(d["ncon"]), int(d["nmeas"]), 1e100,
-                 A, B, C, D)
+    out = sb10ad(*dims, 1e100, A, B, C, D)  # job 3: bisection, then scanning, to gamma_opt
+    gamma_opt = out[0]
+    if float(d["margin"]) > 0:  # job 4: the central controller at the level asked, no search
+        out = sb10ad(*dims, gamma_opt * (1 + float(d["margin"])), A, B, C, D, job=4)
 except Exception as err:
     sys.stderr.write(f"{type(err).__name__}: {err}")
     sys.exit(3)
 buf = io.BytesIO()
-np.savez(buf, gamma=out[0], Ak=out[1], Bk=out[2], Ck=out[3], Dk=out[4], rcond=out[9])
+np.savez(buf, gamma=out[0], gamma_opt=gamma_opt, Ak=out[1], Bk=out[2], Ck=out[3], Dk=out[4],
+         rcond=out[9])
 sys.stdout.buffer.write(buf.getvalue())
 """
 
@@ -76,11 +84,13 @@ class SynthesisResult:
     Attributes
     ----------
     controller : ``C^NP`` (q, p), discrete, in the loop of (8) (``u = C (r2 - y) + r1``).
-    gamma : the H-infinity level SB10AD reached (``||W T(P^, C) V||_inf`` of the loop).
+    gamma : the H-infinity level the controller was built for, ``(1 + margin)
+        gamma_optimal``: a bound on ``||W T(P^, C) V||_inf``.
     criterion : ``J(P^, C^NP)`` by SLICOT AB13DD, the independent check of ``gamma``.
     generalized_plant : the plant of :func:`four_block_generalized_plant`.
     rcond : SB10AD's reciprocal condition estimates (control and measurement transformations,
         X- and Y-Riccati equations).
+    gamma_optimal : SB10AD's estimate of the optimal level (its gamma iteration).
 
     Examples
     --------
@@ -91,13 +101,14 @@ class SynthesisResult:
     (1, True, True)
     """
 
-    _summary = ("gamma", "controller")
+    _summary = ("gamma", "gamma_optimal", "controller")
 
     controller: StateSpace
     gamma: float
     criterion: CriterionResult
     generalized_plant: StateSpace
     rcond: np.ndarray
+    gamma_optimal: float
 
 
 # -- the generalized plants ----------------------------------------------------------------
@@ -324,9 +335,9 @@ def _c2d(A, B, C, D):
     return (np.eye(n) + A) @ M, np.sqrt(2) * M @ B, np.sqrt(2) * C @ M, D + C @ M @ B
 
 
-def _run_sb10ad(A, B, C, D, n_con, n_meas, timeout):
+def _run_sb10ad(A, B, C, D, n_con, n_meas, timeout, margin=0.0):
     buf = io.BytesIO()
-    np.savez(buf, A=A, B=B, C=C, D=D, ncon=n_con, nmeas=n_meas)
+    np.savez(buf, A=A, B=B, C=C, D=D, ncon=n_con, nmeas=n_meas, margin=margin)
     try:
         proc = subprocess.run(
             # -P: the current directory is not put on the worker's sys.path, so a slycot.py
@@ -344,11 +355,15 @@ def _run_sb10ad(A, B, C, D, n_con, n_meas, timeout):
             f"SLICOT SB10AD failed: {proc.stderr.decode(errors='replace').strip()[-500:]}"
         )
     out = np.load(io.BytesIO(proc.stdout))
-    return (float(out["gamma"]), out["Ak"], out["Bk"], out["Ck"], out["Dk"], out["rcond"])
+    gammas = (float(out["gamma"]), float(out["gamma_opt"]))
+    return (*gammas, out["Ak"], out["Bk"], out["Ck"], out["Dk"], out["rcond"])
 
 
-def hinf_controller(G, n_meas: int, n_con: int, *, timeout: float = 60.0):
-    """Guarded discrete H-infinity synthesis: ``K`` minimizing ``||F_l(G, K)||_inf``.
+def hinf_controller(
+    G, n_meas: int, n_con: int, *, margin: float = DEFAULT_MARGIN, timeout: float = 60.0
+):
+    """Guarded discrete H-infinity synthesis: ``K`` with ``||F_l(G, K)||_inf`` within a factor
+    ``1 + margin`` of the optimum.
 
     Checks :func:`check_hinf_assumptions`, maps ``G`` to continuous time by the bilinear map
     ``s = (z - 1)/(z + 1)`` (which maps the unit circle onto the imaginary axis, so norms,
@@ -357,23 +372,42 @@ def hinf_controller(G, n_meas: int, n_con: int, *, timeout: float = 60.0):
     SB10AD for every system, ignoring its sample time) in a subprocess killed after
     ``timeout`` seconds, undoes the loop shift and maps the controller back.
 
+    Why a margin: SB10AD's gamma iteration stops within its tolerance (about ``1e-8``
+    relative) of the optimal level ``gamma_opt``, where the central controller is
+    ill-conditioned ([ZDG96] Sec. 16.4: ``I - gamma^-2 X Y`` becomes singular as ``gamma``
+    decreases to ``gamma_opt``). On the AVIS four-block problem a ``1e-12`` change of the
+    plant's figures moved SB10AD's own controller from ``||F_l(G, K)|| = 2.012`` to ``22.78``
+    (stable, far from optimal) and changed which sampled plants it destabilizes. With
+    ``margin > 0`` SB10AD is called a second time (JOB = 4, no search) for the central
+    controller at ``gamma = (1 + margin) gamma_opt``, a smooth function of the plant; the
+    same perturbations then moved the controller's frequency response by ``3e-6`` relative.
+
+    Every controller is checked: ``F_l(G, K)`` must be stable and its H-infinity norm (SLICOT
+    AB13DD) at most ``gamma`` (to ``1e-6``), else :class:`~jaxhinf.SolverError`.
+
     Parameters
     ----------
     G : discrete generalized plant ``[w; u] -> [z; y]``; ``u`` its last ``n_con`` inputs and
         ``y`` its last ``n_meas`` outputs; ``K`` maps ``y`` to ``u`` (``u = K y``, the
         convention of :func:`jaxhinf.lft`).
+    margin : relative distance above ``gamma_opt`` of the level the controller is built for,
+        ``0 <= margin < 1``; ``0`` returns SB10AD's near-optimal controller as it is
+        (checked, so an ill-conditioned one raises instead of being returned).
     timeout : seconds before the solver process is killed and :class:`~jaxhinf.SolverError` raised.
 
     Returns
     -------
     (K, gamma, rcond)
+        ``gamma = (1 + margin) gamma_opt`` bounds ``||F_l(G, K)||_inf``; ``gamma_opt`` is
+        SB10AD's estimate of the optimal level (:attr:`SynthesisResult.gamma_optimal`).
 
     Raises
     ------
     IllPosedError
         If an assumption fails (before any solver call).
     SolverError
-        If SB10AD fails, times out, or returns a controller that does not stabilize ``G``.
+        If SB10AD fails, times out, or returns a controller that does not stabilize ``G`` or
+        does not reach ``gamma``.
 
     Examples
     --------
@@ -383,7 +417,15 @@ def hinf_controller(G, n_meas: int, n_con: int, *, timeout: float = 60.0):
     >>> bool(abs(gam - float(jh.hinf_norm(jh.lft(rb.four_block_generalized_plant(P), K)).gamma)) < 1e-3 * gam)
     True
     """
+    K, gamma, _, rcond = _hinf_controller(G, n_meas, n_con, margin=margin, timeout=timeout)
+    return K, gamma, rcond
+
+
+def _hinf_controller(G, n_meas, n_con, *, margin, timeout):
+    """:func:`hinf_controller`, also returning SB10AD's ``gamma_opt``."""
     G = check_system("G", G)
+    if isinstance(margin, bool) or not isinstance(margin, int | float) or not 0 <= margin < 1:
+        raise InputError(f"margin must be a number in [0, 1), got {margin!r}")
     if not (isinstance(timeout, int | float) and timeout > 0):
         raise InputError(f"timeout must be a number of seconds > 0, got {timeout!r}")
     if G.n_states == 0:
@@ -401,7 +443,9 @@ def hinf_controller(G, n_meas: int, n_con: int, *, timeout: float = 60.0):
     for name, M, k in (("D12", Dc0[:nz, nw:], n_con), ("D21", Dc0[nz:, :nw], n_meas)):
         if _rank(M) < k:  # G12(-1) / G21(-1) singular: the continuous problem is singular
             raise IllPosedError(f"the bilinear-mapped {name} is rank deficient (zero at z = -1)")
-    gam, Ak, Bk, Ck, Dk, rcond = _run_sb10ad(Ac, Bc, Cc, Dc0, n_con, n_meas, timeout)
+    gam, gam_opt, Ak, Bk, Ck, Dk, rcond = _run_sb10ad(
+        Ac, Bc, Cc, Dc0, n_con, n_meas, timeout, float(margin)
+    )
     # loop shift: the controller was designed for y0 = y - D22 u
     Mi = np.linalg.inv(np.eye(n_con) + Dk @ D22)
     Ak, Bk, Ck, Dk = (
@@ -419,10 +463,19 @@ def hinf_controller(G, n_meas: int, n_con: int, *, timeout: float = 60.0):
     rho = spectral_radius(mats(cl)[0])
     if rho >= 1:
         raise SolverError(f"SB10AD returned a controller that does not stabilize G (rho={rho:.6g})")
-    return Kd, gam, np.asarray(rcond)
+    achieved = float(hinf_norm(cl, method="slicot").gamma)
+    if not achieved <= gam * (1 + 1e-6):
+        raise SolverError(
+            f"SB10AD's controller gives ||F_l(G, K)||_inf = {achieved:.6g} (SLICOT AB13DD), above "
+            f"its level gamma = {gam:.6g}: numerically unreliable so close to the optimum "
+            f"(margin={margin!r}); use a larger margin"
+        )
+    return Kd, gam, gam_opt, np.asarray(rcond)
 
 
-def hinf_synthesis(P_hat, W=None, V=None, *, timeout: float = 60.0) -> SynthesisResult:
+def hinf_synthesis(
+    P_hat, W=None, V=None, *, margin: float = DEFAULT_MARGIN, timeout: float = 60.0
+) -> SynthesisResult:
     """``C^NP = argmin_C ||W T(P^, C) V||_inf``, the nominal controller of Table I.
 
     Parameters
@@ -430,13 +483,15 @@ def hinf_synthesis(P_hat, W=None, V=None, *, timeout: float = 60.0) -> Synthesis
     P_hat : (p, q) discrete-time model; W, V : ``(p + q) x (p + q)`` weights of (7) (``None``,
         a matrix or a stable system); a weight whose feedthrough leaves a control input
         unpenalized makes the problem singular and is rejected.
+    margin : the controller is SB10AD's central one at ``(1 + margin)`` times the optimal
+        level (see :func:`hinf_controller` for why not at the optimum itself).
     timeout : seconds allowed to SB10AD (see :func:`hinf_controller`).
 
     Returns
     -------
     SynthesisResult
-        ``gamma`` (SB10AD) and ``criterion`` (AB13DD on the closed loop of (8)) agree up to
-        SB10AD's gamma-iteration tolerance.
+        ``gamma_optimal <= criterion.value <= gamma = (1 + margin) gamma_optimal`` (to SB10AD's
+        and AB13DD's tolerances; ``criterion`` is AB13DD on the closed loop of (8)).
 
     Examples
     --------
@@ -450,6 +505,6 @@ def hinf_synthesis(P_hat, W=None, V=None, *, timeout: float = 60.0) -> Synthesis
     P_hat = check_system("P_hat", P_hat)
     p, q = P_hat.shape
     G = four_block_generalized_plant(P_hat, W, V)
-    K, gam, rcond = hinf_controller(G, p, q, timeout=timeout)
+    K, gam, gam_opt, rcond = _hinf_controller(G, p, q, margin=margin, timeout=timeout)
     J = criterion(P_hat, K, W, V)
-    return SynthesisResult(K, gam, J, G, rcond)
+    return SynthesisResult(K, gam, J, G, rcond, gam_opt)
