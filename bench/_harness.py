@@ -1,6 +1,6 @@
 """Shared timing helpers and machine description for the benchmarks.
 
-Rules (see DESIGN.md): compile and warm up outside the timing, ``block_until_ready`` every
+Rules (the design page, docs/design.rst): compile and warm up outside the timing, ``block_until_ready`` every
 result, check the answer before timing, report the median of several runs, and compare with the
 peer measured in the same process.
 """

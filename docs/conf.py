@@ -18,12 +18,13 @@ from pathlib import Path
 
 DOCS = Path(__file__).resolve().parent
 ROOT = DOCS.parent
-sys.path.insert(0, str(DOCS))  # _apigen, _gallery_scraper
+sys.path.insert(0, str(DOCS))  # _apigen, _design_graph, _gallery_scraper
 os.environ.setdefault("MPLBACKEND", "Agg")
 # the gallery's examples compile without a persistent cache, as the test suite does (conftest.py)
 os.environ.setdefault("JAXHINF_NO_COMPILATION_CACHE", "1")
 
 import _apigen  # noqa: E402
+import _design_graph  # noqa: E402
 
 import jaxhinf  # noqa: E402
 
@@ -42,7 +43,7 @@ extensions = [
 ]
 
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
-exclude_patterns = ["_build", "gallery/GALLERY_HEADER.rst", "**/*.ipynb"]
+exclude_patterns = ["_build", "_generated", "gallery/GALLERY_HEADER.rst", "**/*.ipynb"]
 templates_path: list[str] = []
 
 nitpicky = True
@@ -57,6 +58,8 @@ nitpick_ignore_regex = [
 
 # --- the API reference: one page per name of every __all__, written before Sphinx reads
 _apigen.write_pages(DOCS / "api")
+# --- the design page's diagram and table of the packages' imports, from this checkout's code
+_design_graph.write(ROOT, DOCS / "_generated")
 
 autodoc_default_options = {"member-order": "bysource"}
 autodoc_typehints = "none"  # the numpydoc Parameters sections say the types

@@ -1,4 +1,4 @@
-"""The package's layout rules (DESIGN.md): kernels stand alone, no private name crosses a module
+"""The package's layout rules (the design page, docs/design.rst): kernels stand alone, no private name crosses a module
 boundary, no import cycle (lazy imports inside functions included)."""
 
 from __future__ import annotations
@@ -193,3 +193,34 @@ def test_all_lists_exactly_the_public_names(package):
     }
     assert sorted(mod.__all__) == sorted(public)
     assert len(set(mod.__all__)) == len(mod.__all__)
+
+
+# what a file outside the repository would be cited by (built so that this file cites nothing)
+_OUTSIDE = ("DESIGN" + ".md", "../" + "shared/", "STYLE" + ".md")
+_TEXT = {".py", ".rst", ".md", ".toml", ".txt", ".cfg", ".sh", ".yml", ".yaml"}
+_SKIP = {"_build", "auto_examples", "generated", "_generated", "results", "__pycache__", "output"}
+
+
+def _citations_outside(root: Path) -> list[str]:
+    """``path:line: text`` for every line of the repository's own text files that cites a file
+    outside it (the project's starting documents live beside the checkout, not in it)."""
+    bad = []
+    files = [f for f in (root / "README.md", root / "pyproject.toml") if f.is_file()]
+    for top in ("jaxhinf", "kernels", "tests", "bench", "examples", "docs", ".ci"):
+        files += [f for f in (root / top).rglob("*") if f.is_file()
+                  and (f.suffix in _TEXT or f.parent.name == ".ci")
+                  and not _SKIP & set(f.relative_to(root).parts)]  # fmt: skip
+    for f in files:
+        for i, line in enumerate(f.read_text(encoding="utf-8", errors="replace").splitlines(), 1):
+            if any(c in line for c in _OUTSIDE):
+                bad.append(f"{f.relative_to(root)}:{i}: {line.strip()}")
+    return bad
+
+
+def test_nothing_cites_a_file_outside_the_repository(tmp_path):
+    assert not _citations_outside(ROOT), _citations_outside(ROOT)
+    # and the rule sees a planted citation
+    (tmp_path / "docs").mkdir()
+    (tmp_path / "README.md").write_text("ok\n")
+    (tmp_path / "docs" / "page.rst").write_text("see " + _OUTSIDE[0] + " for the rules\n")
+    assert _citations_outside(tmp_path) == [f"docs/page.rst:1: see {_OUTSIDE[0]} for the rules"]

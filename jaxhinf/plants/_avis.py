@@ -218,7 +218,7 @@ class AVISParams(NamedTuple):
         Examples
         --------
         >>> from jaxhinf import plants
-        >>> path = "../shared/data/avis_setup.json"
+        >>> path = "avis_setup.json"  # the set-up's figures, as the package data holds them
         >>> p = plants.AVISParams.from_json(path)  # doctest: +SKIP
         """
         d = json.loads(Path(path).read_text())

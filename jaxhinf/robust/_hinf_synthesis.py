@@ -84,8 +84,8 @@ class SynthesisResult:
     Attributes
     ----------
     controller : ``C^NP`` (q, p), discrete, in the loop of (8) (``u = C (r2 - y) + r1``).
-    gamma : the H-infinity level the controller was built for, ``(1 + margin)
-        gamma_optimal``: a bound on ``||W T(P^, C) V||_inf``.
+    gamma : the H-infinity level the controller was built for, ``(1 + margin) gamma_optimal``,
+        a bound on ``||W T(P^, C) V||_inf``.
     criterion : ``J(P^, C^NP)`` by SLICOT AB13DD, the independent check of ``gamma``.
     generalized_plant : the plant of :func:`four_block_generalized_plant`.
     rcond : SB10AD's reciprocal condition estimates (control and measurement transformations,
@@ -399,7 +399,8 @@ def hinf_controller(
     -------
     (K, gamma, rcond)
         ``gamma = (1 + margin) gamma_opt`` bounds ``||F_l(G, K)||_inf``; ``gamma_opt`` is
-        SB10AD's estimate of the optimal level (:attr:`SynthesisResult.gamma_optimal`).
+        SB10AD's estimate of the optimal level (``gamma_optimal`` of
+        :class:`SynthesisResult`).
 
     Raises
     ------
