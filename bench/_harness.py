@@ -116,13 +116,3 @@ def machine_info() -> dict[str, Any]:
     except OSError:
         pass
     return info
-
-
-def rel_err(y: Any, ref: Any) -> float:
-    """``max |y - ref| / max |ref|`` in float64."""
-    import numpy as np
-
-    y = np.asarray(y, dtype=np.float64)
-    ref = np.asarray(ref, dtype=np.float64)
-    scale = np.max(np.abs(ref))
-    return float(np.max(np.abs(y - ref)) / (scale if scale > 0 else 1.0))

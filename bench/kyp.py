@@ -18,20 +18,7 @@ from typing import Any
 
 import numpy as np
 
-
-def random_model(rng, n, p=2, q=2, where="inside"):
-    """A lightly damped model in a random descriptor basis, and its modal data."""
-    lam = rng.uniform(-1.4, 1.4, n) + 1j * rng.choice([-1, 1], n) * 10 ** rng.uniform(-3, -0.7, n)
-    if where == "end":
-        lam[0] = 1.02 + 2e-3j
-    elif where == "left":
-        lam[0] = -1.0 + 3e-3j
-    b = rng.normal(size=(n, q)) + 1j * rng.normal(size=(n, q))
-    c = rng.normal(size=(p, n)) + 1j * rng.normal(size=(p, n))
-    D = 0.05 * (rng.normal(size=(p, q)) + 1j * rng.normal(size=(p, q)))
-    T = rng.normal(size=(n, n)) + 1j * rng.normal(size=(n, n))
-    S = rng.normal(size=(n, n)) + 1j * rng.normal(size=(n, n))
-    return (S @ T, S @ np.diag(lam) @ T, S @ b, c @ T, D), (lam, b, c, D)
+from ._references import random_descriptor_model
 
 
 def reference_peak(modal, n=100_000):
@@ -55,7 +42,7 @@ def reference_peak(modal, n=100_000):
     return max(f[i], -r.fun)
 
 
-def lightly_damped_system(rng, K, n_modes=5):
+def global_estimate_plant(rng, K, n_modes=5):
     """2x2, ``n_modes`` resonances (real 2x2 blocks, pole radius 0.99-0.997) at random
     frequencies between bins of a ``K``-bin grid: the setting of the paper's example."""
     import scipy.linalg
@@ -82,7 +69,7 @@ def _per_model(dims, n_direct, bisection_dims):
     rows, raw = [], {}
     rng = np.random.default_rng(11)
     for n in dims:
-        models = [random_model(rng, n)[0] for _ in range(n_direct)]
+        models = [random_descriptor_model(rng, n)[0] for _ in range(n_direct)]
         # build the CVXPY problems of this shape once (cached per process), outside the timing
         jh.finite_frequency_linf(*models[0], -1.0, 1.0, method="lmi", executor="serial")
         direct = []
@@ -145,7 +132,7 @@ def _accuracy(dims, per_dim):
     err_fast, err_lmi, certified, total = [], [], 0, 0
     for n in dims:
         for j in range(per_dim):
-            m, modal = random_model(
+            m, modal = random_descriptor_model(
                 rng, n, *rng.integers(1, 3, 2), ("inside", "end", "left")[j % 3]
             )
             ref = reference_peak(modal)
@@ -174,7 +161,7 @@ def _global(K, orders):
     import jaxhinf as jh
 
     rng = np.random.default_rng(3)
-    sys = lightly_damped_system(rng, K)
+    sys = global_estimate_plant(rng, K)
     N = 2 * K + 2
     ms = jh.multisine(N, np.arange(1, K + 1), n_inputs=2, key=jax.random.key(0))
     y = jh.simulate(sys, ms.u)

@@ -28,10 +28,10 @@ def _data(K: int):
 
     import jaxhinf as jh
 
-    from .simulation import random_stable_system
+    from ._references import random_modal_system
 
     rng = np.random.default_rng(7)
-    sys = jh.StateSpace(*random_stable_system(8, 2, 2, rng))
+    sys = jh.StateSpace(*random_modal_system(rng, 8, 2, 2))
     N = 2 * K + 2
     ms = jh.multisine(N, np.arange(1, K + 1), n_inputs=2, key=jax.random.key(0))
     y = jh.simulate(sys, ms.u)

@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from ._harness import HUGETLB_TUNABLE, hugetlb_enabled, time_fn
-from .simulation import random_stable_system
+from ._references import random_modal_system
 
 SEED = 20240602
 TOLERANCES = (1e-3, 1e-6)
@@ -113,7 +113,7 @@ def _convergence_set(label: str, p: int, q: int, cfg, rng, log) -> dict[str, Any
     per_iter = 1 if p == q == 1 else 1 + p * q
     systems, t_truth, t_est = [], 0.0, {"paper": 0.0, "lanczos": 0.0}
     for s in range(cfg["n_systems"]):
-        A, B, C, D = random_stable_system(n, p, q, rng)
+        A, B, C, D = random_modal_system(rng, n, p, q)
         sys = jh.StateSpace(A, B, C, D, 1.0)
         t0 = time.perf_counter()
         sv = np.linalg.svd(np.asarray(jh.lifted_matrix(sys, N)), compute_uv=False)
@@ -319,7 +319,7 @@ def _monte_carlo(cfg, rng, log) -> dict[str, Any]:
     p = q = 2
     n, N, M, n_iter = cfg["mc_order"], cfg["mc_N"], cfg["mc_batch"], cfg["mc_iter"]
     sigma_e = cfg["noise_std"]
-    A, B, C, D = random_stable_system(n, p, q, rng)
+    A, B, C, D = random_modal_system(rng, n, p, q)
     sys = jh.StateSpace(A, B, C, D, 1.0)
     coefs = lfilter_coefficients(A, B, C, D)
     exp_clean = jh.Experiment.from_system(sys, N)

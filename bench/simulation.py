@@ -65,7 +65,6 @@ the batch is run as consecutive chunks and the time is the total), ``BENCH_SIM_M
 from __future__ import annotations
 
 import json
-import math
 import os
 from functools import partial
 from typing import Any
@@ -74,7 +73,11 @@ import numpy as np
 
 import jaxhinf as jh
 
-from ._harness import HUGETLB_TUNABLE, hugetlb_enabled, matmul_peak_gflops, rel_err, time_fn
+from ._harness import HUGETLB_TUNABLE, hugetlb_enabled, matmul_peak_gflops, time_fn
+from ._references import dlsim_reference as _dlsim
+from ._references import longdouble_reference as _longdouble
+from ._references import non_normal_system, rel_err, resonant_siso_system
+from ._references import random_modal_system as _random_modal_system
 
 SEED = 20240601
 
@@ -82,88 +85,7 @@ SEED = 20240601
 # ----------------------------------------------------------------------------- systems
 
 
-def random_stable_system(n: int, p: int, q: int, rng: np.random.Generator, rmax: float = 0.97):
-    """Random stable discrete-time (A, B, C, D): real modal blocks with poles in
-    ``0.3 <= |z| <= rmax``, mixed by a well-conditioned random similarity (cond <= 4)."""
-    A = np.zeros((n, n))
-    k = 0
-    while k < n:
-        if n - k >= 2 and rng.random() < 0.75:
-            r, th = rng.uniform(0.3, rmax), rng.uniform(0.02, np.pi - 0.02)
-            A[k : k + 2, k : k + 2] = r * np.array(
-                [[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]]
-            )
-            k += 2
-        else:
-            A[k, k] = rng.uniform(-rmax, rmax)
-            k += 1
-    Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
-    S = Q * rng.uniform(0.5, 2.0, n)
-    A = S @ A @ np.linalg.inv(S)
-    B = rng.standard_normal((n, q))
-    C = rng.standard_normal((p, n)) / math.sqrt(n)
-    D = rng.standard_normal((p, q))
-    return A, B, C, D
-
-
-def lightly_damped_system(omegas, zeta: float, rng: np.random.Generator):
-    """SISO system with resonances at ``omegas`` (rad/sample), damping ``zeta``, zero D;
-    poles at ``exp(-zeta w) e^{+-j w sqrt(1 - zeta^2)}``, mixed by a random orthogonal matrix."""
-    n = 2 * len(omegas)
-    A = np.zeros((n, n))
-    for i, w in enumerate(omegas):
-        r, th = math.exp(-zeta * w), w * math.sqrt(1 - zeta**2)
-        A[2 * i : 2 * i + 2, 2 * i : 2 * i + 2] = r * np.array(
-            [[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]]
-        )
-    Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
-    return (
-        Q @ A @ Q.T,
-        Q @ rng.standard_normal((n, 1)),
-        rng.standard_normal((1, n)) @ Q.T,
-        np.zeros((1, 1)),
-    )
-
-
-def non_normal_system(rng: np.random.Generator, n: int = 13, cond: float = 4e3):
-    """2x2, ``n`` states, rotation blocks of radius up to 0.999 behind a similarity with
-    singular values ``1 .. cond``: transient growth, where reused matrix powers lose digits."""
-    radii = 0.999 * np.array([1.0, 0.996, 0.991, 0.981, 0.951, 0.901])[: n // 2]
-    Am = np.diag(np.full(n, 0.97))
-    for i, r in enumerate(radii):
-        th = rng.uniform(0.05, 2.5)
-        Am[2 * i : 2 * i + 2, 2 * i : 2 * i + 2] = r * np.array(
-            [[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]]
-        )
-    U, _ = np.linalg.qr(rng.standard_normal((n, n)))
-    V, _ = np.linalg.qr(rng.standard_normal((n, n)))
-    T = U @ np.diag(np.geomspace(1.0, cond, n)) @ V.T
-    A = T @ Am @ np.linalg.inv(T)
-    return A, rng.standard_normal((n, 2)), rng.standard_normal((2, n)), rng.standard_normal((2, 2))
-
-
 # ----------------------------------------------------------------------------- peers
-
-
-def dlsim_reference(sys, u: np.ndarray) -> np.ndarray:
-    """float64 reference by ``scipy.signal.dlsim``: ``u (k, q, N) -> (k, p, N)``."""
-    import scipy.signal as ss
-
-    A, B, C, D = sys
-    return np.stack([ss.dlsim((A, B, C, D, 1), ui.T)[1].T for ui in u])
-
-
-def longdouble_reference(sys, u: np.ndarray) -> np.ndarray:
-    """State recursion in numpy ``longdouble`` (80-bit on x86), ``(k, q, N) -> (k, p, N)``."""
-    A, B, C, D = (np.asarray(X, np.longdouble) for X in sys)
-    ul = np.asarray(u, np.longdouble)
-    k, _, N = u.shape
-    x = np.zeros((k, A.shape[0]), np.longdouble)
-    y = np.empty((k, C.shape[0], N), np.longdouble)
-    for t in range(N):
-        y[:, :, t] = x @ C.T + ul[:, :, t] @ D.T
-        x = x @ A.T + ul[:, :, t] @ B.T
-    return y
 
 
 def lfilter_coefficients(sys):
@@ -367,7 +289,7 @@ def _case(name, sys, cfg, peak, log) -> dict[str, Any]:
     # Peers on the host, per experiment, on a sub-batch with the same statistics.
     Mp = min(cfg["peer_batch"], M)
     u_peer = rng.standard_normal((max(Mp, n_check), q, N))
-    ref = dlsim_reference(sys, u_peer[:n_check])
+    ref = _dlsim(*sys, u_peer[:n_check])
     coefs = lfilter_coefficients(sys)
     sos = sos_sections(sys)
     n_fr = cfg["forced_response_batch"]
@@ -376,7 +298,7 @@ def _case(name, sys, cfg, peak, log) -> dict[str, Any]:
         "scipy.signal.lfilter loop": (partial(lfilter_loop, coefs), Mp, "one call per experiment"),
         "scipy.signal.lfilter, batch axis": (partial(lfilter_axis, coefs), Mp, "axis=-1, one call"),
         "scipy.signal.sosfilt, batch axis": (partial(sosfilt_axis, sos), Mp, "zpk2sos sections"),
-        "scipy.signal.dlsim loop": (partial(dlsim_reference, sys), n_fr, "state space"),
+        "scipy.signal.dlsim loop": (partial(_dlsim, *sys), n_fr, "state space"),
         "control.forced_response loop": (partial(forced_response_loop, sys), n_fr, ""),
     }
     t_peer, err_peer = {}, {}
@@ -580,7 +502,7 @@ def _case(name, sys, cfg, peak, log) -> dict[str, Any]:
     if "dense" in cfg["methods"]:
         Nd, Md = cfg["dense_N"], cfg["dense_batch"]
         ud = rng.standard_normal((Md, q, Nd))
-        refd = dlsim_reference(sys, ud[:n_check])
+        refd = _dlsim(*sys, ud[:n_check])
         Tn = numpy_lifted_matrix(sys, Nd)
         uflat = ud.reshape(Md, q * Nd)
         yd = (uflat @ Tn.T).reshape(Md, p, Nd)
@@ -675,12 +597,12 @@ def _exactness(cfg, log) -> dict[str, Any]:
     cases["non-normal 2x2, 13 states, |z| <= 0.999, eigenvector cond. 4e3"] = None
     rows, out = [], {}
     for label, om in cases.items():
-        sys = lightly_damped_system(om, 1e-3, rng) if om else non_normal_system(rng)
+        sys = resonant_siso_system(om, 1e-3, rng) if om else non_normal_system(rng)
         u = rng.standard_normal((k, sys[1].shape[1], N))
-        ref = longdouble_reference(sys, u)
+        ref = _longdouble(*sys, u)
         errs = {
             "lfilter (ss2tf)": rel_err(lfilter_loop(lfilter_coefficients(sys), u), ref),
-            "dlsim": rel_err(dlsim_reference(sys, u), ref),
+            "dlsim": rel_err(_dlsim(*sys, u), ref),
         }
         mats = [jnp.asarray(X, jnp.float64) for X in sys]
         for m in ("lifted", "fft") if cfg["exact_quick"] else ("scan", "lifted", "fft"):
@@ -771,7 +693,7 @@ def run(quick: bool = False) -> dict[str, Any]:
     specs = {"siso": ("SISO", 8, 1, 1), "mimo": ("2x2 MIMO", 16, 2, 2)}
     for key in cfg["cases"]:
         label, n, p, q = specs[key]
-        sys = random_stable_system(n, p, q, rng)
+        sys = _random_modal_system(rng, n, p, q)
         log(f" case {label}")
         res = _case(label, sys, cfg, peak, log)
         result["tables"].append(res.pop("table"))

@@ -6,6 +6,8 @@ JAX compilations, for the no-recompilation tests).
 
 from __future__ import annotations
 
+import math
+
 import jax
 import numpy as np
 
@@ -145,10 +147,13 @@ def lifted_dense_scipy(h, N):
 
 
 def dlsim_reference(A, B, C, D, u, x0=None):
-    """``scipy.signal.dlsim`` for u (q, N) -> y (p, N); the static-gain case n = 0 is ``D u``."""
+    """``scipy.signal.dlsim`` for u (q, N) -> y (p, N), or record by record for u (k, q, N);
+    the static-gain case n = 0 is ``D u``."""
     import scipy.signal
 
     A, B, C, D, u = (np.asarray(X, float) for X in (A, B, C, D, u))
+    if u.ndim == 3:
+        return np.stack([dlsim_reference(A, B, C, D, ui, x0) for ui in u])
     if A.shape[0] == 0:
         return D @ u
     _, y, _ = scipy.signal.dlsim((A, B, C, D, 1.0), u.T, x0=x0)
@@ -324,3 +329,87 @@ def simulate_decimal(A, B, C, D, u, x0=None, digits: int = 50) -> np.ndarray:
             y[:, k] = Cd @ x + Dd @ ud[:, k]
             x = Ad @ x + Bd @ ud[:, k]
         return y.astype(float)
+
+
+# -- the benchmarks' systems and references (bench/ imports them from here: one copy) ---------
+
+
+def random_modal_system(rng: np.random.Generator, n: int, p: int, q: int, rmax: float = 0.97):
+    """Random stable discrete-time (A, B, C, D): real modal blocks with poles in
+    ``0.3 <= |z| <= rmax``, mixed by a well-conditioned random similarity (cond <= 4), and
+    ``C`` scaled by ``1/sqrt(n)``. The systems of bench/simulation.py, bench/power_iteration.py
+    and bench/local_models.py (their recorded results were drawn by it)."""
+    A = np.zeros((n, n))
+    k = 0
+    while k < n:
+        if n - k >= 2 and rng.random() < 0.75:
+            r, th = rng.uniform(0.3, rmax), rng.uniform(0.02, np.pi - 0.02)
+            A[k : k + 2, k : k + 2] = r * np.array(
+                [[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]]
+            )
+            k += 2
+        else:
+            A[k, k] = rng.uniform(-rmax, rmax)
+            k += 1
+    Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    S = Q * rng.uniform(0.5, 2.0, n)
+    A = S @ A @ np.linalg.inv(S)
+    B = rng.standard_normal((n, q))
+    C = rng.standard_normal((p, n)) / math.sqrt(n)
+    D = rng.standard_normal((p, q))
+    return A, B, C, D
+
+
+def resonant_siso_system(omegas, zeta: float, rng: np.random.Generator):
+    """SISO system with resonances at ``omegas`` (rad/sample), damping ``zeta``, zero D;
+    poles at ``exp(-zeta w) e^{+-j w sqrt(1 - zeta^2)}``, mixed by a random orthogonal matrix."""
+    n = 2 * len(omegas)
+    A = np.zeros((n, n))
+    for i, w in enumerate(omegas):
+        r, th = math.exp(-zeta * w), w * math.sqrt(1 - zeta**2)
+        A[2 * i : 2 * i + 2, 2 * i : 2 * i + 2] = r * np.array(
+            [[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]]
+        )
+    Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    return (
+        Q @ A @ Q.T,
+        Q @ rng.standard_normal((n, 1)),
+        rng.standard_normal((1, n)) @ Q.T,
+        np.zeros((1, 1)),
+    )
+
+
+def random_descriptor_model(rng: np.random.Generator, n: int, p: int = 2, q: int = 2,
+                            where: str = "inside"):  # fmt: skip
+    """A lightly damped local model ``C (xi E - A)^{-1} B + D`` in a random descriptor basis,
+    and its modal data ``(lam, b, c, D)`` (``G(xi) = c (xi - Lambda)^{-1} b + D``).
+
+    ``where``: ``"end"`` puts the dominant resonance just outside the right end of
+    ``[-1, 1]`` (the peak at ``xi = 1``), ``"left"`` near the left end, ``"inside"`` anywhere.
+    """
+    lam = rng.uniform(-1.4, 1.4, n) + 1j * rng.choice([-1, 1], n) * 10 ** rng.uniform(-3, -0.7, n)
+    if where == "end":
+        lam[0] = 1.02 + 2e-3j
+    elif where == "left":
+        lam[0] = -1.0 + 3e-3j
+    b = rng.normal(size=(n, q)) + 1j * rng.normal(size=(n, q))
+    c = rng.normal(size=(p, n)) + 1j * rng.normal(size=(p, n))
+    D = 0.05 * (rng.normal(size=(p, q)) + 1j * rng.normal(size=(p, q)))
+    T = rng.normal(size=(n, n)) + 1j * rng.normal(size=(n, n))
+    S = rng.normal(size=(n, n)) + 1j * rng.normal(size=(n, n))
+    # c (xi - Lambda)^{-1} b = (c T) (xi S T - S Lambda T)^{-1} (S b)
+    return (S @ T, S @ np.diag(lam) @ T, S @ b, c @ T, D), (lam, b, c, D)
+
+
+def longdouble_reference(A, B, C, D, u) -> np.ndarray:
+    """State recursion in numpy ``longdouble`` (80-bit on x86, float64 elsewhere: say which
+    when quoting it), ``u (k, q, N) -> y (k, p, N)``."""
+    A, B, C, D = (np.asarray(X, np.longdouble) for X in (A, B, C, D))
+    ul = np.asarray(u, np.longdouble)
+    k, _, N = ul.shape
+    x = np.zeros((k, A.shape[0]), np.longdouble)
+    y = np.empty((k, C.shape[0], N), np.longdouble)
+    for t in range(N):
+        y[:, :, t] = x @ C.T + ul[:, :, t] @ D.T
+        x = x @ A.T + ul[:, :, t] @ B.T
+    return y
