@@ -2,7 +2,9 @@
 
 A status is a :class:`Status` member; it is a ``str`` (``Status.CONVERGED == "converged"``), so
 results print and compare as plain words. Inside compiled loops (the power iterations) a status
-travels as its integer :attr:`Status.code`; :meth:`Status.from_code` turns it back.
+travels as its integer :attr:`Status.code`, its position in the one table of codes,
+:data:`jaxhinf.kernels.STATUS_WORDS` (the kernels' statuses use the same codes);
+:meth:`Status.from_code` turns it back.
 """
 
 from __future__ import annotations
@@ -10,6 +12,8 @@ from __future__ import annotations
 import enum
 
 import numpy as np
+
+from .kernels import STATUS_WORDS as _kernel_status_words
 
 
 class Status(enum.StrEnum):
@@ -74,7 +78,10 @@ class Status(enum.StrEnum):
         return MESSAGES[self]
 
 
-_ORDER = tuple(Status)
+# the codes are the positions in the kernels' table: one meaning per integer everywhere
+_ORDER = tuple(Status(word) for word in _kernel_status_words)
+if len(_ORDER) != len(Status):  # a member missing from the table: a bug, not a user error
+    raise RuntimeError(f"jaxhinf.kernels.STATUS_WORDS lacks {sorted(set(Status) - set(_ORDER))}")
 
 BUDGETS = (Status.MAX_ITER, Status.MAX_EXPERIMENTS, Status.MAX_SAMPLES)
 """The statuses of an iteration that stopped on a budget rather than on its stopping test."""

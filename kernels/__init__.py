@@ -32,6 +32,8 @@ from ._markov import markov as markov
 from ._markov import matrix_powers as matrix_powers
 from ._simulate import default_block_length as default_block_length
 from ._simulate import simulate as simulate
+from ._status import STATUS_WORDS as STATUS_WORDS
+from ._status import status_code as status_code
 from ._toeplitz import lifted_matrix as lifted_matrix
 from ._toeplitz import toeplitz_matvec as toeplitz_matvec
 from ._toeplitz import toeplitz_rmatvec as toeplitz_rmatvec
@@ -45,6 +47,7 @@ __all__ = [
     "STATUS_MAX_ITER",
     "STATUS_NONFINITE",
     "STATUS_POLE",
+    "STATUS_WORDS",
     "LocalFit",
     "broadcast_apply",
     "c2d_zoh",
@@ -68,6 +71,7 @@ __all__ = [
     "shared_window_run",
     "sigma_max",
     "simulate",
+    "status_code",
     "toeplitz_matvec",
     "toeplitz_rmatvec",
     "window_excitation",

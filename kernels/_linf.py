@@ -32,30 +32,31 @@ import jax
 import jax.numpy as jnp
 
 from ._golden import golden_section_max
+from ._status import status_code
 
 # A shift away from the real axis and from the imaginary axis (the pencil's spectrum is
 # symmetric about the real axis); any point not an eigenvalue works.
 _SHIFT = 0.0123 + 0.6180j
 
-STATUS_CONVERGED = 0
+STATUS_CONVERGED = status_code("converged")
 """Status code of :func:`segment_peak`: the final level test proved the peak to ``rtol``.
 
 Examples
 --------
 >>> from jaxhinf import kernels
->>> kernels.STATUS_CONVERGED
-0
+>>> kernels.STATUS_CONVERGED, kernels.STATUS_WORDS[kernels.STATUS_CONVERGED]
+(1, 'converged')
 """
-STATUS_MAX_ITER = 1
+STATUS_MAX_ITER = status_code("max_iter")
 """Status code of :func:`segment_peak`: ``max_iter`` level-set steps did not close the bracket.
 
 Examples
 --------
 >>> from jaxhinf import kernels
->>> kernels.STATUS_MAX_ITER
-1
+>>> kernels.STATUS_MAX_ITER, kernels.STATUS_WORDS[kernels.STATUS_MAX_ITER]
+(2, 'max_iter')
 """
-STATUS_POLE = 2
+STATUS_POLE = status_code("pole")
 """Status code of :func:`segment_peak`: a pole lies on the segment (the peak is ``inf``).
 
 Examples
@@ -68,14 +69,14 @@ Examples
 >>> float(out[0]), int(out[-1]) == kernels.STATUS_POLE
 (inf, True)
 """
-STATUS_NONFINITE = 3
+STATUS_NONFINITE = status_code("nonfinite")
 """Status code of :func:`segment_peak`: the model gave NaN or Inf.
 
 Examples
 --------
 >>> from jaxhinf import kernels
->>> kernels.STATUS_NONFINITE
-3
+>>> kernels.STATUS_NONFINITE, kernels.STATUS_WORDS[kernels.STATUS_NONFINITE]
+(5, 'nonfinite')
 """
 
 
@@ -260,14 +261,15 @@ def segment_finish(g, x, done, singular, scale, c, h, flag, rtol):
     >>> g, x, done, n_iter, singular = kernels.segment_levels(model, g, x, flag != 0)
     >>> gamma, xi, upper, status = kernels.segment_finish(g, x, done, singular, scale, c, h, flag,
     ...                                                   1e-10)
-    >>> round(float(gamma), 6), round(float(xi), 6), int(status)
-    (100.0, 0.2, 0)
+    >>> round(float(gamma), 6), round(float(xi), 6), kernels.STATUS_WORDS[int(status)]
+    (100.0, 0.2, 'converged')
     """
-    status = jnp.where(flag != 0, flag, jnp.where(singular, STATUS_NONFINITE, 0))
-    status = jnp.where((status == 0) & ~done, STATUS_MAX_ITER, status)
+    # flag 0: no pole and nothing non-finite found by segment_setup
+    status = jnp.where(flag != 0, flag, jnp.where(singular, STATUS_NONFINITE, STATUS_CONVERGED))
+    status = jnp.where((status == STATUS_CONVERGED) & ~done, STATUS_MAX_ITER, status)
     gamma = jnp.where(status == STATUS_POLE, jnp.inf, g * scale)
     gamma = jnp.where(status == STATUS_NONFINITE, jnp.nan, gamma)
-    upper = jnp.where(status == 0, gamma * (1 + rtol), jnp.nan)
+    upper = jnp.where(status == STATUS_CONVERGED, gamma * (1 + rtol), jnp.nan)
     return gamma, c + h * x, upper, status
 
 
@@ -293,10 +295,11 @@ def segment_peak(E, A, B, C, D, lo, hi, rtol=1e-10, n_grid=16, n_refine=40, max_
     -------
     gamma : (...) the peak (an attained value; ``inf`` if a pole lies on the segment)
     xi : (...) where it is attained
-    upper : (...) ``gamma (1 + rtol)``, proved by the final level test (``nan`` unless status 0)
+    upper : (...) ``gamma (1 + rtol)``, proved by the final level test (``nan`` unless converged)
     n_iter : (...) level-set steps taken
-    status : (...) int: 0 converged, 1 ``max_iter`` reached, 2 pole on the segment,
-        3 non-finite coefficients or a singular pencil
+    status : (...) int, a code of :data:`STATUS_WORDS`: :data:`STATUS_CONVERGED`,
+        :data:`STATUS_MAX_ITER` (``max_iter`` reached), :data:`STATUS_POLE` (a pole on the
+        segment), :data:`STATUS_NONFINITE` (non-finite coefficients or a singular pencil)
 
     Examples
     --------

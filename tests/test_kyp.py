@@ -20,31 +20,11 @@ import jax
 import numpy as np
 import pytest
 import scipy.optimize
-from _reference import SUBPROCESS_TIMEOUT, CompileCounter
+from _reference import SUBPROCESS_TIMEOUT, CompileCounter, random_descriptor_model
 
 import jaxhinf as jh
 from jaxhinf import kernels
 from jaxhinf._local import _kyp
-
-
-def _random_model(rng, n, p, q, where="inside"):
-    """A lightly damped model in a random descriptor basis and its modal data."""
-    lam = rng.uniform(-1.4, 1.4, n) + 1j * rng.choice([-1, 1], n) * 10 ** rng.uniform(-3, -0.7, n)
-    if where == "end":  # the dominant resonance just outside the right end: peak at xi = 1
-        lam[0] = 1.02 + 2e-3j
-    elif where == "left":
-        lam[0] = -1.0 + 3e-3j
-    b = rng.normal(size=(n, q)) + 1j * rng.normal(size=(n, q))
-    c = rng.normal(size=(p, n)) + 1j * rng.normal(size=(p, n))
-    D = 0.05 * (rng.normal(size=(p, q)) + 1j * rng.normal(size=(p, q)))
-    T = rng.normal(size=(n, n)) + 1j * rng.normal(size=(n, n))
-    S = rng.normal(size=(n, n)) + 1j * rng.normal(size=(n, n))
-    # c (xi - Lambda)^{-1} b = (c T) (xi S T - S Lambda T)^{-1} (S b): a random descriptor basis
-    E = S @ T
-    A = S @ np.diag(lam) @ T
-    B = S @ b
-    C = c @ T
-    return (E, A, B, C, D), (lam, b, c, D)
 
 
 def _reference_peak(modal, lo=-1.0, hi=1.0, n=100_000):
@@ -73,7 +53,10 @@ SHAPES = {2: (2, 2), 5: (1, 2), 9: (2, 1), 16: (2, 2)}
 def _suite(seed, per_dim):
     rng = np.random.default_rng(seed)
     return {
-        n: [_random_model(rng, n, p, q, ("inside", "end", "left")[j % 3]) for j in range(per_dim)]
+        n: [
+            random_descriptor_model(rng, n, p, q, ("inside", "end", "left")[j % 3])
+            for j in range(per_dim)
+        ]
         for n, (p, q) in SHAPES.items()
     }
 
@@ -96,7 +79,7 @@ def test_fast_path_matches_refined_grid(n):
 
 def test_fast_path_batched_equals_loop_and_compiles_once():
     rng = np.random.default_rng(1)
-    batch = [_random_model(rng, 2, 2, 2, w)[0] for w in ("inside", "end", "left")]
+    batch = [random_descriptor_model(rng, 2, 2, 2, w)[0] for w in ("inside", "end", "left")]
     stacked = [np.stack(x) for x in zip(*batch)]
     lo, hi = np.array([-1.0, -0.5, 0.0]), np.array([1.0, 0.5, 2.0])
     r = jh.finite_frequency_linf(*stacked, lo, hi)
@@ -114,7 +97,7 @@ def test_fast_kernel_pure_path_agrees_with_driver():
     model, modal = FAST_SUITE[5][1]
     g, _, upper, n_iter, status = kernels.segment_peak(*model, -1.0, 1.0)
     r = jh.finite_frequency_linf(*model, -1.0, 1.0)
-    assert int(status) == 0 and int(n_iter) >= 1
+    assert int(status) == kernels.STATUS_CONVERGED and int(n_iter) >= 1
     np.testing.assert_allclose(g, r.gamma, rtol=1e-12)
     assert float(upper) >= float(g)
     # grid method: an attained value, never above the true peak
@@ -398,7 +381,7 @@ def test_lmi_with_far_poles_is_certified_in_one_solve():
     # local models have poles far outside their range (|lambda| ~ 1e3-1e4 in the scaled
     # variable); the row-scaled modal realization keeps the SDP well posed
     rng = np.random.default_rng(8)
-    _, modal = _random_model(rng, 4, 2, 2)
+    _, modal = random_descriptor_model(rng, 4, 2, 2)
     lam = modal[0].copy()
     lam[2:] = [3.8e3 + 50j, -2.0e2 + 3j]
     b, c = modal[1], modal[2] * np.array([1.0, 1.0, 60.0, 8.0])

@@ -224,3 +224,68 @@ def test_nothing_cites_a_file_outside_the_repository(tmp_path):
     (tmp_path / "README.md").write_text("ok\n")
     (tmp_path / "docs" / "page.rst").write_text("see " + _OUTSIDE[0] + " for the rules\n")
     assert _citations_outside(tmp_path) == [f"docs/page.rst:1: see {_OUTSIDE[0]} for the rules"]
+
+
+def _bench_copies(bench: Path, reference: Path) -> list[str]:
+    """Functions that a bench/ module defines under a name tests/_reference.py defines: the
+    benchmarks import their references and random systems (bench/_references.py), never copy."""
+    shared = {
+        n.name for n in ast.parse(reference.read_text()).body if isinstance(n, ast.FunctionDef)
+    }
+    bad = []
+    for f in sorted(bench.glob("*.py")):
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.FunctionDef) and node.name.lstrip("_") in shared:
+                bad.append(f"{f.name}:{node.lineno} defines {node.name}")
+    return bad
+
+
+def test_bench_copies_no_reference_of_the_tests(tmp_path):
+    assert not _bench_copies(ROOT / "bench", ROOT / "tests" / "_reference.py")
+    (tmp_path / "planted.py").write_text("def _rel_err(a, b):\n    return 0.0\n")
+    assert _bench_copies(tmp_path, ROOT / "tests" / "_reference.py") == [
+        "planted.py:1 defines _rel_err"
+    ]
+
+
+def _status_codes_outside_the_table() -> list[str]:
+    """Integer literals bound to status-like names (``STATUS_*``, or a status word in capitals
+    such as ``CONVERGED``) anywhere but the one table, kernels/_status.py."""
+    words = {w.upper().replace("-", "_") for w in _status_words()}
+    bad = []
+    for m, path in MODULES.items():
+        if m == "jaxhinf.kernels._status":
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Assign) and isinstance(node.value, ast.Constant):
+                value = node.value.value
+                if not isinstance(value, int) or isinstance(value, bool):
+                    continue
+                for t in node.targets:
+                    if isinstance(t, ast.Name) and (t.id.startswith("STATUS_") or t.id in words):
+                        bad.append(f"{_where(m, node.lineno)} sets {t.id} = {value}")
+    return bad
+
+
+def _status_words() -> tuple[str, ...]:
+    tree = ast.parse(MODULES["jaxhinf.kernels._status"].read_text())
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and node.targets[0].id == "STATUS_WORDS":
+            return ast.literal_eval(node.value)
+    raise AssertionError("kernels/_status.py defines no STATUS_WORDS")
+
+
+def test_status_codes_are_defined_once_in_the_kernels_table(tmp_path, monkeypatch):
+    assert not _status_codes_outside_the_table(), _status_codes_outside_the_table()
+    from jaxhinf import Status, kernels
+
+    assert [s.code for s in Status] == [kernels.STATUS_WORDS.index(str(s)) for s in Status]
+    assert sorted(map(str, Status)) == sorted(kernels.STATUS_WORDS)
+    # a planted second numbering is caught
+    path = tmp_path / "_planted.py"
+    path.write_text("CONVERGED = 0\nSTATUS_DONE = 3\n")
+    monkeypatch.setitem(globals(), "MODULES", {**MODULES, "jaxhinf._planted": path})
+    assert [b.split(" sets ")[1] for b in _status_codes_outside_the_table()] == [
+        "CONVERGED = 0",
+        "STATUS_DONE = 3",
+    ]
