@@ -3,14 +3,14 @@
 On the CPU, ``jax.device_put`` of a numpy array whose data is 64-byte aligned does not copy: the
 device array *is* the caller's memory. The computation it feeds runs asynchronously, so a
 caller who refills the array after the call returns (a Monte Carlo loop reusing one buffer)
-changes a result that is still being computed. Measured on main at 535a14c: ``jh.simulate`` of
-an aligned (1000, 1, 16384) batch followed by ``u[...] = 0`` returned partly zero outputs.
+changes a result that is still being computed: ``jh.simulate`` of an aligned batch followed by
+``u[...] = 0`` returned partly zero outputs (``tests/test_host.py`` keeps that from coming back).
 
 :func:`host_signal` therefore either aliases an aligned array and tells the caller to wait for
 the result before returning, or makes a private aligned copy with numpy. The numpy copy is
 also faster than XLA's: numpy backs large arrays with transparent huge pages, so the fresh
-buffer costs few page faults (131 MB: 30-38 ms against 73-88 ms for ``device_put``'s copy on
-a 2-core EPYC).
+buffer costs few page faults (the figures: ``python -m bench host_signal``, in
+``bench/RESULTS.md``).
 """
 
 from __future__ import annotations
