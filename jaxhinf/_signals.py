@@ -7,6 +7,8 @@ white sequence of variance ``s^2`` has DFT lines of variance ``s^2``, and Parsev
 
 from __future__ import annotations
 
+from functools import partial
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -74,12 +76,19 @@ def dft(x, bins=None) -> jax.Array:
     x = jnp.asarray(x)
     if x.ndim < 1 or x.shape[-1] < 1:
         raise ShapeError(f"x must have shape (..., N) with N >= 1, got {x.shape}")
-    N = x.shape[-1]
-    X = jnp.fft.fft(x, axis=-1) / np.sqrt(N)
     if bins is None:
-        return X
-    bins = _check_bins("bins", bins, N, allow_dc=True)
-    return X[..., bins]
+        return _dft(x)
+    return _dft_lines(x, jnp.asarray(_check_bins("bins", bins, x.shape[-1], allow_dc=True)))
+
+
+@jax.jit  # one program each (eagerly, the transform, the scaling and the selection are three)
+def _dft(x):
+    return jnp.fft.fft(x, axis=-1) / np.sqrt(x.shape[-1])
+
+
+@jax.jit
+def _dft_lines(x, bins):
+    return _dft(x)[..., bins]
 
 
 def _check_bins(name, bins, N, allow_dc=False):
@@ -246,8 +255,20 @@ def multisine(
         k = np.arange(1, K + 1)
         base = -np.pi * k * (k - 1) / K
         phi = jnp.asarray(np.stack([np.roll(base, i) for i in range(q)])[None])
+    if rms is not None and not rms > 0:
+        raise InputError(f"rms must be positive, got {rms!r}")
+    u, spec = _multisine_arrays(phi, jnp.asarray(amp), jnp.asarray(bins), None if rms is None
+                                else float(rms), N, q, n_exp, design, n_periods)  # fmt: skip
+    return Multisine(u, bins, spec, N)
+
+
+# one compiled program for the arrays (run eagerly, each of their operations compiled one
+# small program: 27 of them, about 3 s on a 2-core machine the first time)
+@partial(jax.jit, static_argnames=("rms", "N", "q", "n_exp", "design", "n_periods"))
+def _multisine_arrays(phi, amp, bins, rms, N, q, n_exp, design, n_periods):
     line = amp * np.sqrt(N) / 2  # |U(k)| of a cosine of amplitude a in the 1/sqrt(N) convention
     spec = line * jnp.exp(1j * phi)  # (n_sets, q, K)
+    K = phi.shape[-1]
     if design == "orthogonal":
         T = np.exp(-2j * np.pi * np.outer(np.arange(q), np.arange(q)) / q)  # T[i, e]
         spec = spec[0][None, :, :] * jnp.asarray(T.T)[:, :, None]  # (E, q, K)
@@ -257,13 +278,11 @@ def multisine(
     full = jnp.zeros((n_exp, q, N), complex).at[..., bins].set(spec)
     u = jnp.fft.ifft(full, axis=-1).real * 2 * np.sqrt(N)  # conjugate lines double the sum
     if rms is not None:
-        if not rms > 0:
-            raise InputError(f"rms must be positive, got {rms!r}")
         level = jnp.sqrt(jnp.mean(u**2, axis=-1, keepdims=True))
         gain = rms / jnp.where(level > 0, level, 1.0)
         u = u * gain
         spec = spec * gain
-    return Multisine(jnp.tile(u, n_periods), bins, spec, N)
+    return jnp.tile(u, n_periods), spec
 
 
 def split_periods(x, n_periods) -> jax.Array:

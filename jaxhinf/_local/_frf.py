@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+from functools import partial
+
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .. import kernels
 from .._checks import check_finite
@@ -45,6 +48,7 @@ class FrfEstimate:
     n_averages: int
 
 
+@partial(jax.jit, static_argnames=("n_rec",))  # one program, not one per operation
 def _solve(U, Y, n_rec):
     """``G`` minimizing ``sum_records ||Y - G U||^2`` per bin; records on axis -3 of U, Y."""
     A = jnp.moveaxis(U, -1, -3)  # (..., K, records, q)
@@ -106,7 +110,7 @@ def etfe(U, Y) -> FrfEstimate:
             f"inputs, got {n_exp}; use an orthogonal multisine design or lpm/lrm"
         )
     G, C, cov, full_rank = _solve(U, Y, n_exp)
-    if bool(jnp.any(~full_rank)):
+    if not bool(np.all(np.asarray(full_rank))):
         raise InputError(
             "the input matrix of some bin is singular: the experiments' inputs are not independent"
         )
@@ -151,6 +155,6 @@ def h1(U, Y) -> FrfEstimate:
         raise InputError(f"H1 of a system with q = {q} inputs needs >= {q} records, got {n_rec}")
     flat = lambda X: X.reshape(*X.shape[:-4], n_rec, *X.shape[-2:])  # noqa: E731
     G, C, cov, full_rank = _solve(flat(U), flat(Y), n_rec)
-    if bool(jnp.any(~full_rank)):
+    if not bool(np.all(np.asarray(full_rank))):
         raise InputError("S_UU is singular at some bin: the records do not excite every input")
     return FrfEstimate(G, C, cov, n_rec)

@@ -6,6 +6,7 @@ from functools import partial
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .._checks import check_finite, check_positive_int, is_concrete
 from .._errors import InputError, InputTypeError, NonFiniteError, ShapeError
@@ -102,6 +103,27 @@ def _run_pure(u0, level, experiment, keys, cfg):
 
 
 _jit = partial(jax.jit, static_argnames=("cfg",))
+
+
+# What surrounds the loop, compiled too: run eagerly, its few dozen array operations (the
+# constraint measure, the keys, the result's directions and convergence diagnostics) compiled
+# one small program each, about 8 s on a 2-core machine against 0.1 s for the two programs.
+@partial(jax.jit, static_argnames=("constraint",))
+def _measure(flat, constraint):
+    return jax.vmap(lambda u: core.constraint_measure(u, constraint))(flat)
+
+
+@partial(jax.jit, static_argnames=("n",))
+def _realization_keys(base, n):
+    return jax.vmap(lambda b: jax.random.fold_in(base, b))(jnp.arange(n))
+
+
+@partial(jax.jit, static_argnames=("cfg", "dt", "batch"))
+def _finish(state, cfg, dt, batch):
+    res = result_from_state(state, cfg, dt)
+    return jax.tree_util.tree_map(lambda a: a.reshape(batch + a.shape[1:]), res)
+
+
 _init_jit, _forward_inputs_jit, _transposed_inputs_jit = (
     _jit(_init),
     _jit(_forward_inputs),
@@ -268,14 +290,14 @@ def power_iteration(
         q, p, N, method, n_iter, krylov_dim, constraint, rtol, max_experiments, max_samples
     )
     flat = u0.reshape((-1, q, N))
-    measure = jax.vmap(lambda u: core.constraint_measure(u, constraint))(flat)
-    if is_concrete(measure) and bool(jnp.any(measure == 0)):
+    measure = _measure(flat, constraint)
+    if is_concrete(measure) and bool(np.any(np.asarray(measure) == 0)):
         raise InputError("u0 must be nonzero in every realization (a zero input excites nothing)")
     if level is None:
         level = measure
     else:
         level = jnp.broadcast_to(jnp.asarray(level, u0.dtype), batch).reshape(-1)
-        if is_concrete(level) and not bool(jnp.all(level > 0)):
+        if is_concrete(level) and not bool(np.all(np.asarray(level) > 0)):
             raise InputError(f"level must be > 0, got {level}")
     if pure:
         base = (
@@ -283,14 +305,13 @@ def power_iteration(
             if key is not None
             else (experiment.key if experiment.noisy else jax.random.PRNGKey(0))
         )
-        keys = jax.vmap(lambda b: jax.random.fold_in(base, b))(jnp.arange(flat.shape[0]))
+        keys = _realization_keys(base, flat.shape[0])
         state = _run_pure(flat, level, experiment, keys, cfg)
     else:
         state = _run_python(flat, level, experiment, cfg, batch)
-    res = result_from_state(state, cfg, dt)
-    res = jax.tree_util.tree_map(lambda a: a.reshape(batch + a.shape[1:]), res)
+    res = _finish(state, cfg, None if dt is None else float(dt), tuple(batch))
     if throw and is_concrete(res.status):
-        if bool(jnp.any(res.status == core.NONFINITE)):
+        if bool(np.any(np.asarray(res.status) == core.NONFINITE)):
             raise NonFiniteError(
                 "an experiment returned NaN or Inf outputs; pass throw=False to get the partial result"
             )
