@@ -374,13 +374,15 @@ def hinf_controller(
 
     Why a margin: SB10AD's gamma iteration stops within its tolerance (about ``1e-8``
     relative) of the optimal level ``gamma_opt``, where the central controller is
-    ill-conditioned ([ZDG96] Sec. 16.4: ``I - gamma^-2 X Y`` becomes singular as ``gamma``
-    decreases to ``gamma_opt``). On the AVIS four-block problem a ``1e-12`` change of the
-    plant's figures moved SB10AD's own controller from ``||F_l(G, K)|| = 2.012`` to ``22.78``
-    (stable, far from optimal) and changed which sampled plants it destabilizes. With
+    ill-conditioned (its formulas invert ``I - gamma^-2 Y X``, which becomes singular as
+    ``gamma`` decreases to ``gamma_opt``: [ZDG96] Ch. 16). On the AVIS four-block problem a
+    ``1e-12`` change of the plant's figures moved SB10AD's own controller from
+    ``||F_l(G, K)|| = 2.012`` to ``22.78`` (stable, far from optimal) and changed which sampled
+    plants it destabilizes. With
     ``margin > 0`` SB10AD is called a second time (JOB = 4, no search) for the central
     controller at ``gamma = (1 + margin) gamma_opt``, a smooth function of the plant; the
-    same perturbations then moved the controller's frequency response by ``3e-6`` relative.
+    same perturbations then moved the controller's frequency response by at most ``3e-6``
+    relative.
 
     Every controller is checked: ``F_l(G, K)`` must be stable and its H-infinity norm (SLICOT
     AB13DD) at most ``gamma`` (to ``1e-6``), else :class:`~jaxhinf.SolverError`.
