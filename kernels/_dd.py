@@ -151,22 +151,32 @@ def right_powers(A, B, L: int):
 
 
 def both_powers(C, A, B, L: int):
-    """:func:`left_powers` and :func:`right_powers` (without their last terms) in one scan:
-    ``C A^t`` and ``(A^t B)^T = B^T (A^T)^t`` are stacked as one batched product per step."""
-    p, q = C.shape[-2], B.shape[-1]
+    """``C A^t``, ``A^t B`` and ``C A^t B`` for ``t < L`` in double-double, ``(L, p, n)``,
+    ``(L, n, q)`` and ``(L, p, q)``, by one scan with one batched product per step: ``C A^t``
+    and ``(A^t B)^T = B^T (A^T)^t`` are stacked, and ``B`` rides along as extra columns of ``A``
+    (``C A^t [A | B] = [C A^{t+1} | C A^t B]``). Each term equals the separate product's bit for
+    bit (the slices of a column or a row do not depend on its neighbours); one compiled product
+    instead of two halves the compilation."""
+    p, q, n = C.shape[-2], B.shape[-1], C.shape[-1]
     r = max(p, q)
     Bt = jnp.swapaxes(B, -1, -2)
     pad = lambda M: jnp.pad(M, [(0, 0)] * (M.ndim - 2) + [(0, r - M.shape[-2]), (0, 0)])  # noqa: E731
     batch = jnp.broadcast_shapes(C.shape[:-2], A.shape[:-2], B.shape[:-2])
-    init = jnp.stack([jnp.broadcast_to(pad(M), batch + (r, C.shape[-1])) for M in (C, Bt)])
-    ops = jnp.stack(
-        [jnp.broadcast_to(M, batch + A.shape[-2:]) for M in (A, jnp.swapaxes(A, -1, -2))]
+    init = jnp.stack([jnp.broadcast_to(pad(M), batch + (r, n)) for M in (C, Bt)])
+    At = jnp.swapaxes(A, -1, -2)
+    wide = lambda M, E: jnp.concatenate(  # noqa: E731
+        [jnp.broadcast_to(M, batch + (n, n)), jnp.broadcast_to(E, batch + (n, q))], axis=-1
     )
-    ops = sliced(ops, "right")
-    stacked, _ = _scan_products(lambda X: matmul(X, ops), init, L)  # (L, 2, ..., r, n)
+    ops = sliced(jnp.stack([wide(A, B), wide(At, jnp.zeros_like(B))]), "right")
+
+    def body(X, _):
+        P = matmul(X, ops)  # (2, ..., r, n + q)
+        return tuple(v[..., :n] for v in P), (X, tuple(v[0, ..., :p, n:] for v in P))
+
+    _, (stacked, h) = jax.lax.scan(body, _as_dd(init), None, length=L)  # (L, 2, ..., r, n)
     obs = tuple(v[:, 0, ..., :p, :] for v in stacked)
     reach = tuple(jnp.swapaxes(v[:, 1, ..., :q, :], -1, -2) for v in stacked)
-    return obs, reach
+    return obs, reach, h
 
 
 def power(A, L: int):
@@ -179,9 +189,12 @@ def power(A, L: int):
 
     def body(carry, bit):
         result, base = carry
-        product = matmul(result, base)
-        result = tuple(jnp.where(bit, new, old) for new, old in zip(product, result, strict=True))
-        return (result, matmul(base, base)), None
+        # result @ base and base @ base as one batched product: one compiled product, not two
+        # (bit for bit the same: a GEMM of exact slice products does not depend on its batch)
+        left = tuple(jnp.stack([r, b]) for r, b in zip(result, base, strict=True))
+        product = matmul(left, tuple(jnp.stack([b, b]) for b in base))
+        result = tuple(jnp.where(bit, new[0], old) for new, old in zip(product, result, strict=True))
+        return (result, tuple(v[1] for v in product)), None
 
     (result, _), _ = jax.lax.scan(body, (eye, A), bits)
     return result

@@ -63,8 +63,7 @@ def lifted_operators(A, B, C, D, L: int):
     (they are reused in every block of the lifted recursion, where ordinary rounding errors
     would add up coherently).
     """
-    obs, reach = _dd.both_powers(C, A, B, L)
-    h_tail = _dd.matmul(tuple(o[: L - 1] for o in obs), B)  # C A^t B, t < L - 1
+    obs, reach, h_tail = _dd.both_powers(C, A, B, L)  # h_tail: C A^t B, t < L
     h = jnp.concatenate([D[None], _dd.rounded(h_tail)], axis=0)[:L]
     return _dd.rounded(obs), _dd.rounded(reach), h, _dd.rounded(_dd.power(A, L))
 
