@@ -21,6 +21,9 @@ from jaxhinf import montecarlo, plants, tuning
 from jaxhinf._cli import main
 from jaxhinf._result import describe
 
+# one worker builds the module fixture (about a minute of real runs), not each of them
+pytestmark = pytest.mark.xdist_group("result_repr")
+
 REPR_MAX = 200  # characters of a repr line: a summary, not the data
 REPR_MAX_BATCH = 240  # a batch's line: each field a shape and a range
 LINE_MAX = 110  # characters of one field's line in str()
