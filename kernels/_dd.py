@@ -193,7 +193,9 @@ def power(A, L: int):
         # (bit for bit the same: a GEMM of exact slice products does not depend on its batch)
         left = tuple(jnp.stack([r, b]) for r, b in zip(result, base, strict=True))
         product = matmul(left, tuple(jnp.stack([b, b]) for b in base))
-        result = tuple(jnp.where(bit, new[0], old) for new, old in zip(product, result, strict=True))
+        result = tuple(
+            jnp.where(bit, new[0], old) for new, old in zip(product, result, strict=True)
+        )
         return (result, tuple(v[1] for v in product)), None
 
     (result, _), _ = jax.lax.scan(body, (eye, A), bits)
