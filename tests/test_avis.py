@@ -64,6 +64,19 @@ def _np_mechanics(p):
 # ------------------------------------------------------------------------- figures, geometry
 
 
+def test_the_package_data_is_the_set_ups_json_file(params):
+    """The installed figures are a file of the package (no copy in code); where the project's
+    shared/ is present, that file is shared/data/avis_setup.json byte for byte."""
+    from importlib import resources
+
+    packaged = resources.files("jaxhinf.plants._avis").joinpath("avis_setup.json").read_bytes()
+    if JSON.exists():
+        assert packaged == JSON.read_bytes()
+    d = json.loads(packaged)
+    assert d["rigid_body"]["mass_kg"] == float(params.mass) == 289.28
+    assert d["sample_time_s"] == _avis.TS == TS
+
+
 @pytest.mark.skipif(not JSON.exists(), reason="shared/data/avis_setup.json not present")
 def test_embedded_figures_equal_the_json_file(params):
     from_file = plants.AVISParams.from_json(JSON)

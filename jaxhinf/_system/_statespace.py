@@ -13,7 +13,8 @@ from .._checks import check_finite, is_concrete
 from .._errors import InputError, InputTypeError, SampleTimeError, ShapeError
 
 
-def _check_dt(dt):
+def check_dt(dt):
+    """``dt`` as a float sample time (``None``: continuous), or an error naming ``dt``."""
     if dt is None:
         return None
     if dt is True:  # python-control's "discrete, unspecified sample time"
@@ -91,7 +92,7 @@ class StateSpace:
         for name, X in zip("ABCD", (A, B, C, D)):
             check_finite(name, X)
         self.A, self.B, self.C, self.D = A, B, C, D
-        self.dt = _check_dt(dt)
+        self.dt = check_dt(dt)
 
     # pytree protocol: unflatten bypasses the checks (leaves may be tracers or sentinels).
     def tree_flatten(self):
@@ -237,7 +238,7 @@ def c2d(sys: StateSpace, dt: float) -> StateSpace:
     sys = as_statespace(sys)
     if sys.dt is not None:
         raise SampleTimeError(f"c2d needs a continuous-time system (dt=None), got dt={sys.dt}")
-    dt = _check_dt(dt)
+    dt = check_dt(dt)
     if dt is None:
         raise SampleTimeError("c2d needs a sample time dt > 0, got None")
     Ad, Bd = kernels.c2d_zoh(sys.A, sys.B, dt)
