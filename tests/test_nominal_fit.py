@@ -12,7 +12,7 @@ import pytest
 
 import jaxhinf as jh
 import jaxhinf.robust as rb
-import jaxhinf.robust._nominal as nm
+import jaxhinf.robust._sk_fit as nm
 from jaxhinf._errors import SolverError
 from jaxhinf.robust._util import freqresp_at
 

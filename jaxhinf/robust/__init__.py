@@ -38,8 +38,8 @@ from ._mu import RobustSynthesisResult as RobustSynthesisResult
 from ._mu import robust_synthesis as robust_synthesis
 from ._mu import worst_case_performance as worst_case_performance
 from ._nominal import NominalFit as NominalFit
-from ._nominal import balanced_truncation as balanced_truncation
 from ._nominal import control_relevant_fit as control_relevant_fit
+from ._reduction import balanced_truncation as balanced_truncation
 
 __all__ = [
     "ClosedLoopExperiment",
