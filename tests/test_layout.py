@@ -132,13 +132,69 @@ def test_no_import_cycles_lazy_imports_included():
     assert not cycles, cycles
 
 
-@pytest.mark.parametrize("rule", ["kernels", "private", "cycles"])
+FILE_LINES_MAX = 450  # a file is one idea (issue "The second renovation")
+FUNCTION_LINES_MAX = 120  # lines of a function's code, its docstring left out
+# Files and functions over the bounds that wait for their split. The lists may only shrink: one
+# that meets the bound must leave them (so they always say what is left).
+LONG_FILES = {
+    "jaxhinf/_local/_kyp.py", "jaxhinf/montecarlo/_bootstrap.py", "jaxhinf/montecarlo/_run.py",
+    "jaxhinf/robust/_hinf_synthesis.py", "jaxhinf/_cli/_avis_study.py", "jaxhinf/_records.py",
+    "jaxhinf/_cli/_campaign.py", "jaxhinf/_cli/_estimate.py", "jaxhinf/montecarlo/_summary.py",
+    "jaxhinf/tuning/_idda.py",
+}  # fmt: skip
+LONG_FUNCTIONS = {
+    "jaxhinf/montecarlo/_run.py:run", "jaxhinf/tuning/_idda.py:idda",
+    "jaxhinf/_cli/_estimate.py:estimate", "jaxhinf/_cli/_avis_study.py:figures",
+}  # fmt: skip
+
+
+def _code_lines(node) -> int:
+    body = node.body
+    first = body[0]
+    has_doc = isinstance(first, ast.Expr) and isinstance(
+        getattr(first, "value", None), ast.Constant
+    )
+    start = first.end_lineno + 1 if has_doc and isinstance(first.value.value, str) else node.lineno
+    return node.end_lineno - start + 1
+
+
+def test_files_and_functions_are_short():
+    long_files, long_functions = set(), set()
+    for path in MODULES.values():
+        where = str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(path)
+        text = path.read_text()
+        if text.count("\n") > FILE_LINES_MAX:
+            long_files.add(where)
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                if _code_lines(node) > FUNCTION_LINES_MAX:
+                    long_functions.add(f"{where}:{node.name}")
+    assert long_files <= LONG_FILES, (
+        f"over {FILE_LINES_MAX} lines: {sorted(long_files - LONG_FILES)}"
+    )
+    assert long_functions <= LONG_FUNCTIONS, (
+        f"over {FUNCTION_LINES_MAX} lines: {sorted(long_functions - LONG_FUNCTIONS)}"
+    )
+    assert long_files == LONG_FILES, (
+        f"now short, leave LONG_FILES: {sorted(LONG_FILES - long_files)}"
+    )
+    assert long_functions == LONG_FUNCTIONS, (
+        f"now short, leave LONG_FUNCTIONS: {sorted(LONG_FUNCTIONS - long_functions)}"
+    )
+
+
+@pytest.mark.parametrize("rule", ["kernels", "private", "cycles", "long file", "long function"])
 def test_the_rules_catch_what_they_forbid(rule, tmp_path, monkeypatch):
     """Each rule fails on a planted violation (a rule that cannot fail checks nothing)."""
     planted = {
         "kernels": ("jaxhinf.kernels._planted", "from .. import _hinf\n"),
         "private": ("jaxhinf._planted", "from ._hinf import _AB13DD_WORKER\n"),
         "cycles": ("jaxhinf._planted", "def f():\n    from ._planted_b import g\n"),
+        "long file": ("jaxhinf._planted", "x = 1\n" * (FILE_LINES_MAX + 1)),
+        "long function": (
+            "jaxhinf._planted",
+            'def f():\n    """Doc."""\n' + "    x = 1\n" * (FUNCTION_LINES_MAX + 1),
+        ),
     }[rule]
     files = {planted[0]: planted[1]}
     if rule == "cycles":
@@ -153,6 +209,8 @@ def test_the_rules_catch_what_they_forbid(rule, tmp_path, monkeypatch):
         "kernels": test_kernels_import_nothing_from_the_rest_of_jaxhinf,
         "private": test_no_module_imports_another_modules_private_name,
         "cycles": test_no_import_cycles_lazy_imports_included,
+        "long file": test_files_and_functions_are_short,
+        "long function": test_files_and_functions_are_short,
     }[rule]
     with pytest.raises(AssertionError):
         test()
