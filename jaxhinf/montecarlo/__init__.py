@@ -16,9 +16,9 @@ from ._result import summarize as summarize
 from ._run import run as run
 from ._studies import lrm_peak_study as lrm_peak_study
 from ._studies import power_iteration_study as power_iteration_study
-from ._summary import CountSummary as CountSummary
-from ._summary import FieldSummary as FieldSummary
-from ._summary import Summary as Summary
+from ._summaries import CountSummary as CountSummary
+from ._summaries import FieldSummary as FieldSummary
+from ._summaries import Summary as Summary
 
 __all__ = [
     "ConfidenceInterval",

@@ -1,0 +1,190 @@
+"""What a Monte Carlo summary holds: :class:`FieldSummary`, :class:`CountSummary`, :class:`Summary`."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .._status import Status, format_counts, outcome
+from ._bootstrap import ConfidenceInterval
+from ._report import jsonable, summary_markdown
+
+
+@dataclass(frozen=True)
+class FieldSummary:
+    """Statistics of one floating field over its finite realizations.
+
+    Attributes
+    ----------
+    name : field name (``"a.b"`` for nested dicts, ``"u[1]"`` for an element).
+    n : number of finite realizations; ``n_nonfinite`` NaN/Inf ones were excluded.
+    mean, mean_ci, mean_ci_bootstrap : the mean, its t-interval (from the standard error) and
+        its bootstrap interval.
+    std, std_ci : the sample standard deviation (``ddof=1``) and its bootstrap interval.
+    sem : the standard error of the mean, ``std / sqrt(n)``.
+    quantiles, quantile_cis : level -> value and level -> bootstrap interval.
+    min, max : extremes of the finite values.
+    truth, bias, bias_ci, relative_bias, rmse : with a truth, ``bias = mean - truth`` (its
+        interval is the t-interval of the mean shifted by the truth),
+        ``relative_bias = bias / |truth|`` (NaN for a zero truth) and
+        ``rmse = sqrt(mean((x - truth)^2))``; otherwise None.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from jaxhinf import montecarlo
+    >>> rng = np.random.default_rng(0)
+    >>> results = {"gamma": 2.0 + 0.1 * rng.standard_normal(500),
+    ...            "status": np.r_[np.ones(5, int), np.zeros(495, int)]}
+    >>> s = montecarlo.summarize(results, truth={"gamma": 2.0}, n_bootstrap=100)
+    >>> g = s.fields["gamma"]  # float fields: moments, intervals, bias and RMSE against truth
+    >>> g.n, round(g.mean, 1), round(g.std, 1), bool(g.mean_ci.low < 2.0 < g.mean_ci.high)
+    (500, 2.0, 0.1, True)
+    """
+
+    name: str
+    n: int
+    n_nonfinite: int
+    mean: float
+    mean_ci: ConfidenceInterval
+    mean_ci_bootstrap: ConfidenceInterval
+    std: float
+    std_ci: ConfidenceInterval
+    sem: float
+    quantiles: dict[float, float]
+    quantile_cis: dict[float, ConfidenceInterval]
+    min: float
+    max: float
+    truth: float | None = None
+    bias: float | None = None
+    bias_ci: ConfidenceInterval | None = None
+    relative_bias: float | None = None
+    rmse: float | None = None
+
+    def to_dict(self) -> dict:
+        """Plain JSON types (NaN as None); quantiles keyed by ``str(level)``."""
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        out["quantiles"] = {
+            str(q): {"value": v, "ci": self.quantile_cis[q]} for q, v in self.quantiles.items()
+        }
+        del out["quantile_cis"]
+        return jsonable(out)
+
+
+@dataclass(frozen=True)
+class CountSummary:
+    """Counts of the values of an integer (or boolean) field, e.g. status codes.
+
+    ``labels`` names the values where the study says what they are; a field named ``status``
+    names its codes by the one status table (:class:`jaxhinf.Status`) unless told otherwise,
+    a boolean field ``false`` and ``true``. The markdown of a status says how many realizations
+    converged and how many stopped on a budget; ``converged`` is the count of a boolean
+    ``converged`` field beside the status (a result's own convergence test), which it then
+    reports in place of the count of the ``converged`` status.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from jaxhinf import montecarlo
+    >>> rng = np.random.default_rng(0)
+    >>> results = {"gamma": 2.0 + 0.1 * rng.standard_normal(500),
+    ...            "status": np.r_[np.ones(5, int), np.zeros(495, int)]}
+    >>> s = montecarlo.summarize(results, truth={"gamma": 2.0}, n_bootstrap=100)
+    >>> c = s.counts["status"]  # integer fields are counted
+    >>> c.name, c.n, c.counts
+    ('status', 500, {0: 495, 1: 5})
+    >>> s = montecarlo.summarize({"status": np.r_[np.ones(5, int), np.full(15, 2)]})
+    >>> print(s.counts["status"].to_markdown())
+    - `status` (n=20) counts: converged: 5, max_iter: 15
+    - `status` outcome: converged: 5 of 20; stopped by max_iter: 15
+    """
+
+    name: str
+    n: int
+    counts: dict[int, int]
+    labels: dict[int, str] = field(default_factory=dict)
+    converged: int | None = None
+
+    def to_dict(self) -> dict:
+        out = {"name": self.name, "n": self.n, "counts": self.counts, "labels": self.labels}
+        if self.converged is not None:
+            out["converged"] = self.converged
+        return jsonable(out)
+
+    def words(self) -> dict[str, int]:
+        """The counts keyed by each value's label (its number where it has none)."""
+        return {self.labels.get(k, str(k)): v for k, v in self.counts.items()}
+
+    def outcome(self) -> str | None:
+        """For a status field: ``"converged: 190 of 200; stopped by max_iter: 10"``, else None."""
+        if not self.labels or not set(self.labels.values()) <= set(Status):
+            return None
+        return outcome(self.words(), self.converged)
+
+    def to_markdown(self) -> str:
+        """``- `status` (n=200) counts: max_iter: 200``, and the outcome line of a status."""
+        line = f"- `{self.name}` (n={self.n}) counts: {format_counts(self.words())}"
+        result = self.outcome()
+        return line if result is None else f"{line}\n- `{self.name}` outcome: {result}"
+
+
+@dataclass(frozen=True)
+class Summary:
+    """What :func:`summarize` returns; ``str()`` gives the markdown report.
+
+    Attributes
+    ----------
+    fields : dict of name -> :class:`FieldSummary` (floating fields).
+    counts : dict of name -> :class:`CountSummary` (integer and boolean fields).
+    notes : leaves that were skipped, and why.
+    confidence, n_bootstrap, method, quantile_levels : the settings used.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from jaxhinf import montecarlo
+    >>> rng = np.random.default_rng(0)
+    >>> results = {"gamma": 2.0 + 0.1 * rng.standard_normal(500),
+    ...            "status": np.r_[np.ones(5, int), np.zeros(495, int)]}
+    >>> s = montecarlo.summarize(results, truth={"gamma": 2.0}, n_bootstrap=100)
+    >>> sorted(s.fields), sorted(s.counts), s.confidence
+    (['gamma'], ['status'], 0.95)
+    >>> print(s.to_markdown().splitlines()[0])
+    Monte Carlo summary: 95% intervals (t for the mean; percentile bootstrap, 100 resamples, ...)
+    """
+
+    fields: dict[str, FieldSummary]
+    counts: dict[str, CountSummary] = field(default_factory=dict)
+    notes: tuple[str, ...] = ()
+    confidence: float = 0.95
+    n_bootstrap: int = 1000
+    method: str = "percentile"
+    quantile_levels: tuple[float, ...] = (0.05, 0.5, 0.95)
+
+    def to_dict(self) -> dict:
+        """Plain JSON-serializable types (NaN as None)."""
+        return {
+            "confidence": self.confidence,
+            "n_bootstrap": self.n_bootstrap,
+            "method": self.method,
+            "quantile_levels": list(self.quantile_levels),
+            "fields": {k: v.to_dict() for k, v in self.fields.items()},
+            "counts": {k: v.to_dict() for k, v in self.counts.items()},
+            "notes": list(self.notes),
+        }
+
+    def to_json(self, path=None, indent: int | None = 2) -> str:
+        """The summary as strict JSON (NaN written as null); also written to ``path`` if given."""
+        text = json.dumps(self.to_dict(), indent=indent, allow_nan=False)
+        if path is not None:
+            Path(path).write_text(text + "\n")
+        return text
+
+    def to_markdown(self) -> str:
+        """One table of the floating fields, then a line per integer field and per note."""
+        return summary_markdown(self)
+
+    def __str__(self) -> str:
+        return self.to_markdown()
