@@ -157,8 +157,10 @@ def toeplitz_rmatvec(h, y, method: str = "fft") -> jax.Array:
 
 
 def auto_method(N: int, n_states: int) -> str:
-    # Measured on CPU (bench/simulation.py): the dense product wins only for very short records;
-    # the block-lifted recursion is fastest otherwise and its cost does not grow with log N.
+    # Measured on CPU (bench/simulation.py, batches of 1000 records): the dense product wins only
+    # for very short records; the block-lifted recursion otherwise, and its cost does not grow
+    # with log N. For a single record the state recursion ("scan") runs and compiles faster;
+    # "auto" does not see the batch (an Experiment is vmapped), so it takes the batched choice.
     if N <= 64:
         return "dense"
     return "lifted"
