@@ -52,6 +52,7 @@ def _entries(folder: Path) -> set[str]:
     return {p.name for p in folder.rglob("*-cache")}
 
 
+@pytest.mark.slow  # several fresh interpreters: .ci/slow
 def test_a_second_montecarlo_run_loads_what_the_first_compiled(tmp_path):
     env = {"JAXHINF_CACHE_DIR": str(tmp_path / "c")}
     first, err1 = _run(_MONTECARLO, env, tmp_path)
@@ -81,6 +82,7 @@ def test_the_opt_out_and_a_user_setting_are_respected(tmp_path):
         assert err.splitlines()[-1] == f"dir {own}" and not (tmp_path / "c").exists()
 
 
+@pytest.mark.slow  # several fresh interpreters: .ci/slow
 def test_the_size_bound_is_kept(tmp_path):
     # programs of different shapes, each a cache entry of a few kB: the bound evicts the oldest
     body = """
@@ -154,6 +156,7 @@ def test_a_bad_max_size_argument_is_refused():
     assert not Path("/nonexistent-never-made").exists()
 
 
+@pytest.mark.slow  # several fresh interpreters: .ci/slow
 def test_every_command_uses_the_cache(tmp_path):
     # jaxhinf estimate on a short periodic record (scipy's filter, no JAX), twice
     body = """

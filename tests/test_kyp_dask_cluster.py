@@ -32,6 +32,9 @@ import jaxhinf as jh
 
 distributed = pytest.importorskip("distributed")
 
+# a scheduler and two workers, each its own interpreter (about a minute on two cores): .ci/slow
+pytestmark = pytest.mark.slow
+
 #: Limit of every wait here (a start, a run, a shutdown): only a hang reaches it.
 HANG = 300.0
 
@@ -92,15 +95,13 @@ class _Cluster:
         return "\n".join(f"--- {n}\n{self.log(n)}" for n in ["scheduler", *self.workers])
 
     def close(self):
-        for proc in reversed(self.procs):
-            if proc.poll() is None:
-                proc.terminate()
+        # SIGKILL: the results are in; a SIGTERMed worker whose scheduler also goes away waits
+        # about 20 s to reconnect before it exits
         for proc in self.procs:
-            try:
-                proc.wait(timeout=20)
-            except subprocess.TimeoutExpired:
+            if proc.poll() is None:
                 proc.kill()
-                proc.wait(timeout=20)
+        for proc in self.procs:
+            proc.wait(timeout=HANG)
 
 
 @pytest.fixture

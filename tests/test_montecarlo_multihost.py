@@ -132,6 +132,7 @@ def single(config, tmp_path_factory):
     return _run(config, 1, tmp_path_factory.mktemp("single")).results()
 
 
+@pytest.mark.slow  # K interpreters each import JAX and compile: .ci/slow
 @pytest.mark.parametrize("k", [2, 3])
 def test_k_processes_give_the_bits_of_one(config, single, tmp_path, k):
     job = _run(config, k, tmp_path)
@@ -150,14 +151,15 @@ def _wait_for_a_chunk(job: Job, ckpt, deadline=DEADLINE) -> None:
         time.sleep(0.02)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "k, victim, sig",
     [
         (2, 1, signal.SIGKILL),
-        pytest.param(2, 0, signal.SIGKILL, marks=pytest.mark.slow),
+        (2, 0, signal.SIGKILL),
         # a frozen process (a host gone silent: no connection reset) is found by the heartbeats
-        pytest.param(2, 1, signal.SIGSTOP, marks=pytest.mark.slow),
-        pytest.param(3, 1, signal.SIGKILL, marks=pytest.mark.slow),
+        (2, 1, signal.SIGSTOP),
+        (3, 1, signal.SIGKILL),
     ],
 )
 def test_a_lost_process_ends_the_job_and_the_rerun_resumes(
