@@ -52,21 +52,28 @@ from ._hinf import hinf_norm as hinf_norm
 from ._host import aligned_empty as aligned_empty
 from ._local import Descriptor as Descriptor
 from ._local import FrfEstimate as FrfEstimate
+from ._local import IOData as IOData
 from ._local import LinfResult as LinfResult
 from ._local import LocalHinfResult as LocalHinfResult
 from ._local import LocalModels as LocalModels
 from ._local import LocalPeakResult as LocalPeakResult
 from ._local import ModelSensitivity as ModelSensitivity
 from ._local import PeriodicityResult as PeriodicityResult
+from ._local import RecordsEstimate as RecordsEstimate
+from ._local import band_edge_warning as band_edge_warning
+from ._local import detect_lines as detect_lines
+from ._local import detect_periods as detect_periods
 from ._local import etfe as etfe
 from ._local import finite_frequency_linf as finite_frequency_linf
 from ._local import h1 as h1
 from ._local import hinf_from_local_models as hinf_from_local_models
+from ._local import hinf_from_records as hinf_from_records
 from ._local import local_peak as local_peak
 from ._local import lpm as lpm
 from ._local import lrm as lrm
 from ._local import model_sensitivity as model_sensitivity
 from ._local import periodicity_test as periodicity_test
+from ._local import read_io_data as read_io_data
 from ._power import STATUS_MESSAGES as STATUS_MESSAGES
 from ._power import PowerIteration as PowerIteration
 from ._power import PowerIterationResult as PowerIterationResult
@@ -103,6 +110,7 @@ __all__ = [
     "Experiment",
     "FrfEstimate",
     "HinfResult",
+    "IOData",
     "IllPosedError",
     "InputError",
     "InputTypeError",
@@ -119,6 +127,7 @@ __all__ = [
     "PeriodicityResult",
     "PowerIteration",
     "PowerIterationResult",
+    "RecordsEstimate",
     "SampleTimeError",
     "ShapeError",
     "SolverError",
@@ -128,7 +137,10 @@ __all__ = [
     "aligned_empty",
     "append",
     "as_statespace",
+    "band_edge_warning",
     "c2d",
+    "detect_lines",
+    "detect_periods",
     "dft",
     "etfe",
     "excited_bins",
@@ -138,6 +150,7 @@ __all__ = [
     "freqresp",
     "h1",
     "hinf_from_local_models",
+    "hinf_from_records",
     "hinf_norm",
     "is_stable",
     "kernels",
@@ -155,6 +168,7 @@ __all__ = [
     "periodicity_test",
     "plants",
     "power_iteration",
+    "read_io_data",
     "robust",
     "save_system",
     "series",

@@ -278,7 +278,7 @@ def test_multisine_campaign_report_agrees_with_jaxhinf_estimate_which_detects_pe
 
 
 def test_period_detection_and_band_edge_rule():
-    from jaxhinf._cli._estimate import band_edge_warning, detect_periods
+    from jaxhinf import band_edge_warning, detect_periods
 
     rng = np.random.default_rng(1)
     one = rng.standard_normal((2, 1000))

@@ -286,7 +286,7 @@ def bad_files(tmp_path_factory, resonance):
         ("rec.npz", ["--output", "pos"], r"no variable 'pos' for the output; the file has: fs, u, y"),
         ("rec.npz", ["--periods", "7"], r"--periods 7 does not divide the record length 3000"),
         ("rec.npz", ["--periods", "3", "--window", "300"], r"--window 300 needs .* 601 lines .* 446"),
-        ("rec.npz", ["--orders", "2,2"], r"--orders for lrm takes numerator,denominator,transient"),
+        ("rec.npz", ["--orders", "2,2"], r"--orders for lrm takes \(numerator, denominator, transient\)"),
         ("rec.npz", ["--method", "lpm", "--orders", "1,2,3"], r"--orders for lpm takes order"),
         ("rec.npz", ["--periods", "3", "--bins", "5:500"], r"--bins 5:500 goes past .* 499"),
         ("tiny.npz", ["--window", "2"], r"cannot be fitted: no degrees of freedom"),

@@ -17,8 +17,8 @@ import scipy.signal
 import scipy.stats
 
 import jaxhinf as jh
+from jaxhinf import read_io_data as load_io_data
 from jaxhinf._cli import main
-from jaxhinf._cli._data_io import load_io_data
 
 DATA = Path(__file__).parent / "data" / "exdata_ol.mat"
 REAL = ["--data", str(DATA), "--input", "iq_ref", "--output", "theta_s", "--periods", "20"]

@@ -1,5 +1,5 @@
 """The one reader of untrusted record files (jaxhinf/_records.py), through both of its users:
-``jaxhinf estimate``'s ``load_io_data`` and the campaign's ``read_signals``.
+``jaxhinf.read_io_data`` (what ``jaxhinf estimate`` reads) and the campaign's ``read_signals``.
 
 Every refusal once, each a RecordError (an InputError) naming the file and the position; the
 UTF-8 byte-order mark read by both; overflow refused; long values cut to a short token; a
@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 import scipy.io
 
+from jaxhinf import read_io_data as load_io_data
 from jaxhinf._campaign._files import read_signals, validate_record, write_signals
-from jaxhinf._cli._data_io import load_io_data
 from jaxhinf._errors import InputError, RecordError, token
 from jaxhinf._records import Limits, read_record
 

@@ -507,9 +507,10 @@ def _report(args) -> int:
 def _multisine_report(c, args):
     """LRM and the inter-grid peak of ``jaxhinf estimate`` on the accepted records (also
     written to ``DIR/records.npz``: ``jaxhinf estimate --data DIR/records.npz`` agrees)."""
+    from .. import hinf_from_records
     from .._atomic import atomic_write
     from .._campaign._campaign import multisine_design
-    from ._estimate import estimate, format_report
+    from ._estimate import as_options, format_report
 
     s = c.spec
     if not c.done:
@@ -519,13 +520,12 @@ def _multisine_report(c, args):
     u = np.asarray(multisine_design(s).u)
     y = c.accepted_records()
     atomic_write(data, lambda f: np.savez(f, u=u, y=y, dt=np.array(s.dt)))
-    ns = argparse.Namespace(
-        data=str(data), input="u", output="y", dt=None, periods=s.periods, keep_transient=False,
-        bins=None, threshold=60.0, method="lrm", window=args.window, orders=args.orders,
-        peak=args.peak, json=None, plot=None, quiet=True, no_sensitivity=False,
-    )  # fmt: skip
-    report, _, _ = estimate(ns)
-    report["campaign"] = s.id
+    try:
+        est = hinf_from_records(u, y, dt=s.dt, periods=s.periods, window=args.window,
+                                orders=args.orders, peak=args.peak)  # fmt: skip
+    except InputError as err:
+        raise as_options(err) from err
+    report = {"file": str(data), **est.as_dict(), "campaign": s.id}
     return report, "```\n" + format_report(report) + "\n```"
 
 

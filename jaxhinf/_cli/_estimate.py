@@ -1,25 +1,24 @@
 """``jaxhinf estimate``: the H-infinity norm from measured input/output records.
 
-Local rational (or polynomial) models at every excited DFT line (Tacx & Oomen, Sec. IV), then
-the inter-grid peak (5) of those models over their validity ranges, next to the traditional
-at-grid peak (the models' value at the lines) and the measured ETFE at the lines. What the
-number rests on is checked and said: whether the record is periodic (no period-to-period drift
-beyond the noise, :func:`jaxhinf.periodicity_test`) and how much the peak depends on the choice
-of local model (:func:`jaxhinf.model_sensitivity`); either failing is a warning.
+The command reads the file (:func:`jaxhinf.read_io_data`), runs
+:func:`jaxhinf.hinf_from_records` (local models at every excited line, the inter-grid peak (5)
+of Tacx & Oomen, and the checks of periodicity, band edges and model sensitivity) and prints,
+writes and plots its report; every warning of the result goes to stderr.
 """
 
 from __future__ import annotations
 
 import json
+import re
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from .._errors import InputError
+from .._errors import InputError, RecordError
+from .._records import FORMATS
 from ._argtypes import int_list, line_range, positive_float, positive_int
-from ._data_io import FORMATS, DataError, load_io_data
 
 
 def add_estimate(subparsers):
@@ -129,234 +128,14 @@ def add_estimate(subparsers):
     return p
 
 
-def _orders(method, orders):
-    if method == "lrm":
-        orders = (2, 2, 2) if orders is None else orders
-        if len(orders) != 3:
-            raise DataError(
-                f"--orders for lrm takes numerator,denominator,transient such as 2,2,2, got "
-                f"{','.join(map(str, orders))}"
-            )
-        return orders
-    orders = (2,) if orders is None else orders
-    if len(orders) not in (1, 2):
-        raise DataError(
-            f"--orders for lpm takes order[,transient] such as 2 or 2,1, got "
-            f"{','.join(map(str, orders))}"
-        )
-    return orders if len(orders) == 2 else (orders[0], orders[0])
+_OPTIONS = re.compile(r"\b(periods|window|orders|bins)= ?")
 
 
-def _detect_bins(U, threshold_db):
-    """Lines whose power is within ``threshold_db`` of the strongest of their input channel.
-
-    ``U`` is ``(n_experiments, n_periods, q, N)``; a line counts when any channel of any
-    experiment excites it (zippered designs excite different lines per input).
-    """
-    N = U.shape[-1]
-    power = np.mean(np.abs(U[..., 1 : (N - 1) // 2 + 1]) ** 2, axis=1)  # (E, q, lines)
-    peak = power.max(axis=-1, keepdims=True)
-    excited = (power > peak * 10 ** (-threshold_db / 10)) & (peak > 0)
-    return 1 + np.flatnonzero(excited.any(axis=(0, 1)))
-
-
-#: relative rms difference between periods below which an input counts as periodic: measured
-#: periodic inputs repeat to their noise (well below 5 %), a non-periodic one differs by ~140 %
-PERIODIC_RTOL = 0.05
-
-
-def detect_periods(u, min_period: int = 8) -> int:
-    """The number of periods ``P`` of records ``u`` (..., n): the largest ``P`` dividing ``n``
-    whose periods of ``n / P >= min_period`` samples agree to :data:`PERIODIC_RTOL` (relative
-    rms); 1 when the record does not repeat.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from jaxhinf._cli._estimate import detect_periods
-    >>> one = np.random.default_rng(0).standard_normal(100)
-    >>> detect_periods(np.tile(one, 20)), detect_periods(one)
-    (20, 1)
-    """
-    u = np.asarray(u, float)
-    n = u.shape[-1]
-    peak = np.max(np.abs(u)) if u.size else 0.0
-    if not np.isfinite(peak) or not peak > 0:
-        return 1
-    u = u / peak  # squares of samples near 1e308 would overflow
-    scale = np.sqrt(np.mean(u**2))
-    if not scale > 0:
-        return 1
-    for P in sorted((P for P in range(2, n // min_period + 1) if n % P == 0), reverse=True):
-        periods = u.reshape(*u.shape[:-1], P, n // P)
-        diff = periods - periods.mean(axis=-2, keepdims=True)
-        if np.sqrt(np.mean(diff**2)) < PERIODIC_RTOL * scale:
-            return P
-    return 1
-
-
-def band_edge_warning(bins, N, k: int, w_peak: float, dt) -> str | None:
-    """A warning when the peak found sits at the first or last excited line, or outside the
-    excited band: the maximum may then lie outside the measured band (the models only describe
-    the system where it was excited)."""
-    w_first, w_last = 2 * np.pi * bins[0] / N, 2 * np.pi * bins[-1] / N
-    outside = w_peak < w_first * (1 - 1e-9) or w_peak > w_last * (1 + 1e-9)
-    if not (outside or k in (0, len(bins) - 1)):
-        return None
-    f, unit = _freq(w_peak, dt)
-    (f0, _), (f1, _) = _freq(w_first, dt), _freq(w_last, dt)
-    where = ("below the first excited line" if w_peak < w_first * (1 - 1e-9)
-             else "above the last excited line" if outside
-             else "at the edge of the excited band")  # fmt: skip
-    return (f"the peak at {f:.6g} {unit} lies {where} (lines {bins[0]}..{bins[-1]}, "
-            f"{f0:.6g} .. {f1:.6g} {unit}): the maximum may lie outside the measured band; "
-            "excite a wider band (--bins or a new measurement)")  # fmt: skip
-
-
-#: False-alarm rate of the periodicity check on a periodic record with independent noise: half
-#: for the drift of the period means (line 0), half for changes at the excited lines.
-PERIODICITY_ALPHA = 0.01
-
-
-def _channel_names(names, n):
-    """One name per channel: the variable names when each gave one channel."""
-    if len(names) == n:
-        return list(names)
-    return [f"{','.join(names)}[{i}]" for i in range(n)]
-
-
-def check_periodicity(d, P, drop, N, bins, alpha=PERIODICITY_ALPHA):
-    """``(report entry, warnings)``: the drift test of the periods that are averaged.
-
-    Every output and input channel is tested (:func:`jaxhinf.periodicity_test`) at line 0 (the
-    period mean: a drift) at level ``alpha / 2`` and at the excited lines (the system or the
-    excitation changing over the periods) at ``alpha / 2``. Needs three periods.
-    """
-    import jaxhinf as jh
-
-    used = P - drop
-    if used < 3:
-        why = "one period" if P == 1 else f"{used} steady-state period(s)"
-        return {"tested": False, "reason": f"{why}; the test needs at least 3"}, []
-    x = np.concatenate([d.y, d.u], axis=1)[..., drop * N :]
-    chans = [("output", n) for n in _channel_names(d.output, d.y.shape[1])]
-    chans += [("input", n) for n in _channel_names(d.input, d.u.shape[1])]
-    drift = jh.periodicity_test(x, used, lines=(0,), alpha=alpha / 2)
-    change = jh.periodicity_test(x, used, lines=tuple(int(b) for b in bins), alpha=alpha / 2)
-    means = np.asarray(drift.period_means)  # (E, used, channels)
-    unit = "Hz" if d.dt is not None else "rad/sample"
-    entry = {
-        "tested": True,
-        "periods": used,
-        "alpha": alpha,
-        "degree": drift.degree,
-        "periodic": bool(drift.periodic and change.periodic),
-        "p_value": min(1.0, 2 * min(float(drift.p_value), float(change.p_value))),
-        "drift_p_value": min(1.0, 2 * float(drift.p_value)),
-        "change_p_value": min(1.0, 2 * float(change.p_value)),
-        "channels": {
-            name: {
-                "signal": what,
-                "period_mean_min": float(means[..., c].min()),
-                "period_mean_max": float(means[..., c].max()),
-                "drift": float(np.max(np.asarray(drift.drift)[..., c, 0])),
-                "noise": float(np.max(np.asarray(drift.noise)[..., c, 0])),
-                "drift_p_value": min(
-                    1.0, float(np.min(np.asarray(drift.p_values)[..., c, :])) * 2 * drift.n_tests
-                ),
-                "change_p_value": min(
-                    1.0, float(np.min(np.asarray(change.p_values)[..., c, :])) * 2 * change.n_tests
-                ),
-            }
-            for c, (what, name) in enumerate(chans)
-        },
-    }
-    warnings = []
-    for r, kind in ((drift, "drift"), (change, "change")):
-        if bool(r.periodic):
-            continue
-        pv = np.asarray(r.p_values)
-        e, c, j = np.unravel_index(int(np.argmin(pv)), pv.shape)
-        what, name = chans[c]
-        tr, nz = float(np.asarray(r.drift)[e, c, j]), float(np.asarray(r.noise)[e, c, j])
-        p_adj = entry[f"{kind}_p_value"]
-        exp = f" of experiment {e + 1}" if d.u.shape[0] > 1 else ""
-        if kind == "drift":
-            m = means[e, :, c]
-            warnings.append(
-                f"the record is not periodic: the period mean of the {what} {name}{exp} drifts "
-                f"from {m[0]:.6g} to {m[-1]:.6g} over the {used} periods averaged (range "
-                f"{m.min():.6g} .. {m.max():.6g}; trend rms {tr:.3g} against a noise of {nz:.3g} "
-                f"per period, p = {p_adj:.2g} < {alpha:g}); the local models assume a periodic "
-                "steady state, so the drift leaks into the lines and the estimate may be off: "
-                "remove the drift (let the set-up settle, or detrend the record) or measure again"
-            )
-        else:
-            line = r.lines[j]
-            f, _ = _freq(2 * np.pi * line / N, d.dt)
-            warnings.append(
-                f"the record is not periodic: the {what} {name}{exp} at line {line} "
-                f"({f:.6g} {unit}) changes from period to period beyond its noise (trend rms "
-                f"{tr:.3g} against {nz:.3g} per period, p = {p_adj:.2g} < {alpha:g}): the system "
-                "or its excitation is not the same in every period, and the models of the "
-                "averaged periods describe neither"
-            )
-    return entry, warnings
-
-
-def check_sensitivity(Up, Yp, args, orders, w, dt):
-    """``(report entry, warnings)``: the spread of the peak over the local-model choices."""
-    import jaxhinf as jh
-
-    if args.no_sensitivity:
-        return {"tested": False, "reason": "--no-sensitivity"}, []
-    s = jh.model_sensitivity(
-        Up, Yp, args.window, frequency=w, method=args.method, orders=tuple(orders), dt=dt
-    )
-    entry = {"tested": True, **s.as_dict()}
-    if not bool(s.sensitive):
-        return entry, []
-    peaks = ", ".join(
-        f"{n} {g:.4g}" for n, g, c in zip(s.names, s.estimates, s.counted, strict=True) if c
-    )
-    fit = ""
-    if not bool(s.fits_noise):
-        r = np.asarray(s.residual_ratio)
-        fit = (
-            f"; no model fits the lines at its peak to the {s.reference} (residual variance "
-            f"{r.min():.3g} to {r.max():.3g} times it: nonlinear distortion, drift or orders too "
-            "low), so all of them count"
-        )
-    return entry, [
-        f"the estimate depends on the choice of local model: the peaks {peaks} spread by "
-        f"{float(s.spread):.3g} ({100 * float(s.relative_spread):.0f} % of the estimate), more "
-        f"than {s.threshold:g} times the noise-level standard deviation of the peak, "
-        f"{float(s.noise_uncertainty):.3g}{fit}; the number is this model's peak, not one the "
-        "data fix: widen the excited band, add periods, or compare --method and --orders"
-    ]
-
-
-def measured_at_grid(U, Y):
-    """``(gamma, line index)`` of the ETFE (averaged ``Y U^-1``) at the lines, or ``None``
-    when the experiments do not determine it (fewer experiments than inputs, singular)."""
-    import jaxhinf as jh
-
-    try:
-        G = np.asarray(jh.etfe(U, Y).frf)
-    except InputError:
-        return None
-    s = np.linalg.svd(G, compute_uv=False)[..., 0]
-    k = int(np.argmax(s))
-    return float(s[k]), k
-
-
-def _freq(w, dt):
-    """rad/sample -> (value, unit) for the report."""
-    return (float(w) / (2 * np.pi * dt), "Hz") if dt is not None else (float(w), "rad/sample")
-
-
-def _db(g):
-    return float(20 * np.log10(g)) if g > 0 else float("-inf")
+def as_options(err: InputError, path=None) -> InputError:
+    """The library's error with its argument names (``window=``) as the options (``--window``),
+    after the data file's name."""
+    text = _OPTIONS.sub(lambda m: f"--{m[1]} ", str(err))
+    return InputError(text if path is None else f"{path}: {text}")
 
 
 def _check_outputs(args):
@@ -366,164 +145,47 @@ def _check_outputs(args):
             continue
         parent = Path(path).parent
         if not parent.is_dir():
-            raise DataError(f"{option} {path}: the directory {parent} does not exist")
+            raise RecordError(f"{option} {path}: the directory {parent} does not exist")
         if Path(path).is_dir():
-            raise DataError(f"{option} {path}: is a directory; expected a file name")
+            raise RecordError(f"{option} {path}: is a directory; expected a file name")
     if args.plot is not None:
         from matplotlib.backend_bases import FigureCanvasBase
 
         kinds = FigureCanvasBase.get_supported_filetypes()
         ext = Path(args.plot).suffix.lower().lstrip(".")
         if ext not in kinds:
-            raise DataError(
+            raise RecordError(
                 f"--plot {args.plot}: unknown figure format {ext or '(no extension)'!r}; "
                 f"expected one of {', '.join(sorted(kinds))}"
             )
 
 
-def estimate(args) -> tuple[dict, object, object]:
-    """Run the estimate for parsed ``args``; returns the report, the models and the result."""
+def estimate(args):
+    """Read the file of parsed ``args`` and run :func:`jaxhinf.hinf_from_records` on it;
+    returns the report (the result's, with the file and the reading time) and the result."""
     import jaxhinf as jh
 
     start = time.perf_counter()
     _check_outputs(args)
-    d = load_io_data(args.data, args.input, args.output, args.dt)
-    E, q, n_total = d.u.shape
-    p = d.y.shape[1]
-    P, periods_source = args.periods, "given"
-    if P is None:
-        P, periods_source = detect_periods(d.u), "detected from the input"
-    if n_total % P:
-        raise DataError(
-            f"--periods {P} does not divide the record length {n_total}; the records must "
-            "hold a whole number of periods"
-        )
-    N = n_total // P
-    if N < 8:
-        raise DataError(f"a period of {N} samples is too short (need at least 8)")
-    drop = 1 if P > 1 and not args.keep_transient else 0
-    # (E, P, channels, N): average the steady-state periods in the frequency domain
-    U = np.asarray(jh.dft(jh.split_periods(d.u, P)))[:, drop:]
-    Y = np.asarray(jh.dft(jh.split_periods(d.y, P)))[:, drop:]
-    for what, X, x in (("input", U, d.u), ("output", Y, d.y)):
-        if not np.all(np.isfinite(X)):  # finite samples whose spectrum overflows float64
-            raise DataError(
-                f"{d.path}: the {what} spectrum overflows (the largest |sample| is "
-                f"{np.max(np.abs(x)):.3g}); rescale the records"
-            )
-    top = (N - 1) // 2
-    if args.bins is not None:
-        a, b = args.bins
-        if b > top:
-            raise DataError(
-                f"--bins {a}:{b} goes past the last line below Nyquist, {top}, of a period of "
-                f"N = {N} samples"
-            )
-        bins, source = np.arange(a, b + 1), "given"
-    else:
-        bins, source = _detect_bins(U, args.threshold), "detected from the input spectrum"
-        if bins.size == 0:
-            raise DataError(f"the input {','.join(d.input)} is zero: no excited line")
-    Up, Yp = U[..., bins], Y[..., bins]  # (E, periods, channels, K)
-    U, Y = Up.mean(axis=1), Yp.mean(axis=1)  # (E, channels, K)
-    K = bins.size
-    width = 2 * args.window + 1
-    if width > K:
-        raise DataError(
-            f"--window {args.window} needs 2 N_W + 1 = {width} lines per local model but the "
-            f"data have {K} line(s) ({bins[0]}..{bins[-1]}); lower --window"
-        )
-    orders = _orders(args.method, args.orders)
-    w = 2 * np.pi * bins / N
-    t_fit = time.perf_counter()
+    d = jh.read_io_data(args.data, args.input, args.output, args.dt)
+    read = time.perf_counter() - start
+    bins = None if args.bins is None else np.arange(args.bins[0], args.bins[1] + 1)
     try:
-        if args.method == "lrm":
-            models = jh.lrm(U, Y, args.window, orders, frequency=w, dt=d.dt)
-        else:
-            models = jh.lpm(
-                U, Y, args.window, orders[0], transient_order=orders[1], frequency=w, dt=d.dt
-            )
-    except InputError as err:  # name the command-line knobs, not the library's arguments
-        raise DataError(f"the local {args.method} models cannot be fitted: {err}") from err
-    t_peak = time.perf_counter()
-    est = jh.hinf_from_local_models(models, method=args.peak)
-    t_checks = time.perf_counter()
-    periodicity, warn_p = check_periodicity(d, P, drop, N, bins)
-    sensitivity, warn_s = check_sensitivity(Up, Yp, args, orders, w, d.dt)
-    measured = measured_at_grid(U, Y)
-    end = time.perf_counter()
-
-    k = int(est.bin)
-    gamma, gamma_grid = float(est.gamma), float(est.gamma_at_grid)
-    edge = band_edge_warning(bins, N, k, float(est.frequency), d.dt)
-    warnings = ([edge] if edge else []) + warn_p + warn_s
-    if measured is not None:
-        g_m, k_m = measured
-        measured = {
-            "gamma": g_m,
-            "dB": _db(g_m),
-            "frequency": _freq(w[k_m], d.dt)[0],
-            "frequency_rad_per_sample": float(w[k_m]),
-            "what": "sigma_max of the ETFE (averaged Y U^-1) at the lines: the measured FRF",
-        }
-    unit = "Hz" if d.dt is not None else "rad/sample"
-    report = {
-        "file": d.path,
-        "input": list(d.input),
-        "output": list(d.output),
-        "n_inputs": q,
-        "n_outputs": p,
-        "n_experiments": E,
-        "samples": n_total,
-        "N": N,
-        "n_periods": P,
-        "periods_source": periods_source,
-        "periods_used": P - drop,
-        "transient_discarded": bool(drop),
-        "dt": d.dt,
-        "bins": bins.tolist(),
-        "bins_source": source,
-        "method": args.method,
-        "orders": list(orders),
-        "window": args.window,
-        "dof": int(models.dof),
-        "peak_method": args.peak,
-        "frequency_unit": unit,
-        "at_grid": {
-            "gamma": gamma_grid,
-            "dB": _db(gamma_grid),
-            "frequency": _freq(est.frequency_at_grid, d.dt)[0],
-            "frequency_rad_per_sample": float(est.frequency_at_grid),
-            "what": "sigma_max of the local models at the lines: the models' value, not the "
-            "measured FRF",
-        },
-        "measured_at_grid": measured,
-        "inter_grid": {
-            "gamma": gamma,
-            "gamma_lower": float(est.gamma_lower),
-            "dB": _db(gamma),
-            "frequency": _freq(est.frequency, d.dt)[0],
-            "frequency_rad_per_sample": float(est.frequency),
-            "line": int(bins[k]),
-            "what": "the peak (5) of the local models between the lines",
-        },
-        "certified": bool(est.certified[k]),
-        "certifies": "an upper bound on the local models' peak (5), by KYP LMIs; not on the "
-        "system's H-infinity norm, which also depends on the models being right",
-        "status": str(est.status[k]),
-        "n_certified": int(est.n_certified),
-        "periodicity": periodicity,
-        "model_sensitivity": sensitivity,
-        "warnings": warnings,
-        "time_s": {
-            "read": t_fit - start,
-            "fit": t_peak - t_fit,
-            "peak": t_checks - t_peak,
-            "checks": end - t_checks,
-            "total": end - start,
-        },
-    }
-    return report, models, est
+        est = jh.hinf_from_records(
+            d.u, d.y, dt=d.dt, periods=args.periods, keep_transient=args.keep_transient,
+            bins=bins, threshold_db=args.threshold, method=args.method, window=args.window,
+            orders=args.orders, peak=args.peak, sensitivity=not args.no_sensitivity,
+            input_names=d.input, output_names=d.output,
+        )  # fmt: skip
+    except InputError as err:  # name the file and this command's options
+        raise as_options(err, d.path) from err
+    report = {"file": d.path, **est.as_dict()}
+    if args.no_sensitivity:
+        report["model_sensitivity"]["reason"] = "--no-sensitivity"
+    times = report["time_s"]
+    times["read"] = read
+    times["total"] += read
+    return report, est
 
 
 def format_report(r: dict) -> str:
@@ -603,7 +265,7 @@ def format_report(r: dict) -> str:
     )
 
 
-def plot_estimate(report, models, est, path) -> None:
+def plot_estimate(report, models, path) -> None:
     """Save the figure: the models at the lines, every local model over its range, the peaks."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -612,8 +274,8 @@ def plot_estimate(report, models, est, path) -> None:
     dt = report["dt"]
     scale = 1 / (2 * np.pi * dt) if dt is not None else 1.0
     grid = np.asarray(models.validity_grid(9))  # (K, 9)
-    gain = np.linalg.svd(np.asarray(models.evaluate(grid)), compute_uv=False)[..., 0]
-    at = np.linalg.svd(np.asarray(models.frf), compute_uv=False)[..., 0]
+    gain = np.asarray(models.sigma_max(grid))
+    at = np.asarray(models.sigma_max(models.frequency[:, None]))[:, 0]  # the models at the lines
     # one line object for all K segments: NaN separators break it between the models
     sep = np.full((grid.shape[0], 1), np.nan)
     x = np.concatenate([grid * scale, sep], axis=1).ravel()
@@ -649,7 +311,7 @@ def plot_estimate(report, models, est, path) -> None:
 
 
 def run_estimate(args) -> int:
-    report, models, est = estimate(args)
+    report, est = estimate(args)
     for w in report["warnings"]:  # also when --quiet: a number that may be wrong is not quiet
         print(f"jaxhinf estimate: warning: {w}", file=sys.stderr)
     if args.json:
@@ -657,7 +319,7 @@ def run_estimate(args) -> int:
             json.dump(report, f, indent=2)
             f.write("\n")
     if args.plot:
-        plot_estimate(report, models, est, args.plot)
+        plot_estimate(report, est.models, args.plot)
     if not args.quiet:
         print(format_report(report))
         for what, path in (("report", args.json), ("figure", args.plot)):

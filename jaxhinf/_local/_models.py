@@ -141,6 +141,9 @@ class LocalModels:
     >>> Gt = 0.1 / (np.exp(1j * (w + 0.37 * (w[1] - w[0]))) - 0.9)
     >>> bool(np.max(abs(Gi - Gt) / abs(Gt)) < 1e-9)
     True
+    >>> s = m.sigma_max(w[:, None] + 0.37 * (w[1] - w[0]))[:, 0]      # the gain: |G| for SISO
+    >>> bool(np.max(abs(s - abs(Gt)) / abs(Gt)) < 1e-9)
+    True
     """
 
     _summary = ("frf", "full_rank", "method", "orders", "n_window", "dt")
@@ -192,6 +195,25 @@ class LocalModels:
         omega = jnp.broadcast_to(omega, (*omega.shape[:-2], self.spacing.shape[0], omega.shape[-1]))
         xi = to_variable(omega, self.frequency[:, None], self.spacing[:, None], self.variable)
         return kernels.local_frf(self.num, self.den, xi / self.scale[:, None])
+
+    def sigma_max(self, omega) -> jax.Array:
+        """The largest singular value of every local model at its own frequencies.
+
+        Parameters
+        ----------
+        omega : array broadcastable to ``(..., K, M)``
+            As for :meth:`evaluate`.
+
+        Returns
+        -------
+        (..., K, M) array
+            ``sigma_max`` of :meth:`evaluate` (the gain a figure of the models draws).
+
+        Examples
+        --------
+        See :class:`LocalModels`.
+        """
+        return jnp.linalg.svd(self.evaluate(omega), compute_uv=False)[..., 0]
 
     def validity_grid(self, n: int) -> jax.Array:
         """``(K, n)`` frequencies equally spaced over each model's validity range (13).

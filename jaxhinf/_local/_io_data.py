@@ -1,4 +1,4 @@
-"""Reading measured input/output records for the command line (``jaxhinf estimate``).
+"""Reading measured input/output records (:func:`read_io_data`; ``jaxhinf estimate --data``).
 
 Three formats, chosen by the file's extension:
 
@@ -29,12 +29,9 @@ from .._errors import RecordError, token
 from .._records import FORMATS as FORMATS
 from .._records import Limits, as_float64, read_record
 
-#: the error of every refusal of a data file (the name the estimate command uses)
-DataError = RecordError
-
 
 class IOData(NamedTuple):
-    """Measured records (returned by :func:`load_io_data`).
+    """Measured input/output records (returned by :func:`read_io_data`).
 
     Attributes
     ----------
@@ -50,6 +47,21 @@ class IOData(NamedTuple):
         The file read.
     variables : tuple of str
         Every numeric variable in the file (for messages).
+
+    See Also
+    --------
+    read_io_data : which returns it.
+    hinf_from_records : the estimate from ``u`` and ``y``.
+
+    Examples
+    --------
+    >>> import numpy as np, tempfile, os
+    >>> import jaxhinf as jh
+    >>> path = os.path.join(tempfile.mkdtemp(), "rec.npz")
+    >>> np.savez(path, force=np.ones((2, 16)), pos=np.zeros(16), Ts=0.001)
+    >>> d = jh.read_io_data(path, input="force", output="pos")
+    >>> d.u.shape, d.y.shape, d.dt, d.input, d.variables
+    ((1, 2, 16), (1, 1, 16), 0.001, ('force',), ('Ts', 'force', 'pos'))
     """
 
     u: np.ndarray
@@ -81,14 +93,14 @@ def _read(path):
             )  # fmt: skip
     if rec.format == ".csv":
         if not out:
-            raise DataError(f"{rec.name}: no data rows below the header row")
+            raise RecordError(f"{rec.name}: no data rows below the header row")
         for key, value in rec.fields.items():  # a campaign record's '# dt: 0.001' line
             if key in out or key in other:
                 continue  # a column of that name is what the file says
             try:
                 out[key] = np.array(float(value))
             except ValueError:
-                raise DataError(f"{rec.name}: header field {key!r} must be a number, got "
+                raise RecordError(f"{rec.name}: header field {key!r} must be a number, got "
                                 f"{token(value)}") from None  # fmt: skip
     return out, other
 
@@ -110,7 +122,7 @@ def _as_records(name, a, path):
         return (a.T if a.shape[0] > a.shape[1] else a)[None]  # time along the longer axis
     if a.ndim == 3:
         return a
-    raise DataError(
+    raise RecordError(
         f"{path}: variable {token(name)} has shape {a.shape}; expected (N,), (channels, N), (N, channels) "
         "or (n_experiments, channels, N)"
     )
@@ -120,12 +132,12 @@ def _select(variables, other, names, role, default, path):
     available = _names(sorted(variables)) or "(none)"
     if names is None:
         if default in other:
-            raise DataError(
+            raise RecordError(
                 f"{path}: variable {token(default)} (the default {role}) is not an array of real "
                 f"numbers ({other[default]}); the numeric variables are: {available}"
             )
         if default not in variables:
-            raise DataError(
+            raise RecordError(
                 f"{path}: no {role} named; the default {token(default)} is not in the file; choose "
                 f"with --{role} NAME[,NAME...] from the variables: {available}"
             )
@@ -133,14 +145,14 @@ def _select(variables, other, names, role, default, path):
     names = tuple(n.strip() for n in names.split(",")) if isinstance(names, str) else tuple(names)
     missing = [n for n in names if n not in variables]
     if not names or "" in names:
-        raise DataError(f"--{role} must be comma-separated variable names, got {token(names)}")
+        raise RecordError(f"--{role} must be comma-separated variable names, got {token(names)}")
     if missing and missing[0] in other:
-        raise DataError(
+        raise RecordError(
             f"{path}: variable {token(missing[0])} is not a numeric array ({other[missing[0]]}); "
             f"the numeric variables are: {available}"
         )
     if missing:
-        raise DataError(
+        raise RecordError(
             f"{path}: no variable {', '.join(map(token, missing[:5]))} for the {role}; the file has: "
             f"{available}"
         )
@@ -148,14 +160,14 @@ def _select(variables, other, names, role, default, path):
     E, N = parts[0].shape[0], parts[0].shape[-1]
     for n, a in zip(names, parts):
         if a.shape[0] != E or a.shape[-1] != N:
-            raise DataError(
+            raise RecordError(
                 f"{path}: {role} variables disagree: {token(names[0])} gives {E} experiment(s) "
                 f"of {N} samples, {token(n)} gives {a.shape[0]} of {a.shape[-1]}"
             )
         bad = ~np.isfinite(a)
         if bad.any():
             e, c, t = (int(i[0]) for i in np.nonzero(bad))
-            raise DataError(
+            raise RecordError(
                 f"{path}: variable {token(n)} contains {int(bad.sum())} NaN or Inf value(s) "
                 f"(first at sample {t}" + (f", channel {c}" if a.shape[1] > 1 else "")
                 + (f", experiment {e}" if E > 1 else "") + "); the data must be finite"
@@ -168,7 +180,7 @@ def _sample_time(variables, path):
         if name in variables:
             v = np.unique(np.ravel(variables[name]))
             if v.size != 1 or not np.isfinite(v[0]) or v[0] <= 0:
-                raise DataError(
+                raise RecordError(
                     f"{path}: variable {name!r} must be one positive number "
                     f"({'sample rate in Hz' if scale else 'sample time in seconds'}), got "
                     f"{np.ravel(variables[name])[:4]}"
@@ -177,7 +189,7 @@ def _sample_time(variables, path):
     return None
 
 
-def load_io_data(path, input=None, output=None, dt=None) -> IOData:
+def read_io_data(path, input=None, output=None, dt=None) -> IOData:
     """Read input/output records from a ``.npz``, ``.mat`` or ``.csv`` file.
 
     Parameters
@@ -193,23 +205,28 @@ def load_io_data(path, input=None, output=None, dt=None) -> IOData:
     Returns
     -------
     IOData
+        The records, ``(n_experiments, channels, N)``, the sample time and the names.
 
     Raises
     ------
     RecordError
-        Every refusal (``DataError`` is the same class): a missing or unreadable file, one that
+        Every refusal : a missing or unreadable file, one that
         declares more than it holds, an unknown variable (the message lists the file's
         variables), shapes that are not records, input and output records of different length
         or number of experiments, non-finite samples, a bad sample time. The message names the
         file and the position and never quotes the file beyond a short token.
 
+    See Also
+    --------
+    hinf_from_records : the estimate from the records read.
+
     Examples
     --------
     >>> import numpy as np, tempfile, os
-    >>> from jaxhinf._cli._data_io import load_io_data
+    >>> import jaxhinf as jh
     >>> path = os.path.join(tempfile.mkdtemp(), "rec.npz")
     >>> np.savez(path, u=np.ones(8), y=np.zeros((8, 1)), fs=100.0)
-    >>> d = load_io_data(path)
+    >>> d = jh.read_io_data(path)
     >>> d.u.shape, d.y.shape, d.dt
     ((1, 1, 8), (1, 1, 8), 0.01)
     """
@@ -217,7 +234,7 @@ def load_io_data(path, input=None, output=None, dt=None) -> IOData:
     u, names_u = _select(variables, other, input, "input", "u", path)
     y, names_y = _select(variables, other, output, "output", "y", path)
     if u.shape[0] != y.shape[0] or u.shape[-1] != y.shape[-1]:
-        raise DataError(
+        raise RecordError(
             f"{path}: the input {','.join(names_u)} has {u.shape[0]} experiment(s) of "
             f"{u.shape[-1]} samples but the output {','.join(names_y)} has {y.shape[0]} of "
             f"{y.shape[-1]}; input and output must be recorded together (same shape in time)"
@@ -225,5 +242,5 @@ def load_io_data(path, input=None, output=None, dt=None) -> IOData:
     if dt is None:
         dt = _sample_time(variables, path)
     elif not (np.isfinite(dt) and dt > 0):
-        raise DataError(f"dt must be a positive number of seconds, got {dt!r}")
+        raise RecordError(f"dt must be a positive number of seconds, got {dt!r}")
     return IOData(u, y, dt, names_u, names_y, str(path), tuple(sorted(variables)))
