@@ -1,6 +1,6 @@
 """The AVIS uncertainty-modelling study of Oomen et al. (2014): the table, Table I, Figs. 4, 10-13.
 
-The study is the command ``jaxhinf avis`` (this script runs it, with the same options): the 2x2 (z, phi)
+The study of ``jaxhinf avis``: the 2x2 (z, phi)
 AVIS model as the true plant, ``C^exp``, the weights of Sec. II-C, an order-8 nominal model, the
 dual-Youla ``Delta_o`` (29) and its norm by SLICOT, and the data-driven estimates through the
 noisy closed loop of Procedure 4 (FRF grid, Procedure 2 and Lanczos, local models + KYP). This
@@ -15,27 +15,41 @@ script adds the figures and Table I:
   robust design of :func:`jaxhinf.robust.robust_synthesis`), J_WC sampled on 100 boundary
   Delta (a lower bound) and bounded above by (28) / the LFT.
 
-Run ``python examples/avis_uncertainty.py [--quick] [--out DIR] [--fit balanced]`` (or
-``jaxhinf avis --help`` for every option).
+The study is a library function, :func:`jaxhinf.robust.avis_study`, and its report
+:func:`jaxhinf.robust.write_avis_report`; ``jaxhinf avis`` calls the same two.
+
+Run ``python examples/avis_uncertainty.py [--quick] [--out DIR] [--fit balanced]``.
 """
 
 from __future__ import annotations
 
-import sys
+import argparse
 from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")
 
-from jaxhinf.__main__ import main as jaxhinf_main
+from jaxhinf import robust
 
 
 def main(argv=None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if "--out" not in argv:
-        argv += ["--out", str(Path("examples") / "output" / "avis")]
-    return jaxhinf_main(["avis", *argv])
+    parser = argparse.ArgumentParser(description="The AVIS study of Oomen et al. (2014).")
+    parser.add_argument("--quick", action="store_true", help="small sizes, not the paper's")
+    parser.add_argument("--out", default=str(Path("examples") / "output" / "avis"))
+    parser.add_argument("--fit", choices=("control_relevant", "balanced"),
+                        default="control_relevant")  # fmt: skip
+    args = parser.parse_args(argv)
+    r = robust.avis_study(quick=args.quick, fit=args.fit)
+    for row in r["rows"]:
+        print(f"{row['method']}: {row['estimate']:.6g} ({row['error']:+.2%}), converged "
+              f"{row['convergence']}")  # fmt: skip
+    quick_synthesis = dict(n_iter=1, n_grid=80, n_samples=10) if args.quick else None
+    doc = robust.write_avis_report(r, args.out, n_samples=20 if args.quick else 100,
+                                   rp_options=quick_synthesis)  # fmt: skip
+    print(doc["markdown"].split("## Table I", 1)[1])
+    print(f"wrote {args.out}/avis.md, avis.json and Figs. 4, 10-13")
+    return 0
 
 
 if __name__ == "__main__":

@@ -516,9 +516,7 @@ def test_study_finite_time_norm_is_the_lifted_matrix_norm():
     expects at the quick N; below ||Delta_o||_inf, and closer to it for the longer record."""
     from check_avis_report import FINITE_TIME_NORM, GAMMA
 
-    from jaxhinf._cli import _avis_study as study
-
-    s = study.setup()
+    s = jh.robust.avis_setup()
     delta, gamma = s["delta"], float(s["truth"].gamma)
     assert gamma == pytest.approx(GAMMA, rel=1e-4)
     dense = np.linalg.svd(_lifted_numpy(delta, 256), compute_uv=False)[0]
@@ -529,7 +527,7 @@ def test_study_finite_time_norm_is_the_lifted_matrix_norm():
 
 
 def test_study_convergence_is_said_in_words():
-    from jaxhinf._cli._avis_study import power_convergence
+    from jaxhinf.robust._avis_study._run import power_convergence
 
     g = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]])
     u0 = np.random.default_rng(0).standard_normal((1, 64))

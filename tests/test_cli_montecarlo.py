@@ -93,7 +93,7 @@ def test_montecarlo_bad_options_and_system_file(tmp_path, capsys):
 @pytest.mark.mainjob
 def test_avis_main_job_quick_writes_the_report_table_one_and_figures(tmp_path, capsys, monkeypatch):
     """``jaxhinf avis --quick --out DIR``: the study of examples/avis_uncertainty.py (a thin
-    wrapper of the same ``jaxhinf._cli._avis_study.run_study`` and ``write_report``)."""
+    wrapper of the same ``jaxhinf.robust.avis_study`` and ``write_avis_report``)."""
     monkeypatch.chdir(tmp_path)  # no --out: the report goes to ./avis-report, and it says so
     assert main(["avis", "--quick", "--samples", "20"]) == 0
     text = capsys.readouterr().out
@@ -133,12 +133,12 @@ def test_help(command, capsys):
 def test_avis_numeric_failure_names_the_stage(monkeypatch, capsys, tmp_path):
     """A failure inside the study is an internal failure (exit 1) naming the stage, never a
     one-line 'user error' (numpy's LinAlgError is a ValueError)."""
-    import jaxhinf.robust as rb
+    from jaxhinf.robust._avis_study import _setup
 
     def broken(*args, **kwargs):
         raise np.linalg.LinAlgError("Array must not contain infs or NaNs")
 
-    monkeypatch.setattr(rb, "control_relevant_fit", broken)
+    monkeypatch.setattr(_setup, "control_relevant_fit", broken)  # where the study calls it
     assert main(["avis", "--quick", "--out", str(tmp_path / "r")]) == 1
     err = capsys.readouterr().err
     assert err.startswith(

@@ -63,3 +63,14 @@ def test_campaign_avis_quick(tmp_path):
     assert "from 15 experiments (3840 samples)" in out  # 3 iterations of 1 + p q = 5
     assert 0.5 * truth < est < 1.02 * truth  # a finite-time (N = 256) lower bound, noisy
     assert len(list((tmp_path / "campaign" / "accepted").glob("rec-*.npz"))) == 15
+
+
+def test_avis_uncertainty_quick_calls_the_library_and_writes_the_report(tmp_path):
+    """The AVIS example runs :func:`jaxhinf.robust.avis_study` and ``write_avis_report`` (what
+    ``jaxhinf avis`` runs) and its report passes the checks CI runs on the command's."""
+    from check_avis_report import check
+
+    out = run_example("avis_uncertainty.py", tmp_path)
+    assert re.search(r"^Procedure 2 \(lanczos\), 10 iterations, N = 1024: ", out, re.M), out
+    assert "| C_RP |" in out
+    check(tmp_path)

@@ -2,7 +2,7 @@
 The AVIS uncertainty-modelling study (Oomen et al., Table I, Figs. 4, 10-13)
 ============================================================================
 
-The main study, ``jaxhinf avis``: the model of the active vibration isolation system, its
+The main study, :func:`jaxhinf.robust.avis_study` (``jaxhinf avis`` runs it): the model of the active vibration isolation system, its
 experimental controller, the control-relevant nominal fit, the dual-Youla uncertainty through
 the noisy closed loop by SLICOT, an FRF grid, Procedure 2 with Procedure 4, Lanczos and local
 models with KYP certificates, then Table I and the report.

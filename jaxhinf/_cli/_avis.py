@@ -49,7 +49,8 @@ def add_avis(subparsers):
 
 
 def run_avis(args) -> int:
-    from ._avis_study import QUICK_LINE, run_study, write_report
+    from ..robust import avis_study, write_avis_report
+    from ..robust._avis_study._setup import QUICK_LINE
 
     if not args.snr > 0:
         raise InputError(f"--snr must be > 0, got {args.snr}")
@@ -58,16 +59,10 @@ def run_avis(args) -> int:
         if out.exists() and not out.is_dir():
             raise InputError(f"--out {out}: exists and is not a directory")
         print(f"jaxhinf avis: the report goes to {out.resolve()}", flush=True)
-    quick = dict(N=1024, n_iter=10, n_ms=512, periods=3) if args.quick else {}
-    opts = {**dict(N=4096, n_iter=40, n_ms=2048, periods=4), **quick}
-    if args.N:
-        opts["N"] = args.N
-    if args.iterations:
-        opts["n_iter"] = args.iterations
     if args.quick:
         print(f"{QUICK_LINE}.", flush=True)
-    r = run_study(**opts, snr=args.snr, fit=args.fit, lmi=not args.no_lmi, quick=args.quick,
-                  log=lambda m: print(m, flush=True))  # fmt: skip
+    r = avis_study(quick=args.quick, N=args.N, n_iter=args.iterations, snr=args.snr,
+                   fit=args.fit, lmi=not args.no_lmi, log=lambda m: print(m, flush=True))  # fmt: skip
     print("\n| method | estimate | error | vs ||Delta_o,N|| | frequency [Hz] | experiments | "
           "samples | time [s] | converged |")  # fmt: skip
     print("|---|---|---|---|---|---|---|---|---|")
@@ -84,7 +79,7 @@ def run_avis(args) -> int:
     if out is None:
         return 0
     rp = dict(n_iter=1, n_grid=80, n_samples=10) if args.quick else None
-    doc = write_report(r, out, n_samples=args.samples, rp_options=rp,
+    doc = write_avis_report(r, out, n_samples=args.samples, rp_options=rp,
                        log=lambda m: print(m, flush=True))  # fmt: skip
     print("\n" + doc["markdown"].split("## Table I", 1)[1])
     print(f"wrote {out}/avis.md, avis.json and figures (Figs. 4, 10-13)"

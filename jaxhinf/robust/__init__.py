@@ -41,7 +41,16 @@ from ._nominal import NominalFit as NominalFit
 from ._nominal import control_relevant_fit as control_relevant_fit
 from ._reduction import balanced_truncation as balanced_truncation
 
+# isort: split
+from ._avis_study import AVIS_QUICK_SIZES as AVIS_QUICK_SIZES
+from ._avis_study import PAPER_TABLE_I as PAPER_TABLE_I
+from ._avis_study import avis_setup as avis_setup
+from ._avis_study import avis_study as avis_study
+from ._avis_study import write_avis_report as write_avis_report
+
 __all__ = [
+    "AVIS_QUICK_SIZES",
+    "PAPER_TABLE_I",
     "ClosedLoopExperiment",
     "CoprimeFactorization",
     "CriterionResult",
@@ -52,6 +61,8 @@ __all__ = [
     "RobustSynthesisResult",
     "SynthesisResult",
     "WorstCaseResult",
+    "avis_setup",
+    "avis_study",
     "balanced_truncation",
     "check_hinf_assumptions",
     "closed_loop_experiment",
@@ -73,4 +84,5 @@ __all__ = [
     "weighted_normalized_factorization",
     "weighted_normalized_lcf",
     "worst_case_performance",
+    "write_avis_report",
 ]

@@ -1,0 +1,126 @@
+"""The AVIS study's model-based part: the plant, the controller, the weights, the nominal
+model, the dual-Youla set and the truth ``||Delta_o||_inf`` (Oomen et al. 2014, Secs. II, IV).
+"""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+
+from ..._errors import InputError, stage
+from ..._hinf import hinf_norm
+from ..._system._interconnect import append, series
+from .._dual_youla import dual_youla
+from .._four_block import criterion
+from .._nominal import control_relevant_fit
+from .._procedure4 import DualYoulaExperiment, closed_loop_experiment
+from .._reduction import balanced_truncation
+from .._util import gain, inverse
+
+PAPER_TABLE_I = {"C_exp": (14.3, 16.3), "C_NP": (1.87, float("inf")), "C_RP": (4.8, 5.02)}
+"""Table I of Oomen et al. (2014) as published: ``(J(P^, C), J_WC(P, C))`` per controller.
+
+The report of :func:`write_avis_report` prints the study's values beside these.
+
+Examples
+--------
+>>> from jaxhinf import robust
+>>> robust.PAPER_TABLE_I["C_RP"]
+(4.8, 5.02)
+"""
+
+#: what the figures and the report call the two channels of ``Delta_o`` (the paper's z
+#: translation and phi rotation of the 2x2 (z, phi) loop)
+CHANNELS = ("z", "phi")
+#: the channels in TeX, for the figures
+TEX = {"z": "z", "phi": r"\phi"}
+QUICK_LINE = "Quick run (--quick): small sizes, not the paper's figures"
+#: what this study estimates, named apart from the unweighted Delta_o (W = V = I) that the
+#: Procedure 4 of ``jaxhinf campaign`` estimates
+WEIGHTED = "the weighted Delta_o (29): dual-Youla set of (P^, C_exp) with W, V of Sec. II-C"
+
+
+def weights(C, dt):
+    """``W, V`` of Sec. II-C for the 2x2 loop: ``W1 = I``, ``W2 = diag(19.9, 11.75) C^exp``."""
+    W2 = series(C, gain(np.diag([19.9, 11.75]), dt))
+    I2 = gain(np.eye(2), dt)
+    return append(W2, I2), append(inverse(W2), I2)
+
+
+def nominal_model(P_o, C, W, V, order=8, fit="control_relevant"):
+    """``(P^, description, status)``: the control-relevant fit (25), or AB09AD truncation."""
+    if fit == "control_relevant":
+        # a 200-point grid and a short refinement: a few seconds instead of about 2 minutes
+        # for the default settings (the Lawson rounds trade the least-squares error for the
+        # peak)
+        res = control_relevant_fit(P_o, C, W, V, order, n_grid=200, max_nfev=4,
+                                          n_lawson=1)  # fmt: skip
+        return res.P_hat, (f"control-relevant fit (25), order {res.order}, weighted grid error "
+                           f"{res.weighted_error:.4g}"), "; ".join(res.notes) or res.status_name  # fmt: skip
+    if fit == "balanced":
+        return balanced_truncation(P_o, order), f"balanced truncation (AB09AD), order {order}", "ok"
+    raise InputError(f"fit must be 'control_relevant' or 'balanced', got {fit!r}")
+
+
+def avis_setup(order: int = 8, fit: str = "control_relevant", params=None) -> dict:
+    """Everything model-based of the AVIS study (no data yet): the truth the estimates meet.
+
+    Parameters
+    ----------
+    order : int, default 8
+        Order of the nominal model ``P^`` (Step I).
+    fit : {"control_relevant", "balanced"}, default "control_relevant"
+        The nominal model: the control-relevant fit (25) (:func:`control_relevant_fit`, on a
+        200-point grid with a short refinement) or balanced truncation (SLICOT AB09AD).
+    params : AVISParams, optional
+        The set-up's figures (:func:`jaxhinf.plants.avis`); the published ones by default.
+
+    Returns
+    -------
+    dict
+        ``P_o`` (the 2x2 (z, phi) AVIS model), ``C`` (``C^exp``), ``W``, ``V`` (Sec. II-C),
+        ``P_hat``, ``fit`` (its description) and ``fit_status`` (``"ok"`` or the fit's notes), ``model_set`` (the
+        dual-Youla set (27)), ``delta`` (``Delta_o`` (29)), ``truth`` (its
+        :class:`~jaxhinf.HinfResult` by SLICOT AB13DD), ``J_true`` and ``J_nominal`` (the
+        criterion (7) of ``P_o`` and ``P^`` with ``C^exp``).
+
+    See Also
+    --------
+    avis_study : the data-driven estimates of ``||Delta_o||_inf`` around this set-up.
+
+    Examples
+    --------
+    >>> from jaxhinf import robust
+    >>> s = robust.avis_setup(fit="balanced")
+    >>> s["P_o"].n_states, s["P_hat"].n_states, s["delta"].n_states
+    (50, 8, 66)
+    >>> round(float(s["truth"].gamma), 4), round(float(s["truth"].frequency_hz), 1)
+    (2.2493, 135.1)
+    """
+    from ... import plants
+
+    with stage("the AVIS model P_o and C_exp"):
+        P_o = plants.avis(params, output="zphi")
+        C = plants.avis_controller("zphi")
+        W, V = weights(C, P_o.dt)
+    with stage("nominal model P^ (25)"):
+        P_hat, fit, fit_status = nominal_model(P_o, C, W, V, order, fit)
+    with stage("dual-Youla set (27) and Delta_o (29)"):
+        model_set = dual_youla(P_hat, C, W, V)
+        delta = model_set.delta_from_plant(P_o)
+    with stage("||Delta_o||_inf by SLICOT AB13DD"):
+        truth = hinf_norm(delta)
+    return {
+        "P_o": P_o, "C": C, "W": W, "V": V, "P_hat": P_hat, "fit": fit,
+        "fit_status": fit_status, "model_set": model_set,
+        "delta": delta, "truth": truth,
+        "J_true": float(criterion(P_o, C, W, V).value),
+        "J_nominal": float(model_set.nominal.value),
+    }  # fmt: skip
+
+
+def study_experiment(s, noise_std, seed):
+    """Procedure 4 on the set-up ``s``: the closed loop with sensor noise ``noise_std``."""
+    loop = closed_loop_experiment(s["P_o"], s["C"], noise_std=noise_std,
+                                         key=jax.random.key(seed))  # fmt: skip
+    return DualYoulaExperiment(s["P_hat"], s["C"], loop, model_set=s["model_set"])
