@@ -77,7 +77,7 @@ def _per_model(dims, n_direct, bisection_dims):
             t0 = time.perf_counter()
             r = jh.finite_frequency_linf(*m, -1.0, 1.0, method="lmi", executor="serial")
             direct.append(time.perf_counter() - t0)
-            assert bool(r.certified), r.status
+            assert bool(r.certified), r.status_name
         bis = []
         if n in bisection_dims:
             jh.finite_frequency_linf(*models[-1], -0.1, 0.1, method="bisection", rtol=1e-2,
@@ -86,7 +86,7 @@ def _per_model(dims, n_direct, bisection_dims):
             rb = jh.finite_frequency_linf(*models[0], -1.0, 1.0, method="bisection",
                                           executor="serial")  # fmt: skip
             bis.append(time.perf_counter() - t0)
-            assert bool(rb.certified), rb.status
+            assert bool(rb.certified), rb.status_name
             n_bis = int(rb.n_solves)
         stacked = [np.stack([m[i] for m in models] * (1000 // n_direct)) for i in range(5)]
         jh.finite_frequency_linf(*stacked, -1.0, 1.0)  # compile

@@ -78,6 +78,28 @@ class RecordError(InputError):
     """
 
 
+class CampaignLocked(InputError):
+    """Another process is changing the campaign directory (the lock is held).
+
+    Examples
+    --------
+    >>> from jaxhinf._errors import CampaignLocked, InputError
+    >>> issubclass(CampaignLocked, InputError)
+    True
+    """
+
+
+class UsageError(InputError):
+    """A command-line request that cannot be carried out as given (exit status 2).
+
+    Examples
+    --------
+    >>> from jaxhinf._errors import UsageError
+    >>> str(UsageError("jaxhinf bench needs a source checkout"))
+    'jaxhinf bench needs a source checkout'
+    """
+
+
 class InputTypeError(InputError, TypeError):
     """An argument has the wrong type.
 

@@ -24,7 +24,7 @@ class Status(enum.StrEnum):
     so their order is fixed). The finite-frequency norms and the global estimate (5):
     ``SAMPLED``, ``POLE``, ``CERTIFIED``, ``CERTIFIED_WIDE``, ``INFEASIBLE``, ``FAILED``,
     ``PRUNED``, ``RANK_DEFICIENT``. IDDA: ``UNSTABLE``, ``NO_DECREASE``, ``FILTER`` (and
-    ``CONVERGED``, ``MAX_ITER``). Fits: ``OK``. ``MESSAGES`` (and :attr:`message`) says what
+    ``CONVERGED``, ``MAX_ITER``). Fits: ``OK``, ``PARTIAL``. ``MESSAGES`` (and :attr:`message`) says what
     each means.
 
     Examples
@@ -55,6 +55,7 @@ class Status(enum.StrEnum):
     NO_DECREASE = "no_decrease"
     FILTER = "filter"
     OK = "ok"
+    PARTIAL = "partial"
 
     @property
     def code(self) -> int:
@@ -194,4 +195,6 @@ MESSAGES = {
     Status.FILTER: "an iterate left |rho2 / rho1| < 1, where the perturbed-reference filter (5) "
     "is unstable, and halving the step did not help",
     Status.OK: "the fit took every step",
+    Status.PARTIAL: "the fit returned a model, but a step was rejected or skipped, or the result "
+    "is doubtful (the notes say which)",
 }

@@ -27,6 +27,7 @@ STATUS_WORDS = (
     "no_decrease",
     "filter",
     "ok",
+    "partial",
 )
 """Every status word, at the position of its integer code.
 

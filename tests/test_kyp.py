@@ -71,7 +71,7 @@ def test_fast_path_matches_refined_grid(n):
     stacked = [np.stack(x) for x in zip(*(m for m, _ in group))]
     r = jh.finite_frequency_linf(*stacked, -1.0, 1.0)  # one batched call per shape
     ref = np.array([_reference_peak(modal) for _, modal in group])
-    assert np.all(r.status == "converged")
+    assert np.all(r.status_name == "converged")
     np.testing.assert_allclose(r.gamma, ref, rtol=1e-9)
     assert np.all(r.upper >= ref * (1 - 1e-12))  # the level test is an upper bound
     assert sum(len(g) for g in FAST_SUITE.values()) >= 50
@@ -103,7 +103,7 @@ def test_fast_kernel_pure_path_agrees_with_driver():
     # grid method: an attained value, never above the true peak
     rg = jh.finite_frequency_linf(*model, -1.0, 1.0, method="grid")
     assert float(rg.gamma) <= _reference_peak(modal) * (1 + 1e-12)
-    assert str(rg.status) == "sampled" and np.isnan(rg.upper)
+    assert str(rg.status_name) == "sampled" and np.isnan(rg.upper)
 
 
 # LMIs for n = 2, 5, 9 (n = 16 takes ~5 s per solve: bench/kyp.py runs all 52)
@@ -115,7 +115,7 @@ def _check_certified_bracket(r, ref, rtol=1e-6):
     assert bool(r.certified), r.status
     assert float(r.lower) <= ref * (1 + 1e-10) and ref <= float(r.gamma) * (1 + 1e-10)
     width = float(r.gamma) / float(r.lower) - 1
-    assert width >= 0 and str(r.status) == ("certified" if width <= rtol else "certified-wide")
+    assert width >= 0 and str(r.status_name) == ("certified" if width <= rtol else "certified-wide")
     return width
 
 
@@ -203,7 +203,7 @@ def test_descriptor_with_singular_E_and_polynomial_models():
     fast = jh.finite_frequency_linf(E, A, B, C, D, -1.0, 1.0)
     lmi = jh.finite_frequency_linf(E, A, B, C, D, -1.0, 1.0, method="lmi", executor="serial")
     np.testing.assert_allclose(fast.gamma, ref, rtol=1e-9)
-    assert bool(lmi.certified) and str(lmi.realization) == "descriptor"
+    assert bool(lmi.certified) and str(lmi.realization_name) == "descriptor"
     assert float(fast.gamma) <= float(lmi.gamma) <= float(fast.gamma) * (1 + 1e-6)
 
 
@@ -241,8 +241,8 @@ def test_global_estimate_fast_lmi_grid_against_slicot():
     assert abs(float(fast.frequency) - f_true) < 1e-6
     assert 27 < float(fast.frequency) * 256 / (2 * np.pi) < 28
     assert lmi.n_certified >= 1 and lmi.stats["n_lmi"] >= lmi.n_certified
-    assert "pruned" in set(lmi.status)
-    assert all(np.isin(lmi.status[lmi.certified], ["certified", "certified-wide"]))
+    assert "pruned" in set(lmi.status_name)
+    assert all(np.isin(lmi.status_name[lmi.certified], ["certified", "certified-wide"]))
     assert lmi.gamma_lower <= lmi.gamma
 
 
@@ -357,10 +357,10 @@ def test_pole_on_the_segment_is_infinite():
     A = np.array([[0.3 + 0.0j]])  # a real pole inside [-1, 1]
     with pytest.warns(RuntimeWarning, match="pole on the segment"):
         r = jh.finite_frequency_linf(E, A, B, C, D, -1.0, 1.0)
-    assert np.isinf(r.gamma) and str(r.status) == "pole"
+    assert np.isinf(r.gamma) and str(r.status_name) == "pole"
     with pytest.warns(RuntimeWarning, match="pole on the segment"):
         r = jh.finite_frequency_linf(E, A, B, C, D, -1.0, 1.0, method="lmi")
-    assert np.isinf(r.gamma) and str(r.status) == "pole" and not bool(r.certified)
+    assert np.isinf(r.gamma) and str(r.status_name) == "pole" and not bool(r.certified)
     # outside the segment the same model is fine
     with warnings.catch_warnings():
         warnings.simplefilter("error")
@@ -372,7 +372,7 @@ def test_lmi_infeasible_at_every_gamma_is_reported():
     E, A, B, C, D = _simple()
     A = np.array([[0.3 + 0.0j]])
     s = _kyp.lmi_peak(E, A, B, C, D, -1.0, 1.0, 10.0)
-    assert s.status == "infeasible" and not s.certified and np.isnan(s.gamma)
+    assert s.status == jh.Status.INFEASIBLE.code and not s.certified and np.isnan(s.gamma)
     b = _kyp.lmi_peak(E, A, B, C, D, -1.0, 1.0, 10.0, mode="bisection")
     assert not b.certified and np.isnan(b.gamma)
 
@@ -389,7 +389,7 @@ def test_lmi_with_far_poles_is_certified_in_one_solve():
     E, A, B, C = T, T @ np.diag(lam), T @ b, c
     ref = _reference_peak((lam, b, c, modal[3]))
     r = jh.finite_frequency_linf(E, A, B, C, modal[3], -1.0, 1.0, method="lmi", executor="serial")
-    assert bool(r.certified) and str(r.realization) == "modal" and int(r.n_solves) == 1
+    assert bool(r.certified) and str(r.realization_name) == "modal" and int(r.n_solves) == 1
     assert abs(float(r.gamma) - ref) <= 1e-6 * ref
 
 
@@ -414,13 +414,13 @@ def test_rank_deficient_local_models_are_flagged_and_left_out():
     for method in ("fast", "grid"):
         with pytest.warns(RuntimeWarning, match="rank-deficient regression"):
             est = jh.hinf_from_local_models(m, method=method)
-        assert np.all(est.status[bad] == "rank-deficient") and np.all(np.isnan(est.gamma_k[bad]))
+        assert np.all(est.status_name[bad] == "rank-deficient") and np.all(np.isnan(est.gamma_k[bad]))
         assert not bad[int(est.bin)] and abs(float(est.gamma) / truth - 1) < 1e-6
     m0 = jh.lrm(np.zeros_like(np.asarray(U)), Y, 6, (2, 2, 2), frequency=w, solver="svd")
     with pytest.warns(RuntimeWarning, match="rank-deficient"):
         est = jh.hinf_from_local_models(m0)
     assert np.isnan(est.gamma) and np.isnan(est.gamma_at_grid)
-    assert set(est.status) == {"rank-deficient"}
+    assert set(est.status_name) == {"rank-deficient"}
 
 
 def test_non_finite_local_models_are_refused_naming_the_argument():

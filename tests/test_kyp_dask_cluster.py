@@ -158,7 +158,7 @@ def _assert_same(out, ref, width):
     worked to (each bracket holds the model's peak; rounding differs between processes)."""
     np.testing.assert_array_equal(out.certified, ref.certified)
     assert out.n_certified == ref.n_certified
-    assert set(out.status) | set(ref.status) <= {"certified", "certified-wide"}
+    assert set(out.status_name) | set(ref.status_name) <= {"certified", "certified-wide"}
     for name in ("gamma", "gamma_k"):
         np.testing.assert_allclose(getattr(out, name), getattr(ref, name), rtol=2 * width,
                                    atol=0, err_msg=name)  # fmt: skip
@@ -209,7 +209,7 @@ def test_dask_cluster_equals_process_pool(cluster):
         out = _join(*_in_thread(run), cluster)
     _assert_same(out, ref, 1e-6)  # the "lmi" bracket width
     assert out.n_certified == models.frequency.shape[0] == 127
-    assert set(out.status) == {"certified", "certified-wide"}
+    assert set(out.status_name) == {"certified", "certified-wide"}
     assert out.stats["realizations"].keys() == {"modal", "descriptor"}
     # both workers solved batches, and unpickling them imported jaxhinf as a user's import does
     ran = {r["worker"] for r in stream.data if str(r["key"]).startswith("lmi_peak_batch")}

@@ -138,14 +138,10 @@ FUNCTION_LINES_MAX = 120  # lines of a function's code, its docstring left out
 # that meets the bound must leave them (so they always say what is left).
 LONG_FILES = {
     "jaxhinf/_local/_kyp.py", "jaxhinf/montecarlo/_bootstrap.py", "jaxhinf/montecarlo/_run.py",
-    "jaxhinf/robust/_hinf_synthesis.py", "jaxhinf/_cli/_avis_study.py", "jaxhinf/_records.py",
-    "jaxhinf/_cli/_campaign.py", "jaxhinf/_cli/_estimate.py",
-    "jaxhinf/tuning/_idda.py",
+    "jaxhinf/robust/_hinf_synthesis.py", "jaxhinf/_records.py",
+    "jaxhinf/_cli/_campaign.py", "jaxhinf/tuning/_idda.py",
 }  # fmt: skip
-LONG_FUNCTIONS = {
-    "jaxhinf/montecarlo/_run.py:run", "jaxhinf/tuning/_idda.py:idda",
-    "jaxhinf/_cli/_estimate.py:estimate", "jaxhinf/_cli/_avis_study.py:figures",
-}  # fmt: skip
+LONG_FUNCTIONS = {"jaxhinf/montecarlo/_run.py:run", "jaxhinf/tuning/_idda.py:idda"}
 
 
 def _code_lines(node) -> int:
@@ -304,6 +300,64 @@ def test_bench_copies_no_reference_of_the_tests(tmp_path):
     assert _bench_copies(tmp_path, ROOT / "tests" / "_reference.py") == [
         "planted.py:1 defines _rel_err"
     ]
+
+
+#: what an algorithm needs and a command line does not: the numerical libraries and the kernels
+NUMERICAL = ("scipy", "jax.numpy", "jax.lax", "jax.scipy", "jaxhinf.kernels")
+
+
+def _cli_algorithms() -> list[str]:
+    """Numerics under ``jaxhinf/_cli/``: an import of :data:`NUMERICAL` or a use of
+    ``numpy.linalg`` / ``numpy.fft``. The command line parses, calls the library, formats."""
+    bad = []
+    for m, path in MODULES.items():
+        if not m.startswith("jaxhinf._cli"):
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Attribute) and node.attr in ("linalg", "fft"):
+                if isinstance(node.value, ast.Name) and node.value.id in ("np", "numpy"):
+                    bad.append(f"{_where(m, node.lineno)} uses numpy.{node.attr}")
+        for line, target, _ in _imports(m):
+            if any(target == n or target.startswith(n + ".") for n in NUMERICAL):
+                bad.append(f"{_where(m, line)} imports {target}")
+    return bad
+
+
+def test_the_command_line_defines_no_algorithm(tmp_path, monkeypatch):
+    assert not _cli_algorithms(), _cli_algorithms()
+    path = tmp_path / "_planted.py"
+    path.write_text(
+        "import numpy as np\nfrom scipy.signal import periodogram\n\n\n"
+        "def f(G):\n    return np.linalg.svd(G)\n"
+    )
+    monkeypatch.setitem(globals(), "MODULES", {**MODULES, "jaxhinf._cli._planted": path})
+    found = sorted(b.rsplit(" ", 1)[-1] for b in _cli_algorithms())
+    assert found == ["numpy.linalg", "scipy.signal"], found
+
+
+def _errors_outside_the_error_module() -> list[str]:
+    """Exception classes defined anywhere but ``jaxhinf/_errors.py`` (the one hierarchy)."""
+    bad = []
+    for m, path in MODULES.items():
+        if m == "jaxhinf._errors":
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ClassDef) and any(
+                (isinstance(b, ast.Name) and b.id.endswith(("Error", "Exception", "Locked")))
+                or (isinstance(b, ast.Attribute) and b.attr.endswith(("Error", "Exception")))
+                for b in node.bases
+            ):
+                bad.append(f"{_where(m, node.lineno)} defines {node.name}")
+    return bad
+
+
+def test_every_error_class_is_in_the_error_module(tmp_path, monkeypatch):
+    assert not _errors_outside_the_error_module(), _errors_outside_the_error_module()
+    path = tmp_path / "_planted.py"
+    path.write_text("from ._errors import InputError\n\n\nclass PlantedError(InputError):\n"
+                    "    pass\n")  # fmt: skip
+    monkeypatch.setitem(globals(), "MODULES", {**MODULES, "jaxhinf._planted": path})
+    assert [b.rsplit(" ", 1)[-1] for b in _errors_outside_the_error_module()] == ["PlantedError"]
 
 
 def _status_codes_outside_the_table() -> list[str]:

@@ -55,7 +55,7 @@ def test_clustered_low_frequency_roots_are_recovered_exactly():
     P = _low_frequency_plant()
     K = static(0.05 * np.eye(2))
     fit = rb.control_relevant_fit(P, K, order=8, n_grid=300, refine=False)
-    assert fit.status == "ok" and fit.sk_converged and fit.order == 8
+    assert fit.status_name == "ok" and fit.sk_converged and fit.order == 8
     w = np.geomspace(1e-5, np.pi, 500)
     err = np.max(np.abs(freqresp_at(fit.P_hat, np.exp(1j * w)) - freqresp_at(P, np.exp(1j * w))))
     assert err < 1e-6 * np.max(np.abs(freqresp_at(P, np.exp(1j * w))))
@@ -75,8 +75,8 @@ def test_a_non_finite_step_is_rejected_and_reported(monkeypatch):
 
     monkeypatch.setattr(nm, "_denominator_step", failing)
     fit = rb.control_relevant_fit(P, K, order=8, n_grid=300, refine=False)
-    assert "Sanathanan-Koerner iteration 3: non-finite denominator, step rejected" in fit.status
-    assert fit.sk_iterations == 3 and not fit.sk_converged
+    assert "Sanathanan-Koerner iteration 3: non-finite denominator, step rejected" in fit.notes
+    assert fit.status_name == "partial" and fit.sk_iterations == 3 and not fit.sk_converged
     assert jh.is_stable(fit.P_hat) and np.isfinite(fit.weighted_error)
 
 
@@ -120,12 +120,12 @@ def perturbed_params(seed, size=1e-12):
 
 def _table_one(seed):
     """The model side of the AVIS study (quick mode): fit, Delta_o, SLICOT, Table I."""
-    from jaxhinf._cli import _avis_study as study
+    from jaxhinf.robust._avis_study._table import table_one
 
-    s = study.setup(params=perturbed_params(seed))
+    s = rb.avis_setup(params=perturbed_params(seed))
     r = {"setup": s, "gamma": float(s["truth"].gamma)}
     quick = dict(n_iter=1, n_grid=80, n_samples=10)  # as 'jaxhinf avis --quick'
-    rows = study.table_one(r, 10, log=lambda m: None, rp_options=quick)
+    rows = table_one(r, 10, log=lambda m: None, rp_options=quick)
     return s, {row["controller"]: row for row in rows}
 
 
@@ -171,11 +171,9 @@ def test_sb10ads_own_controller_is_refused_whenever_it_misses_its_level():
     either refused (SolverError) or reaches its level; before the check, one of these
     perturbations returned a stable controller with J(P^, C) = 22.8 at gamma = 2.01. The
     default margin gives every perturbation a controller, within 1e-6 of the unperturbed J."""
-    from jaxhinf._cli import _avis_study as study
-
     refused, values = 0, []
     for seed in range(11):
-        s = study.setup(params=perturbed_params(seed))
+        s = rb.avis_setup(params=perturbed_params(seed))
         P, W, V = s["P_hat"], s["W"], s["V"]
         try:
             res = rb.hinf_synthesis(P, W, V, margin=0.0)

@@ -66,7 +66,17 @@ def real():
     E, A = np.eye(1), np.array([[0.2 + 0.01j]])
     B, C, D = np.ones((1, 1)), np.ones((1, 1)), np.zeros((1, 1))
     out["LinfResult"] = jh.finite_frequency_linf(E, A, B, C, D, -1.0, 1.0)
+    ms4 = jh.multisine(64, np.arange(1, 32), n_periods=4, key=jax.random.key(3))
+    y4 = jh.simulate(sys, ms4.u) + 1e-3 * jax.random.normal(jax.random.key(4), ms4.u.shape)
+    out["RecordsEstimate"] = jh.hinf_from_records(ms4.u, y4, window=3, orders=(1, 1, 1),
+                                                  sensitivity=False)  # fmt: skip
     Uf = jnp.ones((1, 8, 1, 3), complex)
+    mc = montecarlo.run(lambda k: {"gamma": jax.random.normal(k), "status": jnp.int32(1)}, 16,
+                        key=jax.random.key(5), progress=False)  # fmt: skip
+    out["MonteCarloResult"] = mc
+    out["Summary"] = montecarlo.summarize(mc.results, n_bootstrap=50)
+    out["FieldSummary"] = out["Summary"].fields["gamma"]
+    out["CountSummary"] = out["Summary"].counts["status"]
     out["FrfEstimate"] = jh.h1(Uf, 2 * Uf + 0.1 * jax.random.normal(jax.random.key(2), Uf.shape))
 
     P = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]])
@@ -123,6 +133,38 @@ def _check_short(res, limit=REPR_MAX):
         assert "array(" not in line and "Array(" not in line, line
 
 
+@pytest.mark.parametrize("name", ["LinfResult", "LocalHinfResult", "RecordsEstimate"])
+def test_no_result_holds_a_string_array_as_a_leaf(real, name):
+    """Statuses are integer codes of the one table (``status_name`` gives the words): every
+    pytree leaf of a result is numeric, so ``tree_map`` and ``jit`` see only numbers."""
+    res = real[name]
+    for leaf in jax.tree_util.tree_leaves(res):
+        arr = np.asarray(leaf)
+        assert arr.dtype.kind in "biufc", (name, arr.dtype)
+    local = res.local if name == "RecordsEstimate" else res
+    codes = np.asarray(local.status)
+    assert codes.dtype.kind == "i"
+    np.testing.assert_array_equal(local.status_name, jh.Status.names(codes))
+    assert set(local.status_name.ravel()) <= WORDS
+
+
+def test_failed_lmis_say_why_in_notes_and_keep_the_failed_code(monkeypatch):
+    """A model no realization and solver can certify: status FAILED, the reasons in notes."""
+    from jaxhinf._local import _kyp
+
+    def fail(R, mode, t_fixed, solver, margin, tight=False):
+        return "solver_error (planted)", None, None, None, 0.0
+
+    monkeypatch.setattr(_kyp, "_solve", fail)
+    E, A = np.eye(1), np.array([[0.2 + 0.01j]])
+    B, C, D = np.ones((1, 1)), np.ones((1, 1)), np.zeros((1, 1))
+    with pytest.warns(RuntimeWarning, match=r"1 model\(s\) not solved: model 0: modal/CLARABEL"):
+        r = jh.finite_frequency_linf(E, A, B, C, D, -1.0, 1.0, method="lmi", executor="serial")
+    assert int(r.status) == jh.Status.FAILED.code and str(r.status_name) == "failed"
+    assert len(r.notes) == 1 and "solver_error (planted)" in r.notes[0]
+    assert not bool(r.certified) and np.isnan(r.gamma)
+
+
 def test_every_public_result_class_is_built_from_a_real_run(real):
     """The fixture covers every public result; the two of the sensitivity and periodicity
     checks are covered by the filled instances below (they have no small standalone run here)."""
@@ -133,15 +175,22 @@ def test_every_public_result_class_is_built_from_a_real_run(real):
 @pytest.mark.parametrize("name", [
     "HinfResult", "PowerIterationResult", "PowerIterationResult batch", "Multisine",
     "LocalModels", "Descriptor", "LocalPeakResult", "LocalHinfResult", "LinfResult",
+    "RecordsEstimate",
     "FrfEstimate", "CriterionResult", "WorstCaseResult", "RobustPerformance", "SynthesisResult",
     "RobustSynthesisResult", "CoprimeFactorization", "NominalFit", "BaselineResult",
     "TrainingResult", "Sensitivities", "CostEstimate", "ClosedLoopModels", "IDDAResult",
+    "FieldSummary", "CountSummary",
 ])  # fmt: skip
 def test_repr_is_one_short_line_and_str_a_line_per_field(real, name):
     _check_short(real[name], REPR_MAX_BATCH if name.endswith("batch") else REPR_MAX)
 
 
-@pytest.mark.parametrize("name", sorted(CLASSES))
+# their own repr and str (the results' field names and status counts; the markdown report) take
+# scalars and dicts by construction, not arrays: test_montecarlo checks them
+OWN_PRINT = {"MonteCarloResult", "Summary"}
+
+
+@pytest.mark.parametrize("name", sorted(set(CLASSES) - OWN_PRINT))
 def test_every_class_prints_short_with_large_arrays_in_every_field(name):
     """A field holding 1200 values (a batch, a spectrum) prints as shape and range, never in
     full; a status field of codes prints as counts of words."""

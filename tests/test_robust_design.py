@@ -76,7 +76,7 @@ def test_fit_recovers_exact_order(mimo):
     P, K = mimo
     W = np.diag([2.0, 1.0, 1.0, 0.5])
     fit = rb.control_relevant_fit(P, K, W, None, order=4, n_grid=150)
-    assert fit.order == 4 and fit.status == "ok"
+    assert fit.order == 4 and fit.status_name == "ok"
     assert fit.weighted_error < 1e-6
     assert grid_error(P, fit.P_hat, K, W) < 1e-6  # independent check on another grid
     assert fit.criterion.value == pytest.approx(rb.criterion(P, K, W).value, rel=1e-6)

@@ -38,7 +38,7 @@ import stat
 from pathlib import Path
 
 from .._atomic import atomic_write_at, temporary_pattern
-from .._errors import InputError
+from .._errors import CampaignLocked, InputError
 
 SPEC, STATE, PROGRESS, LOCK = "campaign.json", "state.npz", "progress.json", ".lock"
 CONTROLLER, MODEL = "controller.npz", "model.npz"
@@ -57,10 +57,6 @@ _O_CLOEXEC = getattr(os, "O_CLOEXEC", 0)
 _O_DIR = os.O_RDONLY | getattr(os, "O_DIRECTORY", 0) | _O_CLOEXEC
 #: most bytes of campaign.json (a multisine's lines are listed) and of progress.json
 JSON_LIMITS = {SPEC: 1 << 28, PROGRESS: 1 << 16}
-
-
-class CampaignLocked(InputError):
-    """Another process is changing the campaign directory."""
 
 
 class CampaignDirectory:

@@ -8,7 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from ._parser import UsageError
+from .._errors import UsageError
 
 _NO_CHECKOUT = (
     "the benchmark harness lives in bench/ of a source checkout; run from a checkout of jaxhinf"

@@ -1,14 +1,10 @@
-"""The command line's parser class and its usage error (one line, exit status 2)."""
+"""The command line's parser class (its errors one line, exit status 2)."""
 
 from __future__ import annotations
 
 import argparse
 
-from .._errors import InputError
-
-
-class UsageError(InputError):
-    """A command-line request that cannot be carried out as given."""
+from .._errors import UsageError as UsageError  # raised by the commands (one line, status 2)
 
 
 class Parser(argparse.ArgumentParser):

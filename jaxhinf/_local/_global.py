@@ -27,7 +27,7 @@ from ._models import LocalModels, from_variable
 from ._peak import local_peak
 
 
-@result(static=("method",))
+@result(static=("method", "notes"))
 class LocalHinfResult:
     """H-infinity estimate from local models (returned by :func:`hinf_from_local_models`).
 
@@ -56,9 +56,10 @@ class LocalHinfResult:
         FRF (:func:`etfe`).
     certified : (..., K) bool array
         Which ``gamma_k`` carry a verified LMI certificate.
-    status : (..., K) array of str
-        Per model (see :class:`jaxhinf.LinfResult`); ``"pruned"`` for models the LMI methods
-        skipped because their peak is far below the maximum.
+    status : (..., K) int array
+        Per model, :class:`~jaxhinf.Status` codes (``status_name`` gives the words; see
+        :class:`jaxhinf.LinfResult`); ``PRUNED`` for models the LMI methods skipped because
+        their peak is far below the maximum, ``RANK_DEFICIENT`` for those left out.
     n_certified : int
         LMIs that were solved and verified.
     method : str
@@ -67,6 +68,9 @@ class LocalHinfResult:
         ``realizations`` (how many of each kind), ``failures``.
     time : float
         Wall-clock seconds.
+    notes : tuple of str
+        Free text: one line per model the LMIs could not solve (what every realization and
+        solver answered).
 
     Examples
     --------
@@ -81,6 +85,8 @@ class LocalHinfResult:
     (1.9988, (63,), 0)
     >>> bool(est.gamma_at_grid < est.gamma)  # the first line is at 2 pi / 128, not at 0
     True
+    >>> str(est.status_name[est.bin]), int(est.status[est.bin]) == jh.Status.CONVERGED.code
+    ('converged', True)
     """
 
     _summary = ("gamma", "gamma_lower", "frequency", "status", "n_certified", "method")
@@ -100,6 +106,12 @@ class LocalHinfResult:
     method: str
     stats: dict
     time: float
+    notes: tuple = ()
+
+    @property
+    def status_name(self) -> np.ndarray:
+        """``status`` as words (a str array of the same shape)."""
+        return Status.names(self.status)
 
 
 def hinf_from_local_models(
@@ -182,13 +194,14 @@ def hinf_from_local_models(
         r = local_peak(models)
         gk = np.asarray(r.gamma_k)
         return _result(models, gk, gk, np.asarray(r.frequency_k), np.zeros(gk.shape, bool),
-                       np.full(gk.shape, str(Status.SAMPLED)), at_grid, kg, method, stats,
-                       start)  # fmt: skip
+                       np.full(gk.shape, Status.SAMPLED.code, np.int32), at_grid, kg, method,
+                       stats, start)  # fmt: skip
     d = models.descriptor()
     fast = finite_frequency_linf(d.E, d.A, d.B, d.C, d.D, d.lower, d.upper, "fast", rtol=rtol)
     gk = np.where(bad, np.nan, np.asarray(fast.gamma))
     wk = np.asarray(from_variable(fast.xi, freq, np.asarray(models.spacing), models.variable))
-    status = np.asarray(fast.status).astype(object)
+    status = np.asarray(fast.status).copy()
+    notes = ()
     certified = np.zeros(gk.shape, bool)
     upper_k = np.asarray(fast.upper).copy()
     if method in ("lmi", "bisection"):
@@ -203,8 +216,9 @@ def hinf_from_local_models(
         mode = "direct" if method == "lmi" else "bisection"
         solves = run_lmis(jobs, mode, None if rtol is None else float(rtol), executor)
         lmi = _stack_solves(solves)
-        status[finite] = str(Status.PRUNED)
+        status[finite] = Status.PRUNED.code
         status[pick] = lmi.status
+        notes = tuple(f"model {i}: {s.note}" for i, s in zip(pick, solves) if s.note)
         certified[pick] = lmi.certified
         upper_k[pick] = lmi.upper
         stats.update(
@@ -216,8 +230,8 @@ def hinf_from_local_models(
         )
         # certified models report their bound; pruned ones keep the level-set value
         gk = np.where(certified, upper_k, gk)
-    return _result(models, gk, np.asarray(fast.gamma), wk, certified, status.astype(str),
-                   at_grid, kg, method, stats, start)  # fmt: skip
+    return _result(models, gk, np.asarray(fast.gamma), wk, certified, status, at_grid, kg,
+                   method, stats, start, notes)  # fmt: skip
 
 
 def _stack_solves(solves):
@@ -230,7 +244,7 @@ def _stack_solves(solves):
         realization: np.ndarray
 
     return _S(
-        np.array([s.status for s in solves], dtype=object),
+        np.array([s.status for s in solves], np.int32),
         np.array([s.certified for s in solves], bool),
         np.array([s.gamma for s in solves], float),
         np.array([s.n_solves for s in solves], int),
@@ -250,11 +264,12 @@ def _check_models_finite(models):
         )
 
 
-def _result(models, gk, lower_k, wk, certified, status, at_grid, kg, method, stats, start):
+def _result(models, gk, lower_k, wk, certified, status, at_grid, kg, method, stats, start,
+            notes=()):
     bad = ~np.broadcast_to(np.asarray(models.full_rank, bool), gk.shape)
     if np.any(bad):
         gk, lower_k = np.where(bad, np.nan, gk), np.where(bad, np.nan, lower_k)
-        status = np.where(bad, str(Status.RANK_DEFICIENT), status)
+        status = np.where(bad, Status.RANK_DEFICIENT.code, status).astype(np.int32)
         certified = certified & ~bad
         warnings.warn(
             f"{int(np.sum(bad))} of {bad.size} local model(s) come from a rank-deficient "
@@ -288,4 +303,5 @@ def _result(models, gk, lower_k, wk, certified, status, at_grid, kg, method, sta
         method=method,
         stats=stats,
         time=time.perf_counter() - start,
+        notes=notes,
     )

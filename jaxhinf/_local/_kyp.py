@@ -68,7 +68,11 @@ class Realization(NamedTuple):
     error: float  # max relative difference from the original transfer function, sampled
 
 
-@result(static=("status", "realization", "solver"))
+#: The realizations an LMI is solved on, by integer code (``"none"``: no LMI solved).
+REALIZATIONS = ("none", "modal", "schur", "descriptor")
+
+
+@result(static=("status", "realization", "solver", "note"))
 class LmiSolve:
     """One LMI answer for one model: ``gamma`` and how it was obtained."""
 
@@ -76,7 +80,7 @@ class LmiSolve:
 
     gamma: float  # certified upper bound (nan if not certified)
     certified: bool
-    status: str  # "certified", "certified-wide", "infeasible", "failed: ...", "pole"
+    status: int  # a Status code: CERTIFIED, CERTIFIED_WIDE, INFEASIBLE or FAILED
     realization: str
     solver: str
     n_solves: int
@@ -84,6 +88,7 @@ class LmiSolve:
     max_eig_F: float
     min_eig_Q: float
     realization_error: float
+    note: str = ""  # for FAILED: every realization and solver tried, and what each answered
 
 
 def _transfer(E, A, B, C, D, x):
@@ -442,17 +447,18 @@ def _tighten(r: dict, rtol: float) -> dict:
 
 def _result(r, scale, n_solves, spent, rtol=None) -> LmiSolve:
     R = r["R"]
-    kind, err = (R.kind, R.error) if R is not None else ("", np.nan)
+    kind, err = (R.kind, R.error) if R is not None else ("none", np.nan)
     if r["ok"]:
         wide = rtol is not None and r["t"] > (1 + rtol) ** 2 * (1 + 1e-15)
-        return LmiSolve(float(np.sqrt(r["t"]) * scale), True,
-                        Status.CERTIFIED_WIDE if wide else Status.CERTIFIED, kind, r["solver"],
+        status = Status.CERTIFIED_WIDE if wide else Status.CERTIFIED
+        return LmiSolve(float(np.sqrt(r["t"]) * scale), True, status.code, kind, r["solver"],
                         n_solves, spent, r["fmax"], r["qmin"], err)  # fmt: skip
-    status = (
-        Status.INFEASIBLE if r.get("infeasible") else f"{Status.FAILED}: " + "; ".join(r["tried"])
-    )
-    return LmiSolve(np.nan, False, status, kind, r["solver"], n_solves, spent, r["fmax"],
-                    r["qmin"], err)  # fmt: skip
+    if r.get("infeasible"):
+        status, note = Status.INFEASIBLE, ""
+    else:
+        status, note = Status.FAILED, "; ".join(r["tried"])
+    return LmiSolve(np.nan, False, status.code, kind, r["solver"], n_solves, spent, r["fmax"],
+                    r["qmin"], err, note)  # fmt: skip
 
 
 def lmi_peak_batch(jobs, mode="direct", rtol=None):

@@ -30,17 +30,10 @@ from .._result import result
 from .._serial import serialized
 from .._status import Status
 from ._executor import run_lmis
-
-# the level-set kernels' status codes as jaxhinf.Status words
-_STATUS = {
-    kernels.STATUS_CONVERGED: str(Status.CONVERGED),
-    kernels.STATUS_MAX_ITER: str(Status.MAX_ITER),
-    kernels.STATUS_POLE: str(Status.POLE),
-    kernels.STATUS_NONFINITE: str(Status.NONFINITE),
-}
+from ._kyp import REALIZATIONS
 
 
-@result(static=("method",))
+@result(static=("method", "notes"))
 class LinfResult:
     """Finite-frequency L-infinity norm of one model or a batch (from
     :func:`finite_frequency_linf`).
@@ -60,18 +53,24 @@ class LinfResult:
         Where ``lower`` is attained.
     certified : (...) bool array
         Whether ``upper`` comes from a verified LMI certificate.
-    status : (...) array of str
-        ``"converged"`` / ``"certified"`` (``"certified-wide"``: certified, but the bracket
-        ``[lower, gamma]`` is wider than ``rtol``); ``"pole"`` (a pole on the segment: the norm is
-        infinite), ``"infeasible"`` (the LMI has no solution at any ``gamma``), ``"max_iter"``,
-        ``"nonfinite"``, or ``"failed: ..."`` with every realization and solver tried.
-    realization : (...) array of str
-        The realization the LMI was solved on (``"modal"``, ``"schur"``, ``"descriptor"``).
+    status : (...) int array
+        :class:`~jaxhinf.Status` codes (``status_name`` gives the words): ``CONVERGED`` (the
+        fast method), ``SAMPLED`` (grid), ``CERTIFIED`` (``CERTIFIED_WIDE``: certified, but the
+        bracket ``[lower, gamma]`` is wider than ``rtol``); ``POLE`` (a pole on the segment:
+        the norm is infinite), ``INFEASIBLE`` (the LMI has no solution at any ``gamma``),
+        ``MAX_ITER``, ``NONFINITE``, or ``FAILED`` (``notes`` says what each realization and
+        solver answered).
+    realization : (...) int array
+        The realization the LMI was solved on, a code of ``REALIZATIONS`` (``"none"``,
+        ``"modal"``, ``"schur"``, ``"descriptor"``; ``realization_name`` gives the words).
     n_solves : (...) int array
         SDP solves per model (0 for the fast and grid methods).
     solve_time : (...) array
         Solver seconds per model.
     method : str
+    notes : tuple of str
+        Free text: one line per model the LMI methods could not solve (its index and what
+        every realization and solver answered).
     time : float
         Wall-clock seconds of the whole call.
 
@@ -82,8 +81,10 @@ class LinfResult:
     >>> E, A = np.eye(1), np.array([[0.2 + 0.01j]])  # 1 / (xi - 0.2 - 0.01j): peak 100 at 0.2
     >>> B, C, D = np.ones((1, 1)), np.ones((1, 1)), np.zeros((1, 1))
     >>> r = jh.finite_frequency_linf(E, A, B, C, D, -1.0, 1.0)
-    >>> round(float(r.gamma), 6), round(float(r.xi), 6), str(r.status), r.method
+    >>> round(float(r.gamma), 6), round(float(r.xi), 6), str(r.status_name), r.method
     (100.0, 0.2, 'converged', 'fast')
+    >>> int(r.status) == jh.Status.CONVERGED.code
+    True
     """
 
     _summary = ("gamma", "status", "certified", "n_solves", "method")
@@ -99,6 +100,17 @@ class LinfResult:
     solve_time: np.ndarray
     method: str
     time: float
+    notes: tuple = ()
+
+    @property
+    def status_name(self) -> np.ndarray:
+        """``status`` as words (a str array of the same shape)."""
+        return Status.names(self.status)
+
+    @property
+    def realization_name(self) -> np.ndarray:
+        """``realization`` as words (a str array of the same shape)."""
+        return np.array(REALIZATIONS)[np.asarray(self.realization, int)]
 
 
 def _as_models(E, A, B, C, D, r_min, r_max):
@@ -220,7 +232,7 @@ def finite_frequency_linf(
     >>> E, A = np.eye(1), np.array([[0.2 + 0.01j]])
     >>> B, C, D = np.ones((1, 1)), np.ones((1, 1)), np.zeros((1, 1))
     >>> r = jh.finite_frequency_linf(E, A, B, C, D, -1.0, 1.0)
-    >>> bool(abs(r.gamma - 100) < 1e-8), bool(abs(r.xi - 0.2) < 1e-6), str(r.status)
+    >>> bool(abs(r.gamma - 100) < 1e-8), bool(abs(r.xi - 0.2) < 1e-6), str(r.status_name)
     (True, True, 'converged')
     >>> r = jh.finite_frequency_linf(E, A, B, C, D, -1.0, 1.0, method="lmi")
     >>> bool(r.certified), bool(100 <= r.gamma <= 100 * (1 + 1e-6))
@@ -237,61 +249,70 @@ def finite_frequency_linf(
     nan = np.full(batch, np.nan)
     if method == "grid":
         gamma, xi, st = _grid(E, A, B, C, D, lo, hi, max(n_grid, 64), n_refine)
-        status = np.vectorize(_STATUS.get, otypes=[object])(st).astype(str)
-        status = np.where(status == Status.CONVERGED, str(Status.SAMPLED), status)
-        res = LinfResult(gamma, gamma, nan, xi, np.zeros(batch, bool), status,
-                         np.full(batch, ""), zeros_i, nan.copy(), method, 0.0)  # fmt: skip
+        # the level-set kernels store the codes of the one status table
+        status = np.where(st == Status.CONVERGED.code, Status.SAMPLED.code, st).astype(np.int32)
+        res = LinfResult(gamma, gamma, nan, xi, np.zeros(batch, bool), status, zeros_i.copy(),
+                         zeros_i, nan.copy(), method, 0.0)  # fmt: skip
         return _finish(res, start)
     r_fast = 1e-10 if (rtol is None or method != "fast") else float(rtol)
     gamma, xi, upper, st = _fast(E, A, B, C, D, lo, hi, r_fast, n_grid, n_refine, max_iter)
-    status = np.vectorize(_STATUS.get, otypes=[object])(st).astype(str)
+    status = np.asarray(st).astype(np.int32)
     if method == "fast":
-        res = LinfResult(gamma, gamma, upper, xi, np.zeros(batch, bool), status,
-                         np.full(batch, ""), zeros_i, nan.copy(), method, 0.0)  # fmt: skip
+        res = LinfResult(gamma, gamma, upper, xi, np.zeros(batch, bool), status, zeros_i.copy(),
+                         zeros_i, nan.copy(), method, 0.0)  # fmt: skip
         return _finish(res, start)
     # LMI methods: one job per model with a finite lower bound
     mode = "direct" if method == "lmi" else "bisection"
     flat = [X.reshape((-1, *X.shape[len(batch) :])) for X in (E, A, B, C, D)]
     lo_f, hi_f, low_f = lo.reshape(-1), hi.reshape(-1), gamma.reshape(-1)
     st_f = status.reshape(-1)
-    idx = [i for i in range(low_f.size) if st_f[i] in ("converged", "max_iter")]
+    solvable = (Status.CONVERGED.code, Status.MAX_ITER.code)
+    idx = [i for i in range(low_f.size) if st_f[i] in solvable]
     jobs = [tuple(X[i] for X in flat) + (lo_f[i], hi_f[i], low_f[i]) for i in idx]
     solves = run_lmis(jobs, mode, None if rtol is None else float(rtol), executor)
     up = np.full(low_f.size, np.nan)
     cert = np.zeros(low_f.size, bool)
-    st_out = st_f.astype(object)
-    real = np.full(low_f.size, "", dtype=object)
+    st_out = st_f.copy()
+    real = np.zeros(low_f.size, np.int32)
     ns = np.zeros(low_f.size, int)
     stime = np.zeros(low_f.size)
+    notes = []
     for i, s in zip(idx, solves):
-        up[i], cert[i], st_out[i], real[i], ns[i], stime[i] = (
-            s.gamma, s.certified, s.status, s.realization, s.n_solves, s.solve_time,
+        up[i], cert[i], st_out[i], ns[i], stime[i] = (
+            s.gamma, s.certified, s.status, s.n_solves, s.solve_time,
         )  # fmt: skip
-    gamma_out = np.where(st_f == Status.POLE, np.inf, up)
+        real[i] = REALIZATIONS.index(s.realization)
+        if s.note:
+            notes.append(f"model {i}: {s.note}")
+    gamma_out = np.where(st_f == Status.POLE.code, np.inf, up)
     res = LinfResult(gamma_out.reshape(batch), gamma, up.reshape(batch), xi,
-                     cert.reshape(batch), st_out.astype(str).reshape(batch),
-                     real.astype(str).reshape(batch), ns.reshape(batch),
-                     stime.reshape(batch), method, 0.0)  # fmt: skip
+                     cert.reshape(batch), st_out.reshape(batch), real.reshape(batch),
+                     ns.reshape(batch), stime.reshape(batch), method, 0.0,
+                     tuple(notes))  # fmt: skip
     return _finish(res, start)
 
 
 def _finish(res: LinfResult, start: float) -> LinfResult:
     st = np.atleast_1d(res.status).reshape(-1)
-    if np.any(st == Status.POLE):
+    n_pole = int(np.sum(st == Status.POLE.code))
+    if n_pole:
         warnings.warn(
-            f"{int(np.sum(st == 'pole'))} model(s) have a pole on the segment: their "
-            "finite-frequency norm is infinite",
+            f"{n_pole} model(s) have a pole on the segment: their finite-frequency norm is "
+            "infinite",
             RuntimeWarning,
             stacklevel=3,
         )
-    if np.any(st == Status.INFEASIBLE):
+    n_infeasible = int(np.sum(st == Status.INFEASIBLE.code))
+    if n_infeasible:
         warnings.warn(
-            f"{int(np.sum(st == 'infeasible'))} LMI(s) are infeasible at every gamma (the "
-            "norm is not finite on the segment, or the model is ill-posed)",
+            f"{n_infeasible} LMI(s) are infeasible at every gamma (the norm is not finite on the "
+            "segment, or the model is ill-posed)",
             RuntimeWarning,
             stacklevel=3,
         )
-    bad = [s for s in st if s.startswith("failed") or s in ("nonfinite", "max_iter")]
-    if bad:
-        warnings.warn(f"{len(bad)} model(s) not solved: {bad[0]}", RuntimeWarning, stacklevel=3)
+    unsolved = (Status.FAILED.code, Status.NONFINITE.code, Status.MAX_ITER.code)
+    bad = st[np.isin(st, unsolved)]
+    if bad.size:
+        first = res.notes[0] if res.notes else str(Status.from_code(bad[0]))
+        warnings.warn(f"{bad.size} model(s) not solved: {first}", RuntimeWarning, stacklevel=3)
     return res.replace(time=time.perf_counter() - start)

@@ -3,19 +3,21 @@
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass, field
+from dataclasses import field
 from typing import Any
 
 import jax
 import numpy as np
 
-from .._result import describe
+from .._result import describe, result
 from . import _summary
 
 _NAMES = 8  # fields of the results named in the repr
 
 
-@dataclass(frozen=True)
+@result(static=("n", "batch_size", "chunk_size", "n_devices", "n_processes", "n_computed",
+                "n_resumed", "n_evaluated", "elapsed", "compile_time", "throughput",
+                "checkpoint", "info", "labels"))  # fmt: skip
 class MonteCarloResult:
     """What :func:`run` returns.
 

@@ -4,15 +4,19 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from dataclasses import dataclass, field
+from dataclasses import field
 from pathlib import Path
 
+from .._result import result
 from .._status import Status, format_counts, outcome
 from ._bootstrap import ConfidenceInterval
 from ._report import jsonable, summary_markdown
 
 
-@dataclass(frozen=True)
+# plain numbers, every field static: a summary is read, not transformed
+@result(static=("name", "n", "n_nonfinite", "mean", "mean_ci", "mean_ci_bootstrap", "std",
+                "std_ci", "sem", "quantiles", "quantile_cis", "min", "max", "truth", "bias",
+                "bias_ci", "relative_bias", "rmse"))  # fmt: skip
 class FieldSummary:
     """Statistics of one floating field over its finite realizations.
 
@@ -73,7 +77,7 @@ class FieldSummary:
         return jsonable(out)
 
 
-@dataclass(frozen=True)
+@result(static=("name", "n", "counts", "labels", "converged"))
 class CountSummary:
     """Counts of the values of an integer (or boolean) field, e.g. status codes.
 
@@ -130,7 +134,8 @@ class CountSummary:
         return line if result is None else f"{line}\n- `{self.name}` outcome: {result}"
 
 
-@dataclass(frozen=True)
+@result(static=("fields", "counts", "notes", "confidence", "n_bootstrap", "method",
+                "quantile_levels"))  # fmt: skip
 class Summary:
     """What :func:`summarize` returns; ``str()`` gives the markdown report.
 

@@ -45,6 +45,7 @@ import scipy.linalg
 from .._errors import InputError, NonFiniteError, ShapeError, SolverError
 from .._hinf import frequency_grid
 from .._result import result
+from .._status import Status
 from .._system._statespace import StateSpace
 from ._four_block import CriterionResult, criterion
 from ._reduction import balanced_truncation
@@ -52,7 +53,7 @@ from ._sk_fit import pole_form_ss, sk_fit
 from ._util import check_system, check_weight, freqresp_at, mats, ss
 
 
-@result(static=("order", "status"))
+@result(static=("order", "status", "notes"))
 class NominalFit:
     """The control-relevant nominal model of (25) and what the fit achieved.
 
@@ -74,8 +75,11 @@ class NominalFit:
     sk_converged : whether the denominator's relative change fell below ``tol`` (else the
         iterate with the smallest linearized weighted error is used, which is usual: SK has
         no convergence guarantee for a model of lower order than the data).
-    status : ``"ok"``, or ``"; "``-separated reasons why a step was rejected, the refinement
-        was skipped or stopped, or the result is doubtful.
+    status : a :class:`~jaxhinf.Status` code: ``OK`` (every step taken), or ``PARTIAL`` (a
+        step was rejected, the refinement was skipped or stopped, or the result is doubtful;
+        ``notes`` says which). ``status_name`` gives the word.
+    notes : tuple of str
+        The reasons, one sentence each (empty for ``OK``).
 
     Examples
     --------
@@ -83,8 +87,8 @@ class NominalFit:
     >>> P = jh.StateSpace([[1.2, -0.5], [1.0, 0.0]], [[1.0], [0.0]], [[0.3, 0.2]], [[0.0]])
     >>> C = jh.StateSpace(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[0.5]])
     >>> fit = rb.control_relevant_fit(P, C, order=2, n_grid=100)  # (25)
-    >>> fit.order, fit.P_hat.n_states, bool(fit.weighted_error < 1e-8), fit.status
-    (2, 2, True, 'ok')
+    >>> fit.order, fit.P_hat.n_states, bool(fit.weighted_error < 1e-8), fit.status_name, fit.notes
+    (2, 2, True, 'ok', ())
     """
 
     _summary = ("order", "weighted_error", "criterion_data", "status")
@@ -101,7 +105,13 @@ class NominalFit:
     n_clamped: int
     sk_iterations: int
     sk_converged: bool
-    status: str
+    status: int
+    notes: tuple = ()
+
+    @property
+    def status_name(self) -> str:
+        """``status`` as its word (``"ok"`` or ``"partial"``)."""
+        return str(Status.from_code(self.status))
 
 
 def _four_block_frf(P: np.ndarray, Cf: np.ndarray) -> np.ndarray:
@@ -291,11 +301,7 @@ def control_relevant_fit(
         C = check_system("C", C, P_o.dt)
         if C.shape != P_o.shape[::-1]:
             raise ShapeError(f"C must have shape {P_o.shape[::-1]}, got {C.shape}")
-        w = (
-            _default_grid(P_o, C, n_grid)
-            if frequencies is None
-            else np.asarray(frequencies, np.float64)
-        )
+        w = _default_grid(P_o, C, n_grid) if frequencies is None else np.asarray(frequencies, float)
         if w.ndim != 1:
             raise ShapeError(f"frequencies must be a 1-D array, got shape {w.shape}")
         P_frf = freqresp_at(P_o, np.exp(1j * w))
@@ -385,5 +391,6 @@ def control_relevant_fit(
         n_clamped=sk.n_clamped,
         sk_iterations=sk.iterations,
         sk_converged=sk.converged,
-        status="; ".join(notes) or "ok",
+        status=(Status.PARTIAL if notes else Status.OK).code,
+        notes=tuple(notes),
     )
