@@ -239,7 +239,7 @@ def hinf_from_records(
     in the frequency domain, local models (8)-(13) of Tacx & Oomen at the excited lines, the
     inter-grid peak (5) between the lines, the at-grid peak and the measured ETFE at them, and
     three checks, each a warning sentence when it fails: the record periodic
-    (:func:`periodicity_test`, level :data:`PERIODICITY_ALPHA`), the peak inside the measured
+    (:func:`periodicity_test`, level 0.01), the peak inside the measured
     band (:func:`band_edge_warning`), the peak independent of the local-model choice
     (:func:`model_sensitivity`).
 

@@ -28,7 +28,7 @@ def detect_periods(u, min_period: int = 8) -> int:
     """The number of periods ``P`` of records ``u`` (..., n).
 
     The largest ``P`` dividing ``n`` whose periods of ``n / P >= min_period`` samples agree to
-    :data:`PERIODIC_RTOL` (relative rms over all channels and records); 1 when the record does
+    ``PERIODIC_RTOL`` (5 %) (relative rms over all channels and records); 1 when the record does
     not repeat (or is zero).
 
     Parameters
@@ -201,7 +201,7 @@ def periodicity_check(u, y, names_u, names_y, P, drop, N, bins, dt, alpha=None):
     Every output and input channel is tested (:func:`periodicity_test`) at line 0 (the period
     mean: a drift) at level ``alpha / 2`` and at the excited lines (the system or the
     excitation changing over the periods) at ``alpha / 2`` (default
-    :data:`PERIODICITY_ALPHA`). Needs three periods.
+    ``PERIODICITY_ALPHA``). Needs three periods.
     """
     alpha = PERIODICITY_ALPHA if alpha is None else alpha
     used = P - drop
