@@ -484,3 +484,38 @@ def test_save_never_writes_through_a_planted_symlink(campaign, tmp_path):
     est.save(link)
     assert victim.read_text() == "precious" and not link.is_symlink()
     assert not list(tmp_path.glob(".*.tmp"))  # no temporary file left behind
+
+
+def test_options_are_keyword_only_in_one_order_and_positional_calls_still_work():
+    """One signature style (issue 30, item 6): the essentials by position, the options by
+    keyword in the same order in the functional and the ask/tell form; the old positional
+    calls give the same answer with a FutureWarning naming the keywords."""
+    import inspect
+
+    f = inspect.signature(jh.power_iteration).parameters
+    c = inspect.signature(jh.PowerIteration).parameters
+    kw = inspect.Parameter.KEYWORD_ONLY
+    assert [n for n, p in f.items() if p.kind != kw] == ["experiment", "u0"]
+    assert [n for n, p in c.items() if p.kind != kw] == ["n_inputs", "n_outputs", "N"]
+    both = {n for n in f if n in c and f[n].kind == c[n].kind == kw}
+    shared = [n for n in f if n in both]
+    assert shared == [n for n in c if n in both]  # the same order
+    assert shared[:2] == ["n_iter", "method"]
+
+    g = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]])
+    exp = jh.Experiment.from_system(g, 32)
+    u0 = np.ones((1, 32))
+    new = jh.power_iteration(exp, u0, n_iter=3, method="lanczos")
+    with pytest.warns(FutureWarning, match=r"pass n_iter, method by keyword \(n_iter=\.\.\., "):
+        old = jh.power_iteration(exp, u0, 3, "lanczos")
+    assert float(old.gamma) == float(new.gamma)
+    with pytest.warns(FutureWarning, match=r"PowerIteration.__init__: pass method, n_iter, u0 by"):
+        est_old = jh.PowerIteration(1, 1, 32, "lanczos", 3, u0)
+    est_new = jh.PowerIteration(1, 1, 32, n_iter=3, method="lanczos", u0=u0)
+    (est_old, k_old), (est_new, k_new) = _drive(est_old, g), _drive(est_new, g)
+    assert k_old == k_new and float(est_old.result().gamma) == float(est_new.result().gamma)
+    np.testing.assert_allclose(float(est_new.result().gamma), float(new.gamma), rtol=1e-12)
+    with pytest.raises(TypeError, match=r"got multiple values for \['n_iter'\]"):
+        jh.power_iteration(exp, u0, 3, n_iter=4)
+    with pytest.raises(TypeError, match=r"takes at most 15 positional arguments, got 16"):
+        jh.power_iteration(exp, u0, *range(14))

@@ -12,6 +12,7 @@ import numpy as np
 
 from .._atomic import atomic_write
 from .._checks import check_positive_int
+from .._deprecation import keyword_only_after
 from .._errors import InputError, InputTypeError, NonFiniteError, OrderError, ShapeError
 from .._serial import serialized
 from . import _core as core
@@ -87,12 +88,16 @@ class PowerIteration:
     whole state (plain ``.npz`` with a JSON header, no pickle), so a campaign interrupted after
     any experiment resumes exactly where it stopped.
 
+    ``n_inputs``, ``n_outputs`` and ``N`` go by position or keyword, the others by keyword, in
+    the order of :func:`power_iteration` (passing them by position still works, with a
+    ``FutureWarning``).
+
     Parameters
     ----------
     n_inputs, n_outputs : ``q`` and ``p`` of the system under test.
     N : samples per experiment.
-    method : ``"paper"`` or ``"lanczos"`` (see :func:`power_iteration`).
     n_iter : maximum number of iterations.
+    method : ``"paper"`` or ``"lanczos"`` (see :func:`power_iteration`).
     u0 : (q, N) initial input; default white noise from ``key`` (as in the paper, Sec. V-C).
     key : ``jax.random`` key for the default ``u0``.
     constraint, level, rtol, max_experiments, max_samples, krylov_dim, resolution :
@@ -111,13 +116,17 @@ class PowerIteration:
     (2.0, 30)
     """
 
+    @keyword_only_after(4, ("method", "n_iter", "u0", "key", "constraint", "level", "rtol",
+                            "max_experiments", "max_samples", "krylov_dim", "resolution",
+                            "dt"))  # the order before 0.1.0 made them keyword-only  # fmt: skip
     def __init__(
         self,
         n_inputs: int,
         n_outputs: int,
         N: int,
-        method: str = "paper",
+        *,
         n_iter: int = 40,
+        method: str = "paper",
         u0=None,
         key=None,
         constraint: str = "energy",

@@ -9,6 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._checks import check_finite, check_positive_int, is_concrete
+from .._deprecation import keyword_only_after
 from .._errors import InputError, InputTypeError, NonFiniteError, ShapeError
 from .._experiment import Experiment
 from .._serial import serialized
@@ -163,9 +164,13 @@ def _run_python(u0, level, experiment, cfg, batch):
 
 
 @serialized
+@keyword_only_after(2, ("n_iter", "method", "key", "n_outputs", "constraint", "level", "rtol",
+                        "max_experiments", "max_samples", "krylov_dim", "resolution", "dt",
+                        "throw"))  # the order before 0.1.0 made them keyword-only  # fmt: skip
 def power_iteration(
     experiment,
     u0,
+    *,
     n_iter: int = 40,
     method: str = "paper",
     key: jax.Array | None = None,
@@ -181,6 +186,9 @@ def power_iteration(
     throw: bool = True,
 ) -> PowerIterationResult:
     """Estimate ``||Delta||_i2`` (and so the H-infinity norm) from experiments only.
+
+    ``experiment`` and ``u0`` go by position or keyword, the others by keyword, in the order of
+    :class:`PowerIteration` (passing them by position still works, with a ``FutureWarning``).
 
     Parameters
     ----------
