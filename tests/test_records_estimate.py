@@ -141,7 +141,7 @@ def test_detect_periods_of_numpy_records():
      r"u has 1 experiment\(s\) of 1536 samples but y has 1 of 1535"),
     (lambda u, y: jh.hinf_from_records(u + 0j, y), jh.InputError, r"u must be real"),
     (lambda u, y: jh.hinf_from_records(u[None, None], y), jh.ShapeError, r"u must be \(n,\)"),
-    (lambda u, y: jh.hinf_from_records(u, y * np.nan), jh.InputError, r"y has non-finite"),
+    (lambda u, y: jh.hinf_from_records(u, y * np.nan), jh.NonFiniteError, r"y has non-finite"),
     (lambda u, y: jh.hinf_from_records(u, y, periods=7), jh.InputError,
      r"periods=7 does not divide the record length 1536"),
     (lambda u, y: jh.hinf_from_records(u, y, periods=256), jh.InputError,

@@ -18,7 +18,7 @@ import time
 import numpy as np
 
 from .._checks import check_choice, check_positive_int
-from .._errors import InputError, ShapeError
+from .._errors import InputError, NonFiniteError, ShapeError
 from .._result import result
 from .._signals import dft, split_periods
 from ._fit import lpm, lrm
@@ -114,7 +114,7 @@ def _records(name, x):
         )
     x = x.astype(float).reshape((1,) * (3 - x.ndim) + x.shape)
     if not np.all(np.isfinite(x)):
-        raise InputError(f"{name} has non-finite samples (nan or inf)")
+        raise NonFiniteError(f"{name} has non-finite samples (nan or inf)")
     return x
 
 
@@ -135,7 +135,7 @@ def _orders(method, orders):
     return orders if len(orders) == 2 else (orders[0], orders[0])
 
 
-def _names(names, default, n):
+def _names(names, default):
     if names is None:
         return (default,)
     names = (names,) if isinstance(names, str) else tuple(str(s) for s in names)
@@ -324,8 +324,7 @@ def hinf_from_records(
     peak = check_choice("peak", peak, ("fast", "grid", "lmi"))
     window = check_positive_int("window", window)
     orders = _orders(method, orders)
-    names_u = _names(input_names, "u", u.shape[1])
-    names_y = _names(output_names, "y", y.shape[1])
+    names_u, names_y = _names(input_names, "u"), _names(output_names, "y")
     E, q, n_total = u.shape
     P, periods_source = periods, "given"
     if P is None:
