@@ -120,7 +120,7 @@ def test_the_readme_recipe_runs_and_reports_the_unweighted_reference(tmp_path, m
     assert f"||Delta_o||_inf = {ref['hinf_norm']:.6g}" in outs[0]
 
     # named apart: the campaign's Delta_o is the unweighted one, jaxhinf avis's the weighted one
-    from jaxhinf._cli._campaign import UNWEIGHTED
+    from jaxhinf._cli._campaign_systems import UNWEIGHTED
     from jaxhinf.robust._avis_study._setup import WEIGHTED
 
     assert report["estimated"] == UNWEIGHTED == ref["system"]

@@ -139,7 +139,7 @@ FUNCTION_LINES_MAX = 120  # lines of a function's code, its docstring left out
 LONG_FILES = {
     "jaxhinf/_local/_kyp.py", "jaxhinf/montecarlo/_bootstrap.py", "jaxhinf/montecarlo/_run.py",
     "jaxhinf/robust/_hinf_synthesis.py", "jaxhinf/_records.py",
-    "jaxhinf/_cli/_campaign.py", "jaxhinf/tuning/_idda.py",
+    "jaxhinf/tuning/_idda.py",
 }  # fmt: skip
 LONG_FUNCTIONS = {"jaxhinf/montecarlo/_run.py:run", "jaxhinf/tuning/_idda.py:idda"}
 
