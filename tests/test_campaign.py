@@ -244,6 +244,7 @@ def _resonance():
     return jh.StateSpace(A, [[1.0], [0.0]], [[0.0, 1.0]], [[0.0]], dt=DT)
 
 
+@pytest.mark.slow  # an end-to-end command-line run (compilation-bound): .ci/slow
 def test_multisine_campaign_report_agrees_with_jaxhinf_estimate_which_detects_periods(tmp_path):
     plant = _resonance()
     jh.save_system(tmp_path / "g.npz", plant)

@@ -182,6 +182,7 @@ def test_estimate_on_real_data_with_json_and_plot(capsys, tmp_path):
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
 
 
+@pytest.mark.slow  # an end-to-end command-line run (compilation-bound): .ci/slow
 def test_estimate_npz_finds_a_resonance_between_the_lines(capsys, resonance, tmp_path):
     truth = resonance["truth"]
     rc, out, err = run(capsys, "estimate", "--data", resonance["folder"] / "rec.npz",

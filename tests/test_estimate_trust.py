@@ -246,6 +246,7 @@ def test_model_sensitivity_bad_arguments_name_the_argument(kwargs, error, patter
 # ----------------------------------------------------------------------------- command line
 
 
+@pytest.mark.slow  # an end-to-end command-line run (compilation-bound): .ci/slow
 def test_a_clean_periodic_record_gets_no_warning(capsys, tmp_path):
     # a resonance inside the band, 7 steady-state periods, noise 0.1 %: the models fit
     b, a = resonance(40.5, 0.05)

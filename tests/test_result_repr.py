@@ -268,6 +268,7 @@ def _status_lines(text):
     return [line for line in text.splitlines() if line.startswith(("- `status`", "- `converged`"))]
 
 
+@pytest.mark.slow  # an end-to-end command-line run (compilation-bound): .ci/slow
 def test_the_montecarlo_cli_and_the_python_summary_say_the_same_words(tmp_path, capsys):
     cfg = tmp_path / "s.json"
     cfg.write_text(json.dumps(SMALL))

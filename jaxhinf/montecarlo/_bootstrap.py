@@ -23,12 +23,12 @@ A plain bootstrap of ``n`` values with ``B`` resamples draws ``n * B`` indices: 
   Because the groups are narrow slices of the sorted data, the within-group part is a tiny
   share of the resampling variance and the approximation is not visible next to the Monte
   Carlo error of ``B`` resamples (the tests compare it with the exact bootstrap).
-* **any other statistic** (a callable) is resampled exactly in blocks of at most ``_BLOCK``
+* **any other statistic** (a callable) is resampled exactly in blocks of at most ``BLOCK``
   values, so memory stays bounded; the time is O(n B).
 
 The BCa acceleration comes from the jackknife. For the mean, the variance and the quantiles the
 leave-one-out values have closed forms (O(n)); for a callable the jackknife runs on a random
-subsample of ``_JACKKNIFE_MAX`` (2000) values and the acceleration is rescaled by
+subsample of ``JACKKNIFE_MAX`` (2000, in ``_jackknife``) values and the acceleration is rescaled by
 ``sqrt(m / n)``, since for a smooth statistic it falls off as ``1 / sqrt(n)`` (Efron 1987,
 Sec. 7).
 
@@ -52,13 +52,12 @@ import numpy as np
 from scipy import special
 
 from .._errors import InputError, InputTypeError, NonFiniteError, ShapeError
+from ._jackknife import BLOCK, call_statistic, jackknife_acceleration, quantile_position
 
 _METHODS = ("percentile", "bca")
 _NAMED_STATISTICS = ("mean", "std", "var", "median")
 _EXACT_LIMIT = 20_000_000  # resampled values (n * B) up to which mean/std resample exactly
-_BLOCK = 1 << 22  # values per resampling block: 32 MiB of float64 (plus the indices)
 _N_GROUPS = 2048  # groups of the sorted sample in the grouped mean/std bootstrap
-_JACKKNIFE_MAX = 2000  # subsample size for the jackknife of a callable statistic
 
 
 class ConfidenceInterval(NamedTuple):  # a (low, high) pair: unpacks, indexes, serializes
@@ -164,29 +163,11 @@ def _parse_statistic(statistic) -> Statistic:
     )
 
 
-def _quantile_position(n: int, q: float) -> tuple[int, float]:
-    """0-based lower index and weight of numpy's default (linear) quantile of ``n`` values."""
-    h = q * (n - 1)
-    lo = min(math.floor(h), n - 1)
-    return lo, h - lo
-
-
 def sorted_quantile(xs: np.ndarray, q: float) -> float:
-    lo, frac = _quantile_position(xs.size, q)
+    lo, frac = quantile_position(xs.size, q)
     if frac == 0.0:
         return float(xs[lo])
     return float(xs[lo] + frac * (xs[lo + 1] - xs[lo]))
-
-
-def _call(func: Callable, samples: np.ndarray) -> np.ndarray:
-    """One value of ``func`` per row of ``samples`` (checked, so a wrong contract is loud)."""
-    out = np.asarray(func(samples, axis=-1), dtype=np.float64)
-    if out.shape != samples.shape[:1]:
-        raise InputTypeError(
-            f"statistic must reduce samples of shape {samples.shape} along axis=-1 to shape "
-            f"{samples.shape[:1]}, it returned shape {out.shape}"
-        )
-    return out
 
 
 def _estimate(x: np.ndarray, xs: np.ndarray, stat: Statistic) -> float:
@@ -197,7 +178,7 @@ def _estimate(x: np.ndarray, xs: np.ndarray, stat: Statistic) -> float:
         return math.sqrt(var) if stat.kind == "std" else var
     if stat.kind == "quantile":
         return sorted_quantile(xs, stat.q)
-    return float(_call(stat.func, x[np.newaxis])[0])
+    return float(call_statistic(stat.func, x[np.newaxis])[0])
 
 
 # --------------------------------------------------------------------------------------------
@@ -215,7 +196,7 @@ def _exact_moments(x: np.ndarray, n_bootstrap: int, rng) -> tuple[np.ndarray, np
     center = x.mean()
     xc = x - center  # sums of centered values keep the variance free of cancellation
     means, variances = [], []
-    for k in _blocks(n_bootstrap, max(1, _BLOCK // n)):
+    for k in _blocks(n_bootstrap, max(1, BLOCK // n)):
         y = xc[rng.integers(0, n, size=(k, n))]
         s1 = y.sum(axis=1)
         s2 = np.einsum("ij,ij->i", y, y)
@@ -271,7 +252,7 @@ def moment_replicates(x: np.ndarray, n_bootstrap: int, rng) -> tuple[np.ndarray,
 def quantile_replicates(xs: np.ndarray, q: float, n_bootstrap: int, rng) -> np.ndarray:
     """Exact bootstrap replicates of the q-quantile from the sorted sample ``xs``."""
     n = xs.size
-    lo, frac = _quantile_position(n, q)
+    lo, frac = quantile_position(n, q)
     k = lo + 1  # 1-based rank of the lower order statistic
     u_k = rng.beta(k, n - k + 1, size=n_bootstrap)
     # floor(n U) is a uniform index; min() guards U rounding up to 1.0
@@ -286,8 +267,8 @@ def quantile_replicates(xs: np.ndarray, q: float, n_bootstrap: int, rng) -> np.n
 def _callable_replicates(x: np.ndarray, func: Callable, n_bootstrap: int, rng) -> np.ndarray:
     n = x.size
     out = [
-        _call(func, x[rng.integers(0, n, size=(k, n))])
-        for k in _blocks(n_bootstrap, max(1, _BLOCK // n))
+        call_statistic(func, x[rng.integers(0, n, size=(k, n))])
+        for k in _blocks(n_bootstrap, max(1, BLOCK // n))
     ]
     return np.concatenate(out)
 
@@ -301,65 +282,6 @@ def _replicates(x, xs, stat: Statistic, n_bootstrap: int, rng) -> np.ndarray:
     if stat.kind == "quantile":
         return quantile_replicates(xs, stat.q, n_bootstrap, rng)
     return _callable_replicates(x, stat.func, n_bootstrap, rng)
-
-
-# --------------------------------------------------------------------------------------------
-# jackknife acceleration
-
-
-def _acceleration(loo: np.ndarray) -> float:
-    """Efron & Tibshirani (1993) eq. 14.15 from the leave-one-out values."""
-    d = loo.mean() - loo
-    denom = 6.0 * np.sum(d * d) ** 1.5
-    return float(np.sum(d**3) / denom) if denom > 0 else 0.0
-
-
-def _loo_var(x: np.ndarray) -> np.ndarray:
-    """Leave-one-out variances (ddof=1) in O(n): with y centered, dropping y_i leaves mean
-    ``-y_i / (n-1)`` and sum of squares ``S2 - y_i^2 - y_i^2 / (n-1)``."""
-    n = x.size
-    y = x - x.mean()
-    return (np.sum(y * y) - y * y * (1.0 + 1.0 / (n - 1))) / (n - 2)
-
-
-def _loo_quantile(xs: np.ndarray, q: float) -> np.ndarray:
-    """Leave-one-out q-quantiles of the sorted ``xs`` in O(n): dropping the j-th value shifts
-    the order statistics at or above j down by one."""
-    n = xs.size
-    lo, frac = _quantile_position(n - 1, q)
-    j = np.arange(n)
-    i_lo = lo + (j <= lo)
-    i_hi = np.minimum(lo + 1 + (j <= lo + 1), n - 1)
-    return xs[i_lo] + frac * (xs[i_hi] - xs[i_lo])
-
-
-def _loo_callable(x: np.ndarray, func: Callable, rng) -> tuple[np.ndarray, int]:
-    m = min(x.size, _JACKKNIFE_MAX)
-    sub = x if m == x.size else rng.choice(x, size=m, replace=False)
-    cols = np.arange(m - 1)
-    out = []
-    rows_per_block = max(1, _BLOCK // m)
-    for start in range(0, m, rows_per_block):
-        rows = np.arange(start, min(m, start + rows_per_block))
-        # row i lists every index but i
-        out.append(_call(func, sub[cols[np.newaxis] + (cols[np.newaxis] >= rows[:, None])]))
-    return np.concatenate(out), m
-
-
-def jackknife_acceleration(x: np.ndarray, xs: np.ndarray, stat: Statistic, rng) -> float:
-    n = x.size
-    if n < 3:  # too few values for a leave-one-out spread (and var's needs n - 2 > 0)
-        return 0.0
-    if stat.kind == "mean":
-        return _acceleration(-x)  # the leave-one-out means are a decreasing affine map of x
-    if stat.kind == "var":
-        return _acceleration(_loo_var(x))
-    if stat.kind == "std":
-        return _acceleration(np.sqrt(_loo_var(x)))
-    if stat.kind == "quantile":
-        return _acceleration(_loo_quantile(xs, stat.q))
-    loo, m = _loo_callable(x, stat.func, rng)
-    return _acceleration(loo) * math.sqrt(m / n)
 
 
 # --------------------------------------------------------------------------------------------

@@ -27,12 +27,12 @@ from ._procedure4 import DualYoulaExperiment as DualYoulaExperiment
 from ._procedure4 import closed_loop_experiment as closed_loop_experiment
 
 # isort: split
+from ._generalized_plants import four_block_generalized_plant as four_block_generalized_plant
+from ._generalized_plants import uncertain_generalized_plant as uncertain_generalized_plant
+from ._hinf_assumptions import check_hinf_assumptions as check_hinf_assumptions
 from ._hinf_synthesis import SynthesisResult as SynthesisResult
-from ._hinf_synthesis import check_hinf_assumptions as check_hinf_assumptions
-from ._hinf_synthesis import four_block_generalized_plant as four_block_generalized_plant
 from ._hinf_synthesis import hinf_controller as hinf_controller
 from ._hinf_synthesis import hinf_synthesis as hinf_synthesis
-from ._hinf_synthesis import uncertain_generalized_plant as uncertain_generalized_plant
 from ._mu import RobustPerformance as RobustPerformance
 from ._mu import RobustSynthesisResult as RobustSynthesisResult
 from ._mu import robust_synthesis as robust_synthesis

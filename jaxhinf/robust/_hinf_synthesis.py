@@ -38,17 +38,16 @@ import numpy as np
 from .._errors import (
     IllPosedError,
     InputError,
-    InputTypeError,
-    ShapeError,
     SolverError,
 )
 from .._hinf import hinf_norm
 from .._result import result
 from .._system._interconnect import lft
 from .._system._statespace import StateSpace
-from ._dual_youla import DualYoula
 from ._four_block import CriterionResult, criterion
-from ._util import check_system, check_weight, connect, mats, spectral_radius, ss, swap
+from ._generalized_plants import four_block_generalized_plant
+from ._hinf_assumptions import check_hinf_assumptions, matrix_rank
+from ._util import check_system, mats, spectral_radius, ss
 
 #: the default ``margin`` of :func:`hinf_controller`: controllers at ``1.001 gamma_opt``
 DEFAULT_MARGIN = 1e-3
@@ -112,213 +111,6 @@ class SynthesisResult:
 
 
 # -- the generalized plants ----------------------------------------------------------------
-
-
-def four_block_generalized_plant(P_hat, W=None, V=None) -> StateSpace:
-    """Generalized plant of ``min_C ||W T(P^, C) V||_inf``: ``F_l(G, C) = W T(P^, C) V``.
-
-    Inputs ``[w (p + q); c (q)]`` (``V w = [r2; r1]``, ``c`` the controller output), outputs
-    ``[z (p + q); e (p)]`` with ``z = W [y; u]``, ``u = r1 + c``, ``y = P^ u`` and the
-    measurement ``e = r2 - y``; with ``c = C e`` this is the loop of (8).
-
-    Parameters
-    ----------
-    P_hat : (p, q) discrete-time model.
-    W, V : ``(p + q) x (p + q)`` weights of (7) (``None``, a matrix or a stable system).
-
-    Examples
-    --------
-    >>> import jaxhinf as jh, jaxhinf.robust as rb
-    >>> P = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]])
-    >>> rb.four_block_generalized_plant(P).shape
-    (3, 3)
-    """
-    P_hat = check_system("P_hat", P_hat)
-    p, q = P_hat.shape
-    m = p + q
-    Wb = check_weight("W", W, m, P_hat.dt)
-    Vb = check_weight("V", V, m, P_hat.dt)
-    # block outputs [wt (m); y (p); z (m)], block inputs [vV (m); u (q); vW (m)]
-    K = np.zeros((m + q + m, m + p + m))
-    K[m : m + q, p:m] = np.eye(q)  # u = r1 (+ c)
-    K[m + q : m + q + p, m : m + p] = np.eye(p)  # W reads y
-    K[m + q + p :, p:m] = np.eye(q)  # and u
-    E = np.zeros((m + q + m, m + q))
-    E[:m, :m] = np.eye(m)
-    E[m : m + q, m:] = np.eye(q)
-    E[m + q + p :, m:] = np.eye(q)
-    F = np.zeros((m + p, m + p + m))
-    F[:m, m + p :] = np.eye(m)
-    F[m:, :p] = np.eye(p)  # e = r2 - y
-    F[m:, m : m + p] = -np.eye(p)
-    return connect([Vb, P_hat, Wb], K, E, F, np.zeros((m + p, m + q)))
-
-
-def uncertain_generalized_plant(model_set: DualYoula) -> StateSpace:
-    """Generalized plant of ``W T(P(Delta), C) V`` for any controller ``C`` on the set (27).
-
-    Inputs ``[w_Delta (p); w (p + q); c (q)]``, outputs ``[z_Delta (q); z (p + q); e (p)]``
-    with ``w_Delta = Delta z_Delta``: ``y = N^ g + D_c w_Delta``, ``u = D^ g - N_c w_Delta``,
-    ``z_Delta = g`` (so ``P(Delta) = (N^ + D_c Delta)(D^ - N_c Delta)^{-1}``), ``u = r1 + c``,
-    ``e = r2 - y``, ``z = W [y; u]``, ``V w = [r2; r1]``. Closing ``c = C^exp e`` gives the
-    ``M^`` of :meth:`DualYoula.generalized_plant` (``M11 = 0``); any other ``C`` gives an LFT
-    with ``M11 != 0``, whose robust stability and performance (26) need mu.
-
-    Parameters
-    ----------
-    model_set : :class:`DualYoula` from :func:`dual_youla`.
-
-    Examples
-    --------
-    >>> import jaxhinf as jh, jaxhinf.robust as rb
-    >>> P = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]])
-    >>> C = jh.StateSpace([[0.0]], [[0.0]], [[0.0]], [[0.4]])
-    >>> rb.uncertain_generalized_plant(rb.dual_youla(P, C)).shape
-    (4, 4)
-    """
-    if not isinstance(model_set, DualYoula):
-        raise InputTypeError(
-            f"model_set must be a DualYoula (jaxhinf.robust.dual_youla), got {type(model_set).__name__}"
-        )
-    p, q = model_set.shape
-    m = p + q
-    nd = model_set.model.stacked  # g -> [n^; d^]
-    dcnc = model_set._dc_nc()  # w_Delta -> [dc; nc]
-    Kc = np.zeros((q + p, p + q + p + q))
-    E = np.zeros((q + p, q + p))
-    E[:q, :q] = np.eye(q)
-    E[q:, q:] = np.eye(p)
-    F = np.zeros((p + q, p + q + p + q))
-    F[:p, :p] = np.eye(p)  # y = n^ + dc
-    F[:p, p + q : p + q + p] = np.eye(p)
-    F[p:, p : p + q] = np.eye(q)  # u = d^ - nc
-    F[p:, p + q + p :] = -np.eye(q)
-    S = connect([nd, dcnc], Kc, E, F, np.zeros((p + q, q + p)))  # [g; w_Delta] -> [y; u]
-    H = swap(S, inputs=range(q), outputs=range(p, p + q))  # [w_Delta; u] -> [y; g]
-    Wb, Vb = model_set.W, model_set.V
-    # block outputs [wt (m); y (p); g (q); z (m)], block inputs [vV (m); wD (p); u (q); vW (m)]
-    n_in, n_out = m + p + q + m, m + p + q + m
-    K = np.zeros((n_in, n_out))
-    K[m + p : m + p + q, p:m] = np.eye(q)  # u = r1 (+ c)
-    K[m + p + q : m + p + q + p, m : m + p] = np.eye(p)  # W reads y
-    K[m + p + q + p :, p:m] = np.eye(q)  # and u
-    E = np.zeros((n_in, p + m + q))
-    E[:m, p : p + m] = np.eye(m)  # V reads w
-    E[m : m + p, :p] = np.eye(p)  # w_Delta
-    E[m + p : m + p + q, p + m :] = np.eye(q)  # c
-    E[m + p + q + p :, p + m :] = np.eye(q)
-    F = np.zeros((q + m + p, n_out))
-    F[:q, m + p : m + p + q] = np.eye(q)  # z_Delta = g
-    F[q : q + m, m + p + q :] = np.eye(m)  # z
-    F[q + m :, :p] = np.eye(p)  # e = r2 - y
-    F[q + m :, m : m + p] = -np.eye(p)
-    return connect([Vb, H, Wb], K, E, F, np.zeros((q + m + p, p + m + q)))
-
-
-# -- guarded H-infinity synthesis --------------------------------------------------------------
-
-
-def _rank(M, tol=1e-9) -> int:
-    if M.size == 0:
-        return 0
-    s = np.linalg.svd(M, compute_uv=False)
-    return int(np.sum(s > tol * max(1.0, s[0])))
-
-
-def _invariant_zeros(A, B, C, D) -> tuple[np.ndarray, int]:
-    """Finite invariant zeros of ``(A, B, C, D)`` and the normal rank (SLICOT AB08ND)."""
-    from slycot import ab08nd
-
-    n, m, p = A.shape[0], B.shape[1], C.shape[0]
-    out = ab08nd(n, m, p, A, B, C, D)
-    nu, rank, Af, Bf = out[0], out[1], out[8], out[9]
-    if nu == 0:
-        return np.zeros(0, complex), int(rank)
-    import scipy.linalg
-
-    z = scipy.linalg.eigvals(Af[:nu, :nu], Bf[:nu, :nu])
-    return z[np.isfinite(z)], int(rank)
-
-
-def check_hinf_assumptions(G: StateSpace, n_meas: int, n_con: int, tol: float = 1e-7) -> None:
-    """Raise :class:`~jaxhinf.IllPosedError` unless the discrete H-infinity problem is regular.
-
-    The standard assumptions (those of SLICOT SB10DD / SB10AD, [ZDG96] Sec. 14.1 / 17.1) for
-    ``G = [A, [B1 B2]; [C1; C2], [[D11, D12], [D21, D22]]]``: (A1) ``(A, B2)`` stabilizable,
-    ``(C2, A)`` detectable; (A2) ``D12`` full column rank, ``D21`` full row rank; (A3)/(A4)
-    ``G12`` and ``G21`` have no invariant zeros on the unit circle (and full normal rank).
-    Additionally the bilinear map used by :func:`hinf_controller` needs no pole at ``z = -1``
-    and ``G12(-1)``/``G21(-1)`` of full rank (the ``D12``/``D21`` of the continuous problem).
-
-    Parameters
-    ----------
-    G : discrete generalized plant ``[w; u] -> [z; y]``.
-    n_meas : number of measurements (the last outputs ``y``).
-    n_con : number of control inputs (the last inputs ``u``).
-    tol : relative rank tolerance; also the distance from the unit circle below which a mode
-        counts as not asymptotically stable.
-
-    Examples
-    --------
-    >>> import numpy as np, jaxhinf as jh, jaxhinf.robust as rb
-    >>> P = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]])
-    >>> rb.check_hinf_assumptions(rb.four_block_generalized_plant(P), 1, 1)  # passes
-    >>> bad = rb.four_block_generalized_plant(P, W=np.diag([1.0, 0.0]))  # no control penalty
-    >>> try:
-    ...     rb.check_hinf_assumptions(bad, 1, 1)
-    ... except ValueError as err:
-    ...     print(str(err)[:40])
-    D12 (2 x 1) must have full column rank 1
-    """
-    A, B, C, D = mats(G)
-    n = A.shape[0]
-    nw, nz = B.shape[1] - n_con, C.shape[0] - n_meas
-    if n_con < 1 or n_meas < 1 or nw < n_meas or nz < n_con:
-        raise ShapeError(
-            f"need 1 <= n_con <= outputs - n_meas and 1 <= n_meas <= inputs - n_con; got "
-            f"n_con={n_con}, n_meas={n_meas} for a plant with {B.shape[1]} inputs and "
-            f"{C.shape[0]} outputs"
-        )
-    B1, B2, C1, C2 = B[:, :nw], B[:, nw:], C[:nz], C[nz:]
-    D12, D21 = D[:nz, nw:], D[nz:, :nw]
-    if _rank(D12, tol) < n_con:
-        raise IllPosedError(
-            f"D12 ({nz} x {n_con}) must have full column rank {n_con} (rank {_rank(D12, tol)}): "
-            "every control input must be penalized directly in z (the H-infinity problem is "
-            "singular; SB10 would not return a meaningful controller)"
-        )
-    if _rank(D21, tol) < n_meas:
-        raise IllPosedError(
-            f"D21 ({n_meas} x {nw}) must have full row rank {n_meas} (rank {_rank(D21, tol)}): "
-            "every measurement must be corrupted directly by w (singular H-infinity problem)"
-        )
-    lam = np.linalg.eigvals(A) if n else np.zeros(0)
-    for mu in lam[np.abs(lam) >= 1 - tol]:
-        if _rank(np.hstack([A - mu * np.eye(n), B2]), tol) < n:
-            raise IllPosedError(
-                f"(A, B2) is not stabilizable: the mode at z = {mu:.6g} (|z| = {abs(mu):.6g}) "
-                "cannot be moved by the control input"
-            )
-        if _rank(np.vstack([A - mu * np.eye(n), C2]), tol) < n:
-            raise IllPosedError(
-                f"(C2, A) is not detectable: the mode at z = {mu:.6g} (|z| = {abs(mu):.6g}) "
-                "is not seen by the measurement"
-            )
-    for name, (Bx, Cx, Dx, k) in {
-        "G12 (from u to z)": (B2, C1, D12, n_con),
-        "G21 (from w to y)": (B1, C2, D21, n_meas),
-    }.items():
-        zeros, rank = _invariant_zeros(A, Bx, Cx, Dx)
-        if rank < k:
-            raise IllPosedError(f"{name} has normal rank {rank} < {k}: the problem is singular")
-        on = zeros[np.abs(np.abs(zeros) - 1) < 1e-6]
-        if on.size:
-            raise IllPosedError(
-                f"{name} has invariant zeros on the unit circle ({on[:3]}): the H-infinity "
-                "problem has no optimal solution with a stabilizing controller (assumption A3/A4)"
-            )
-    if n and np.min(np.abs(lam + 1)) < 1e-8:
-        raise IllPosedError("the generalized plant has a pole at z = -1: the bilinear map fails")
 
 
 def _d2c(A, B, C, D):
@@ -444,7 +236,7 @@ def _hinf_controller(G, n_meas, n_con, *, margin, timeout):
     Dc0 = Dc.copy()
     Dc0[nz:, nw:] = 0.0
     for name, M, k in (("D12", Dc0[:nz, nw:], n_con), ("D21", Dc0[nz:, :nw], n_meas)):
-        if _rank(M) < k:  # G12(-1) / G21(-1) singular: the continuous problem is singular
+        if matrix_rank(M) < k:  # G12(-1) / G21(-1) singular: the continuous problem is singular
             raise IllPosedError(f"the bilinear-mapped {name} is rank deficient (zero at z = -1)")
     gam, gam_opt, Ak, Bk, Ck, Dk, rcond = _run_sb10ad(
         Ac, Bc, Cc, Dc0, n_con, n_meas, timeout, float(margin)

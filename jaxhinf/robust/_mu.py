@@ -21,7 +21,8 @@ from .._system._interconnect import lft
 from .._system._statespace import StateSpace
 from ._dual_youla import DualYoula, random_delta
 from ._four_block import criterion, internally_stable
-from ._hinf_synthesis import hinf_controller, uncertain_generalized_plant
+from ._generalized_plants import uncertain_generalized_plant
+from ._hinf_synthesis import hinf_controller
 from ._util import check_system, freqresp_at, mats, ss
 
 
