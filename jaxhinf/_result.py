@@ -118,6 +118,8 @@ def describe(value, *, status: bool = False, short: bool = False) -> str:
     ('1.337', '{converged: 1, max_iter: 2}')
     >>> describe(np.linspace(0.0, 1.0, 1000)), describe(np.linspace(0.0, 1.0, 1000), short=True)
     ('(1000,) float64 mean 0.5 [min 0, max 1]', '(1000,) 0..1')
+    >>> describe(("the record is not periodic: the period mean of the output y drifts", "x"))
+    "(2) 'the record is not periodic: the period mean of the output...'"
     """
     try:
         if value is None:
@@ -138,6 +140,9 @@ def describe(value, *, status: bool = False, short: bool = False) -> str:
             return repr(value)
         if isinstance(value, dict):
             return _cut("{" + ", ".join(map(str, value)) + "}")
+        if isinstance(value, tuple | list) and value and all(isinstance(v, str) for v in value):
+            # sentences (warnings, notes): how many, and the start of the first
+            return f"({len(value)}) {_cut(value[0])!r}"
         if hasattr(value, "shape") and hasattr(value, "dtype"):  # e.g. jax.ShapeDtypeStruct
             return f"{tuple(value.shape)} {value.dtype}"
         text = repr(value)

@@ -185,3 +185,18 @@ def test_jax_arrays_are_accepted(records, estimate):
     est = jh.hinf_from_records(jax.numpy.asarray(u), jax.numpy.asarray(y), dt=DT,
                                sensitivity=False)  # fmt: skip
     assert est.gamma == estimate.gamma
+
+
+def test_the_printed_result_says_whether_it_can_be_trusted():
+    """``print(est)`` and ``repr(est)`` name the checks' verdicts and how many warnings there
+    are, with the start of the first: a number is never printed without them."""
+    u, y = _records()
+    est = jh.hinf_from_records(u, y + np.linspace(0, 0.5, y.shape[-1]), dt=DT,
+                               sensitivity=False)  # fmt: skip
+    line = repr(est)
+    assert "periodic=False" in line and "model_dependent=None" in line, line
+    assert f"warnings=({len(est.warnings)}) 'the record is not periodic" in line, line
+    assert len(line) < 240 and "\n" not in line
+    table = str(est)
+    assert any(ln.split()[:2] == ["warnings", f"({len(est.warnings)})"]
+               for ln in table.splitlines()), table

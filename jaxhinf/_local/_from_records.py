@@ -83,7 +83,7 @@ class RecordsEstimate:
     ['gamma', 'frequency', 'frequency_hz', 'gamma_at_grid', 'certified', 'periodic']
     """
 
-    _summary = ("gamma", "frequency", "certified", "periodic", "model_dependent")
+    _summary = ("gamma", "frequency", "certified", "periodic", "model_dependent", "warnings")
 
     gamma: float
     frequency: float
