@@ -117,7 +117,7 @@ def j2_landscape(plant, r):
 
 def met_at(res, bound):
     """First iterate from which every later iterate keeps max|Delta u| within the bound."""
-    ok = res.history_max_du <= bound * (1 + 1e-9)
+    ok = res.history.max_du <= bound * (1 + 1e-9)
     for j in range(len(ok)):
         if ok[j:].all():
             return j
@@ -141,8 +141,8 @@ def plot_run(path, title, runs, plant, r):
     def draw(f):
         axes = f.subplots(2, 2)
         for label, res in runs:
-            axes[0, 0].plot(res.history_rho[:, 0], res.history_rho[:, 1], "o-", label=label)
-            axes[0, 1].semilogy(res.history_J_tilde, "o-", label=label)
+            axes[0, 0].plot(res.history.rho[:, 0], res.history.rho[:, 1], "o-", label=label)
+            axes[0, 1].semilogy(res.history.J_tilde, "o-", label=label)
             d = tuning.run_closed_loop(plant, res.rho, r)
             t = np.arange(len(r)) * plant.Ts
             axes[1, 0].plot(t, d.y, label=label)
@@ -253,19 +253,25 @@ def main(argv=None):
     # models on prefiltered data; "+sg" adds the measured-cost safeguard (halve a step whose
     # measured cost rose), without which the paper's J2 step sizes overshoot with an accurate
     # gradient
-    sources = {"nn": {}, "exact": {"gradient": "exact"}, "arx": {"model": "arx"},
-               "exact+sg": {"gradient": "exact", "safeguard": "cost"},
-               "arx+sg": {"model": "arx", "safeguard": "cost"}}  # fmt: skip
+    sources = {"nn": ({}, "none"), "exact": ({"gradient": "exact"}, "none"),
+               "arx": ({"model": "arx"}, "none"), "exact+sg": ({"gradient": "exact"}, "cost"),
+               "arx+sg": ({"model": "arx"}, "cost")}  # fmt: skip
+
+    def source(grad, **models):  # the option groups of a gradient source
+        m, safeguard = sources[grad]
+        return {"models": tuning.ModelOptions(**m, **models), "safeguard": safeguard}
+
+    j1_steps = tuning.StepOptions(step_size=0.9, max_iter=it["J1"])
+    j2_steps = tuning.StepOptions(step_size=0.6, max_iter=it["J2"])
     for grad in ("nn", "exact", "arx"):
-        runs["J1", grad] = tuning.idda(plant, RHO0, r, cost="J1", step_size=0.9,
-                                       max_iter=it["J1"], **sources[grad], **common)  # fmt: skip
+        runs["J1", grad] = tuning.idda(plant, RHO0, r, cost="J1", steps=j1_steps,
+                                       **source(grad), **common)  # fmt: skip
     for grad in ("nn", "exact", "exact+sg", "arx", "arx+sg"):
-        runs["J2", grad] = tuning.idda(plant, RHO0, r, cost="J2", alpha=1e4, step_size=0.6,
-                                       max_iter=it["J2"], **sources[grad], **common)  # fmt: skip
+        runs["J2", grad] = tuning.idda(plant, RHO0, r, cost=tuning.CostOptions("J2", alpha=1e4),
+                                       steps=j2_steps, **source(grad), **common)  # fmt: skip
     if not q:  # (37) literally (raw d y / d rho1): unstable at the first step
-        runs["J2raw", "nn"] = tuning.idda(plant, RHO0, r, cost="J2", alpha=1e4,
-                                          sensitivity_step=None, step_size=0.6,
-                                          max_iter=it["J2"], **common)  # fmt: skip
+        raw = tuning.CostOptions("J2", alpha=1e4, sensitivity_step=None)
+        runs["J2raw", "nn"] = tuning.idda(plant, RHO0, r, cost=raw, steps=j2_steps, **common)
     print("\n## Table 1 analogue (criterion (38) noise-free; J1 noise-free at the final rho)")
     print(
         "| case | gradient | final rho | iterations | status | J1(final) | crit. (38) | paper rho | paper iters | paper (38) |"
@@ -275,7 +281,7 @@ def main(argv=None):
     for (case, grad), res in runs.items():
         pap = PAPER["J1" if case == "J1" else "J2"]
         print(f"| {names[case]} | {grad} | [{res.rho[0]:.4f} {res.rho[1]:.4f}] | {res.n_iterations} | "
-              f"{res.status} | {j1_clean(plant, res.rho, r):.4e} | "
+              f"{res.status_name} | {j1_clean(plant, res.rho, r):.4e} | "
               f"{criterion_38(plant, res.rho, r):.3e} | {pap['rho']} | {pap['iters']} | "
               f"{pap['crit']:.3g} |")  # fmt: skip
     for g1, g2 in (("nn", "nn"), ("exact", "exact"), ("exact", "exact+sg"), ("arx", "arx+sg")):
@@ -291,10 +297,10 @@ def main(argv=None):
         print(f"\n## Gradient error per iteration (J1 run, {label})")
         print("| j | rho | grad estimate | grad exact | angle (deg) | rel. error |")
         print("|---|---|---|---|---|---|")
-        for j in range(len(res.history_rho)):
-            print(f"| {j} | {np.round(res.history_rho[j], 5)} | {np.array2string(res.history_grad[j], precision=3)} | "
-                  f"{np.array2string(res.history_grad_exact[j], precision=3)} | "
-                  f"{res.grad_angle_deg[j]:.1f} | {res.grad_rel_error[j]:.2f} |")  # fmt: skip
+        for j in range(len(res.history.rho)):
+            print(f"| {j} | {np.round(res.history.rho[j], 5)} | {np.array2string(res.history.grad[j], precision=3)} | "
+                  f"{np.array2string(res.history.grad_exact[j], precision=3)} | "
+                  f"{res.history.grad_angle_deg[j]:.1f} | {res.history.grad_rel_error[j]:.2f} |")  # fmt: skip
         print(f"final J1 {j1_clean(plant, res.rho, r):.4e}")
     plot_run(args.out / "fig3_J1.png", "IDDA on J1 (36)",
              [(f"J1 {g}", runs["J1", g]) for g in ("nn", "exact", "arx")], plant, r)  # fmt: skip
@@ -318,20 +324,20 @@ def main(argv=None):
     con_cases += [] if q else [("exact", "model"), ("exact+sg", "model")]
     for grad, usens in con_cases:
         for method in ("sd", "bfgs"):
-            res = tuning.idda(plant, RHO0, r, du_bounds=(-0.02, 0.02), method=method,
-                              step_size=0.3, max_iter=it["con"], **sources[grad],
-                              u_sensitivity=usens, exact=grad.startswith("exact"),
-                              **common)  # fmt: skip
+            res = tuning.idda(plant, RHO0, r, cost=tuning.CostOptions(du_bounds=(-0.02, 0.02)),
+                              steps=tuning.StepOptions(method, 0.3, max_iter=it["con"]),
+                              **source(grad, u_sensitivity=usens),
+                              exact=grad.startswith("exact"), **common)  # fmt: skip
             con[method, grad, usens] = res
-            viol = np.flatnonzero(res.history_max_du > 0.02)
+            viol = np.flatnonzero(res.history.max_du > 0.02)
             first = int(viol[0]) if viol.size else None
             clean = float(jnp.max(jnp.abs(tuning.run_closed_loop(plant, res.rho, r).du)))
             pap = PAPER[method.upper()]
             usens_txt = "-" if grad.startswith("exact") else usens
             print(f"| {method} | {grad} | {usens_txt} | [{res.rho[0]:.4f} {res.rho[1]:.4f}] | "
-                  f"{res.n_iterations} | {res.n_experiments} | {res.status} | {first} | "
+                  f"{res.n_iterations} | {res.n_experiments} | {res.status_name} | {first} | "
                   f"{met_at(res, 0.02)} | "
-                  f"{res.history_max_du[-1]:.4f} | {clean:.4f} | "
+                  f"{res.history.max_du[-1]:.4f} | {clean:.4f} | "
                   f"{j1_clean(plant, res.rho, r):.4e} | {pap['rho']} | {pap['iters']} |")  # fmt: skip
     plot_run(args.out / "fig5_constrained.png", "Constrained J1 (39)",
              [(f"{m} {g} {u}", con[m, g, u]) for m in ("sd", "bfgs")
@@ -348,14 +354,14 @@ def main(argv=None):
         "rho0 +-3%": lambda i: (pert[i], nn_key, {}),
         "NN init, safeguard": lambda i: (RHO0, jax.random.PRNGKey(100 + i),
                                          {"safeguard": "cost"}),
-        "rho0 +-3%, ARX": lambda i: (pert[i], nn_key, {"model": "arx"}),
+        "rho0 +-3%, ARX": lambda i: (pert[i], nn_key, {"models": tuning.ModelOptions("arx")}),
     }  # fmt: skip
     finals = {name: [] for name in scenarios}
     for name, make in scenarios.items():
         for i in range(n_rep):
             rho0, nk, kw = make(i)
-            res = tuning.idda(plant, rho0, r, max_iter=rep_iter, key=key, nn_key=nk,
-                              exact=False, **kw)  # fmt: skip
+            res = tuning.idda(plant, rho0, r, steps=tuning.StepOptions(max_iter=rep_iter),
+                              key=key, nn_key=nk, exact=False, **kw)  # fmt: skip
             finals[name].append((res.rho, j1_clean(plant, res.rho, r)))
     print("| scenario | mean J1 | std J1 | std/mean | mean rho | std rho | paper std J1 |")
     print("|---|---|---|---|---|---|---|")

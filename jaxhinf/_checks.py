@@ -55,6 +55,15 @@ def check_positive_int(name: str, value, minimum: int = 1) -> int:
     return int(value)
 
 
+def check_positive_float(name: str, value, *, zero: bool = False) -> float:
+    """``value`` as a float if it is a finite real number > 0 (``>= 0`` with ``zero``)."""
+    ok = isinstance(value, int | float | np.floating | np.integer) and not isinstance(value, bool)
+    if not ok or not np.isfinite(value) or value < 0 or (value == 0 and not zero):
+        what = "a finite float >= 0" if zero else "a positive finite float"
+        raise InputError(f"{name} must be {what}, got {value!r}")
+    return float(value)
+
+
 def check_choice(name: str, value, choices) -> str:
     if value not in choices:
         raise InputError(f"{name} must be one of {sorted(choices)}, got {value!r}")

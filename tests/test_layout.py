@@ -136,8 +136,8 @@ FILE_LINES_MAX = 450  # a file is one idea (issue "The second renovation")
 FUNCTION_LINES_MAX = 120  # lines of a function's code, its docstring left out
 # Files and functions over the bounds that wait for their split. The lists may only shrink: one
 # that meets the bound must leave them (so they always say what is left).
-LONG_FILES = {"jaxhinf/montecarlo/_run.py", "jaxhinf/tuning/_idda.py"}
-LONG_FUNCTIONS = {"jaxhinf/montecarlo/_run.py:run", "jaxhinf/tuning/_idda.py:idda"}
+LONG_FILES = {"jaxhinf/montecarlo/_run.py"}
+LONG_FUNCTIONS = {"jaxhinf/montecarlo/_run.py:run"}
 
 
 def _code_lines(node) -> int:

@@ -263,26 +263,27 @@ def short():
 
 def test_idda_with_nn_gradient_reduces_j1():
     plant, r = plants.trms_vertical(), tuning.paper_reference()
-    res = tuning.idda(plant, [0.012, 0.001], r, max_iter=2, step_size=0.9,
+    res = tuning.idda(plant, [0.012, 0.001], r, steps=tuning.StepOptions(step_size=0.9, max_iter=2),
                       key=jax.random.PRNGKey(0), nn_key=jax.random.PRNGKey(1))  # fmt: skip
     # the NN gradient against jax.grad of the same experiment at every iterate (measured:
     # 7.0, 0.5, 0.7 deg); with the plain least-squares W it pointed the wrong way
-    assert np.all(res.grad_angle_deg < 10.0), res.grad_angle_deg
+    h = res.history
+    assert np.all(h.grad_angle_deg < 10.0), h.grad_angle_deg
     clean = [float(0.5 * jnp.mean(tuning.run_closed_loop(plant, p, r).e ** 2))
-             for p in res.history_rho]  # fmt: skip
-    assert res.status == "max_iter" and clean[-1] < 0.7 * clean[0], clean
+             for p in h.rho]  # fmt: skip
+    assert res.status_name == "max_iter" and clean[-1] < 0.7 * clean[0], clean
 
 
 def test_idda_reduces_j1():
     # the full 90 s experiment, gamma_0 = 0.3 (the paper's constrained-case step)
     plant, r = plants.trms_vertical(), tuning.paper_reference()
-    res = tuning.idda(plant, [0.012, 0.001], r, max_iter=2, step_size=0.3, gradient="exact",
-                      key=jax.random.PRNGKey(0))  # fmt: skip
+    res = tuning.idda(plant, [0.012, 0.001], r, steps=tuning.StepOptions(step_size=0.3, max_iter=2),
+                      models=tuning.ModelOptions(gradient="exact"), key=jax.random.PRNGKey(0))  # fmt: skip
     assert res.n_iterations == 2 and res.n_experiments >= 3  # + rejected steps
     clean = [float(0.5 * jnp.mean(tuning.run_closed_loop(plant, p, r).e ** 2))
-             for p in res.history_rho]  # fmt: skip
+             for p in res.history.rho]  # fmt: skip
     assert clean[-1] < 0.95 * clean[0]
-    assert np.all(np.isfinite(res.grad_angle_deg))
+    assert np.all(np.isfinite(res.history.grad_angle_deg))
 
 
 def test_bfgs_meets_the_du_constraint_before_steepest_descent():
@@ -292,16 +293,20 @@ def test_bfgs_meets_the_du_constraint_before_steepest_descent():
     # descent oscillates across the bound (0.0206 at 6, 0.0571 at 8). Over 5 noise/NN seeds
     # and 15 iterations BFGS met it first in all 5 (examples/idda_trms.py).
     plant, r = plants.trms_vertical(), tuning.paper_reference()
-    kw = dict(du_bounds=(-0.02, 0.02), step_size=0.3, max_iter=8, u_sensitivity="controller",
+    kw = dict(cost=tuning.CostOptions(du_bounds=(-0.02, 0.02)),
+              models=tuning.ModelOptions(u_sensitivity="controller"),
               exact=False, key=jax.random.PRNGKey(0), nn_key=jax.random.PRNGKey(1))  # fmt: skip
-    sd = tuning.idda(plant, [0.012, 0.001], r, method="sd", **kw)
-    bfgs = tuning.idda(plant, [0.012, 0.001], r, method="bfgs", **{**kw, "max_iter": 6})
-    assert bfgs.history_max_du[0] < 0.02 < bfgs.history_max_du.max()  # starts inside, crosses
-    assert np.all(bfgs.history_max_du[4:] <= 0.02), bfgs.history_max_du
-    assert np.any(sd.history_max_du[4:] > 0.02), sd.history_max_du
+    sd = tuning.idda(plant, [0.012, 0.001], r, steps=tuning.StepOptions("sd", 0.3, max_iter=8),
+                     **kw)  # fmt: skip
+    bfgs = tuning.idda(plant, [0.012, 0.001], r,
+                       steps=tuning.StepOptions("bfgs", 0.3, max_iter=6), **kw)  # fmt: skip
+    sd, bfgs = sd.history, bfgs.history
+    assert bfgs.max_du[0] < 0.02 < bfgs.max_du.max()  # starts inside, crosses
+    assert np.all(bfgs.max_du[4:] <= 0.02), bfgs.max_du
+    assert np.any(sd.max_du[4:] > 0.02), sd.max_du
     # block definition: resets only where a constraint switched on/off (phi > 0 changes)
-    on = bfgs.history_phi > 0
-    np.testing.assert_array_equal(bfgs.bfgs_resets[1:], on[1:] != on[:-1])
+    on = bfgs.phi > 0
+    np.testing.assert_array_equal(bfgs.bfgs_reset[1:], on[1:] != on[:-1])
 
 
 def test_ift_and_spsa_reduce_j1(short):
@@ -315,7 +320,7 @@ def test_ift_and_spsa_reduce_j1(short):
 def test_second_idda_call_does_not_recompile():
     # the full reference: its compilation is usually shared with the tests above
     plant, r = plants.trms_vertical(), tuning.paper_reference()
-    kw = dict(max_iter=1, exact=False, key=jax.random.PRNGKey(0))
+    kw = dict(steps=tuning.StepOptions(max_iter=1), exact=False, key=jax.random.PRNGKey(0))
     tuning.idda(plant, [0.012, 0.001], r, **kw)
     with CompileCounter() as cc:
         tuning.idda(plant, [0.0121, 0.0011], r, **kw)
@@ -334,45 +339,64 @@ def test_compile_counter_sees_a_new_shape(short):
 def test_unstable_initial_controller_is_rejected(short):
     plant, r = short
     with pytest.raises(jh.UnstableSystemError, match="does not stabilize"):
-        tuning.idda(plant, [0.06, 0.05], r, max_iter=1)
+        tuning.idda(plant, [0.06, 0.05], r, steps=tuning.StepOptions(max_iter=1))
     with pytest.raises(jh.UnstableSystemError, match="is unstable"):
         tuning.ift(plant, [0.06, 0.05], r, n_iter=1)
 
 
 def test_bad_bounds_and_options(short):
     plant, r = short
-    with pytest.raises(ValueError, match="du_bounds must satisfy lower < upper"):
-        tuning.idda(plant, [0.012, 0.001], r, du_bounds=(0.02, -0.02))
-    with pytest.raises(ValueError, match="u_bounds must satisfy lower < upper"):
-        tuning.idda(plant, [0.012, 0.001], r, u_bounds=(1.0, 1.0))
-    with pytest.raises(jh.ShapeError, match="du_bounds must be a pair"):
-        tuning.idda(plant, [0.012, 0.001], r, du_bounds=(0.1,))
-    with pytest.raises(jh.ShapeError, match=r"rho must have shape \(2,\)"):
-        tuning.idda(plant, [0.012, 0.001, 0.0], r)
-    with pytest.raises(ValueError, match="method must be one of"):
-        tuning.idda(plant, [0.012, 0.001], r, method="newton")
-    with pytest.raises(ValueError, match="cost must be one of"):
-        tuning.idda(plant, [0.012, 0.001], r, cost="J3")
-    with pytest.raises(ValueError, match=r"\|rho2\| < \|rho1\|"):
-        tuning.idda(plant, [0.001, 0.012], r)
-    with pytest.raises(ValueError, match='cost="custom" needs gamma_y'):
-        tuning.idda(plant, [0.012, 0.001], r, cost="custom")
-    with pytest.raises(ValueError, match="sensitivity_step must be None or a positive"):
-        tuning.idda(plant, [0.012, 0.001], r, cost="J2", sensitivity_step=0.0)
-    with pytest.raises(ValueError, match="active_set must be one of"):
-        tuning.idda(plant, [0.012, 0.001], r, active_set="samples")
-    with pytest.raises(ValueError, match="needs second-order information"):
-        tuning.idda(plant, [0.012, 0.001], r, cost="J2", second_order="none")
-    with pytest.raises(jh.ShapeError, match=r"r must have shape \(N,\)"):
-        tuning.idda(plant, [0.012, 0.001], np.ones((2, 50)))
-    with pytest.raises(jh.NonFiniteError, match="r must be finite"):
-        tuning.idda(plant, [0.012, 0.001], np.full(50, np.nan))
-    with pytest.raises(ValueError, match="max_iter must be an integer"):
-        tuning.idda(plant, [0.012, 0.001], r, max_iter=-1)
-    with pytest.raises(ValueError, match="mode must be 'parallel' or 'series'"):
-        tuning.train_narx(np.ones(20), np.ones(20), jax.random.PRNGKey(0), mode="x")
-    with pytest.raises(ValueError, match="noise_std must be a finite float"):
-        tuning.run_closed_loop(plant, [0.012, 0.001], r, noise_std=-1.0)
+    T = tuning
+    bad = [  # (a call, its error, the words it must say)
+        (lambda: T.CostOptions(du_bounds=(0.02, -0.02)), ValueError,
+         "du_bounds must satisfy lower < upper"),
+        (lambda: T.CostOptions(u_bounds=(1.0, 1.0)), ValueError,
+         "u_bounds must satisfy lower < upper"),
+        (lambda: T.CostOptions(du_bounds=(0.1,)), jh.ShapeError, "du_bounds must be a pair"),
+        (lambda: T.CostOptions(u_bounds=(0.0, np.inf)), ValueError, "u_bounds must be finite"),
+        (lambda: T.CostOptions("J3"), ValueError, "cost must be one of"),
+        (lambda: T.CostOptions("custom"), ValueError, 'cost="custom" needs gamma_y'),
+        (lambda: T.CostOptions("custom", gamma_y=(1, 2, 3), gamma_u=(0, 0)), jh.ShapeError,
+         "gamma_y and gamma_u must be two values"),
+        (lambda: T.CostOptions("J2", sensitivity_step=0.0), ValueError,
+         "sensitivity_step must be None or a positive"),
+        (lambda: T.CostOptions("J2", alpha=-1.0), ValueError, "alpha must be a finite float >= 0"),
+        (lambda: T.StepOptions("newton"), ValueError, "method must be one of"),
+        (lambda: T.StepOptions(active_set="samples"), ValueError, "active_set must be one of"),
+        (lambda: T.StepOptions(max_iter=-1), ValueError, "max_iter must be an integer"),
+        (lambda: T.StepOptions(step_size=0.0), ValueError, "step_size must be a positive"),
+        (lambda: T.StepOptions(tol=np.nan), ValueError, "tol must be a finite float >= 0"),
+        (lambda: T.ModelOptions(n_hidden=0), ValueError, "n_hidden must be an integer >= 1"),
+        (lambda: T.ModelOptions(Q=0.0), ValueError, "Q must be a positive finite float"),
+        (lambda: T.ModelOptions(mu_rel=1.0), ValueError, r"mu_rel must be in \(0, 1\)"),
+        (lambda: T.ModelOptions(gradient="spsa"), ValueError, "gradient must be one of"),
+        (lambda: T.SafeguardOptions(y_limit=0.0), ValueError, "y_limit must be a positive"),
+        (lambda: T.SafeguardOptions(max_backtracks=1.5), ValueError,
+         "max_backtracks must be an integer >= 0"),
+        (lambda: T.idda(plant, [0.012, 0.001, 0.0], r), jh.ShapeError,
+         r"rho must have shape \(2,\)"),
+        (lambda: T.idda(plant, [0.001, 0.012], r), ValueError, r"\|rho2\| < \|rho1\|"),
+        (lambda: T.idda(plant, [0.012, 0.001], r, cost="J2",
+                        models=T.ModelOptions(second_order="none")), ValueError,
+         "needs second-order information"),
+        (lambda: T.idda(plant, [0.012, 0.001], np.ones((2, 50))), jh.ShapeError,
+         r"r must have shape \(N,\)"),
+        (lambda: T.idda(plant, [0.012, 0.001], np.full(50, np.nan)), jh.NonFiniteError,
+         "r must be finite"),
+        (lambda: T.idda(plant, [0.012, 0.001], r, steps=T.CostOptions()), ValueError,
+         "steps must be a StepOptions, got CostOptions"),
+        (lambda: T.idda(plant, [0.012, 0.001], r, noise_std=-1.0), ValueError,
+         "noise_std must be a finite float >= 0"),
+        (lambda: T.idda(plant, [0.012, 0.001], r, max_iters=3), TypeError,
+         "unexpected keyword argument 'max_iters'"),
+        (lambda: T.train_narx(np.ones(20), np.ones(20), jax.random.PRNGKey(0), mode="x"),
+         ValueError, "mode must be 'parallel' or 'series'"),
+        (lambda: T.run_closed_loop(plant, [0.012, 0.001], r, noise_std=-1.0), ValueError,
+         "noise_std must be a finite float"),
+    ]  # fmt: skip
+    for call, error, match in bad:
+        with pytest.raises(error, match=match):
+            call()
 
 
 def test_non_finite_measurements_are_rejected(short):

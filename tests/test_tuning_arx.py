@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from test_tuning import LIN, RHO, exact_model
 
+import jaxhinf as jh
 from jaxhinf import plants, tuning
 from jaxhinf.tuning import _arx
 
@@ -82,11 +83,12 @@ def test_idda_with_arx_models_reaches_the_j1_optimum():
     # measured: J1 9.93e-5 at [0.0253 0.0133] after 19 iterations, the exact-gradient run's
     # 9.92e-5; the NN run ends at 1.04e-4 (rho0: 2.12e-4)
     plant, r = plants.trms_vertical(), tuning.paper_reference()
-    res = tuning.idda(plant, [0.012, 0.001], r, model="arx", step_size=0.9, max_iter=19,
-                      exact=False, key=jax.random.PRNGKey(0))  # fmt: skip
+    res = tuning.idda(plant, [0.012, 0.001], r, models=tuning.ModelOptions("arx"),
+                      steps=tuning.StepOptions(step_size=0.9, max_iter=19), exact=False,
+                      key=jax.random.PRNGKey(0))  # fmt: skip
     j1 = float(0.5 * jnp.mean(tuning.run_closed_loop(plant, res.rho, r).e ** 2))
     assert j1 < 1.0e-4, (res.rho, j1)
-    assert res.nn_error_y.shape == (20, 1)
+    assert res.history.nn_error_y.shape == (20, 1)
 
 
 def test_cost_safeguard_keeps_the_measured_cost_from_rising():
@@ -94,13 +96,13 @@ def test_cost_safeguard_keeps_the_measured_cost_from_rising():
     # rho2 ~ rho1 (status "filter"); with the safeguard the rejected steps are halved and the
     # run ends near the exact J2 optimum ([0.0169 0.0166] measured, grid argmin [0.017 0.016])
     plant, r = plants.trms_vertical(), tuning.paper_reference()
-    kw = dict(cost="J2", model="arx", step_size=0.6, max_iter=5, exact=False,
-              key=jax.random.PRNGKey(0))  # fmt: skip
+    kw = dict(cost="J2", models=tuning.ModelOptions("arx"), exact=False,
+              steps=tuning.StepOptions(step_size=0.6, max_iter=5), key=jax.random.PRNGKey(0))  # fmt: skip
     plain = tuning.idda(plant, [0.012, 0.001], r, **kw)
     guarded = tuning.idda(plant, [0.012, 0.001], r, safeguard="cost", **kw)
-    assert plain.status == "filter"
-    assert guarded.status == "max_iter" and guarded.n_experiments > guarded.n_iterations + 1
-    J = guarded.history_J  # phi = 0: no constraints
+    assert plain.status_name == "filter" and plain.status == jh.Status.FILTER.code
+    assert guarded.status_name == "max_iter" and guarded.n_experiments > guarded.n_iterations + 1
+    J = guarded.history.J  # phi = 0: no constraints
     assert np.all(J[1:] <= J[:-1] * 1.02), J
     assert J[-1] < 0.6 * J[0]
 
@@ -108,19 +110,21 @@ def test_cost_safeguard_keeps_the_measured_cost_from_rising():
 def test_bad_options():
     plant, r = plants.trms_vertical(), tuning.paper_reference()[:200]
     bad = [
-        (dict(model="gp"), "model"),
+        (dict(models=dict(model="gp")), "model"),
         (dict(safeguard="armijo"), "safeguard"),
-        (dict(safeguard_tol=-0.1), "safeguard_tol"),
-        (dict(prefilter=1.5), "prefilter"),
-        (dict(prefilter="none"), "prefilter"),
-        (dict(nn_structure=(0, (1,), (0,))), "structure"),
-        (dict(nn_structure=(2, (9,), (0,))), "structure"),
-        (dict(nn_structure=(2, "ab")), "structure"),
-        (dict(nn_structure="cubic"), "structure"),
+        (dict(safeguard=dict(tol=-0.1)), "safeguard_tol"),
+        (dict(models=dict(prefilter=1.5)), "prefilter"),
+        (dict(models=dict(prefilter="none")), "prefilter"),
+        (dict(models=dict(structure=(0, (1,), (0,)))), "structure"),
+        (dict(models=dict(structure=(2, (9,), (0,)))), "structure"),
+        (dict(models=dict(structure=(2, "ab"))), "structure"),
+        (dict(models=dict(structure="cubic")), "structure"),
     ]
+    groups = {"models": tuning.ModelOptions, "safeguard": tuning.SafeguardOptions}
     for kw, match in bad:
         with pytest.raises(ValueError, match=match):
-            tuning.idda(plant, [0.012, 0.001], r, max_iter=1, **kw)
+            kw = {k: groups[k](**v) if isinstance(v, dict) else v for k, v in kw.items()}
+            tuning.idda(plant, [0.012, 0.001], r, steps=tuning.StepOptions(max_iter=1), **kw)
     d = tuning.run_closed_loop(plant, [0.012, 0.001], r)
     with pytest.raises(ValueError, match="model"):
         tuning.identify_closed_loop(d, jax.random.PRNGKey(0), model="gp")
@@ -131,11 +135,12 @@ def test_j1_j2_and_the_constrained_case_share_one_executable():
     from _reference import CompileCounter
 
     plant, r = plants.trms_vertical(), tuning.paper_reference()[:300]
-    kw = dict(max_iter=1, exact=False, key=jax.random.PRNGKey(0))
+    kw = dict(steps=tuning.StepOptions(max_iter=1), exact=False, key=jax.random.PRNGKey(0))
     tuning.idda(plant, [0.012, 0.001], r, **kw)
     with CompileCounter() as cc:
-        tuning.idda(plant, [0.012, 0.001], r, cost="J2", alpha=3e3, **kw)
-        tuning.idda(plant, [0.012, 0.001], r, du_bounds=(-0.03, 0.02), mu_rel=0.02, **kw)
+        tuning.idda(plant, [0.012, 0.001], r, cost=tuning.CostOptions("J2", alpha=3e3), **kw)
+        tuning.idda(plant, [0.012, 0.001], r, cost=tuning.CostOptions(du_bounds=(-0.03, 0.02)),
+                    models=tuning.ModelOptions(mu_rel=0.02), **kw)  # fmt: skip
     assert cc.count == 0
 
 

@@ -22,25 +22,37 @@ from ._gradient import active_set as active_set
 from ._gradient import cost_and_gradient as cost_and_gradient
 from ._gradient import estimate_sensitivities as estimate_sensitivities
 from ._gradient import perturbed_references as perturbed_references
-from ._idda import STATUS as STATUS
-from ._idda import ClosedLoopModels as ClosedLoopModels
-from ._idda import IDDAResult as IDDAResult
 from ._idda import idda as idda
-from ._idda import identify_closed_loop as identify_closed_loop
+from ._idda_asktell import IDDA as IDDA
+from ._idda_options import CostOptions as CostOptions
+from ._idda_options import ModelOptions as ModelOptions
+from ._idda_options import SafeguardOptions as SafeguardOptions
+from ._idda_options import StepOptions as StepOptions
+from ._idda_result import STATUS as STATUS
+from ._idda_result import IDDAHistory as IDDAHistory
+from ._idda_result import IDDAResult as IDDAResult
+from ._identify import ClosedLoopModels as ClosedLoopModels
+from ._identify import identify_closed_loop as identify_closed_loop
 from ._nn import NNModel as NNModel
 from ._nn import TrainingResult as TrainingResult
 from ._nn import train_narx as train_narx
 
 __all__ = [
+    "IDDA",
     "STATUS",
     "ARXModel",
     "BaselineResult",
     "ClosedLoopData",
     "ClosedLoopModels",
     "CostEstimate",
+    "CostOptions",
+    "IDDAHistory",
     "IDDAResult",
+    "ModelOptions",
     "NNModel",
+    "SafeguardOptions",
     "Sensitivities",
+    "StepOptions",
     "TrainingResult",
     "active_set",
     "cost_and_gradient",
