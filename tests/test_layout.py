@@ -134,10 +134,10 @@ def test_no_import_cycles_lazy_imports_included():
 
 FILE_LINES_MAX = 450  # a file is one idea (issue "The second renovation")
 FUNCTION_LINES_MAX = 120  # lines of a function's code, its docstring left out
-# Files and functions over the bounds that wait for their split. The lists may only shrink: one
-# that meets the bound must leave them (so they always say what is left).
-LONG_FILES = {"jaxhinf/montecarlo/_run.py"}
-LONG_FUNCTIONS = {"jaxhinf/montecarlo/_run.py:run"}
+# Files and functions over the bounds that wait for their split (none left). The lists may only
+# shrink: one that meets the bound must leave them (so they always say what is left).
+LONG_FILES: set[str] = set()
+LONG_FUNCTIONS: set[str] = set()
 
 
 def _code_lines(node) -> int:

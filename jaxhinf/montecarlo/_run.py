@@ -23,10 +23,8 @@ device count, host count and after any number of kill-and-resume cycles.
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import math
-import re
 import time
 from collections.abc import Callable
 from typing import Any
@@ -40,68 +38,9 @@ from jax.sharding import PartitionSpec as P
 from .._checks import check_positive_int
 from .._errors import InputError, InputTypeError
 from ._checkpoint import Checkpoint
+from ._keys import fold_in_keys, keys_fingerprint, realization_keys
 from ._result import MonteCarloResult
-
-DEFAULT_MEMORY_LIMIT = 1 << 30  # bytes per device and block on the CPU
-MAX_BATCH = 1024
-
-
-def _keys(n_or_keys, key):
-    """``(n, base key or None, key data (n, ...) or None, typed?)``."""
-    if isinstance(n_or_keys, (int, np.integer)) and not isinstance(n_or_keys, bool):
-        n = check_positive_int("n", int(n_or_keys))
-        if key is None:
-            raise InputError("run(study, n) needs key= (a jax.random key); or pass the keys")
-        typed = jax.dtypes.issubdtype(jnp.asarray(key).dtype, jax.dtypes.prng_key)
-        if not typed and (jnp.asarray(key).dtype != jnp.uint32 or jnp.ndim(key) != 1):
-            raise InputTypeError(
-                f"key must be a jax.random key (jax.random.key or PRNGKey), got {key!r}"
-            )
-        if typed and jnp.ndim(key) != 0:
-            raise InputError(f"key must be a single key, got shape {jnp.shape(key)}")
-        return n, key, None, typed
-    if key is not None:
-        raise InputError("give either n and key= or an array of keys, not both")
-    keys = n_or_keys
-    try:
-        dtype = jnp.asarray(keys).dtype
-    except TypeError as err:
-        raise InputTypeError(
-            f"the second argument must be n (int) or an array of keys, got {keys!r}"
-        ) from err
-    typed = jax.dtypes.issubdtype(dtype, jax.dtypes.prng_key)
-    if typed:
-        if jnp.ndim(keys) != 1:
-            raise InputError(f"keys must be a 1-d array of keys, got shape {jnp.shape(keys)}")
-        data = np.asarray(jax.random.key_data(keys))
-    else:
-        data = np.asarray(keys)
-        if data.dtype != np.uint32 or data.ndim != 2:
-            raise InputTypeError(
-                "keys must be typed keys of shape (n,) (jax.random.split(key, n)) or raw "
-                f"uint32 key data of shape (n, k), got dtype {data.dtype} and shape {data.shape}"
-            )
-    if data.shape[0] == 0:
-        raise InputError("keys is empty: nothing to run")
-    return data.shape[0], (keys[0] if typed else None), data, typed
-
-
-def _fingerprint(base, data, typed) -> str:
-    h = hashlib.sha256()
-    if data is not None:
-        h.update(b"keys")
-        h.update(np.ascontiguousarray(data).tobytes())
-    else:
-        h.update(b"fold_in")
-        h.update(np.asarray(jax.random.key_data(base) if typed else base).tobytes())
-    if typed:
-        h.update(str(jax.random.key_impl(base)).encode())
-    return h.hexdigest()[:32]
-
-
-def _prev_pow2(n: int) -> int:
-    """The largest power of two ``<= n`` (``n >= 1``)."""
-    return 1 << (n.bit_length() - 1)
+from ._step import choose_batch, compiled_step, result_shapes, study_fingerprint
 
 
 def _missing(n: int, done: list[tuple[int, int]]) -> list[tuple[int, int]]:
@@ -188,21 +127,20 @@ def run(
         from .._compile_cache import enable_compilation_cache
 
         enable_compilation_cache()
-    n, base, data, typed = _keys(n_or_keys, key)
+    n, base, data, typed = realization_keys(n_or_keys, key)
     t_start = time.perf_counter()
     devices = list(jax.devices() if devices is None else devices)
     if not devices:
         raise InputError("devices is empty")
-    n_dev = len(devices)
     impl = jax.random.key_impl(base) if typed else None
-
+    base_data = None
     if data is None:
         base_data = jax.random.key_data(base) if typed else jnp.asarray(base)
     key_dim = data.shape[1:] if data is not None else tuple(np.shape(base_data))
 
     # the result structure, from one abstract evaluation
     try:
-        shapes = _result_shapes(study, impl, key_dim)
+        shapes = result_shapes(study, impl, key_dim)
     except Exception as err:
         err.add_note("(raised by study(key) while jaxhinf.montecarlo.run traced it)")
         raise
@@ -210,11 +148,8 @@ def run(
     if not leaves_spec:
         raise InputError("study(key) returned no arrays")
     names = [f"leaf{i}" for i in range(len(leaves_spec))]  # the arrays' names in a chunk file
-
-    in_sharding = NamedSharding(Mesh(np.array(devices), ("mc",)), P("mc"))
-
-    def compile_step(b):
-        return _compiled_step(study, tuple(devices), impl, key_dim, b)
+    if chunk_size is not None:
+        chunk_size = check_positive_int("chunk_size", chunk_size)
 
     from tqdm.auto import tqdm
 
@@ -222,52 +157,27 @@ def run(
     bar = tqdm(total=n, unit="real", unit_scale=True, desc=f"{label} (compiling)",
                disable=not progress or jax.process_index() != 0, dynamic_ncols=True)  # fmt: skip
     try:
+        blocks = _Blocks(study, devices, impl, key_dim, data, base_data, bar, label)
         t0 = time.perf_counter()
-        ckpt_batch = None
-        if checkpoint is not None:
-            import json
-            from pathlib import Path
-
-            man = Path(checkpoint) / "manifest.json"
-            if resume and man.exists() and batch_size is None:
-                try:
-                    ckpt_batch = int(json.loads(man.read_text())["batch_size"])
-                except (ValueError, KeyError, TypeError, OSError):
-                    ckpt_batch = None
-        compiled = (
-            None  # with a known batch size, compiled on first use (not at all on a full resume)
-        )
-        if chunk_size is not None:
-            chunk_size = check_positive_int("chunk_size", chunk_size)
-        if batch_size is not None:
-            b = check_positive_int("batch_size", batch_size)
-        elif ckpt_batch is not None:
-            b = ckpt_batch
-        else:
-            limit = memory_limit if memory_limit is not None else _default_memory_limit(devices[0])
-            b = min(MAX_BATCH, _prev_pow2(n))
-            while True:
-                compiled = compile_step(b)
-                if b == 1 or _step_bytes(compiled, n_dev) <= limit:
-                    break
-                b //= 2
-        compile_time = time.perf_counter() - t0 if compiled is not None else 0.0
+        # with a known batch size, compiled on first use (not at all on a full resume)
+        b, compiled = choose_batch(n, batch_size, checkpoint, resume, memory_limit, devices,
+                                   blocks.compile_for)  # fmt: skip
+        blocks.use(b, compiled, time.perf_counter() - t0 if compiled is not None else 0.0)
         bar.set_description(label)
-        step = n_dev * b
+        step = blocks.step
         if chunk_size is None:
             chunk_size = max(8 * step, math.ceil(n / 64))
         chunk_size = -(-chunk_size // step) * step  # whole steps: no padding in every chunk
 
-        fingerprint = _fingerprint(base, data, typed)
+        fingerprint = keys_fingerprint(base, data, typed)
         header = {
             "n": n,
             "keys": fingerprint,
             "batch_size": b,
             "structure": str(treedef),
             "leaves": [[list(s.shape), str(s.dtype)] for s in leaves_spec],
-            "study": None if checkpoint is None else _study_fingerprint(study, impl, key_dim),
+            "study": None if checkpoint is None else study_fingerprint(study, impl, key_dim),
         }
-        multi = jax.process_count() > 1
         writer = jax.process_index() == 0
         store = None if checkpoint is None else Checkpoint(checkpoint, header, resume, lock=writer)
         try:
@@ -279,87 +189,34 @@ def run(
                         o[a:bb] = v
                     n_resumed += bb - a
             todo = _missing(n, store.done() if store is not None else [])
-            if multi and store is not None:
+            if jax.process_count() > 1 and store is not None:
                 _check_same_work(todo, checkpoint)
-
-            def raw_keys(a, bb):
-                if data is not None:
-                    return data[a:bb]
-                return np.asarray(
-                    _fold_in_keys(impl, base_data, jnp.arange(a, bb, dtype=jnp.uint32))
-                )
-
-            def step_program():
-                nonlocal compiled, compile_time
-                if compiled is None:
-                    t = time.perf_counter()
-                    bar.set_description(f"{label} (compiling)")
-                    compiled = compile_step(b)
-                    bar.set_description(label)
-                    compile_time += time.perf_counter() - t
-                return compiled
-
-            n_evaluated = 0  # padding included
-
-            gathered = []
-
-            def compute(a, bb):  # realizations [a, bb) -> list of leaves
-                nonlocal n_evaluated, compile_time
-                parts = []
-                for s in range(a, bb, step):
-                    e = min(s + step, bb)
-                    raw = raw_keys(s, e)
-                    if e - s < step:  # pad with the last key; the copies are dropped below
-                        raw = np.concatenate([raw, np.repeat(raw[-1:], step - (e - s), axis=0)])
-                    arr = jax.make_array_from_callback(
-                        raw.shape, in_sharding, lambda idx, r=raw: r[idx]
-                    )
-                    res = step_program()(arr)
-                    n_evaluated += step
-                    if multi:
-                        from jax.experimental import multihost_utils
-
-                        t = time.perf_counter()
-                        res = multihost_utils.process_allgather(res, tiled=True)
-                        if not gathered:
-                            # the first gather compiles the gather and waits for the slowest
-                            # process's compilation: counted as compilation, not as work
-                            gathered.append(True)
-                            compile_time += time.perf_counter() - t
-                    parts.append(
-                        [np.asarray(leaf)[: e - s] for leaf in jax.tree_util.tree_leaves(res)]
-                    )
-                    bar.update(e - s)  # per compiled block, not per checkpointed chunk
-                return [np.concatenate(p, axis=0) for p in zip(*parts, strict=True)]
-
             bar.update(n_resumed)
             n_computed = 0
-            t_work, compile_before = time.perf_counter(), compile_time
+            t_work, compile_before = time.perf_counter(), blocks.compile_time
             for a0, b0 in todo:
                 for a in range(a0, b0, chunk_size):
                     bb = min(a + chunk_size, b0)
-                    leaves = compute(a, bb)
+                    leaves = blocks.compute(a, bb)
                     for o, v in zip(out, leaves, strict=True):
                         o[a:bb] = v
                     if store is not None and writer:
                         store.save(a, bb, names, leaves)
                     n_computed += bb - a
-            work = (
-                time.perf_counter() - t_work - (compile_time - compile_before)
-            )  # compilation excluded
-            results = jax.tree_util.tree_unflatten(treedef, out)
+            # compilation excluded
+            work = time.perf_counter() - t_work - (blocks.compile_time - compile_before)
             return MonteCarloResult(
-                results=results,
+                results=jax.tree_util.tree_unflatten(treedef, out),
                 n=n,
                 batch_size=b,
                 chunk_size=chunk_size,
-                n_devices=n_dev,
+                n_devices=len(devices),
                 n_processes=jax.process_count(),
                 n_computed=n_computed,
                 n_resumed=n_resumed,
-                n_evaluated=n_evaluated,
+                n_evaluated=blocks.n_evaluated,
                 elapsed=time.perf_counter() - t_start,
-                compile_time=compile_time,
+                compile_time=blocks.compile_time,
                 throughput=n_computed / work if work > 0 and n_computed else float("nan"),
                 checkpoint=None if checkpoint is None else str(checkpoint),
                 info={"platform": devices[0].platform, "keys": fingerprint},
@@ -370,6 +227,68 @@ def run(
                 store.close()  # the directory's lock
     finally:
         bar.close()
+
+
+class _Blocks:
+    """The realizations ``[a, b)`` computed block by block: one block of ``batch`` keys per
+    device and step, the last block padded with copies of its last key (dropped), the
+    results gathered from every process; counts the realizations evaluated and the time
+    spent compiling."""
+
+    def __init__(self, study, devices, impl, key_dim, data, base_data, bar, label):
+        self._study, self._devices, self._impl, self._key_dim = study, devices, impl, key_dim
+        self._data, self._base_data, self._bar, self._label = data, base_data, bar, label
+        self._sharding = NamedSharding(Mesh(np.array(devices), ("mc",)), P("mc"))
+        self.n_evaluated = 0  # padding included
+        self.compile_time = 0.0
+        self._gathered = False
+
+    def compile_for(self, batch: int):
+        return compiled_step(self._study, tuple(self._devices), self._impl, self._key_dim, batch)
+
+    def use(self, batch: int, compiled, compile_time: float) -> None:
+        self.step = len(self._devices) * batch
+        self._batch, self._compiled, self.compile_time = batch, compiled, compile_time
+
+    def _program(self):
+        if self._compiled is None:
+            t = time.perf_counter()
+            self._bar.set_description(f"{self._label} (compiling)")
+            self._compiled = self.compile_for(self._batch)
+            self._bar.set_description(self._label)
+            self.compile_time += time.perf_counter() - t
+        return self._compiled
+
+    def _raw_keys(self, a: int, b: int) -> np.ndarray:
+        if self._data is not None:
+            return self._data[a:b]
+        idx = jnp.arange(a, b, dtype=jnp.uint32)
+        return np.asarray(fold_in_keys(self._impl, self._base_data, idx))
+
+    def compute(self, a: int, b: int) -> list[np.ndarray]:
+        """Realizations ``[a, b)`` as a list of leaves."""
+        step, parts = self.step, []
+        for s in range(a, b, step):
+            e = min(s + step, b)
+            raw = self._raw_keys(s, e)
+            if e - s < step:  # pad with the last key; the copies are dropped below
+                raw = np.concatenate([raw, np.repeat(raw[-1:], step - (e - s), axis=0)])
+            arr = jax.make_array_from_callback(raw.shape, self._sharding, lambda i, r=raw: r[i])
+            res = self._program()(arr)
+            self.n_evaluated += step
+            if jax.process_count() > 1:
+                from jax.experimental import multihost_utils
+
+                t = time.perf_counter()
+                res = multihost_utils.process_allgather(res, tiled=True)
+                if not self._gathered:
+                    # the first gather compiles the gather and waits for the slowest
+                    # process's compilation: counted as compilation, not as work
+                    self._gathered = True
+                    self.compile_time += time.perf_counter() - t
+            parts.append([np.asarray(leaf)[: e - s] for leaf in jax.tree_util.tree_leaves(res)])
+            self._bar.update(e - s)  # per compiled block, not per checkpointed chunk
+        return [np.concatenate(p, axis=0) for p in zip(*parts, strict=True)]
 
 
 def _check_same_work(todo: list[tuple[int, int]], checkpoint) -> None:
@@ -388,85 +307,3 @@ def _check_same_work(todo: list[tuple[int, int]], checkpoint) -> None:
             f"the processes of this job see different checkpoints in {str(checkpoint)!r}: "
             "every process must be given the same directory, on a file system they all share"
         )
-
-
-@functools.partial(jax.jit, static_argnums=0)
-def _fold_in_keys(impl, base_data, idx):
-    """Raw data of the keys ``fold_in(base, i)`` for the indices ``idx``."""
-    base = jax.random.wrap_key_data(base_data, impl=impl) if impl is not None else base_data
-    keys = jax.vmap(lambda i: jax.random.fold_in(base, i))(idx)
-    return jax.random.key_data(keys) if impl is not None else keys
-
-
-@functools.lru_cache(maxsize=32)
-def _study_fingerprint(study, impl, key_dim) -> str:
-    """A hash of what ``study`` computes: its traced program and its closed-over constants.
-
-    A checkpoint of another study (another system, noise level, record length or iteration
-    count: another program or other constants) is then refused instead of resumed. Function
-    addresses that a program's text may print (``<function f at 0x...>``) are left out: they
-    differ between processes running the same program.
-    """
-
-    def one(raw):
-        return study(jax.random.wrap_key_data(raw, impl=impl) if impl is not None else raw)
-
-    closed = jax.make_jaxpr(one)(jax.ShapeDtypeStruct(key_dim, np.uint32))
-    h = hashlib.sha256(re.sub(r" at 0x[0-9a-fA-F]+", "", str(closed.jaxpr)).encode())
-    for c in closed.consts:
-        try:
-            if jax.dtypes.issubdtype(jnp.result_type(c), jax.dtypes.prng_key):
-                c = jax.random.key_data(c)
-            a = np.asarray(c)
-            h.update(f"{a.dtype}{a.shape}".encode() + np.ascontiguousarray(a).tobytes())
-        except TypeError:  # not an array: its text
-            h.update(re.sub(r" at 0x[0-9a-fA-F]+", "", repr(c)).encode())
-    return h.hexdigest()[:32]
-
-
-def _result_shapes(study, impl, key_dim):
-    """``study``'s output structure, from one abstract evaluation (cached: tracing a jaxhinf
-    estimator takes a good fraction of a second)."""
-
-    def one(raw):
-        return study(jax.random.wrap_key_data(raw, impl=impl) if impl is not None else raw)
-
-    return jax.eval_shape(one, jax.ShapeDtypeStruct(key_dim, np.uint32))
-
-
-@functools.lru_cache(maxsize=32)
-def _compiled_step(study, devices, impl, key_dim, batch):
-    """The compiled step of ``study``: ``vmap`` over ``batch`` keys on each device (cached, so
-    a second run of the same study does not compile again)."""
-    mesh = Mesh(np.array(devices), ("mc",))
-
-    def block(raw):  # (batch, k) on one device -> pytree with leading batch
-        return jax.vmap(study)(
-            jax.random.wrap_key_data(raw, impl=impl) if impl is not None else raw
-        )
-
-    step = jax.jit(jax.shard_map(block, mesh=mesh, in_specs=P("mc"), out_specs=P("mc"),
-                                 check_vma=False))  # fmt: skip
-    sharding = NamedSharding(mesh, P("mc"))
-    arg = jax.ShapeDtypeStruct((len(devices) * batch, *key_dim), np.uint32, sharding=sharding)
-    return step.lower(arg).compile()
-
-
-def _default_memory_limit(device) -> int:
-    stats = None
-    try:
-        stats = device.memory_stats()
-    except Exception:  # backends without memory statistics (the CPU)
-        stats = None
-    if stats and stats.get("bytes_limit"):
-        return int(stats["bytes_limit"]) // 2
-    return DEFAULT_MEMORY_LIMIT
-
-
-def _step_bytes(compiled, n_dev: int) -> int:
-    """Bytes one device needs for a step: arguments, outputs and temporaries of its program."""
-    m = compiled.memory_analysis()
-    if m is None:
-        return 0
-    # on a multi-device CPU client the analysis may cover one device's program or all of them
-    return int(m.temp_size_in_bytes + m.argument_size_in_bytes + m.output_size_in_bytes)
