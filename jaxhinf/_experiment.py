@@ -8,9 +8,12 @@ model, ``y = Delta u + e`` with the system at rest (the finite-time operator (13
 
 from __future__ import annotations
 
+from typing import Any
+
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.typing import ArrayLike, DTypeLike
 
 from . import kernels
 from ._checks import check_choice, check_finite, check_positive_int, is_concrete
@@ -52,18 +55,29 @@ class Experiment:
     [[0.0, 1.0, 0.5, 0.25]]
     """
 
-    def __init__(self, system, N, noise_std, snr, noise_filter, key, x0, burn_in, noise_dtype,
-                 method="lifted"):  # fmt: skip
+    def __init__(
+        self,
+        system: StateSpace,
+        N: int,
+        noise_std: jax.Array | None,
+        snr: jax.Array | None,
+        noise_filter: StateSpace | None,
+        key: jax.Array | None,
+        x0: jax.Array | None,
+        burn_in: int,
+        noise_dtype: np.dtype,
+        method: str = "lifted",
+    ):
         self.system, self.N, self.noise_std, self.snr = system, N, noise_std, snr
         self.noise_filter, self.key, self.x0, self.burn_in = noise_filter, key, x0, burn_in
         self.noise_dtype, self.method = noise_dtype, method
 
-    def tree_flatten(self):
+    def tree_flatten(self) -> tuple[tuple[Any, ...], tuple[int, int, np.dtype, str]]:
         leaves = (self.system, self.noise_std, self.snr, self.noise_filter, self.key, self.x0)
         return leaves, (self.N, self.burn_in, self.noise_dtype, self.method)
 
     @classmethod
-    def tree_unflatten(cls, aux, leaves):
+    def tree_unflatten(cls, aux: tuple[Any, ...], leaves: tuple[Any, ...]) -> Experiment:
         system, noise_std, snr, noise_filter, key, x0 = leaves
         return cls(system, aux[0], noise_std, snr, noise_filter, key, x0, *aux[1:])
 
@@ -88,13 +102,13 @@ class Experiment:
         cls,
         sys: StateSpace,
         N: int,
-        noise_std=None,
-        snr=None,
+        noise_std: ArrayLike | None = None,
+        snr: ArrayLike | None = None,
         noise_filter: StateSpace | None = None,
         key: jax.Array | None = None,
-        x0=None,
+        x0: ArrayLike | None = None,
         burn_in: int | None = None,
-        noise_dtype=jnp.float32,
+        noise_dtype: DTypeLike = jnp.float32,
         allow_unstable: bool = False,
         method: str = "auto",
     ) -> Experiment:
@@ -222,7 +236,7 @@ class Experiment:
         noise_power = jnp.maximum(jnp.mean(e**2, axis=-1, keepdims=True), jnp.finfo(e.dtype).tiny)
         return e * jnp.sqrt(signal_power / (self.snr[:, None] * noise_power))
 
-    def measure(self, u, outputs, key: jax.Array | None = None) -> jax.Array:
+    def measure(self, u: ArrayLike, outputs: ArrayLike, key: jax.Array | None = None) -> jax.Array:
         """Run experiments and read one output each: experiment ``k`` reports ``outputs[k]``.
 
         Same distribution as picking those channels from ``self(u, key)``, but the noise of the
@@ -277,7 +291,7 @@ class Experiment:
         noise_power = jnp.maximum(jnp.mean(e**2, axis=-1, keepdims=True), jnp.finfo(e.dtype).tiny)
         return y + e * jnp.sqrt(signal_power / (self.snr[outputs][:, None] * noise_power))
 
-    def __call__(self, u, key: jax.Array | None = None) -> jax.Array:
+    def __call__(self, u: ArrayLike, key: jax.Array | None = None) -> jax.Array:
         u = jnp.asarray(u)
         if u.ndim < 2 or u.shape[-2:] != (self.n_inputs, self.N):
             raise ShapeError(f"u must have shape (..., {self.n_inputs}, {self.N}), got {u.shape}")

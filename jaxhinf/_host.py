@@ -18,6 +18,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.typing import DTypeLike
 
 from ._errors import InputError
 
@@ -28,7 +29,7 @@ ALIGNMENT = 64
 _ALIAS_MIN_BYTES = 1 << 20
 
 
-def aligned_empty(shape, dtype=np.float64) -> np.ndarray:
+def aligned_empty(shape: int | tuple[int, ...], dtype: DTypeLike = np.float64) -> np.ndarray:
     """An uninitialised C-contiguous array whose data starts on a 64-byte boundary.
 
     Filling such an array and passing it to :func:`jaxhinf.simulate` (or any function that

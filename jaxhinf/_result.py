@@ -16,6 +16,8 @@ status words (:mod:`jaxhinf._status`), whether it holds integer codes, strings o
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable, Sequence
+from typing import Any, TypeVar
 
 import jax
 import numpy as np
@@ -29,8 +31,10 @@ _SMALL = 4  # arrays of up to this many elements print their values
 _LONG = 60  # longer strings and reprs of other objects are cut
 _WORDS = 4  # distinct statuses named in a field's counts (the table has 18)
 
+_R = TypeVar("_R")
 
-def _number(v, digits: int = 4) -> str:
+
+def _number(v: Any, digits: int = 4) -> str:
     if isinstance(v, bool | np.bool_):
         return str(bool(v))
     if isinstance(v, int | np.integer):
@@ -45,7 +49,7 @@ def _cut(text: str) -> str:
     return text if len(text) <= _LONG else text[: _LONG - 3] + "..."
 
 
-def _array(x, status: bool, short: bool) -> str:
+def _array(x: Any, status: bool, short: bool) -> str:
     """Shape, dtype and a summary of an array (a concrete one; the caller handles tracers).
 
     ``short`` (a ``repr`` line): the shape without the dtype, and the range without the mean.
@@ -98,7 +102,7 @@ def _array(x, status: bool, short: bool) -> str:
     return text
 
 
-def describe(value, *, status: bool = False, short: bool = False) -> str:
+def describe(value: Any, *, status: bool = False, short: bool = False) -> str:
     """A short text of one field's value: never an array in full, never an exception.
 
     Parameters
@@ -156,7 +160,7 @@ def describe(value, *, status: bool = False, short: bool = False) -> str:
         return f"{type(value).__name__}(...)"
 
 
-def _summary_names(cls) -> tuple[str, ...]:
+def _summary_names(cls: type) -> tuple[str, ...]:
     names = [f.name for f in dataclasses.fields(cls)]
     chosen = getattr(cls, "_summary", None)
     if chosen is None:
@@ -164,7 +168,7 @@ def _summary_names(cls) -> tuple[str, ...]:
     return tuple(chosen)
 
 
-def summary_line(obj, names=None, *, more: bool = False) -> str:
+def summary_line(obj: Any, names: Sequence[str] | None = None, *, more: bool = False) -> str:
     """``Name(field=value, ...)`` of the fields ``names`` (default: the class's summary).
 
     ``more``: end with ``...`` (the line leaves fields out).
@@ -174,7 +178,7 @@ def summary_line(obj, names=None, *, more: bool = False) -> str:
     return f"{type(obj).__name__}({', '.join(parts + (['...'] if more else []))})"
 
 
-def summary_table(obj) -> str:
+def summary_table(obj: Any) -> str:
     """The class name, then one line per field: ``name  value``."""
     names = [f.name for f in dataclasses.fields(obj)]
     width = max(map(len, names), default=0)
@@ -182,7 +186,14 @@ def summary_table(obj) -> str:
     return "\n".join([type(obj).__name__, *rows])
 
 
-def result(cls=None, *, static: tuple[str, ...] = ()):
+def _replace(self: _R, **changes: Any) -> _R:
+    # every result's ``replace`` (no docstring: the API pages list no member for it)
+    return dataclasses.replace(self, **changes)
+
+
+def result(
+    cls: type | None = None, *, static: tuple[str, ...] = ()
+) -> type | Callable[[type], type]:
     """Make ``cls`` a frozen dataclass and register it as a pytree with ``static`` metadata.
 
     The class gains ``replace(**changes)`` (a copy with some fields changed), a one-line
@@ -209,7 +220,7 @@ def result(cls=None, *, static: tuple[str, ...] = ()):
 
     """
 
-    def wrap(cls):
+    def wrap(cls: type) -> type:
         own = {name for name in ("__repr__", "__str__") if name in cls.__dict__}
         cls = dataclasses.dataclass(frozen=True, repr=False)(cls)
         names = [f.name for f in dataclasses.fields(cls)]
@@ -222,7 +233,7 @@ def result(cls=None, *, static: tuple[str, ...] = ()):
         jax.tree_util.register_dataclass(
             cls, data_fields=[n for n in names if n not in static], meta_fields=list(static)
         )
-        cls.replace = lambda self, **changes: dataclasses.replace(self, **changes)
+        cls.replace = _replace
         cls.__jaxhinf_result__ = True
         if "__repr__" not in own:
             cls.__repr__ = summary_line

@@ -7,11 +7,13 @@ white sequence of variance ``s^2`` has DFT lines of variance ``s^2``, and Parsev
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from functools import partial
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.typing import ArrayLike
 
 from ._checks import check_choice, check_finite, check_positive_int
 from ._errors import InputError, ShapeError
@@ -50,7 +52,7 @@ class Multisine:
     N: int
 
 
-def dft(x, bins=None) -> jax.Array:
+def dft(x: ArrayLike, bins: Sequence[int] | ArrayLike | None = None) -> jax.Array:
     """DFT along the last axis with the papers' ``1/sqrt(N)`` scaling.
 
     Parameters
@@ -108,7 +110,15 @@ def _check_bins(name, bins, N, allow_dc=False):
     return b
 
 
-def excited_bins(N, f_min, f_max, *, dt=None, grid="linear", n_lines=None) -> np.ndarray:
+def excited_bins(
+    N: int,
+    f_min: float,
+    f_max: float,
+    *,
+    dt: float | None = None,
+    grid: str = "linear",
+    n_lines: int | None = None,
+) -> np.ndarray:
     """DFT lines of a period of ``N`` samples between ``f_min`` and ``f_max``.
 
     Parameters
@@ -162,17 +172,17 @@ def excited_bins(N, f_min, f_max, *, dt=None, grid="linear", n_lines=None) -> np
 
 
 def multisine(
-    N,
-    bins,
+    N: int,
+    bins: Sequence[int] | ArrayLike,
     *,
-    n_inputs=1,
-    amplitude=1.0,
-    phases="random",
-    design="orthogonal",
-    n_experiments=None,
-    n_periods=1,
-    rms=None,
-    key=None,
+    n_inputs: int = 1,
+    amplitude: ArrayLike = 1.0,
+    phases: str = "random",
+    design: str = "orthogonal",
+    n_experiments: int | None = None,
+    n_periods: int = 1,
+    rms: float | None = None,
+    key: jax.Array | None = None,
 ) -> Multisine:
     """Periodic multisine ``u(n) = sum_k a_k cos(2 pi k n / N + phi_k)`` on the lines ``bins``.
 
@@ -285,7 +295,7 @@ def _multisine_arrays(phi, amp, bins, rms, N, q, n_exp, design, n_periods):
     return jnp.tile(u, n_periods), spec
 
 
-def split_periods(x, n_periods) -> jax.Array:
+def split_periods(x: ArrayLike, n_periods: int) -> jax.Array:
     """Cut records into periods: ``(..., c, P N) -> (..., P, c, N)``.
 
     Parameters

@@ -10,12 +10,13 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.typing import ArrayLike
 
 from . import kernels
 from ._checks import check_choice, check_finite, check_ndim, check_positive_int
 from ._errors import SampleTimeError, ShapeError
 from ._host import host_signal
-from ._system._statespace import StateSpace, as_statespace
+from ._system._statespace import StateSpace, SystemLike, as_statespace
 
 SIMULATION_METHODS = ("auto", "scan", "lifted", "fft", "dense")
 
@@ -59,7 +60,7 @@ def _markov_arg(name: str, h) -> jax.Array:
     return h
 
 
-def lifted_matrix(sys_or_markov, N: int) -> jax.Array:
+def lifted_matrix(sys_or_markov: SystemLike | ArrayLike, N: int) -> jax.Array:
     """The ``(p N) x (q N)`` block lower-triangular Toeplitz matrix of (13)/(18).
 
     Channel-major layout: block ``(i, j)`` is the ``N x N`` Toeplitz matrix of ``h[:, i, j]``,
@@ -114,7 +115,7 @@ def _released(y: jax.Array, aliased: bool) -> jax.Array:
     return y.block_until_ready() if aliased else y
 
 
-def toeplitz_matvec(h, u, method: str = "fft") -> jax.Array:
+def toeplitz_matvec(h: ArrayLike, u: ArrayLike, method: str = "fft") -> jax.Array:
     """Apply the lifted operator of Markov parameters ``h`` (..., Nh, p, q) to ``u`` (..., q, N).
 
     Exact linear convolution (zero initial state); batch dimensions broadcast. ``h`` may be
@@ -135,7 +136,7 @@ def toeplitz_matvec(h, u, method: str = "fft") -> jax.Array:
     return _released(kernels.toeplitz_matvec(h, u, method), aliased)
 
 
-def toeplitz_rmatvec(h, y, method: str = "fft") -> jax.Array:
+def toeplitz_rmatvec(h: ArrayLike, y: ArrayLike, method: str = "fft") -> jax.Array:
     """Apply the transposed lifted operator to ``y`` (..., p, N) by time reversal, (15), (19)-(21).
 
     ``x = T_qN T(h~) T_pN y``: reverse ``y`` in time, filter it with the transposed system
@@ -168,8 +169,8 @@ def auto_method(N: int, n_states: int) -> str:
 
 def simulate(
     sys: StateSpace,
-    u,
-    x0=None,
+    u: ArrayLike,
+    x0: ArrayLike | None = None,
     method: str = "auto",
     block_length: int | None = None,
 ) -> jax.Array:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import enum
 
 import numpy as np
+from jax.typing import ArrayLike
 
 from .kernels import STATUS_WORDS as _kernel_status_words
 
@@ -63,12 +64,12 @@ class Status(enum.StrEnum):
         return _ORDER.index(self)
 
     @classmethod
-    def from_code(cls, code) -> Status:
+    def from_code(cls, code: int | np.integer) -> Status:
         """The status of an integer code (a Python or NumPy integer)."""
         return _ORDER[int(code)]
 
     @classmethod
-    def names(cls, codes) -> np.ndarray:
+    def names(cls, codes: ArrayLike) -> np.ndarray:
         """An array of integer codes as an array of status words."""
         table = np.array([str(s) for s in _ORDER])
         return table[np.asarray(codes, int)]

@@ -2,13 +2,18 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import jax
 import jax.numpy as jnp
+from jax.typing import ArrayLike
 
 INV_PHI = 0.6180339887498949  # 1 / golden ratio
 
 
-def golden_section_max(fun, a, b, n_steps):
+def golden_section_max(
+    fun: Callable[[jax.Array], jax.Array], a: ArrayLike, b: ArrayLike, n_steps: int
+) -> tuple[jax.Array, jax.Array]:
     """Maximize ``fun`` on every bracket ``[a, b]`` (arrays of one shape) by golden sections.
 
     ``fun`` maps an array of points of that shape to values of that shape. Each step shrinks

@@ -30,9 +30,13 @@ from functools import partial
 
 import jax
 import jax.numpy as jnp
+from jax.typing import ArrayLike
 
 from ._golden import golden_section_max
 from ._status import status_code
+
+#: five arrays: a model ``(E, A, B, C, D)``, or what segment_levels and segment_peak return
+_Arrays5 = tuple[jax.Array, jax.Array, jax.Array, jax.Array, jax.Array]
 
 # A shift away from the real axis and from the imaginary axis (the pencil's spectrum is
 # symmetric about the real axis); any point not an eigenvalue works.
@@ -120,7 +124,17 @@ def _crossing_pencil(E, A, B, C, D, level):
 
 
 @partial(jax.jit, static_argnames=("n_grid", "n_refine"))
-def segment_setup(E, A, B, C, D, lo, hi, n_grid=16, n_refine=40):
+def segment_setup(
+    E: ArrayLike,
+    A: ArrayLike,
+    B: ArrayLike,
+    C: ArrayLike,
+    D: ArrayLike,
+    lo: ArrayLike,
+    hi: ArrayLike,
+    n_grid: int = 16,
+    n_refine: int = 40,
+) -> tuple[_Arrays5, jax.Array, jax.Array, jax.Array, jax.Array, jax.Array, jax.Array]:
     """First estimate for :func:`segment_peak`: the scaled model, ``gamma0``, ``x0``, flags.
 
     Returns ``(model, g, x, scale, c, h, flag)`` where ``model = (Es, As, B, Cs, Ds)`` is the
@@ -183,7 +197,14 @@ def segment_setup(E, A, B, C, D, lo, hi, n_grid=16, n_refine=40):
 
 
 @partial(jax.jit, static_argnames=("max_iter",))
-def segment_levels(model, g, x, done, rtol=1e-10, max_iter=30):
+def segment_levels(
+    model: _Arrays5,
+    g: jax.Array,
+    x: jax.Array,
+    done: jax.Array,
+    rtol: float = 1e-10,
+    max_iter: int = 30,
+) -> _Arrays5:
     """Level-set steps of :func:`segment_peak` from ``(g, x)`` until every model is done.
 
     Returns ``(g, x, done, n_iter, singular)``: models not ``done`` after ``max_iter`` steps
@@ -247,7 +268,17 @@ def segment_levels(model, g, x, done, rtol=1e-10, max_iter=30):
 
 
 @jax.jit
-def segment_finish(g, x, done, singular, scale, c, h, flag, rtol):
+def segment_finish(
+    g: jax.Array,
+    x: jax.Array,
+    done: jax.Array,
+    singular: jax.Array,
+    scale: jax.Array,
+    c: jax.Array,
+    h: jax.Array,
+    flag: jax.Array,
+    rtol: float,
+) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
     """Unscaled ``(gamma, xi, upper, status)`` of :func:`segment_peak`.
 
     Examples
@@ -274,7 +305,19 @@ def segment_finish(g, x, done, singular, scale, c, h, flag, rtol):
 
 
 @partial(jax.jit, static_argnames=("n_grid", "n_refine", "max_iter"))
-def segment_peak(E, A, B, C, D, lo, hi, rtol=1e-10, n_grid=16, n_refine=40, max_iter=30):
+def segment_peak(
+    E: ArrayLike,
+    A: ArrayLike,
+    B: ArrayLike,
+    C: ArrayLike,
+    D: ArrayLike,
+    lo: ArrayLike,
+    hi: ArrayLike,
+    rtol: float = 1e-10,
+    n_grid: int = 16,
+    n_refine: int = 40,
+    max_iter: int = 30,
+) -> _Arrays5:
     """Global maximum of ``sigma_max(C (xi E - A)^{-1} B + D)`` over real ``xi`` in ``[lo, hi]``.
 
     Pure and jittable (one ``while_loop`` shared by the batch); the host driver

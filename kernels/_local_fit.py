@@ -19,6 +19,7 @@ from functools import partial
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.typing import ArrayLike
 
 from ._local_shared import LocalFit, fit_shared, kron_last, powers, promote, shared_result
 from ._qr_split import SPLIT_AVAILABLE, fit_split
@@ -47,7 +48,7 @@ def _regressor(U, Y, x, n_num, n_den, n_trans, matrix_den):
 
 
 @partial(jax.jit, static_argnames="solver")  # one program, not twenty eager ones per shape
-def lstsq(A, b, solver="qr"):
+def lstsq(A: ArrayLike, b: ArrayLike, solver: str = "qr") -> tuple[jax.Array, jax.Array, jax.Array]:
     """Column-scaled least squares ``min ||A t - b||`` per batch, with ``(A^H A)^{-1}``.
 
     ``A (..., m, n)``, ``b (..., m, k)``; ``solver`` is ``"qr"`` (Householder QR of the

@@ -245,6 +245,121 @@ def test_all_lists_exactly_the_public_names(package):
     assert len(set(mod.__all__)) == len(mod.__all__)
 
 
+#: the packages whose ``__all__`` is the public API (what the API reference documents)
+PUBLIC_PACKAGES = (
+    "jaxhinf",
+    "jaxhinf.kernels",
+    "jaxhinf.plants",
+    "jaxhinf.robust",
+    "jaxhinf.tuning",
+    "jaxhinf.montecarlo",
+)
+
+
+def _functions_of(name: str, obj: object) -> list[tuple[str, object]]:
+    """The functions a public name stands for: a function (a wrapper such as a jitted function
+    or a decorator's, unwrapped), or a class's own ``__init__`` (not a dataclass's generated
+    one) and its public methods, class methods, static methods and property getters."""
+    import inspect
+
+    if inspect.isclass(obj):
+        out = []
+        init = vars(obj).get("__init__")
+        if inspect.isfunction(init) and not getattr(obj, "__dataclass_fields__", None):
+            out.append((f"{name}.__init__", init))
+        for attr, value in vars(obj).items():
+            if isinstance(value, classmethod | staticmethod):
+                value = value.__func__
+            elif isinstance(value, property):
+                value = value.fget
+            if not attr.startswith("_") and inspect.isfunction(value):
+                out.append((f"{name}.{attr}", value))
+        return out
+    if inspect.isfunction(obj) or (callable(obj) and hasattr(obj, "__wrapped__")):
+        return [(name, inspect.unwrap(obj))]
+    return []
+
+
+def _unannotated(objects: dict[str, object]) -> list[str]:
+    """``name (what lacks an annotation)`` for every function of :func:`_functions_of` the
+    ``objects`` (public name -> object) stand for with a parameter (``self``, ``cls``,
+    ``*args`` and ``**kwargs`` aside) or a return (``__init__`` aside) left unannotated."""
+    import inspect
+
+    bad = []
+    for name, obj in objects.items():
+        for qualname, f in _functions_of(name, obj):
+            sig = inspect.signature(f)  # follows __wrapped__ to the decorated function
+            missing = [
+                n
+                for n, p in sig.parameters.items()
+                if n not in ("self", "cls")
+                and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)
+                and p.annotation is p.empty
+            ]
+            if sig.return_annotation is sig.empty and not qualname.endswith(".__init__"):
+                missing.append("return")
+            if missing:
+                bad.append(f"{qualname} ({', '.join(missing)})")
+    return bad
+
+
+def test_every_public_function_is_annotated():
+    """Every public function and every public method of a public class annotates its
+    parameters and its return (``jax.Array``, ``ArrayLike``, ``StateSpace``, ...)."""
+    import importlib
+
+    objects = {}
+    for package in PUBLIC_PACKAGES:
+        mod = importlib.import_module(package)
+        objects.update({f"{package}.{n}": getattr(mod, n) for n in mod.__all__})
+    bad = _unannotated(objects)
+    assert not bad, f"{len(bad)} public functions lack annotations: {'; '.join(bad)}"
+
+
+def test_the_annotation_rule_catches_what_it_forbids():
+    import functools
+
+    def planted(x, y: int = 0, *args, **kwargs):
+        return x
+
+    def annotated(x: int, *args, **kwargs) -> int:
+        return x
+
+    class Planted:
+        def __init__(self, a, b: int = 0):
+            self.a = a
+
+        def method(self, c: int):
+            return c
+
+        @classmethod
+        def build(cls, d) -> Planted:
+            return cls(d)
+
+        @staticmethod
+        def helper(e: int) -> int:
+            return e
+
+        @property
+        def size(self):
+            return 1
+
+        def _private(self, f):
+            return f
+
+    wrapped = functools.wraps(planted)(lambda *a, **k: planted(*a, **k))
+    assert _unannotated({"annotated": annotated}) == []
+    assert _unannotated({"planted": planted, "Planted": Planted, "wrapped": wrapped}) == [
+        "planted (x, return)",
+        "Planted.__init__ (a)",
+        "Planted.method (return)",
+        "Planted.build (d)",
+        "Planted.size (return)",
+        "wrapped (x, return)",
+    ]
+
+
 # what a file outside the repository would be cited by (built so that this file cites nothing)
 _OUTSIDE = ("DESIGN" + ".md", "../" + "shared/", "STYLE" + ".md")
 _TEXT = {".py", ".rst", ".md", ".toml", ".txt", ".cfg", ".sh", ".yml", ".yaml"}

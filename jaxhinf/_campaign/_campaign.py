@@ -22,6 +22,7 @@ import numpy as np
 from .._errors import InputError, OrderError, token
 from .._power import STATUS_MESSAGES, PowerIteration
 from .._status import status_word
+from .._system._statespace import SystemLike
 from ._files import read_signals, validate_record, write_signals
 from ._spec import CampaignSpec
 from ._store import (
@@ -78,7 +79,7 @@ class Campaign:
     1 rec-0001.csv 2 1
     """
 
-    def __init__(self, path):
+    def __init__(self, path: str | os.PathLike):
         self.directory = cd = CampaignDirectory(path)
         cd.check_exists()
         with cd.locked(shared=True):
@@ -94,7 +95,9 @@ class Campaign:
 
     # ------------------------------------------------------------------ creation
     @classmethod
-    def create(cls, path, spec: CampaignSpec, controller=None, model=None) -> Campaign:
+    def create(cls, path: str | os.PathLike, spec: CampaignSpec,
+               controller: SystemLike | str | os.PathLike | None = None,
+               model: SystemLike | str | os.PathLike | None = None) -> Campaign:  # fmt: skip
         """Start a campaign described by ``spec`` in the (new or empty) directory ``path``.
 
         Procedure 4 needs the ``controller`` C implemented on the rig and the nominal ``model``
@@ -230,7 +233,7 @@ class Campaign:
             write_signals(path, header, dict(zip(s.excitation_channels, u)))
         return Excitation(seq, path, record, s.record_channels)
 
-    def tell(self, record) -> int:
+    def tell(self, record: str | os.PathLike) -> int:
         """Validate the rig's record of the experiment waited for and advance; returns its
         sequence number. A refused record leaves the directory unchanged: the new state is
         computed in memory before anything is written."""

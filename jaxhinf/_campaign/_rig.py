@@ -9,6 +9,7 @@ clip at a range or drop samples, to rehearse the campaign's validation of record
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import jax
@@ -16,6 +17,7 @@ import numpy as np
 
 from .._errors import InputError
 from .._system import as_statespace
+from .._system._statespace import SystemLike
 from ._files import read_signals, write_signals
 
 #: the largest excitation the rig reads (it trusts its own campaign, but not without bound)
@@ -49,7 +51,15 @@ class CampaignRig:
     [0.0, 2.0, 0.0]
     """
 
-    def __init__(self, plant, noise_std=0.0, seed=0, clip=None, drop=0, controller=None):
+    def __init__(
+        self,
+        plant: SystemLike,
+        noise_std: float = 0.0,
+        seed: int = 0,
+        clip: float | None = None,
+        drop: int = 0,
+        controller: SystemLike | None = None,
+    ):
         self.plant = as_statespace(plant)
         if self.plant.dt is None:
             raise InputError("plant: the rig samples; give a discrete-time plant")
@@ -62,7 +72,7 @@ class CampaignRig:
         self.noise_std, self.seed, self.clip, self.drop = float(noise_std), int(seed), clip, drop
         self.controller = None if controller is None else as_statespace(controller)
 
-    def answer(self, excitation, record) -> None:
+    def answer(self, excitation: str | os.PathLike, record: str | os.PathLike) -> None:
         """Read ``excitation``, simulate the experiment, write the record to ``record``."""
         from .._simulate import simulate
 

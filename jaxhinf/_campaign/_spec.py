@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from collections.abc import Sequence
 
 from .._errors import InputError, token
 
@@ -79,7 +80,9 @@ class CampaignSpec:
     rms: float = 1.0
 
     @classmethod
-    def power(cls, id, procedure, q, p, N, dt, **kw) -> CampaignSpec:
+    def power(
+        cls, id: str, procedure: int, q: int, p: int, N: int, dt: float, **kw
+    ) -> CampaignSpec:
         """A power campaign (Procedure 1, 2 or 4) with default channel names."""
         ref = "r" if procedure == 4 else "u"  # Procedure 4 excites the loop's reference (30)
         kw.setdefault("excitation_channels", tuple(f"{ref}{i + 1}" for i in range(q)))
@@ -87,7 +90,18 @@ class CampaignSpec:
         return cls(id, "power", procedure, q, p, N, dt, **kw).checked()
 
     @classmethod
-    def multisine(cls, id, q, p, N, dt, bins, periods, design, **kw) -> CampaignSpec:
+    def multisine(
+        cls,
+        id: str,
+        q: int,
+        p: int,
+        N: int,
+        dt: float,
+        bins: Sequence[int],
+        periods: int,
+        design: str,
+        **kw,
+    ) -> CampaignSpec:
         """A multisine campaign (local models, as ``jaxhinf estimate``)."""
         kw.setdefault("excitation_channels", tuple(f"u{i + 1}" for i in range(q)))
         kw.setdefault("record_channels", tuple(f"y{j + 1}" for j in range(p)))

@@ -18,12 +18,13 @@ import numpy as np
 from .._atomic import atomic_write
 from .._errors import InputError
 from .._system import StateSpace, as_statespace
+from .._system._statespace import SystemLike
 
 #: Largest state dimension a saved system may declare (the AVIS model has about 60).
 MAX_STATES = 2000
 
 
-def save_system(path, system, dt=None) -> None:
+def save_system(path: str | os.PathLike, system: SystemLike, dt: float | None = None) -> None:
     """Write a discrete-time system to ``path`` (``.npz``: arrays ``A, B, C, D`` and ``dt``).
 
     Parameters
@@ -78,7 +79,7 @@ def _unspecified_dt(system) -> bool:
     return getattr(system, "dt", None) is True
 
 
-def load_system(path, dt=None) -> StateSpace:
+def load_system(path: str | os.PathLike, dt: float | None = None) -> StateSpace:
     """Read a system written by :func:`save_system` (or a ``.mat`` with ``A, B, C, D, dt``).
 
     Parameters

@@ -19,11 +19,13 @@ Local frequency variable ``xi`` of model ``k`` (zero at its bin, about one per l
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from functools import partial
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.typing import ArrayLike
 
 from .. import kernels
 from .._checks import check_choice, check_finite, check_positive_int, is_concrete
@@ -199,20 +201,20 @@ def _fit(U, Y, n_window, n_num, n_den, n_trans, *, method, frequency, dt, denomi
 
 
 def lrm(
-    U,
-    Y,
-    n_window,
-    orders=(2, 2, 2),
+    U: ArrayLike,
+    Y: ArrayLike,
+    n_window: int,
+    orders: tuple[int, int, int] = (2, 2, 2),
     *,
-    frequency=None,
-    dt=None,
-    denominator="matrix",
-    sk_iterations=0,
-    variable="auto",
-    validity=(-0.5, 0.5),
-    at=None,
-    solver="qr",
-    transient=True,
+    frequency: ArrayLike | None = None,
+    dt: float | None = None,
+    denominator: str = "matrix",
+    sk_iterations: int = 0,
+    variable: str = "auto",
+    validity: tuple[float, float] = (-0.5, 0.5),
+    at: Sequence[int] | ArrayLike | None = None,
+    solver: str = "qr",
+    transient: bool = True,
 ) -> LocalModels:
     """Local rational models ``D_k(xi)^{-1} N_k(xi)`` at every bin (Tacx & Oomen (8)-(13)).
 
@@ -302,19 +304,19 @@ def lrm(
 
 
 def lpm(
-    U,
-    Y,
-    n_window,
-    order=2,
+    U: ArrayLike,
+    Y: ArrayLike,
+    n_window: int,
+    order: int = 2,
     *,
-    transient_order=None,
-    frequency=None,
-    dt=None,
-    variable="auto",
-    validity=(-0.5, 0.5),
-    at=None,
-    solver="qr",
-    transient=True,
+    transient_order: int | None = None,
+    frequency: ArrayLike | None = None,
+    dt: float | None = None,
+    variable: str = "auto",
+    validity: tuple[float, float] = (-0.5, 0.5),
+    at: Sequence[int] | ArrayLike | None = None,
+    solver: str = "qr",
+    transient: bool = True,
 ) -> LocalModels:
     """Local polynomial models ``G_k(xi) = sum_s G_s xi^s`` with a polynomial transient.
 

@@ -7,6 +7,7 @@ from functools import partial
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.typing import ArrayLike
 
 from .. import kernels
 from .._checks import check_finite
@@ -78,7 +79,7 @@ def _check_pair(U, Y, what):
     return U, Y
 
 
-def etfe(U, Y) -> FrfEstimate:
+def etfe(U: ArrayLike, Y: ArrayLike) -> FrfEstimate:
     """Empirical transfer-function estimate ``G = Y U^{-1}`` at every bin.
 
     Parameters
@@ -117,7 +118,7 @@ def etfe(U, Y) -> FrfEstimate:
     return FrfEstimate(G, C, cov, n_exp)
 
 
-def h1(U, Y) -> FrfEstimate:
+def h1(U: ArrayLike, Y: ArrayLike) -> FrfEstimate:
     """H1 estimate ``S_YU S_UU^{-1}`` averaged over periods and experiments.
 
     Parameters

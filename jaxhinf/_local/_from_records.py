@@ -14,8 +14,10 @@ from __future__ import annotations
 
 import copy
 import time
+from collections.abc import Sequence
 
 import numpy as np
+from jax.typing import ArrayLike
 
 from .._checks import check_choice, check_positive_int
 from .._errors import InputError, NonFiniteError, ShapeError
@@ -217,21 +219,21 @@ def _report(est, models, bins, choices, measured, periodicity, sens, warnings, t
 
 
 def hinf_from_records(
-    u,
-    y,
+    u: ArrayLike,
+    y: ArrayLike,
     *,
     dt: float | None = None,
     periods: int | None = None,
     keep_transient: bool = False,
-    bins=None,
+    bins: Sequence[int] | ArrayLike | None = None,
     threshold_db: float = 60.0,
     method: str = "lrm",
     window: int = 8,
-    orders=None,
+    orders: int | Sequence[int] | None = None,
     peak: str = "fast",
     sensitivity: bool = True,
-    input_names=None,
-    output_names=None,
+    input_names: str | Sequence[str] | None = None,
+    output_names: str | Sequence[str] | None = None,
 ) -> RecordsEstimate:
     """The H-infinity norm of a system from measured input/output records, with its checks.
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import time
 import warnings
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -25,6 +25,9 @@ from ._executor import run_lmis
 from ._linf import finite_frequency_linf
 from ._models import LocalModels, from_variable
 from ._peak import local_peak
+
+if TYPE_CHECKING:
+    from concurrent.futures import Executor
 
 
 @result(static=("method", "notes"))
@@ -121,7 +124,7 @@ def hinf_from_local_models(
     prune_rtol: float = 1e-2,
     certify_all: bool = False,
     rtol: float | None = None,
-    executor="auto",
+    executor: str | Executor | None = "auto",
 ) -> LocalHinfResult:
     """Global H-infinity estimate (5) from local models, each peak (4) over its validity range.
 

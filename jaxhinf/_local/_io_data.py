@@ -20,7 +20,9 @@ before anything is allocated, nothing unpickled, every refusal a :class:`RecordE
 
 from __future__ import annotations
 
+import os
 import re
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -189,7 +191,12 @@ def _sample_time(variables, path):
     return None
 
 
-def read_io_data(path, input=None, output=None, dt=None) -> IOData:
+def read_io_data(
+    path: str | os.PathLike,
+    input: str | Sequence[str] | None = None,
+    output: str | Sequence[str] | None = None,
+    dt: float | None = None,
+) -> IOData:
     """Read input/output records from a ``.npz``, ``.mat`` or ``.csv`` file.
 
     Parameters

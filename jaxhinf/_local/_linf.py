@@ -19,9 +19,11 @@ from __future__ import annotations
 
 import time
 import warnings
+from typing import TYPE_CHECKING
 
 import jax.numpy as jnp
 import numpy as np
+from jax.typing import ArrayLike
 
 from .. import kernels
 from .._checks import check_choice, check_positive_int
@@ -31,6 +33,9 @@ from .._serial import serialized
 from .._status import Status
 from ._executor import run_lmis
 from ._kyp import REALIZATIONS
+
+if TYPE_CHECKING:
+    from concurrent.futures import Executor
 
 
 @result(static=("method", "notes"))
@@ -179,20 +184,20 @@ def _grid(E, A, B, C, D, lo, hi, n_grid, n_refine):
 
 
 def finite_frequency_linf(
-    E,
-    A,
-    B,
-    C,
-    D,
-    r_min,
-    r_max,
+    E: ArrayLike,
+    A: ArrayLike,
+    B: ArrayLike,
+    C: ArrayLike,
+    D: ArrayLike,
+    r_min: ArrayLike,
+    r_max: ArrayLike,
     method: str = "fast",
     *,
     rtol: float | None = None,
     n_grid: int = 16,
     n_refine: int = 40,
     max_iter: int = 30,
-    executor="auto",
+    executor: str | Executor | None = "auto",
 ) -> LinfResult:
     """Finite-frequency L-infinity norm (4) of ``C (xi E - A)^{-1} B + D`` on ``[r_min, r_max]``.
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.typing import ArrayLike
 
 from .. import kernels
 from .._checks import check_positive_int
@@ -170,11 +171,11 @@ class LocalModels:
     sk_iterations: int
 
     @property
-    def frequency_hz(self):
+    def frequency_hz(self) -> jax.Array | None:
         """Bin frequencies in Hz (``None`` without a sample time)."""
         return None if self.dt is None else self.frequency / (2 * np.pi * self.dt)
 
-    def evaluate(self, omega) -> jax.Array:
+    def evaluate(self, omega: ArrayLike) -> jax.Array:
         """Evaluate every local model at its own frequencies.
 
         Parameters
@@ -196,7 +197,7 @@ class LocalModels:
         xi = to_variable(omega, self.frequency[:, None], self.spacing[:, None], self.variable)
         return kernels.local_frf(self.num, self.den, xi / self.scale[:, None])
 
-    def sigma_max(self, omega) -> jax.Array:
+    def sigma_max(self, omega: ArrayLike) -> jax.Array:
         """The largest singular value of every local model at its own frequencies.
 
         Parameters

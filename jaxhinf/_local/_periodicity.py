@@ -12,7 +12,10 @@ assumption on the noise spectrum across frequency).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
+from jax.typing import ArrayLike
 
 from .._checks import check_finite, check_positive_int
 from .._errors import InputError, ShapeError
@@ -80,7 +83,14 @@ class PeriodicityResult:
     n_tests: int
 
 
-def periodicity_test(x, n_periods, *, lines=(0,), degree=2, alpha=0.01) -> PeriodicityResult:
+def periodicity_test(
+    x: ArrayLike,
+    n_periods: int,
+    *,
+    lines: Sequence[int] = (0,),
+    degree: int = 2,
+    alpha: float = 0.01,
+) -> PeriodicityResult:
     """Test a record of ``P`` periods for period-to-period drift beyond its noise.
 
     Every period is transformed (DFT, ``1/sqrt(N)`` scaling); at each tested line the values of

@@ -9,6 +9,7 @@ Python can ask the same questions before fitting.
 from __future__ import annotations
 
 import numpy as np
+from jax.typing import ArrayLike
 
 from .._checks import check_finite, check_positive_int
 from .._errors import InputError, ShapeError
@@ -24,7 +25,7 @@ PERIODIC_RTOL = 0.05
 PERIODICITY_ALPHA = 0.01
 
 
-def detect_periods(u, min_period: int = 8) -> int:
+def detect_periods(u: ArrayLike, min_period: int = 8) -> int:
     """The number of periods ``P`` of records ``u`` (..., n).
 
     The largest ``P`` dividing ``n`` whose periods of ``n / P >= min_period`` samples agree to
@@ -76,7 +77,7 @@ def detect_periods(u, min_period: int = 8) -> int:
     return 1
 
 
-def detect_lines(U, threshold_db: float = 60.0) -> np.ndarray:
+def detect_lines(U: ArrayLike, threshold_db: float = 60.0) -> np.ndarray:
     """The DFT lines an input excites: within ``threshold_db`` of the strongest of its channel.
 
     Parameters
@@ -129,7 +130,9 @@ def frequency_and_unit(w, dt):
     return (float(w) / (2 * np.pi * dt), "Hz") if dt is not None else (float(w), "rad/sample")
 
 
-def band_edge_warning(bins, N: int, k: int, w_peak: float, dt=None) -> str | None:
+def band_edge_warning(
+    bins: ArrayLike, N: int, k: int, w_peak: float, dt: float | None = None
+) -> str | None:
     """A warning when a peak lies at the first or last measured line, or outside them.
 
     The local models describe the system only where it was excited: a peak found at an edge

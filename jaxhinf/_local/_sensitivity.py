@@ -10,6 +10,7 @@ reports the spread of their peaks next to the noise-level uncertainty of the pea
 from __future__ import annotations
 
 import numpy as np
+from jax.typing import ArrayLike
 
 from .._checks import check_choice, check_finite, check_positive_int
 from .._errors import InputError, ShapeError
@@ -233,8 +234,18 @@ def _peak_std(models, k):
     return float(np.sqrt(max(np.real(a @ C @ np.conj(a)), 0.0) / 2))
 
 
-def model_sensitivity(U, Y, n_window, *, frequency, method="lrm", orders=None, dt=None,
-                      threshold=SPREAD_THRESHOLD, alpha=0.01) -> ModelSensitivity:  # fmt: skip
+def model_sensitivity(
+    U: ArrayLike,
+    Y: ArrayLike,
+    n_window: int,
+    *,
+    frequency: ArrayLike,
+    method: str = "lrm",
+    orders: tuple[int, ...] | None = None,
+    dt: float | None = None,
+    threshold: float = SPREAD_THRESHOLD,
+    alpha: float = 0.01,
+) -> ModelSensitivity:
     """The spread of the inter-grid peak over the local-model choices a user could make.
 
     The given model and its alternatives are fitted to the same (period-averaged) lines: the

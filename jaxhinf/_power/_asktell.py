@@ -9,6 +9,7 @@ import zipfile
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.typing import ArrayLike
 
 from .._atomic import atomic_write
 from .._checks import check_positive_int
@@ -127,10 +128,10 @@ class PowerIteration:
         *,
         n_iter: int = 40,
         method: str = "paper",
-        u0=None,
-        key=None,
+        u0: ArrayLike | None = None,
+        key: jax.Array | None = None,
         constraint: str = "energy",
-        level=None,
+        level: ArrayLike | None = None,
         rtol: float = 0.0,
         max_experiments: int | None = None,
         max_samples: int | None = None,
@@ -190,7 +191,7 @@ class PowerIteration:
         return self._pending[len(self._received)]
 
     @serialized
-    def tell(self, y) -> None:
+    def tell(self, y: ArrayLike) -> None:
         """Report the measured output ``(p, N)`` of the experiment last asked for."""
         if self.done:
             raise OrderError("the estimation has finished; no experiment was asked for")

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from functools import partial
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.typing import ArrayLike
 
 from .._checks import check_finite, check_positive_int, is_concrete
 from .._deprecation import keyword_only_after
@@ -168,15 +170,15 @@ def _run_python(u0, level, experiment, cfg, batch):
                         "max_experiments", "max_samples", "krylov_dim", "resolution", "dt",
                         "throw"))  # the order before 0.1.0 made them keyword-only  # fmt: skip
 def power_iteration(
-    experiment,
-    u0,
+    experiment: Experiment | Callable[[jax.Array], ArrayLike],
+    u0: ArrayLike,
     *,
     n_iter: int = 40,
     method: str = "paper",
     key: jax.Array | None = None,
     n_outputs: int | None = None,
     constraint: str = "energy",
-    level=None,
+    level: ArrayLike | None = None,
     rtol: float = 0.0,
     max_experiments: int | None = None,
     max_samples: int | None = None,

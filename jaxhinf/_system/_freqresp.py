@@ -5,6 +5,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.typing import ArrayLike
 
 from .. import kernels
 from .._checks import check_choice
@@ -14,7 +15,7 @@ from ._statespace import StateSpace, as_statespace
 _UNITS = ("rad/sample", "rad/s", "Hz")
 
 
-def _to_native(sys: StateSpace, w, unit: str | None) -> jax.Array:
+def _to_native(sys: StateSpace, w: ArrayLike, unit: str | None) -> jax.Array:
     """Frequencies in the system's native unit: rad/sample (discrete) or rad/s (continuous)."""
     w = jnp.asarray(w)
     if unit is None:
@@ -28,7 +29,7 @@ def _to_native(sys: StateSpace, w, unit: str | None) -> jax.Array:
     return w * scale
 
 
-def freqresp(sys: StateSpace, w, unit: str | None = None) -> jax.Array:
+def freqresp(sys: StateSpace, w: ArrayLike, unit: str | None = None) -> jax.Array:
     """Frequency response ``G(e^{jw})`` (discrete) or ``G(jw)`` (continuous), ``(..., K, p, q)``.
 
     Parameters
@@ -53,7 +54,7 @@ def freqresp(sys: StateSpace, w, unit: str | None = None) -> jax.Array:
     return kernels.freqresp(sys.A, sys.B, sys.C, sys.D, s)
 
 
-def sigma_max(sys: StateSpace, w, unit: str | None = None) -> jax.Array:
+def sigma_max(sys: StateSpace, w: ArrayLike, unit: str | None = None) -> jax.Array:
     """Largest singular value of the frequency response at ``w``, shape ``(..., K)``.
 
     Parameters

@@ -2,18 +2,30 @@
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any, TypeAlias
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.typing import ArrayLike
 
 from .. import kernels
 from .._checks import check_finite, is_concrete
 from .._errors import InputError, InputTypeError, SampleTimeError, ShapeError
 
+if TYPE_CHECKING:
+    import control
+    from scipy.signal import dlti, lti
 
-def check_dt(dt):
+#: A system argument: what :func:`as_statespace` accepts (a :class:`StateSpace`, a
+#: python-control system, a ``scipy.signal`` ``lti``/``dlti``, an ``(A, B, C, D[, dt])`` tuple).
+SystemLike: TypeAlias = (
+    "StateSpace | control.StateSpace | control.TransferFunction | lti | dlti | tuple[Any, ...]"
+)
+
+
+def check_dt(dt: Any) -> float | None:
     """``dt`` as a float sample time (``None``: continuous), or an error naming ``dt``."""
     if dt is None:
         return None
@@ -65,7 +77,9 @@ class StateSpace:
     ((1, 1), 1)
     """
 
-    def __init__(self, A, B, C, D, dt: float | None = 1.0):
+    def __init__(
+        self, A: ArrayLike, B: ArrayLike, C: ArrayLike, D: ArrayLike, dt: float | None = 1.0
+    ):
         A, B, C, D = (_numeric(name, X) for name, X in zip("ABCD", (A, B, C, D)))
         dtype = jnp.result_type(A, B, C, D, float)
         A, B, C, D = (jnp.asarray(X, dtype) for X in (A, B, C, D))
@@ -95,11 +109,11 @@ class StateSpace:
         self.dt = check_dt(dt)
 
     # pytree protocol: unflatten bypasses the checks (leaves may be tracers or sentinels).
-    def tree_flatten(self):
+    def tree_flatten(self) -> tuple[tuple[jax.Array, ...], float | None]:
         return (self.A, self.B, self.C, self.D), self.dt
 
     @classmethod
-    def tree_unflatten(cls, dt, leaves):
+    def tree_unflatten(cls, dt: float | None, leaves: Sequence[Any]) -> StateSpace:
         obj = object.__new__(cls)
         obj.A, obj.B, obj.C, obj.D = leaves
         obj.dt = dt
@@ -146,7 +160,7 @@ class StateSpace:
         ]
         return StateSpace.tree_unflatten(self.dt, mats)
 
-    def to_control(self):
+    def to_control(self) -> control.StateSpace:
         """The same system as a ``control.StateSpace`` (unbatched systems only)."""
         import control
 

@@ -49,6 +49,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+from jax.typing import ArrayLike
 from scipy import special
 
 from .._errors import InputError, InputTypeError, NonFiniteError, ShapeError
@@ -313,11 +314,11 @@ def interval(
 
 
 def bootstrap_ci(
-    x,
-    statistic="mean",
+    x: ArrayLike,
+    statistic: str | float | Callable[..., ArrayLike] = "mean",
     n_bootstrap: int = 1000,
     confidence: float = 0.95,
-    seed=0,
+    seed: int | np.random.Generator | None = 0,
     method: str = "percentile",
 ) -> ConfidenceInterval:
     """Bootstrap confidence interval of a statistic of a 1-d sample.

@@ -21,12 +21,18 @@ Keys (unknown keys are an error, so a typo does not silently fall back to a defa
 from __future__ import annotations
 
 import json
+import os
 import tomllib
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .._errors import InputError
+
+if TYPE_CHECKING:  # imported where a study runs
+    from ._result import MonteCarloResult
+    from ._summaries import Summary
 
 COMMON = {"study", "system", "n", "seed", "N", "noise_std", "truth", "batch_size", "chunk_size",
           "checkpoint", "distributed", "distributed_timeout"}  # fmt: skip
@@ -37,7 +43,7 @@ STUDY_KEYS = {
 MAIN_FIELD = {"power_iteration": "gamma", "lrm_peak": "gamma_inter"}
 
 
-def load_config(path) -> dict:
+def load_config(path: str | os.PathLike) -> dict:
     """Read a ``.json`` or ``.toml`` study file into a dict (clear errors for bad files).
 
     Parameters
@@ -166,7 +172,14 @@ def study_from_config(config: dict, base_dir=".") -> tuple:
     return study, n, key, truth, MAIN_FIELD[kind], harness
 
 
-def run_config(config, *, base_dir=None, progress=True, n_bootstrap=1000, **overrides):
+def run_config(
+    config: dict | str | os.PathLike,
+    *,
+    base_dir: str | os.PathLike | None = None,
+    progress: bool = True,
+    n_bootstrap: int = 1000,
+    **overrides: Any,
+) -> tuple[MonteCarloResult, Summary, str]:
     """Run the study of a config (dict or file path); ``overrides`` replace config settings.
 
     Parameters

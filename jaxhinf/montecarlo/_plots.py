@@ -7,9 +7,16 @@ by notebooks, harmless under the Agg backend).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
 import numpy as np
+from jax.typing import ArrayLike
 
 from .._errors import InputError, InputTypeError, ShapeError
+
+if TYPE_CHECKING:  # matplotlib is imported inside the functions
+    from matplotlib.axes import Axes
 
 _MAX_POINTS = 2000  # points drawn of a running-mean curve (log-spaced), whatever n is
 
@@ -44,7 +51,14 @@ def _new_axes(ax):
     return plt.subplots()[1]
 
 
-def plot_histogram(x, truth=None, bins="auto", ax=None, label=None, density=True):
+def plot_histogram(
+    x: ArrayLike,
+    truth: float | None = None,
+    bins: int | Sequence[float] | str = "auto",
+    ax: Axes | None = None,
+    label: str | None = None,
+    density: bool = True,
+) -> Axes:
     """Histogram of a Monte Carlo sample with vertical lines at its mean and at the truth.
 
     Parameters
@@ -93,7 +107,7 @@ def plot_histogram(x, truth=None, bins="auto", ax=None, label=None, density=True
     return ax
 
 
-def plot_convergence(x, truth=None, ax=None):
+def plot_convergence(x: ArrayLike, truth: float | None = None, ax: Axes | None = None) -> Axes:
     """Running mean of a Monte Carlo sample against the number of realizations.
 
     The band is the running mean ± 1.96 standard errors (running sample std over ``sqrt(k)``);

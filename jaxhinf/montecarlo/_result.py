@@ -11,6 +11,7 @@ import numpy as np
 
 from .._result import describe, result
 from . import _summary
+from ._summaries import Summary
 
 _NAMES = 8  # fields of the results named in the repr
 
@@ -84,7 +85,7 @@ class MonteCarloResult:
                   f"elapsed={self.elapsed:.3g} s"]  # fmt: skip
         return f"MonteCarloResult({', '.join(parts)})"
 
-    def summary(self, truth=None, **kwargs):
+    def summary(self, truth: float | dict | None = None, **kwargs: Any) -> Summary:
         """:func:`jaxhinf.montecarlo.summarize` of the results (keyword arguments pass on; the
         study's ``labels`` name its status codes)."""
         kwargs.setdefault("labels", self.labels)
@@ -92,7 +93,7 @@ class MonteCarloResult:
 
 
 @functools.wraps(_summary.summarize)
-def summarize(results, *args, **kwargs):
+def summarize(results: Any, *args: Any, **kwargs: Any) -> Summary:
     if isinstance(results, MonteCarloResult):
         kwargs.setdefault("labels", results.labels)
         results = results.results

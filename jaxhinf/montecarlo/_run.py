@@ -25,8 +25,9 @@ from __future__ import annotations
 
 import hashlib
 import math
+import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import jax
@@ -54,16 +55,16 @@ def _missing(n: int, done: list[tuple[int, int]]) -> list[tuple[int, int]]:
 
 def run(
     study: Callable[[jax.Array], Any],
-    n_or_keys,
+    n_or_keys: int | jax.Array,
     *,
     key: jax.Array | None = None,
     batch_size: int | None = None,
     chunk_size: int | None = None,
-    checkpoint=None,
+    checkpoint: str | os.PathLike | None = None,
     resume: bool = True,
     progress: bool = True,
     memory_limit: int | None = None,
-    devices=None,
+    devices: Sequence[jax.Device] | None = None,
     description: str | None = None,
     compilation_cache: bool = True,
 ) -> MonteCarloResult:

@@ -7,9 +7,13 @@ key, so one realization is exactly what a user would run by hand with that key.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
+from typing import Any
+
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.typing import ArrayLike
 
 from .._checks import check_choice, check_positive_int
 from .._errors import InputError
@@ -17,21 +21,21 @@ from .._experiment import Experiment
 from .._power._core import STATUS_NAMES
 from .._power._functional import power_iteration
 from .._status import Status
-from .._system._statespace import as_statespace
+from .._system._statespace import SystemLike, as_statespace
 
 
 def power_iteration_study(
-    system,
+    system: SystemLike,
     N: int,
     *,
     n_iter: int = 10,
     method: str = "paper",
-    noise_std=None,
-    snr=None,
-    u0=None,
+    noise_std: ArrayLike | None = None,
+    snr: ArrayLike | None = None,
+    u0: ArrayLike | None = None,
     seed: int = 0,
-    **kwargs,
-):
+    **kwargs: Any,
+) -> Callable[[jax.Array], dict[str, jax.Array]]:
     """One noisy power-iteration estimate of ``||Delta||_i2`` per key (Oomen et al. 2014).
 
     Parameters
@@ -96,16 +100,16 @@ def power_iteration_study(
 
 
 def lrm_peak_study(
-    system,
+    system: SystemLike,
     N: int,
     *,
     noise_std: float,
     n_window: int = 8,
-    orders=(2, 2, 2),
-    bins=None,
+    orders: tuple[int, int, int] = (2, 2, 2),
+    bins: Sequence[int] | ArrayLike | None = None,
     seed: int = 0,
     n_grid: int = 32,
-):
+) -> Callable[[jax.Array], dict[str, jax.Array]]:
     """One LRM fit and its inter-grid peak per key (Tacx & Oomen, (8)-(13) and (5)).
 
     One period of an orthogonal random-phase multisine (``bins``: excited lines, default

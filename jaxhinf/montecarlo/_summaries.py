@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 from dataclasses import field
 from pathlib import Path
 
@@ -180,7 +181,7 @@ class Summary:
             "notes": list(self.notes),
         }
 
-    def to_json(self, path=None, indent: int | None = 2) -> str:
+    def to_json(self, path: str | os.PathLike | None = None, indent: int | None = 2) -> str:
         """The summary as strict JSON (NaN written as null); also written to ``path`` if given."""
         text = json.dumps(self.to_dict(), indent=indent, allow_nan=False)
         if path is not None:

@@ -11,7 +11,7 @@ import dataclasses
 import math
 import warnings
 import zlib
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -248,15 +248,15 @@ def _truth_per_element(truth, floats: dict, integers: set, all_names: set) -> di
 
 
 def summarize(
-    results,
-    truth=None,
-    quantiles=(0.05, 0.5, 0.95),
+    results: Any,
+    truth: float | dict | None = None,
+    quantiles: Sequence[float] = (0.05, 0.5, 0.95),
     confidence: float = 0.95,
     n_bootstrap: int = 1000,
     seed: int | None = 0,
-    fields=None,
+    fields: str | Sequence[str] | None = None,
     method: str = "percentile",
-    labels=None,
+    labels: dict | None = None,
 ) -> Summary:
     """Statistics of every field of a Monte Carlo results pytree.
 

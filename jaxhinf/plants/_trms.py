@@ -14,6 +14,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+from jax.typing import ArrayLike
 
 from .._checks import check_positive_int
 from .._errors import InputError, InputTypeError
@@ -134,21 +135,21 @@ class TRMSVertical(NamedTuple):
         """Sample time of the output (s)."""
         return self.params.Ts
 
-    def return_torque(self, alpha):
+    def return_torque(self, alpha: ArrayLike) -> jax.Array:
         """``M_v1 = g((A - B) cos(alpha) - C sin(alpha))`` of (34), N m."""
         p = self.params
         return p.gravity * (-p.B_minus_A * jnp.cos(alpha) - p.C * jnp.sin(alpha))
 
-    def thrust(self, omega):
+    def thrust(self, omega: ArrayLike) -> jax.Array:
         """Static map ``omega -> F_v(omega) = k_F omega |omega|`` (N)."""
         return self.params.k_F * omega * jnp.abs(omega)
 
-    def friction(self, omega):
+    def friction(self, omega: ArrayLike) -> jax.Array:
         """Reactive friction torque ``M_r(omega) = c1 omega + c2 omega |omega|`` (N m)."""
         p = self.params
         return p.c1 * omega + p.c2 * omega * jnp.abs(omega)
 
-    def dynamics(self, x, u):
+    def dynamics(self, x: ArrayLike, u: ArrayLike) -> jax.Array:
         """Right-hand side of (34): ``d/dt (alpha_v, Omega_v, omega_v)`` for a control ``u``."""
         p = self.params
         alpha, Omega, omega = x[0], x[1], x[2]
@@ -157,7 +158,7 @@ class TRMSVertical(NamedTuple):
         domega = (p.k_u * u - self.friction(omega)) / p.I_v
         return jnp.stack([Omega, dOmega, domega])
 
-    def step(self, x, u):
+    def step(self, x: ArrayLike, u: ArrayLike) -> jax.Array:
         """State after one sample ``Ts`` with ``u`` held (RK4 substeps in a ``lax.scan``)."""
         h = self.params.Ts / self.params.n_substeps
 
@@ -170,11 +171,11 @@ class TRMSVertical(NamedTuple):
 
         return jax.lax.scan(rk4, x, None, length=self.params.n_substeps)[0]
 
-    def output(self, x):
+    def output(self, x: jax.Array) -> jax.Array:
         """Measured output ``y = alpha_v`` (rad), before the noise."""
         return x[0]
 
-    def trim(self, alpha):
+    def trim(self, alpha: ArrayLike) -> tuple[jax.Array, jax.Array]:
         """Equilibrium ``(x, u)`` holding the beam at ``alpha`` (rad)."""
         p = self.params
         force = -self.return_torque(alpha) / p.l_m
@@ -183,16 +184,22 @@ class TRMSVertical(NamedTuple):
         return jnp.stack([jnp.asarray(alpha, float), 0.0 * omega, omega]), u
 
     @property
-    def x0(self):
+    def x0(self) -> jax.Array:
         """Initial state of every experiment: the trim at ``alpha0``."""
         return self.trim(self.alpha0)[0]
 
     @property
-    def u0(self):
+    def u0(self) -> jax.Array:
         """Control that holds the initial trim (the PI integrator starts there)."""
         return self.trim(self.alpha0)[1]
 
-    def simulate(self, u, x0=None, key=None, noise_std: float = 0.0):
+    def simulate(
+        self,
+        u: ArrayLike,
+        x0: ArrayLike | None = None,
+        key: jax.Array | None = None,
+        noise_std: float = 0.0,
+    ) -> jax.Array:
         """Open-loop response ``y (N,)`` to ``u (N,)``; ``y[k]`` is measured before ``u[k]`` acts.
 
         Output noise ``v ~ N(0, noise_std^2)`` is drawn from ``key`` (none if ``key is None``).

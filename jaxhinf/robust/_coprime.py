@@ -23,8 +23,9 @@ import scipy.linalg
 
 from .._errors import InputError, ShapeError, SolverError, UnstableSystemError
 from .._result import result
-from .._system._statespace import StateSpace
+from .._system._statespace import StateSpace, SystemLike
 from ._util import (
+    WeightLike,
     cascade,
     check_system,
     check_weight,
@@ -156,7 +157,7 @@ def _bezout_state_feedback(P: StateSpace, F, Z, L) -> tuple[StateSpace, StateSpa
     return X, Y
 
 
-def normalized_rcf(P) -> CoprimeFactorization:
+def normalized_rcf(P: SystemLike) -> CoprimeFactorization:
     """Normalized right coprime factorization ``P = N D^{-1}``, ``N^* N + D^* D = I``.
 
     By the discrete-time Riccati formulas (ZDG96 Sec. 21.5 in discrete time, see
@@ -195,7 +196,7 @@ def _dual_gain(P: StateSpace):
     return stacked, (F, Z), F.T
 
 
-def normalized_lcf(P) -> CoprimeFactorization:
+def normalized_lcf(P: SystemLike) -> CoprimeFactorization:
     """Normalized left coprime factorization ``P = D^{-1} N``, ``N N^* + D D^* = I``.
 
     The transpose of the normalized right factorization of ``P^T``.
@@ -275,7 +276,9 @@ def _weights(name_y, W_y, name_u, W_u, W, name, p, q, dt) -> StateSpace:
     )
 
 
-def weighted_normalized_factorization(C, W_u=None, W_y=None, *, W=None) -> CoprimeFactorization:
+def weighted_normalized_factorization(
+    C: SystemLike, W_u: WeightLike = None, W_y: WeightLike = None, *, W: WeightLike = None
+) -> CoprimeFactorization:
     """The ``(W_u, W_y)``-normalized right coprime factorization ``C = N_c D_c^{-1}`` [OB12, Def. 4].
 
     ``{N_c, D_c}`` is a right coprime factorization of the controller with
@@ -319,7 +322,9 @@ def weighted_normalized_factorization(C, W_u=None, W_y=None, *, W=None) -> Copri
     return _weighted_rcf(C, S, "(W_u, W_y)-normalized factorization of C")
 
 
-def weighted_normalized_lcf(C, V_y=None, V_u=None, *, V=None) -> CoprimeFactorization:
+def weighted_normalized_lcf(
+    C: SystemLike, V_y: WeightLike = None, V_u: WeightLike = None, *, V: WeightLike = None
+) -> CoprimeFactorization:
     """The left coprime factorization ``C = D~_c^{-1} N~_c`` with ``[N~_c, D~_c] V`` co-inner.
 
     ``V = diag(V_y, V_u)`` is the input weight of (7) on ``[r2; r1]``. This factor is
@@ -356,7 +361,9 @@ def weighted_normalized_lcf(C, V_y=None, V_u=None, *, V=None) -> CoprimeFactoriz
     return _left_from_right(right)
 
 
-def robust_control_relevant_factorization(P_hat, C, V=None) -> CoprimeFactorization:
+def robust_control_relevant_factorization(
+    P_hat: SystemLike, C: SystemLike, V: WeightLike = None
+) -> CoprimeFactorization:
     """The robust-control-relevant right coprime factorization of the model [OB12, Sec. 3.3].
 
     ``[N^; D^] = [P^; I] (D~_c + N~_c P^)^{-1}``, with ``{N~_c, D~_c}`` the left coprime

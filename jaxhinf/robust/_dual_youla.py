@@ -11,7 +11,7 @@ import numpy as np
 from .._errors import InputError, ShapeError, UnstableSystemError
 from .._hinf import hinf_norm
 from .._result import result
-from .._system._statespace import StateSpace
+from .._system._statespace import StateSpace, SystemLike
 from ._coprime import (
     CoprimeFactorization,
     robust_control_relevant_factorization,
@@ -19,7 +19,17 @@ from ._coprime import (
     weighted_normalized_lcf,
 )
 from ._four_block import CriterionResult, criterion, plant_and_controller, weighted_four_block
-from ._util import cascade, check_system, check_weight, connect, mats, spectral_radius, ss, swap
+from ._util import (
+    WeightLike,
+    cascade,
+    check_system,
+    check_weight,
+    connect,
+    mats,
+    spectral_radius,
+    ss,
+    swap,
+)
 
 
 @result
@@ -74,7 +84,9 @@ def _partial_isometry(rng, p, q) -> np.ndarray:
     return U @ Vt
 
 
-def random_delta(gamma: float, p: int, q: int, dt: float, n: int, seed=0) -> list[StateSpace]:
+def random_delta(
+    gamma: float, p: int, q: int, dt: float, n: int, seed: int = 0
+) -> list[StateSpace]:
     """``n`` random stable ``p x q`` systems with H-infinity norm exactly ``gamma``.
 
     Even entries are constant ``gamma U`` (``U`` with all singular values 1), odd entries
@@ -146,7 +158,17 @@ class DualYoula:
     ((1, 1), (1, 1), (1, 1))
     """
 
-    def __init__(self, P_hat, C, W, V, model, controller, controller_left, nominal):
+    def __init__(
+        self,
+        P_hat: StateSpace,
+        C: StateSpace,
+        W: StateSpace,
+        V: StateSpace,
+        model: CoprimeFactorization,
+        controller: CoprimeFactorization,
+        controller_left: CoprimeFactorization,
+        nominal: CriterionResult,
+    ):
         self.P_hat, self.C, self.W, self.V = P_hat, C, W, V
         self.model: CoprimeFactorization = model
         self.controller: CoprimeFactorization = controller
@@ -169,7 +191,7 @@ class DualYoula:
         order = list(range(q, q + p)) + list(range(q))
         return ss(A, B, C[order], D[order], self.dt)
 
-    def _check_delta(self, Delta) -> StateSpace:
+    def _check_delta(self, Delta: SystemLike) -> StateSpace:
         Delta = check_system("Delta", Delta, self.dt)
         if Delta.shape != self.shape:
             raise ShapeError(f"Delta must have shape {self.shape} (the plant's), got {Delta.shape}")
@@ -179,7 +201,7 @@ class DualYoula:
             )
         return Delta
 
-    def plant(self, Delta) -> StateSpace:
+    def plant(self, Delta: SystemLike) -> StateSpace:
         """``P(Delta) = (N^ + D_c Delta)(D^ - N_c Delta)^{-1}`` of (27).
 
         Parameters
@@ -224,7 +246,7 @@ class DualYoula:
         A, B, C, D = mats(Pd)
         return ss(A, B, C[:p], D[:p], self.dt)
 
-    def delta_from_plant(self, P_o) -> StateSpace:
+    def delta_from_plant(self, P_o: SystemLike) -> StateSpace:
         """``Delta_o = D_c^{-1} (I + P_o C)^{-1} (P_o - P^) D^`` of (29), as a stable system.
 
         Realized as ``(D_c + P_o N_c)^{-1} (P_o D^ - N^)``, a loop around ``P_o`` whose state
@@ -329,11 +351,11 @@ class DualYoula:
         """``J(P^, C) + gamma``, the right-hand side of (28)."""
         return float(self.nominal.value) + float(gamma)
 
-    def criterion(self, Delta) -> CriterionResult:
+    def criterion(self, Delta: SystemLike) -> CriterionResult:
         """``J(P(Delta), C) = ||W T(P(Delta), C) V||_inf`` (7)."""
         return criterion(self.plant(Delta), self.C, self.W, self.V)
 
-    def worst_case(self, gamma: float, n_samples: int = 100, seed=0) -> WorstCaseResult:
+    def worst_case(self, gamma: float, n_samples: int = 100, seed: int = 0) -> WorstCaseResult:
         """``J_WC`` of (26): sampled on ``||Delta||_inf = gamma`` and bounded by the LFT.
 
         Parameters
@@ -373,7 +395,9 @@ class DualYoula:
         )
 
 
-def dual_youla(P_hat, C, W=None, V=None) -> DualYoula:
+def dual_youla(
+    P_hat: SystemLike, C: SystemLike, W: WeightLike = None, V: WeightLike = None
+) -> DualYoula:
     """The dual-Youla model set (27) with the factorizations that give the bound (28).
 
     Parameters

@@ -7,11 +7,21 @@ import numpy as np
 from .._errors import ShapeError
 from .._hinf import hinf_norm
 from .._result import result
-from .._system._statespace import StateSpace
-from ._util import cascade, check_system, check_weight, connect, mats, spectral_radius
+from .._system._statespace import StateSpace, SystemLike
+from ._util import (
+    WeightLike,
+    cascade,
+    check_system,
+    check_weight,
+    connect,
+    mats,
+    spectral_radius,
+)
 
 
-def plant_and_controller(P, C, names=("P", "C")) -> tuple[StateSpace, StateSpace]:
+def plant_and_controller(
+    P: SystemLike, C: SystemLike, names: tuple[str, str] = ("P", "C")
+) -> tuple[StateSpace, StateSpace]:
     P = check_system(names[0], P)
     C = check_system(names[1], C, P.dt)
     p, q = P.shape
@@ -23,7 +33,7 @@ def plant_and_controller(P, C, names=("P", "C")) -> tuple[StateSpace, StateSpace
     return P, C
 
 
-def four_block(P, C) -> StateSpace:
+def four_block(P: SystemLike, C: SystemLike) -> StateSpace:
     """The four-block closed loop ``T(P, C) = [P; I] (I + C P)^{-1} [C  I]`` of (8).
 
     Parameters
@@ -73,7 +83,7 @@ def four_block(P, C) -> StateSpace:
     return connect([P, C], K, E, F, G)
 
 
-def internally_stable(P, C) -> bool:
+def internally_stable(P: SystemLike, C: SystemLike) -> bool:
     """Whether the feedback loop of (8) is internally stable (closed-loop poles in ``|z| < 1``).
 
     Parameters
@@ -122,7 +132,9 @@ class CriterionResult:
     spectral_radius: float
 
 
-def weighted_four_block(P, C, W=None, V=None) -> StateSpace:
+def weighted_four_block(
+    P: SystemLike, C: SystemLike, W: WeightLike = None, V: WeightLike = None
+) -> StateSpace:
     """``W T(P, C) V`` as one system (the weighted closed loop of (7)).
 
     ``W`` and ``V`` are ``(p + q) x (p + q)`` stable weights: ``None`` (identity), a matrix or
@@ -143,7 +155,9 @@ def weighted_four_block(P, C, W=None, V=None) -> StateSpace:
     return cascade(V, four_block(P, C), W)
 
 
-def criterion(P, C, W=None, V=None) -> CriterionResult:
+def criterion(
+    P: SystemLike, C: SystemLike, W: WeightLike = None, V: WeightLike = None
+) -> CriterionResult:
     """The control criterion ``J(P, C) = ||W T(P, C) V||_inf`` of (7), by SLICOT AB13DD.
 
     Parameters

@@ -8,12 +8,14 @@ import numpy as np
 from .._errors import (
     InputTypeError,
 )
-from .._system._statespace import StateSpace
+from .._system._statespace import StateSpace, SystemLike
 from ._dual_youla import DualYoula
-from ._util import check_system, check_weight, connect, swap
+from ._util import WeightLike, check_system, check_weight, connect, swap
 
 
-def four_block_generalized_plant(P_hat, W=None, V=None) -> StateSpace:
+def four_block_generalized_plant(
+    P_hat: SystemLike, W: WeightLike = None, V: WeightLike = None
+) -> StateSpace:
     """Generalized plant of ``min_C ||W T(P^, C) V||_inf``: ``F_l(G, C) = W T(P^, C) V``.
 
     Inputs ``[w (p + q); c (q)]`` (``V w = [r2; r1]``, ``c`` the controller output), outputs

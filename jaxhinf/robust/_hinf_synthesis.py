@@ -43,11 +43,11 @@ from .._errors import (
 from .._hinf import hinf_norm
 from .._result import result
 from .._system._interconnect import lft
-from .._system._statespace import StateSpace
+from .._system._statespace import StateSpace, SystemLike
 from ._four_block import CriterionResult, criterion
 from ._generalized_plants import four_block_generalized_plant
 from ._hinf_assumptions import check_hinf_assumptions, matrix_rank
-from ._util import check_system, mats, spectral_radius, ss
+from ._util import WeightLike, check_system, mats, spectral_radius, ss
 
 #: the default ``margin`` of :func:`hinf_controller`: controllers at ``1.001 gamma_opt``
 DEFAULT_MARGIN = 1e-3
@@ -152,8 +152,13 @@ def _run_sb10ad(A, B, C, D, n_con, n_meas, timeout, margin=0.0):
 
 
 def hinf_controller(
-    G, n_meas: int, n_con: int, *, margin: float = DEFAULT_MARGIN, timeout: float = 60.0
-):
+    G: SystemLike,
+    n_meas: int,
+    n_con: int,
+    *,
+    margin: float = DEFAULT_MARGIN,
+    timeout: float = 60.0,
+) -> tuple[StateSpace, float, np.ndarray]:
     """Guarded discrete H-infinity synthesis: ``K`` with ``||F_l(G, K)||_inf`` within a factor
     ``1 + margin`` of the optimum.
 
@@ -269,7 +274,12 @@ def _hinf_controller(G, n_meas, n_con, *, margin, timeout):
 
 
 def hinf_synthesis(
-    P_hat, W=None, V=None, *, margin: float = DEFAULT_MARGIN, timeout: float = 60.0
+    P_hat: SystemLike,
+    W: WeightLike = None,
+    V: WeightLike = None,
+    *,
+    margin: float = DEFAULT_MARGIN,
+    timeout: float = 60.0,
 ) -> SynthesisResult:
     """``C^NP = argmin_C ||W T(P^, C) V||_inf``, the nominal controller of Table I.
 

@@ -18,7 +18,7 @@ from .._errors import (
 )
 from .._result import result
 from .._system._interconnect import lft
-from .._system._statespace import StateSpace
+from .._system._statespace import StateSpace, SystemLike
 from ._dual_youla import DualYoula, random_delta
 from ._four_block import criterion, internally_stable
 from ._generalized_plants import uncertain_generalized_plant
@@ -176,7 +176,7 @@ class RobustSynthesisResult:
 
 def worst_case_performance(
     model_set: DualYoula,
-    C,
+    C: SystemLike,
     gamma: float,
     *,
     n_samples: int = 40,

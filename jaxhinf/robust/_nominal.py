@@ -41,16 +41,17 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.linalg
+from jax.typing import ArrayLike
 
 from .._errors import InputError, NonFiniteError, ShapeError, SolverError
 from .._hinf import frequency_grid
 from .._result import result
 from .._status import Status
-from .._system._statespace import StateSpace
+from .._system._statespace import StateSpace, SystemLike
 from ._four_block import CriterionResult, criterion
 from ._reduction import balanced_truncation
 from ._sk_fit import pole_form_ss, sk_fit
-from ._util import check_system, check_weight, freqresp_at, mats, ss
+from ._util import WeightLike, check_system, check_weight, freqresp_at, mats, ss
 
 
 @result(static=("order", "status", "notes"))
@@ -198,13 +199,13 @@ def _sigma(E):
 
 
 def control_relevant_fit(
-    P_o_or_frf,
-    C,
-    W=None,
-    V=None,
+    P_o_or_frf: SystemLike | ArrayLike,
+    C: SystemLike,
+    W: WeightLike = None,
+    V: WeightLike = None,
     order: int = 8,
     *,
-    frequencies=None,
+    frequencies: ArrayLike | None = None,
     n_grid: int = 400,
     n_iter: int = 30,
     n_lawson: int = 3,

@@ -3,17 +3,20 @@
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.typing import ArrayLike
 
 from .._checks import check_choice
 from .._errors import InputError, InputTypeError, ShapeError
 from .._simulate import SIMULATION_METHODS, simulate
+from .._system._statespace import StateSpace, SystemLike
 from ._dual_youla import DualYoula, dual_youla
 from ._four_block import four_block, plant_and_controller
-from ._util import connect, inverse, mats, spectral_radius, ss
+from ._util import WeightLike, connect, inverse, mats, spectral_radius, ss
 
 
 class ClosedLoopExperiment:
@@ -43,7 +46,15 @@ class ClosedLoopExperiment:
     ((5, 1, 100), (5, 1, 100), 5)
     """
 
-    def __init__(self, system, p, q, noise_std, key, method="scan"):
+    def __init__(
+        self,
+        system: StateSpace,
+        p: int,
+        q: int,
+        noise_std: np.ndarray,
+        key: jax.Array,
+        method: str = "scan",
+    ):
         self.system = system
         self.method = method
         self.n_outputs, self.n_inputs = p, q
@@ -51,7 +62,7 @@ class ClosedLoopExperiment:
         self._key = key
         self.n_experiments = 0
 
-    def __call__(self, r, key: jax.Array | None = None):
+    def __call__(self, r: ArrayLike, key: jax.Array | None = None) -> tuple[jax.Array, jax.Array]:
         """Run the experiments: ``r`` (..., q, N) -> ``(u, y)``, (..., q, N) and (..., p, N).
 
         ``key`` draws the noise; without it a noisy experiment splits its own key, so that
@@ -74,8 +85,12 @@ class ClosedLoopExperiment:
 
 
 def closed_loop_experiment(
-    P_o, C, noise_std=0.0, key: jax.Array | None = None, method: str = "scan"
-):
+    P_o: SystemLike,
+    C: SystemLike,
+    noise_std: ArrayLike = 0.0,
+    key: jax.Array | None = None,
+    method: str = "scan",
+) -> ClosedLoopExperiment:
     """Simulated closed-loop experiment ``r -> (u, y)`` with ``C`` on ``P_o`` (Procedure 4, 2)).
 
     Parameters
@@ -113,7 +128,8 @@ def closed_loop_experiment(
     G = np.zeros((p + q, q + p))
     G[:p, q:] = np.eye(p)
     system = connect([T], np.zeros((p + q, p + q)), E, np.eye(p + q), G)
-    return ClosedLoopExperiment(system, p, q, std, jax.random.PRNGKey(0) if key is None else key)
+    key = jax.random.PRNGKey(0) if key is None else key
+    return ClosedLoopExperiment(system, p, q, std, key, method=method)
 
 
 class DualYoulaExperiment:
@@ -169,11 +185,11 @@ class DualYoulaExperiment:
 
     def __init__(
         self,
-        P_hat,
-        C,
-        experiment,
-        W=None,
-        V=None,
+        P_hat: SystemLike,
+        C: SystemLike,
+        experiment: Callable[[jax.Array], ArrayLike | tuple[ArrayLike, ArrayLike]],
+        W: WeightLike = None,
+        V: WeightLike = None,
         model_set: DualYoula | None = None,
         method: str = "scan",
     ):
@@ -229,7 +245,7 @@ class DualYoulaExperiment:
         self.method = method
         self.n_experiments = 0
 
-    def __call__(self, u):
+    def __call__(self, u: ArrayLike) -> jax.Array | np.ndarray:
         """``y_Delta`` (..., p, N) for ``u_Delta`` (..., q, N) by (30) and (31)."""
         u = jnp.asarray(u)
         if u.ndim < 2 or u.shape[-2] != self.n_inputs:

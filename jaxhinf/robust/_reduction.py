@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 
 from .._errors import InputError, SolverError, UnstableSystemError
-from .._system._statespace import StateSpace
+from .._system._statespace import StateSpace, SystemLike
 from ._util import check_system, mats, ss
 
 
-def balanced_truncation(sys, order: int) -> StateSpace:
+def balanced_truncation(sys: SystemLike, order: int) -> StateSpace:
     """Balanced truncation of a stable discrete-time system (SLICOT AB09AD, square-root method).
 
     Parameters

@@ -7,8 +7,10 @@ systems: the layer solves Riccati equations and calls SLICOT, which need concret
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TypeAlias
 
 import numpy as np
+from jax.typing import ArrayLike
 
 from .._errors import (
     IllPosedError,
@@ -17,7 +19,10 @@ from .._errors import (
     ShapeError,
     UnstableSystemError,
 )
-from .._system._statespace import StateSpace, as_statespace
+from .._system._statespace import StateSpace, SystemLike, as_statespace
+
+#: A weight of (7): ``None`` (identity), a matrix (a static gain) or a stable system.
+WeightLike: TypeAlias = "SystemLike | ArrayLike | None"
 
 
 def mats(sys: StateSpace) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -13,11 +13,12 @@ from functools import partial
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.typing import ArrayLike
 
 from .._checks import check_positive_int
 from .._errors import UnstableSystemError
 from .._result import result
-from ._closed_loop import check_rho, looks_unstable, run_closed_loop, simulate_loop
+from ._closed_loop import Plant, check_rho, looks_unstable, run_closed_loop, simulate_loop
 from ._gradient import constraint_values, controller_filter
 
 
@@ -49,19 +50,19 @@ def _exact_cost(
 
 
 def exact_cost(
-    plant,
-    rho,
-    r,
-    key=None,
+    plant: Plant,
+    rho: ArrayLike,
+    r: ArrayLike,
+    key: jax.Array | None = None,
     noise_std: float = 0.0,
     *,
-    gamma_y=(0.0, 0.0),
-    gamma_u=(0.0, 0.0),
+    gamma_y: tuple[float, float] | ArrayLike = (0.0, 0.0),
+    gamma_u: tuple[float, float] | ArrayLike = (0.0, 0.0),
     penalty: float = 0.0,
-    u_bounds=None,
-    du_bounds=None,
-    relative_step=None,
-):
+    u_bounds: tuple[float, float] | None = None,
+    du_bounds: tuple[float, float] | None = None,
+    relative_step: float | None = None,
+) -> jax.Array:
     """The augmented cost (24)+(29) of one simulated experiment, differentiable in ``rho``.
 
     With the same ``key`` it is the cost IDDA measures, so ``jax.grad`` of it is the exact
@@ -146,9 +147,9 @@ class BaselineResult:
 
 
 def ift(
-    plant,
-    rho0,
-    r,
+    plant: Plant,
+    rho0: ArrayLike,
+    r: ArrayLike,
     *,
     n_iter: int = 10,
     step_size: float = 0.9,
@@ -156,7 +157,7 @@ def ift(
     beta: float = 0.1,
     gauss_newton: bool = True,
     noise_std: float = 1e-3,
-    key=None,
+    key: jax.Array | None = None,
 ) -> BaselineResult:
     """Iterative Feedback Tuning of ``J1`` (36) for the PI controller (Hjalmarsson et al. 1998).
 
@@ -221,9 +222,9 @@ def ift(
 
 
 def spsa(
-    plant,
-    rho0,
-    r,
+    plant: Plant,
+    rho0: ArrayLike,
+    r: ArrayLike,
     *,
     n_iter: int = 20,
     a: float = 0.5,
@@ -232,7 +233,7 @@ def spsa(
     alpha: float = 0.602,
     gamma: float = 0.101,
     noise_std: float = 1e-3,
-    key=None,
+    key: jax.Array | None = None,
 ) -> BaselineResult:
     """Simultaneous perturbation stochastic approximation of ``J1`` (36) (Spall's gains).
 

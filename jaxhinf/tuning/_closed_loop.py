@@ -8,14 +8,32 @@ instance :func:`jaxhinf.plants.trms_vertical`.
 from __future__ import annotations
 
 from functools import partial
-from typing import NamedTuple
+from typing import NamedTuple, Protocol
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.typing import ArrayLike
 
 from .._checks import check_finite
 from .._errors import InputError, ShapeError
+
+
+class Plant(Protocol):
+    """The plant protocol of the module docstring, for annotations (it must also be hashable)."""
+
+    @property
+    def x0(self) -> jax.Array: ...
+
+    @property
+    def u0(self) -> jax.Array: ...
+
+    @property
+    def Ts(self) -> float: ...
+
+    def step(self, x: jax.Array, u: jax.Array) -> jax.Array: ...
+
+    def output(self, x: jax.Array) -> jax.Array: ...
 
 
 class ClosedLoopData(NamedTuple):
@@ -113,7 +131,13 @@ def check_rho(rho) -> jax.Array:
     return rho
 
 
-def run_closed_loop(plant, rho, r, key=None, noise_std: float = 0.0) -> ClosedLoopData:
+def run_closed_loop(
+    plant: Plant,
+    rho: ArrayLike,
+    r: ArrayLike,
+    key: jax.Array | None = None,
+    noise_std: float = 0.0,
+) -> ClosedLoopData:
     """One experiment: the PI loop ``u(k) = u(k-1) + rho1 e(k) + rho2 e(k-1)`` around ``plant``.
 
     ``e(k) = r(k) - y(k)`` with ``y(k) = output(x(k)) + v(k)``; the plant then holds ``u(k)``

@@ -3,9 +3,12 @@ the reduced-sensitivity cost (24)–(27) and the quadratic penalty of the constr
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.typing import ArrayLike
 
 from .._errors import InputError
 from .._result import result
@@ -110,10 +113,10 @@ def _directional(sim, nominal, x, amplitude):
 
 
 def estimate_sensitivities(
-    rho,
+    rho: ArrayLike,
     data: ClosedLoopData,
-    model_y,
-    model_u,
+    model_y: NNModel | ARXModel | Callable[[jax.Array, jax.Array], jax.Array],
+    model_u: NNModel | ARXModel | Callable[[jax.Array, jax.Array], jax.Array],
     *,
     mu_rel: float = 0.01,
     second_order: str = "model",
@@ -301,7 +304,7 @@ def constraint_values(u, du, u_bounds, du_bounds):
     return jnp.where(jnp.isfinite(q), q, inf)
 
 
-def active_set(active, definition: str = "block") -> tuple:
+def active_set(active: ArrayLike, definition: str = "block") -> tuple:
     """The set of active constraints of (29) whose changes reset the BFGS matrix (Sec. V-C).
 
     ``"block"`` (default): which of the four constraints ``u <= u_max``, ``u >= u_min``,
@@ -345,13 +348,13 @@ def cost_and_gradient(
     data: ClosedLoopData,
     sens: Sensitivities,
     *,
-    gamma_y=(0.0, 0.0),
-    gamma_u=(0.0, 0.0),
-    u_bounds=None,
-    du_bounds=None,
+    gamma_y: tuple[float, float] | ArrayLike = (0.0, 0.0),
+    gamma_u: tuple[float, float] | ArrayLike = (0.0, 0.0),
+    u_bounds: tuple[float, float] | ArrayLike | None = None,
+    du_bounds: tuple[float, float] | ArrayLike | None = None,
     penalty: float = 0.0,
-    rho=None,
-    relative_step=None,
+    rho: ArrayLike | None = None,
+    relative_step: ArrayLike | None = None,
 ) -> CostEstimate:
     """The estimated cost (24) with penalty (29) and its gradient (26), (30)–(31).
 

@@ -6,6 +6,8 @@ groups are in ``_idda_options.py``, the result in ``_idda_result.py``.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import jax
 import jax.numpy as jnp
 from jax.typing import ArrayLike
@@ -13,7 +15,7 @@ from jax.typing import ArrayLike
 from .._checks import check_positive_float
 from .._errors import InputError
 from ._baselines import exact_cost
-from ._closed_loop import paper_reference, run_closed_loop
+from ._closed_loop import ClosedLoopData, Plant, paper_reference, run_closed_loop
 from ._idda_asktell import IDDA
 from ._idda_options import (
     CostOptions,
@@ -26,7 +28,7 @@ from ._idda_result import IDDAResult
 
 
 def idda(
-    plant,
+    plant: Plant,
     rho0: ArrayLike,
     r: ArrayLike | None = None,
     *,
@@ -38,7 +40,7 @@ def idda(
     key: jax.Array | None = None,
     nn_key: jax.Array | None = None,
     exact: bool = True,
-    experiment=None,
+    experiment: Callable[[jax.Array, jax.Array, jax.Array], ClosedLoopData] | None = None,
     **legacy,
 ) -> IDDAResult:
     """Tune the PI controller ``(rho1 + rho2 q^-1) / (1 - q^-1)`` by IDDA, steps S1–S5 (Sec. IV).
@@ -59,8 +61,9 @@ def idda(
 
     Parameters
     ----------
-    plant : TwinRotor
-        Plant of the closed-loop protocol, e.g. :func:`jaxhinf.plants.trms_vertical`.
+    plant : Plant
+        Plant of the closed-loop protocol (``Ts``, ``simulate``), e.g.
+        :func:`jaxhinf.plants.trms_vertical`.
     rho0 : (2,) array_like
         Initial controller; must stabilize the loop (checked on the first experiment).
     r : (N,) array_like, optional

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from functools import partial
 from typing import NamedTuple
 
@@ -166,8 +167,8 @@ class IDDA:
         models: ModelOptions | None = None,
         safeguard: SafeguardOptions | str | None = None,
         nn_key: jax.Array | None = None,
-        exact_gradient=None,
-        exact_cost=None,
+        exact_gradient: Callable[[jax.Array, int, float], ArrayLike] | None = None,
+        exact_cost: Callable[[jax.Array, int, float], ArrayLike] | None = None,
     ):
         self.cost = option_group("cost", cost)
         self.steps = option_group("steps", steps)

@@ -49,7 +49,7 @@ def _padded(x, rest):
 
 def identify_closed_loop(
     data: ClosedLoopData,
-    key,
+    key: jax.Array,
     *,
     n_hidden: int = 6,
     n_iter: int = 4,

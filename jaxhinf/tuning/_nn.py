@@ -14,6 +14,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.typing import ArrayLike
 
 from .._errors import InputError
 from .._result import result
@@ -186,9 +187,9 @@ def _train(out, r, key, Q, r_lags, n_out, n_hidden, n_iter, mode, scaling):
 
 
 def train_narx(
-    out,
-    r,
-    key,
+    out: ArrayLike,
+    r: ArrayLike,
+    key: jax.Array,
     *,
     r_lags: tuple = RY_LAGS,
     n_out: int = N_OUT_LAGS,

@@ -50,7 +50,7 @@ def _point_map(p: AVISParams, points, height):
     return jnp.stack(rows)
 
 
-def avis_mechanics(p: AVISParams):
+def avis_mechanics(p: AVISParams) -> tuple[jax.Array, jax.Array, jax.Array]:
     """Mass, damping and stiffness matrices ``(6, 6)`` of the rigid payload on the isolators.
 
     ``K = sum_i J_i^T diag(k_i) J_i`` and ``D = sum_i J_i^T diag(c_i) J_i`` with the point

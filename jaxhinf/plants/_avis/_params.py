@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from pathlib import Path
 from typing import NamedTuple
 
@@ -129,7 +130,7 @@ class AVISParams(NamedTuple):
         return _from_figures(FIGURES)
 
     @classmethod
-    def from_json(cls, path) -> AVISParams:
+    def from_json(cls, path: str | os.PathLike) -> AVISParams:
         """Read the figures from an ``avis_setup.json`` file (the assumed fields as default).
 
         Examples

@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import json
+import os
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -95,7 +98,14 @@ def report_markdown(r, t1, n_samples) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_avis_report(r, out, *, n_samples: int = 100, log=print, rp_options=None) -> dict:
+def write_avis_report(
+    r: dict,
+    out: str | os.PathLike,
+    *,
+    n_samples: int = 100,
+    log: Callable[[str], Any] | None = print,
+    rp_options: dict | None = None,
+) -> dict:
     """Table I, the figures, ``avis.md`` and ``avis.json`` in ``out``; returns the JSON dict.
 
     Parameters

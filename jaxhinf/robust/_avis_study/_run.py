@@ -5,6 +5,8 @@ Lanczos, every experiment through the closed loop of Procedure 4 (Oomen et al. 2
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
+from typing import Any
 
 import jax
 import numpy as np
@@ -72,7 +74,7 @@ def avis_study(
     seed: int = 0,
     lmi: bool = True,
     fit: str = "control_relevant",
-    log=print,
+    log: Callable[[str], Any] | None = print,
 ) -> dict:
     """The AVIS uncertainty-modelling study of Oomen et al. (2014), Secs. II, IV-VI, end to end.
 

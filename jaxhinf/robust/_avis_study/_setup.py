@@ -4,6 +4,8 @@ model, the dual-Youla set and the truth ``||Delta_o||_inf`` (Oomen et al. 2014, 
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import jax
 import numpy as np
 
@@ -16,6 +18,9 @@ from .._nominal import control_relevant_fit
 from .._procedure4 import DualYoulaExperiment, closed_loop_experiment
 from .._reduction import balanced_truncation
 from .._util import gain, inverse
+
+if TYPE_CHECKING:  # plants is imported lazily, where the set-up is built
+    from ...plants._avis._params import AVISParams
 
 PAPER_TABLE_I = {"C_exp": (14.3, 16.3), "C_NP": (1.87, float("inf")), "C_RP": (4.8, 5.02)}
 """Table I of Oomen et al. (2014) as published: ``(J(P^, C), J_WC(P, C))`` per controller.
@@ -62,7 +67,9 @@ def nominal_model(P_o, C, W, V, order=8, fit="control_relevant"):
     raise InputError(f"fit must be 'control_relevant' or 'balanced', got {fit!r}")
 
 
-def avis_setup(order: int = 8, fit: str = "control_relevant", params=None) -> dict:
+def avis_setup(
+    order: int = 8, fit: str = "control_relevant", params: AVISParams | None = None
+) -> dict:
     """Everything model-based of the AVIS study (no data yet): the truth the estimates meet.
 
     Parameters
