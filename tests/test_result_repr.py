@@ -112,8 +112,10 @@ def real():
                                                    penalty=10.0)  # fmt: skip
     loop = tuning.run_closed_loop(plant, rho0, r)
     out["ClosedLoopModels"] = tuning.identify_closed_loop(loop, jax.random.key(0), n_iter=1)
-    out["IDDAResult"] = tuning.idda(plant, rho0, r, steps=tuning.StepOptions(max_iter=1), key=jax.random.key(0),
-                                    nn_key=jax.random.key(1), exact=False)  # fmt: skip
+    out["IDDAResult"] = tuning.idda(plant, rho0, r, steps=tuning.StepOptions(max_iter=1),
+                                    key=jax.random.key(0), nn_key=jax.random.key(1),
+                                    exact=False)  # fmt: skip
+    out["IDDAHistory"] = out["IDDAResult"].history
     return out
 
 

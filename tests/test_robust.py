@@ -439,3 +439,22 @@ def test_bad_input():
     assert np.max(np.abs(np.linalg.eigvals(np.asarray(Cu.A)))) > 1  # an unstable LQG controller
     with pytest.warns(RuntimeWarning, match="filters of Procedure 4"):
         rb.DualYoulaExperiment(Pu, Cu, rb.closed_loop_experiment(Pu, Cu))
+
+
+def test_closed_loop_experiment_simulates_with_the_method_asked_for():
+    # the method used to be dropped (every experiment ran "scan"); by hand: u = r - 0.4 y,
+    # y(k+1) = 0.5 y(k) + u(k)
+    P = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]])
+    C = jh.StateSpace([[0.0]], [[0.0]], [[0.0]], [[0.4]])
+    r = np.ones((1, 6))
+    y_ref, u_ref, y = np.zeros(6), np.zeros(6), 0.0
+    for k in range(6):
+        y_ref[k] = y
+        u_ref[k] = r[0, k] - 0.4 * y
+        y = 0.5 * y + u_ref[k]
+    for method in ("scan", "dense", "fft"):
+        exp = rb.closed_loop_experiment(P, C, method=method)
+        assert exp.method == method
+        u, y = exp(jnp.asarray(r))
+        np.testing.assert_allclose(np.asarray(u)[0], u_ref, atol=1e-12)
+        np.testing.assert_allclose(np.asarray(y)[0], y_ref, atol=1e-12)
