@@ -28,7 +28,8 @@ class HinfResult:
     frequency_hz : the same in Hz when the sample time is known (``dt`` of the system;
         for continuous time ``frequency / 2 pi``).
     stable : whether each system is asymptotically stable.
-    method : ``"slicot"`` or ``"grid"``.
+    method : ``"slicot"``, ``"grid"`` or ``"slicot+grid"`` (an AB13DD answer contradicted by
+        the frequency response, replaced by the grid search's; see :func:`hinf_norm`).
 
     Examples
     --------
@@ -107,6 +108,58 @@ def _slicot_one(A, B, C, D, discrete: bool, tol: float, timeout=None):
     except Exception as err:  # slycot raises its own arithmetic/value errors
         raise SolverError(f"SLICOT AB13DD failed: {err}") from err
     return float(gpeak), float(fpeak)
+
+
+#: Pole frequencies (those of the poles nearest the stability boundary) at which an AB13DD
+#: answer is checked: one complex solve of the state dimension each.
+CHECK_POLES = 64
+#: An AB13DD answer is contradicted when a frequency response exceeds it by this (relative),
+#: or when its own frequency's response falls short of it by :data:`CHECK_ATTAINED`.
+CHECK_ABOVE = 1e-8
+CHECK_ATTAINED = 1e-6
+
+
+def _sigma_max_at(A, B, C, D, s: np.ndarray) -> np.ndarray:
+    """``sigma_max(C (s I - A)^{-1} B + D)`` at the points ``s``, in numpy (float64)."""
+    n = A.shape[0]
+    R = s[:, None, None] * np.eye(n) - A
+    G = C @ np.linalg.solve(R, np.broadcast_to(B, (s.size, *B.shape))) + D
+    return np.linalg.svd(G, compute_uv=False)[:, 0]
+
+
+def slicot_contradiction(A, B, C, D, discrete: bool, gamma: float, w: float):
+    """A frequency response that contradicts an AB13DD answer ``(gamma, w)``, or ``None``.
+
+    The H-infinity norm is a supremum, so an attained value above ``gamma`` proves it too low
+    (AB13DD stopped at a local peak), and ``sigma_max`` at its own frequency below ``gamma``
+    proves it too high. Checked at ``w``, ``0``, the Nyquist frequency and the frequencies of
+    the :data:`CHECK_POLES` poles nearest the boundary (where the resonant peaks are).
+    On a badly conditioned, non-minimal realization AB13DD was seen to return a local peak
+    0.13 % low (a 62-state dual-Youla ``Delta_o`` of the AVIS set-up, for one rounding of the
+    model's balanced truncation). Returns ``(value, frequency, why)``.
+    """
+    if not (np.isfinite(gamma) and np.isfinite(w)) or 0 in (A.shape[0], B.shape[1], C.shape[0]):
+        return None  # (the zero operator, or a static gain: AB13DD's answer is exact)
+    poles = np.linalg.eigvals(A)
+    if discrete:
+        order = np.argsort(1 - np.abs(poles))
+        freqs = np.abs(np.angle(poles[order[:CHECK_POLES]]))
+        freqs = np.concatenate([[w, 0.0, np.pi], freqs])
+        points = np.exp(1j * freqs)
+    else:
+        order = np.argsort(np.abs(poles.real) / np.maximum(np.abs(poles), 1e-300))
+        freqs = np.concatenate([[w, 0.0], np.abs(poles[order[:CHECK_POLES]].imag)])
+        points = 1j * freqs
+    with np.errstate(all="ignore"):
+        values = _sigma_max_at(A, B, C, D, points)
+    if not np.all(np.isfinite(values)):
+        return None
+    k = int(np.argmax(values))
+    if values[k] > gamma * (1 + CHECK_ABOVE):
+        return float(values[k]), float(freqs[k]), "exceeds"
+    if values[0] < gamma * (1 - CHECK_ATTAINED):
+        return float(values[0]), float(w), "not attained"
+    return None
 
 
 #: Bytes the grid path may hold at once for the frequency responses (the resolvents, their
@@ -194,6 +247,27 @@ def frequency_grid(poles: np.ndarray, discrete: bool, n_grid: int) -> np.ndarray
     )
 
 
+def _grid_instead(mats, discrete, n_grid, gamma, w, bad):
+    """The grid path's peak of one system whose AB13DD answer was contradicted, with a warning."""
+    A, B, C, D = mats
+    one = StateSpace(A, B, C, D, dt=1.0 if discrete else None)
+    grid = frequency_grid(np.linalg.eigvals(A), discrete, n_grid)
+    g, f = (float(x) for x in _grid_peaks(one, grid, discrete))
+    value, at, why = bad
+    if value > g:  # a contradicting value is attained: it is a lower bound too
+        g, f = value, at
+    what = (f"sigma_max {value:.10g} at {at:.6g} rad exceeds it" if why == "exceeds"
+            else f"sigma_max there is {value:.10g}")  # fmt: skip
+    warnings.warn(
+        f"SLICOT AB13DD returned {gamma:.10g} at {w:.6g} rad, but {what}: the realization is "
+        f"badly conditioned ({A.shape[0]} states; a minimal, balanced one avoids this); the "
+        f"grid search's {g:.10g} at {f:.6g} rad is returned (method='slicot+grid')",
+        RuntimeWarning,
+        stacklevel=3,
+    )
+    return g, f
+
+
 def hinf_norm(
     sys: StateSpace,
     method: str = "auto",
@@ -206,7 +280,10 @@ def hinf_norm(
     Parameters
     ----------
     sys : a system or a batch of systems (discrete or continuous time).
-    method : ``"slicot"`` (SLICOT AB13DD through slycot: the model-based ground truth),
+    method : ``"slicot"`` (SLICOT AB13DD through slycot: the model-based ground truth; every
+        answer is checked against the frequency response at its own frequency and at the
+        resonances, and a contradicted one is replaced by the grid search's, with a warning and
+        ``method="slicot+grid"``),
         ``"grid"`` (batched JAX path: a grid with points around every pole, then golden-section
         refinement of the largest local maxima) or ``"auto"`` (SLICOT for a single system, the
         grid for a batch).
@@ -274,7 +351,13 @@ def hinf_norm(
         gamma = np.empty(batch)
         freq = np.empty(batch)
         for idx in np.ndindex(batch):
-            gamma[idx], freq[idx] = _slicot_one(*(M[idx] for M in mats), discrete, tol, timeout)
+            one = [M[idx] for M in mats]
+            gamma[idx], freq[idx] = _slicot_one(*one, discrete, tol, timeout)
+            bad = slicot_contradiction(*one, discrete, gamma[idx], freq[idx])
+            if bad is not None:
+                gamma[idx], freq[idx] = _grid_instead(one, discrete, n_grid, gamma[idx],
+                                                      freq[idx], bad)  # fmt: skip
+                method = "slicot+grid"
     else:
         poles = np.asarray(sys.poles()) if sys.n_states else np.zeros(batch + (0,))
         w = frequency_grid(np.broadcast_to(poles, batch + poles.shape[-1:]), discrete, n_grid)

@@ -1,5 +1,7 @@
 """hinf_norm: SLICOT AB13DD path and the batched JAX grid-and-refine path."""
 
+import warnings
+
 import control
 import numpy as np
 import pytest
@@ -230,3 +232,67 @@ def test_slicot_in_a_killable_subprocess_agrees_and_times_out(monkeypatch):
     monkeypatch.setattr(hinf_module, "LARGE_SLICOT", 5)
     with pytest.warns(RuntimeWarning, match=r"AB13DD on 10 states takes minutes"):
         jh.hinf_norm(sys)
+
+
+# ----------------------------------------------------------------------------- AB13DD checked
+def _dense_peak(A, B, C, D, discrete=True):
+    """An attained value near the peak, numpy only: a dense grid, then a bounded search."""
+    from scipy.optimize import minimize_scalar
+
+    top = np.pi if discrete else 10 * np.abs(np.linalg.eigvals(A)).max()
+    w = np.linspace(1e-6, top, 40001)
+    s = _sigma_numpy(A, B, C, D, w, discrete)
+    k = int(np.argmax(s))
+    lo, hi = w[max(k - 1, 0)], w[min(k + 1, w.size - 1)]
+    best = minimize_scalar(lambda x: -_sigma_numpy(A, B, C, D, np.array([x]), discrete)[0],
+                           bounds=(lo, hi), method="bounded", options={"xatol": 1e-13})  # fmt: skip
+    return max(float(-best.fun), float(s[k]))
+
+
+def test_a_badly_conditioned_realization_gets_the_true_norm():
+    # AB13DD returned a local peak 0.13 % low on this realization (tests/data/README.md); the
+    # answer is checked against the frequency response and the grid search replaces it
+    with np.load("tests/data/avis_delta_o.npz") as f:
+        A, B, C, D = (f[k] for k in "ABCD")
+    ref = _dense_peak(A, B, C, D)
+    assert 30.2 < ref < 30.21
+    rng = np.random.default_rng(0)
+    Ap = A * (1 + 1e-12 * rng.standard_normal(A.shape))  # another rounding of the realization
+    for M in (A, Ap):
+        with warnings.catch_warnings(record=True) as seen:
+            warnings.simplefilter("always")
+            res = jh.hinf_norm(jh.StateSpace(M, B, C, D, dt=0.001))
+        assert abs(res.gamma - ref) <= 1e-8 * ref, (res, ref)
+        # where this machine's AB13DD stops short, it says so (here it did, measured)
+        said = [str(w.message) for w in seen]
+        assert (res.method == "slicot+grid") == bool(said), said
+        assert all("SLICOT AB13DD returned" in m for m in said), said
+
+
+@pytest.mark.parametrize("discrete", [True, False])
+@pytest.mark.parametrize("wrong", ["low", "high"])
+def test_a_contradicted_ab13dd_answer_is_replaced_with_a_warning(monkeypatch, discrete, wrong):
+    from jaxhinf import _hinf
+
+    rng = np.random.default_rng(3)
+    A, B, C, D = random_stable_system(rng, 8, 2, 2, lightly_damped=2, zeta=1e-3)
+    if not discrete:  # a stable continuous system with the same resonances
+        A = (A - np.eye(8)) / 1e-3
+    ref = _dense_peak(A, B, C, D, discrete)
+    true = _hinf._slicot_one
+    # AB13DD's answer at a local peak (too low), or a value above anything attained (too high)
+    factor = 0.9 if wrong == "low" else 1.1
+
+    def lying(*args):
+        g, w = true(*args)
+        return g * factor, w
+
+    monkeypatch.setattr(_hinf, "_slicot_one", lying)
+    sys_ = jh.StateSpace(A, B, C, D, dt=0.001 if discrete else None)
+    with pytest.warns(RuntimeWarning, match="SLICOT AB13DD returned .* the grid search's"):
+        res = jh.hinf_norm(sys_)
+    assert res.method == "slicot+grid"
+    assert abs(res.gamma - ref) <= 1e-8 * ref, (res, ref)
+    assert _sigma_numpy(A, B, C, D, np.array([res.frequency]), discrete)[0] == pytest.approx(
+        res.gamma, rel=1e-9
+    )
