@@ -9,6 +9,7 @@ import numpy as np
 
 from . import kernels
 from ._checks import check_choice, check_positive_int, is_concrete
+from ._deprecation import keyword_only_after
 from ._errors import InputError, InputTypeError, SolverError
 from ._result import result
 from ._serial import serialized
@@ -268,8 +269,10 @@ def _grid_instead(mats, discrete, n_grid, gamma, w, bad):
     return g, f
 
 
+@keyword_only_after(1, ("method", "tol", "n_grid", "timeout"))
 def hinf_norm(
     sys: StateSpace,
+    *,
     method: str = "auto",
     tol: float = 1e-12,
     n_grid: int = 2048,

@@ -14,6 +14,7 @@ from jax.typing import ArrayLike
 
 from . import kernels
 from ._checks import check_choice, check_finite, check_ndim, check_positive_int
+from ._deprecation import keyword_only_after
 from ._errors import SampleTimeError, ShapeError
 from ._host import host_signal
 from ._system._statespace import StateSpace, SystemLike, as_statespace
@@ -167,10 +168,12 @@ def auto_method(N: int, n_states: int) -> str:
     return "lifted"
 
 
+@keyword_only_after(3, ("method", "block_length"))
 def simulate(
     sys: StateSpace,
     u: ArrayLike,
     x0: ArrayLike | None = None,
+    *,
     method: str = "auto",
     block_length: int | None = None,
 ) -> jax.Array:

@@ -35,7 +35,7 @@ def _coverage(draw, truth, statistic, n, reps, method, n_bootstrap=1000):
     rng = np.random.default_rng(123)
     low_miss = high_miss = 0
     for r in range(reps):
-        lo, hi = bootstrap_ci(draw(rng, n), statistic, n_bootstrap, seed=r, method=method)
+        lo, hi = bootstrap_ci(draw(rng, n), statistic, n_bootstrap=n_bootstrap, seed=r, method=method)
         low_miss += truth < lo
         high_miss += truth > hi
     return 1 - (low_miss + high_miss) / reps, low_miss, high_miss
@@ -159,9 +159,9 @@ def test_callable_statistic_and_degenerate_sample():
 def test_bootstrap_ci_is_deterministic_given_the_seed():
     x = np.random.default_rng(11).lognormal(size=3000)
     for statistic in ("mean", "std", 0.9, np.mean):
-        a = bootstrap_ci(x, statistic, 300, seed=5, method="bca")
-        assert a == bootstrap_ci(x, statistic, 300, seed=5, method="bca")
-        assert a != bootstrap_ci(x, statistic, 300, seed=6, method="bca")
+        a = bootstrap_ci(x, statistic, n_bootstrap=300, seed=5, method="bca")
+        assert a == bootstrap_ci(x, statistic, n_bootstrap=300, seed=5, method="bca")
+        assert a != bootstrap_ci(x, statistic, n_bootstrap=300, seed=6, method="bca")
 
 
 def test_wider_confidence_gives_a_wider_interval():

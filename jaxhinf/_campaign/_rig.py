@@ -15,6 +15,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
+from .._deprecation import keyword_only_after
 from .._errors import InputError
 from .._system import as_statespace
 from .._system._statespace import SystemLike
@@ -51,9 +52,11 @@ class CampaignRig:
     [0.0, 2.0, 0.0]
     """
 
+    @keyword_only_after(2, ("noise_std", "seed", "clip", "drop", "controller"))
     def __init__(
         self,
         plant: SystemLike,
+        *,
         noise_std: float = 0.0,
         seed: int = 0,
         clip: float | None = None,

@@ -167,7 +167,7 @@ def estimate(args):
 
     start = time.perf_counter()
     _check_outputs(args)
-    d = jh.read_io_data(args.data, args.input, args.output, args.dt)
+    d = jh.read_io_data(args.data, input=args.input, output=args.output, dt=args.dt)
     read = time.perf_counter() - start
     bins = None if args.bins is None else np.arange(args.bins[0], args.bins[1] + 1)
     try:

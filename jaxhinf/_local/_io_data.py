@@ -27,6 +27,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .._deprecation import keyword_only_after
 from .._errors import RecordError, token
 from .._records import FORMATS as FORMATS
 from .._records import Limits, as_float64, read_record
@@ -191,8 +192,10 @@ def _sample_time(variables, path):
     return None
 
 
+@keyword_only_after(1, ("input", "output", "dt"))
 def read_io_data(
     path: str | os.PathLike,
+    *,
     input: str | Sequence[str] | None = None,
     output: str | Sequence[str] | None = None,
     dt: float | None = None,

@@ -10,6 +10,7 @@ import numpy as np
 
 from .. import kernels
 from .._checks import check_positive_int
+from .._deprecation import keyword_only_after
 from .._errors import InputTypeError
 from .._result import result
 from ._models import LocalModels, to_variable
@@ -99,7 +100,8 @@ def _peaks(models, n_grid, n_refine):
     )
 
 
-def local_peak(models: LocalModels, n_grid: int = 32, n_refine: int = 40) -> LocalPeakResult:
+@keyword_only_after(1, ("n_grid", "n_refine"))
+def local_peak(models: LocalModels, *, n_grid: int = 32, n_refine: int = 40) -> LocalPeakResult:
     """Inter-grid and at-grid peaks of local models (Tacx & Oomen (4)-(5), by gridding).
 
     Every model is sampled at ``n_grid`` points of its validity range (13); the best sample is

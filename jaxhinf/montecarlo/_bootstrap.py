@@ -52,6 +52,7 @@ import numpy as np
 from jax.typing import ArrayLike
 from scipy import special
 
+from .._deprecation import keyword_only_after
 from .._errors import InputError, InputTypeError, NonFiniteError, ShapeError
 from ._jackknife import BLOCK, call_statistic, jackknife_acceleration, quantile_position
 
@@ -313,9 +314,11 @@ def interval(
     return ConfidenceInterval(float(low), float(high))
 
 
+@keyword_only_after(2, ("n_bootstrap", "confidence", "seed", "method"))
 def bootstrap_ci(
     x: ArrayLike,
     statistic: str | float | Callable[..., ArrayLike] = "mean",
+    *,
     n_bootstrap: int = 1000,
     confidence: float = 0.95,
     seed: int | np.random.Generator | None = 0,

@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from jax.typing import ArrayLike
 
+from .._deprecation import keyword_only_after
 from .._errors import InputError, InputTypeError, ShapeError
 
 if TYPE_CHECKING:  # matplotlib is imported inside the functions
@@ -51,9 +52,11 @@ def _new_axes(ax):
     return plt.subplots()[1]
 
 
+@keyword_only_after(2, ("bins", "ax", "label", "density"))
 def plot_histogram(
     x: ArrayLike,
     truth: float | None = None,
+    *,
     bins: int | Sequence[float] | str = "auto",
     ax: Axes | None = None,
     label: str | None = None,
@@ -107,7 +110,8 @@ def plot_histogram(
     return ax
 
 
-def plot_convergence(x: ArrayLike, truth: float | None = None, ax: Axes | None = None) -> Axes:
+@keyword_only_after(2, ("ax",))
+def plot_convergence(x: ArrayLike, truth: float | None = None, *, ax: Axes | None = None) -> Axes:
     """Running mean of a Monte Carlo sample against the number of realizations.
 
     The band is the running mean ± 1.96 standard errors (running sample std over ``sqrt(k)``);

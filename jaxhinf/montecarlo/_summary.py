@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 from scipy import special
 
+from .._deprecation import keyword_only_after
 from .._errors import InputError, InputTypeError
 from .._status import Status
 from ._bootstrap import (
@@ -247,9 +248,13 @@ def _truth_per_element(truth, floats: dict, integers: set, all_names: set) -> di
     return elements
 
 
+@keyword_only_after(
+    2, ("quantiles", "confidence", "n_bootstrap", "seed", "fields", "method", "labels")
+)
 def summarize(
     results: Any,
     truth: float | dict | None = None,
+    *,
     quantiles: Sequence[float] = (0.05, 0.5, 0.95),
     confidence: float = 0.95,
     n_bootstrap: int = 1000,

@@ -16,6 +16,7 @@ import numpy as np
 from jax.typing import ArrayLike
 
 from .._checks import check_finite
+from .._deprecation import keyword_only_after
 from .._errors import InputError, ShapeError
 
 
@@ -65,8 +66,10 @@ class ClosedLoopData(NamedTuple):
     u_init: jax.Array
 
 
+@keyword_only_after(1, ("amplitude", "step_duration", "ramp_duration", "zero_duration"))
 def paper_reference(
     Ts: float = 0.1,
+    *,
     amplitude: float = 0.1,
     step_duration: float = 35.0,
     ramp_duration: float = 20.0,
