@@ -111,6 +111,14 @@ def _slicot_one(A, B, C, D, discrete: bool, tol: float, timeout=None):
     return float(gpeak), float(fpeak)
 
 
+#: How each ``HinfResult.method`` computed the norm, in words (for reports).
+METHOD_WORDS = {
+    "slicot": "SLICOT AB13DD",
+    "grid": "pole-adapted grid search",
+    "slicot+grid": "pole-adapted grid search (SLICOT AB13DD's answer was contradicted by the "
+    "frequency response)",
+}
+
 #: Pole frequencies (those of the poles nearest the stability boundary) at which an AB13DD
 #: answer is checked: one complex solve of the state dimension each.
 CHECK_POLES = 64
@@ -264,7 +272,7 @@ def _grid_instead(mats, discrete, n_grid, gamma, w, bad):
         f"badly conditioned ({A.shape[0]} states; a minimal, balanced one avoids this); the "
         f"grid search's {g:.10g} at {f:.6g} rad is returned (method='slicot+grid')",
         RuntimeWarning,
-        stacklevel=3,
+        stacklevel=4,  # the caller of hinf_norm (through its keyword-only wrapper)
     )
     return g, f
 

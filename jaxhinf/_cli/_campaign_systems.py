@@ -113,18 +113,12 @@ def systems(args) -> int:
     return 0
 
 
-# how the reference norm was computed, as the report says it (jaxhinf.hinf_norm's method)
-METHODS = {"slicot": "SLICOT AB13DD",
-           "slicot+grid": "pole-adapted grid search (SLICOT AB13DD's answer was contradicted "
-                          "by the frequency response)"}  # fmt: skip
-
-
 def reference(c, name: str) -> dict:
     """``report --reference-plant``: the norm of what the campaign estimates, from a model of
     the true plant (Procedure 4: the unweighted Delta_o of that plant, (29))."""
     from .. import robust
     from .._campaign import load_system
-    from .._hinf import finite_time_norm, hinf_norm
+    from .._hinf import METHOD_WORDS, finite_time_norm, hinf_norm
 
     spec = c.spec
     plant = load_plant(name)
@@ -144,5 +138,5 @@ def reference(c, name: str) -> dict:
     truth = hinf_norm(system)
     ftn = finite_time_norm(system, spec.N)
     return {"system": what, "plant": name, "hinf_norm": float(truth.gamma),
-            "frequency_hz": float(truth.frequency_hz), "method": METHODS[truth.method],
+            "frequency_hz": float(truth.frequency_hz), "method": METHOD_WORDS[truth.method],
             "finite_time_norm": ftn, "N": spec.N}  # fmt: skip

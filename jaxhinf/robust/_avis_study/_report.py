@@ -12,6 +12,7 @@ import numpy as np
 
 from ..._checks import check_positive_int
 from ..._errors import stage
+from ..._hinf import METHOD_WORDS
 from ._figures import figures
 from ._setup import PAPER_TABLE_I, QUICK_LINE, WEIGHTED
 from ._table import table_one
@@ -55,7 +56,8 @@ def report_markdown(r, t1, n_samples) -> str:
         f"{s['delta'].n_states} states, {WEIGHTED} (a campaign's Procedure 4 estimates the "
         "unweighted one, W = V = I)",
         f"- ||Delta_o||_inf = {r['gamma']:.6g} at {float(s['truth'].frequency_hz):.2f} Hz "
-        "(SLICOT AB13DD); the paper's set-up: FRF peak 1.95 at 296 Hz, power iterations 1.997",
+        f"({METHOD_WORDS[s['truth'].method]}); the paper's set-up: FRF peak 1.95 at 296 Hz, "
+        "power iterations 1.997",
         f"- finite-time norm ||Delta_o,N||_i2 = {ftn['value']:.6g} at N = {ftn['N']} (the "
         f"experiment's record length): {ftn['below_hinf_percent']:.3g} % below the H-infinity "
         f"norm. This is the value the power iterations converge to ({ftn['method']}, "

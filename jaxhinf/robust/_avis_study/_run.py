@@ -13,7 +13,7 @@ import numpy as np
 
 from ..._checks import check_positive_int
 from ..._errors import InputError, stage
-from ..._hinf import finite_time_norm
+from ..._hinf import METHOD_WORDS, finite_time_norm
 from ..._local._fit import lrm
 from ..._local._frf import h1
 from ..._local._global import hinf_from_local_models
@@ -160,7 +160,8 @@ def avis_study(
         f"{WEIGHTED}")  # fmt: skip
     if s["fit_status"] != "ok":
         log(f"note: the nominal fit reports: {s['fit_status']}")
-    log(f"||Delta_o||_inf = {gamma:.6g} at {float(s['truth'].frequency_hz):.2f} Hz (SLICOT AB13DD; "
+    how = METHOD_WORDS[s["truth"].method]
+    log(f"||Delta_o||_inf = {gamma:.6g} at {float(s['truth'].frequency_hz):.2f} Hz ({how}; "
         "weighted)")  # fmt: skip
     log(f"J(P_o, C^exp) = {s['J_true']:.4g}, J(P^, C^exp) = {s['J_nominal']:.4g}, bound (28): "
         f"{s['J_nominal'] + gamma:.4g}")  # fmt: skip
@@ -178,9 +179,9 @@ def avis_study(
               "seconds": time.perf_counter() - t}  # fmt: skip
     log(f"||Delta_o,N||_i2 = {ftn:.6g} at N = {N} ({finite['below_hinf_percent']:.3g} % below "
         f"the H-infinity norm; {finite['seconds']:.1f} s)")  # fmt: skip
-    rows = [{"method": "SLICOT AB13DD on Delta_o (model-based truth)", "estimate": gamma,
+    rows = [{"method": f"{how} on Delta_o (model-based truth)", "estimate": gamma,
              "error": 0.0, "experiments": 0, "samples": 0, "seconds": 0.0, "status": "ok",
-             "converged": True, "convergence": "yes: AB13DD converged (Delta_o stable: "
+             "converged": True, "convergence": f"yes: {how} (Delta_o stable: "
              f"{'yes' if bool(np.all(s['truth'].stable)) else 'no'})"}]  # fmt: skip
 
     # FRF grid: periodic orthogonal multisine through Procedure 4, H1 over periods

@@ -115,7 +115,7 @@ def avis_setup(
     with stage("dual-Youla set (27) and Delta_o (29)"):
         model_set = dual_youla(P_hat, C, W, V)
         delta = model_set.delta_from_plant(P_o)
-    with stage("||Delta_o||_inf by SLICOT AB13DD"):
+    with stage("||Delta_o||_inf by SLICOT AB13DD (checked against the frequency response)"):
         truth = hinf_norm(delta)
     return {
         "P_o": P_o, "C": C, "W": W, "V": V, "P_hat": P_hat, "fit": fit,
