@@ -9,6 +9,14 @@ os.environ.setdefault("JAXHINF_X64", "1")
 # (tests/test_compile_cache.py) run their commands in fresh processes with a cache of their
 # own. JAX_COMPILATION_CACHE_DIR or JAXHINF_NO_COMPILATION_CACHE set by the caller wins.
 os.environ.setdefault("JAXHINF_NO_COMPILATION_CACHE", "1")
+# XLA's optimization passes off (JAX's jax_disable_most_optimizations), in process and in the
+# subprocesses: the suite is compile-bound (thousands of small programs, each compiled once, on
+# arrays too small for the optimizations to pay), and without them it takes about a third less
+# (a subset: 50 s -> 28 s; the suite: 1225 s -> 1019 s on a loaded machine). The arithmetic is
+# the same up to rounding, which the tests must not hang on anyway; .ci/slow runs the slow
+# group, and CI the README's main study, with the optimizations a user gets. Export
+# JAX_DISABLE_MOST_OPTIMIZATIONS=0 to run the suite optimized.
+os.environ.setdefault("JAX_DISABLE_MOST_OPTIMIZATIONS", "1")
 
 import gc
 

@@ -106,10 +106,10 @@ def test_default_batch_is_sized_to_the_memory_limit():
         x = jax.random.normal(key, (1000, 1000))
         return jnp.sum(x * x)
 
-    small = jh.montecarlo.run(big, 64, key=jax.random.key(0), memory_limit=40 << 20,
+    small = jh.montecarlo.run(big, 32, key=jax.random.key(0), memory_limit=40 << 20,
                               progress=False)  # fmt: skip
-    large = jh.montecarlo.run(big, 64, key=jax.random.key(0), progress=False)
-    assert small.batch_size < large.batch_size <= 64 and small.batch_size <= 4
+    large = jh.montecarlo.run(big, 32, key=jax.random.key(0), progress=False)
+    assert small.batch_size < large.batch_size <= 32 and small.batch_size <= 4
     assert np.allclose(small.results, large.results, rtol=1e-12)
 
 

@@ -19,7 +19,7 @@ STATUS = {
 """The statuses :func:`idda` can return, with what each means: ``{Status: message}``.
 
 The keys are :class:`jaxhinf.Status` members; a result stores the integer code
-(:attr:`IDDAResult.status`) and :attr:`IDDAResult.status_name` is the member.
+(``IDDAResult.status``) and ``IDDAResult.status_name`` is the member.
 
 Examples
 --------
@@ -182,7 +182,7 @@ class IDDAResult:
 
     @property
     def status_name(self) -> Status:
-        """The :class:`jaxhinf.Status` member of :attr:`status`."""
+        """The :class:`jaxhinf.Status` member of ``status``."""
         return Status.from_code(self.status)
 
     def __getattr__(self, name: str) -> jax.Array:
