@@ -256,12 +256,50 @@ def frequency_grid(poles: np.ndarray, discrete: bool, n_grid: int) -> np.ndarray
     )
 
 
+#: Up to this many states the fallback of a contradicted AB13DD answer searches in numpy
+#: (no compilation: about a second at 66 states); above, the batched JAX grid path.
+NUMPY_FALLBACK_STATES = 200
+
+
+def _numpy_grid_peak(A, B, C, D, discrete: bool, n_grid: int) -> tuple[float, float]:
+    """The pole-adapted grid of :func:`frequency_grid`, then a bounded search around each of
+    the largest local maxima, in numpy: ``(peak, frequency)``."""
+    from scipy.optimize import minimize_scalar
+
+    w = np.unique(frequency_grid(np.linalg.eigvals(A), discrete, n_grid))
+    n = A.shape[0]
+    chunk = max(1, 2**26 // (16 * n * n))
+
+    def sigma(x):
+        s = np.exp(1j * x) if discrete else 1j * x
+        return np.concatenate([_sigma_max_at(A, B, C, D, s[i : i + chunk])
+                               for i in range(0, s.size, chunk)])  # fmt: skip
+
+    values = sigma(w)
+    inner = np.flatnonzero((values[1:-1] >= values[:-2]) & (values[1:-1] >= values[2:])) + 1
+    candidates = np.concatenate([inner, [int(np.argmax(values))]])
+    best = (float(values.max()), float(w[np.argmax(values)]))
+    for k in candidates[np.argsort(values[candidates])[::-1][:8]]:
+        lo, hi = w[max(k - 1, 0)], w[min(k + 1, w.size - 1)]
+        if hi <= lo:
+            continue
+        r = minimize_scalar(lambda x: -sigma(np.array([x]))[0], bounds=(lo, hi),
+                            method="bounded", options={"xatol": 1e-13 * max(1.0, hi)})  # fmt: skip
+        if -r.fun > best[0]:
+            best = (float(-r.fun), float(r.x))
+    return best
+
+
 def _grid_instead(mats, discrete, n_grid, gamma, w, bad):
-    """The grid path's peak of one system whose AB13DD answer was contradicted, with a warning."""
+    """The grid search's peak of one system whose AB13DD answer was contradicted, with a
+    warning (in numpy up to :data:`NUMPY_FALLBACK_STATES` states, else the JAX grid path)."""
     A, B, C, D = mats
-    one = StateSpace(A, B, C, D, dt=1.0 if discrete else None)
-    grid = frequency_grid(np.linalg.eigvals(A), discrete, n_grid)
-    g, f = (float(x) for x in _grid_peaks(one, grid, discrete))
+    if A.shape[0] <= NUMPY_FALLBACK_STATES:
+        g, f = _numpy_grid_peak(A, B, C, D, discrete, n_grid)
+    else:
+        one = StateSpace(A, B, C, D, dt=1.0 if discrete else None)
+        grid = frequency_grid(np.linalg.eigvals(A), discrete, n_grid)
+        g, f = (float(x) for x in _grid_peaks(one, grid, discrete))
     value, at, why = bad
     if value > g:  # a contradicting value is attained: it is a lower bound too
         g, f = value, at
@@ -364,7 +402,8 @@ def hinf_norm(
         for idx in np.ndindex(batch):
             one = [M[idx] for M in mats]
             gamma[idx], freq[idx] = _slicot_one(*one, discrete, tol, timeout)
-            bad = slicot_contradiction(*one, discrete, gamma[idx], freq[idx])
+            # (an unstable system's norm is reported as inf below: nothing to check)
+            bad = slicot_contradiction(*one, discrete, gamma[idx], freq[idx]) if stable[idx] else None
             if bad is not None:
                 gamma[idx], freq[idx] = _grid_instead(one, discrete, n_grid, gamma[idx],
                                                       freq[idx], bad)  # fmt: skip

@@ -288,6 +288,8 @@ def test_a_contradicted_ab13dd_answer_is_replaced_with_a_warning(monkeypatch, di
         return g * factor, w
 
     monkeypatch.setattr(_hinf, "_slicot_one", lying)
+    if wrong == "high":  # the fallback above NUMPY_FALLBACK_STATES: the JAX grid path
+        monkeypatch.setattr(_hinf, "NUMPY_FALLBACK_STATES", 4)
     sys_ = jh.StateSpace(A, B, C, D, dt=0.001 if discrete else None)
     with pytest.warns(RuntimeWarning, match="SLICOT AB13DD returned .* the grid search's"):
         res = jh.hinf_norm(sys_)
