@@ -245,15 +245,18 @@ def test_all_lists_exactly_the_public_names(package):
     assert len(set(mod.__all__)) == len(mod.__all__)
 
 
+def _public_packages() -> tuple[str, ...]:
+    """The packages whose ``__all__`` is the public API: the API reference's list."""
+    import sys
+
+    sys.path.insert(0, str(ROOT / "docs"))
+    import _apigen
+
+    return tuple(_apigen.PACKAGES)
+
+
 #: the packages whose ``__all__`` is the public API (what the API reference documents)
-PUBLIC_PACKAGES = (
-    "jaxhinf",
-    "jaxhinf.kernels",
-    "jaxhinf.plants",
-    "jaxhinf.robust",
-    "jaxhinf.tuning",
-    "jaxhinf.montecarlo",
-)
+PUBLIC_PACKAGES = _public_packages()
 
 
 def _functions_of(name: str, obj: object) -> list[tuple[str, object]]:
