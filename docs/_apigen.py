@@ -110,6 +110,20 @@ def docstring(package: str, name: str, obj: object) -> str | None:
     return inspect.getdoc(obj)
 
 
+def type_aliases() -> dict[str, str]:
+    """numpydoc's ``numpydoc_xref_aliases``: every public class by its short and full name.
+
+    A ``Returns`` or ``Parameters`` type written ``HinfResult`` links to its page. A short name
+    two packages export (none today) keeps the first package's, in :data:`PACKAGES`' order.
+    """
+    out: dict[str, str] = {}
+    for package, name, obj in public_names():
+        if kind(obj) in ("class", "exception"):
+            out.setdefault(name, f"{package}.{name}")
+            out[f"{package}.{name}"] = f"{package}.{name}"
+    return out
+
+
 def has_example(doc: str | None) -> bool:
     """A numpydoc ``Examples`` section with at least one ``>>>`` line."""
     if not doc:

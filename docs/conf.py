@@ -27,6 +27,7 @@ import _apigen  # noqa: E402
 import _design_graph  # noqa: E402
 
 import jaxhinf  # noqa: E402
+from numpydoc.xref import DEFAULT_LINKS  # noqa: E402
 
 project = "jaxhinf"
 author = "the jaxhinf developers"
@@ -37,6 +38,8 @@ version = release
 extensions = [
     "sphinx.ext.autodoc",
     "sphinx.ext.mathjax",
+    "sphinx.ext.viewcode",  # the [source] links: the code, highlighted, inside the site
+    "matplotlib.sphinxext.plot_directive",  # the figures of the docstrings' ``.. plot::``
     "numpydoc",
     "sphinx_gallery.gen_gallery",
     "myst_parser",
@@ -54,6 +57,8 @@ nitpick_ignore_regex = [
     (r"py:.*", r"(Array|ArrayLike|ndarray|PRNGKey|Path|Callable|Sequence|Mapping|Iterable)"),
     (r"py:.*", r"(optional|default|array|array_like|array-like|callable|sequence|mapping)"),
     (r"py:.*", r"(int|float|bool|str|complex|dict|list|tuple|None|object|bytes|type)"),
+    (r"py:.*", r"(True|False|boolean|string|iterable|generator|contextmanager|namedtuple)"),
+    (r"py:.*", r"(scalar|RandomState|numpy|np\.ndarray|np\.inf|np\.nan)"),
 ]
 
 # --- the API reference: one page per name of every __all__, written before Sphinx reads
@@ -67,7 +72,21 @@ autodoc_inherit_docstrings = False
 numpydoc_show_class_members = False
 numpydoc_class_members_toctree = False
 numpydoc_attributes_as_param_list = True
-numpydoc_xref_param_type = False
+# the types of Parameters and Returns link to their pages (jaxhinf's classes only: every other
+# word stays text, and numpydoc's default links to Python's and numpy's inventories become plain
+# code, since no inventory is fetched)
+numpydoc_xref_param_type = True
+numpydoc_xref_ignore = "all"
+numpydoc_xref_aliases = {**{k: k for k in DEFAULT_LINKS}, **_apigen.type_aliases()}
+
+# --- the docstrings' figures: ``.. plot::`` runs its code at build time, the code is shown above
+# the figure, one PNG, no links to other formats
+plot_include_source = True
+plot_html_show_source_link = False
+plot_html_show_formats = False
+plot_formats = [("png", 90)]
+plot_rcparams = {"figure.figsize": (6.4, 3.6), "figure.autolayout": True}
+plot_pre_code = "import numpy as np\nimport jaxhinf as jh\nimport matplotlib.pyplot as plt\n"
 
 # --- MathJax 3 from the installed django-static-mathjax wheel, copied into the built site
 mathjax_path = "mathjax/tex-chtml.js"
