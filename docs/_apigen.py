@@ -26,6 +26,85 @@ PACKAGES = (
     "jaxhinf.montecarlo",
 )
 
+#: the API index by task: ``(task, what it is for, names)``; a name is ``package.name`` or a
+#: whole package (every name of its ``__all__``). Every public name belongs to exactly one task
+#: (``tests/test_docs.py`` checks it).
+TASKS = (
+    ("Systems", "state-space models, conversions, interconnections, frequency responses",
+     "jaxhinf.StateSpace jaxhinf.as_statespace jaxhinf.c2d jaxhinf.is_stable jaxhinf.series "
+     "jaxhinf.parallel jaxhinf.feedback jaxhinf.lft jaxhinf.append jaxhinf.freqresp "
+     "jaxhinf.sigma_max jaxhinf.hinf_norm jaxhinf.HinfResult"),
+    ("Simulation", "lifted (Toeplitz) simulation, exact and batched",
+     "jaxhinf.simulate jaxhinf.lifted_matrix jaxhinf.markov jaxhinf.toeplitz_matvec "
+     "jaxhinf.toeplitz_rmatvec jaxhinf.aligned_empty"),
+    ("Estimation from experiments", "power iterations and Lanczos on time-reversal experiments",
+     "jaxhinf.Experiment jaxhinf.power_iteration jaxhinf.PowerIteration "
+     "jaxhinf.PowerIterationResult jaxhinf.finite_time_norm jaxhinf.Status "
+     "jaxhinf.STATUS_MESSAGES"),
+    ("Local models and KYP", "FRFs, local rational and polynomial models, certified peaks",
+     "jaxhinf.multisine jaxhinf.Multisine jaxhinf.excited_bins jaxhinf.dft jaxhinf.split_periods "
+     "jaxhinf.etfe jaxhinf.h1 jaxhinf.FrfEstimate jaxhinf.lrm jaxhinf.lpm jaxhinf.LocalModels "
+     "jaxhinf.Descriptor jaxhinf.local_peak jaxhinf.LocalPeakResult "
+     "jaxhinf.finite_frequency_linf jaxhinf.LinfResult jaxhinf.hinf_from_local_models "
+     "jaxhinf.LocalHinfResult jaxhinf.model_sensitivity jaxhinf.ModelSensitivity "
+     "jaxhinf.periodicity_test jaxhinf.PeriodicityResult"),
+    ("Measured records (I/O)", "reading measurement files and estimating from them",
+     "jaxhinf.read_io_data jaxhinf.IOData jaxhinf.hinf_from_records jaxhinf.RecordsEstimate "
+     "jaxhinf.detect_periods jaxhinf.detect_lines jaxhinf.band_edge_warning "
+     "jaxhinf.load_system jaxhinf.save_system"),
+    ("Campaigns", "experiments on a lab rig through excitation and record files",
+     "jaxhinf.Campaign jaxhinf.CampaignSpec jaxhinf.CampaignRig"),
+    ("Robust control", "dual-Youla model sets, four-block criteria, synthesis, the AVIS study",
+     "jaxhinf.robust"),
+    ("Plants", "the AVIS, twin-rotor and two-mass models", "jaxhinf.plants"),
+    ("Controller tuning", "IDDA with NN gradient estimates and actuator constraints, baselines",
+     "jaxhinf.tuning"),
+    ("Monte Carlo", "noise studies over many realizations, summaries, plots",
+     "jaxhinf.montecarlo"),
+    ("Errors", "what jaxhinf raises",
+     "jaxhinf.JaxhinfError jaxhinf.InputError jaxhinf.InputTypeError jaxhinf.ShapeError "
+     "jaxhinf.SampleTimeError jaxhinf.OrderError jaxhinf.UnstableSystemError "
+     "jaxhinf.IllPosedError jaxhinf.NumericalError jaxhinf.NonFiniteError jaxhinf.SolverError"),
+    ("Kernels", "the JAX kernels under the library (they import nothing from jaxhinf)",
+     "jaxhinf.kernels"),
+)
+
+
+def task_of() -> dict[str, str]:
+    """``package.name`` -> its task in :data:`TASKS` (subpackage modules themselves left out)."""
+    out: dict[str, str] = {}
+    for package, name, obj in public_names():
+        if kind(obj) == "module":
+            continue
+        full = f"{package}.{name}"
+        for task, _, names in TASKS:
+            for entry in names.split():
+                if entry == full or (entry == package and entry != "jaxhinf"):
+                    if full in out:
+                        raise ValueError(f"{full} is in two tasks: {out[full]!r}, {task!r}")
+                    out[full] = task
+    return out
+
+
+def _by_task_page() -> str:
+    where = task_of()
+    objects = {f"{p}.{n}": (p, n, o) for p, n, o in public_names()}
+    lines = [".. _api-by-task:", "", "The API by task", "===============", "",
+             "Every public name once, grouped by what it is for; the package pages list the same "
+             "names by kind.", ""]  # fmt: skip
+    for task, blurb, names in TASKS:
+        rows = []
+        for entry in names.split():  # the order written in TASKS, a package's in its __all__
+            members = [f for f in where if f == entry or f.rsplit(".", 1)[0] == entry]
+            for full in members if entry != "jaxhinf" else []:
+                package, name, obj = objects[full]
+                rows.append((f":{_ROLE[kind(obj)]}:`~{full}`",
+                             _summary(docstring(package, name, obj))))  # fmt: skip
+        lines += [task, "-" * len(task), "", blurb[0].upper() + blurb[1:] + ".", ""]
+        lines += _table(rows)
+    return "\n".join(lines) + "\n"
+
+
 #: the packages' source folders (``kernels/`` installs as ``jaxhinf.kernels``)
 SOURCE = {
     "jaxhinf": ROOT / "jaxhinf",
@@ -219,6 +298,11 @@ def write_pages(outdir: Path) -> list[Path]:
         if not index.exists() or index.read_text() != text:
             index.write_text(text)
         written.append(index)
+    by_task = outdir / "by_task.rst"
+    text = _by_task_page()
+    if not by_task.exists() or by_task.read_text() != text:
+        by_task.write_text(text)
+    written.append(by_task)
     for stale in (outdir / "generated").glob("*.rst"):
         if stale not in written:
             stale.unlink()

@@ -18,12 +18,14 @@ from pathlib import Path
 
 DOCS = Path(__file__).resolve().parent
 ROOT = DOCS.parent
-sys.path.insert(0, str(DOCS))  # _apigen, _design_graph, _gallery_scraper
+sys.path.insert(0, str(DOCS))  # _apigen, _cli_reference, _design_graph, _gallery_pages, _gallery_scraper
 os.environ.setdefault("MPLBACKEND", "Agg")
 # the gallery's examples compile without a persistent cache, as the test suite does (conftest.py)
 os.environ.setdefault("JAXHINF_NO_COMPILATION_CACHE", "1")
 
 import _apigen  # noqa: E402
+import _gallery_pages  # noqa: E402
+import _cli_reference  # noqa: E402
 import _design_graph  # noqa: E402
 
 import jaxhinf  # noqa: E402
@@ -65,6 +67,8 @@ nitpick_ignore_regex = [
 _apigen.write_pages(DOCS / "api")
 # --- the design page's diagram and table of the packages' imports, from this checkout's code
 _design_graph.write(ROOT, DOCS / "_generated")
+# --- the command-line reference, from the jaxhinf parser itself
+_cli_reference.write(DOCS / "_generated")
 
 autodoc_default_options = {"member-order": "bysource"}
 autodoc_typehints = "none"  # the numpydoc Parameters sections say the types
@@ -118,7 +122,7 @@ def _copy_mathjax(app, exception):
 sphinx_gallery_conf = {
     "examples_dirs": "gallery",
     "gallery_dirs": "auto_examples",
-    "filename_pattern": r"/plot_",
+    "filename_pattern": r"\.py$",  # every page runs (the slow ones show their artifacts)
     "image_scrapers": ("matplotlib", "_gallery_scraper"),  # a module name: picklable
     "download_all_examples": False,
     "remove_config_comments": True,
@@ -138,7 +142,7 @@ html_show_sourcelink = False
 html_theme_options = {
     "navigation_with_keys": False,
     "show_toc_level": 2,
-    "header_links_before_dropdown": 8,
+    "header_links_before_dropdown": 6,
     "navbar_end": ["theme-switcher", "navbar-icon-links"],
     "footer_start": ["copyright"],
     "footer_end": ["sphinx-version"],
@@ -152,3 +156,5 @@ myst_heading_anchors = 3
 
 def setup(app):
     app.connect("build-finished", _copy_mathjax)
+    # after sphinx-gallery (priority 500) has written auto_examples/: the real scripts as downloads
+    app.connect("builder-inited", _gallery_pages.real_downloads, priority=900)

@@ -29,6 +29,11 @@ import argparse
 import shutil
 from pathlib import Path
 
+import matplotlib
+
+matplotlib.use("Agg")  # the figure goes to a file
+import matplotlib.pyplot as plt
+
 import jaxhinf as jh
 from jaxhinf import plants, robust
 
@@ -53,24 +58,46 @@ def main(argv=None) -> int:
     campaign = jh.Campaign.create(out / "campaign", spec, controller=str(out / "controller.npz"),
                                   model=str(out / "model.npz"))  # fmt: skip
     rig = jh.CampaignRig(P_o, noise_std=1e-5, seed=1, controller=C)
+    history = []  # (experiment, estimate) after each told record
     while not campaign.done:
         exc = campaign.next_excitation()  # the file the rig reads
         rig.answer(exc.path, exc.record)  # the file the rig writes
         seq = campaign.tell(exc.record)  # validated, then the estimate advances
         s = campaign.summary()
+        history.append((seq, s["gamma"]))
         print(f"experiment {seq:3d}: estimate {s['gamma']:.5g} after {s['n_iterations']} iteration(s)")
 
     s = campaign.summary()
     delta = robust.dual_youla(P_hat, C).delta_from_plant(P_o)
     truth = jh.hinf_norm(delta)
+    finite = jh.finite_time_norm(delta, N)  # what the estimate converges to at this N
+    state = "converged" if s["converged"] else "not converged"
     print(f"\nProcedure 4 through files: ||Delta_o|| estimate {s['gamma']:.5g} at "
           f"{s['frequency_hz']:.3g} Hz from {s['n_experiments']} experiments ({s['n_samples']} "
-          f"samples)")  # fmt: skip
+          f"samples), {state} after {s['n_iterations']} of {s['max_iterations']} iterations")  # fmt: skip
+    print(f"finite-time norm at N = {N} (the limit of the iteration, from the model): "
+          f"{finite:.5g}")  # fmt: skip
     print(f"SLICOT on the model:       ||Delta_o||_inf = {float(truth.gamma):.5g} at "
           f"{float(truth.frequency_hz):.3g} Hz, the unweighted Delta_o (W = V = I; N = {N} "
           "is a finite-time lower bound)")  # fmt: skip
     print(f"campaign directory: {out / 'campaign'}")
+    plot(history, float(truth.gamma), finite, out / "campaign_avis.png")
     return 0
+
+
+def plot(history, truth, finite, path):
+    """The estimate after each told record, against the model's norms."""
+    fig, ax = plt.subplots(figsize=(7, 3.8), constrained_layout=True)
+    seq, gamma = zip(*history, strict=True)
+    ax.plot(seq, gamma, "o-", label="campaign estimate (after each record)")
+    ax.axhline(truth, color="k", ls="--", label=f"SLICOT ||Delta_o||_inf = {truth:.4g}")
+    ax.axhline(finite, color="C1", ls=":", label=f"finite-time norm at N = {finite:.4g}")
+    ax.set_xlabel("experiment (record told)")
+    ax.set_ylabel("estimate of ||Delta_o||")
+    ax.set_title("Procedure 4 on the AVIS model, through excitation and record files")
+    ax.legend(loc="lower right")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 if __name__ == "__main__":

@@ -154,6 +154,19 @@ def select(rows, **kw):
     )
 
 
+def tag(method, ok):
+    """``holds``/``FAILS`` for the paper's claim, ``measured`` for rows outside its premise.
+
+    Sec. III-C3 claims unbiasedness and a variance proportional to lambda_e once the input IS
+    the worst-case eigenvector: that is ``paper n=1`` (the first estimate of study A). After
+    noisy iterations the input carries the noise, so the claim says nothing about those rows;
+    they are measured and printed, not judged against it.
+    """
+    if method == "paper n=1":
+        return "holds" if ok else "FAILS"
+    return "measured, outside the claim"
+
+
 def claims(rows_a, Ns, snrs):
     """The three statements of Sec. III-C3, checked on study A (converged input)."""
     out = []
@@ -163,7 +176,7 @@ def claims(rows_a, Ns, snrs):
         worst_t = max(abs(r["t_noise_bias"]) for r in sel)
         ok = all(abs(r["bias"]) < 0.1 * r["std"] or abs(r["t_noise_bias"]) < 3 for r in sel)
         out.append(
-            f"- [{'holds' if ok else 'FAILS'}] {m}: essentially unbiased at SNR >= 100 "
+            f"- [{tag(m, ok)}] {m}: essentially unbiased at SNR >= 100 "
             f"(|bias| < 0.1 std or not significant, |t| < 3): max |bias| / std = {ratio:.3f}, "
             f"max |t| = {worst_t:.1f}"
         )
@@ -175,7 +188,7 @@ def claims(rows_a, Ns, snrs):
                 slopes.append(slope([r["lambda_e"] for r in sel], [r["std"] ** 2 for r in sel]))
         ok = bool(slopes) and all(0.85 <= x <= 1.15 for x in slopes)
         out.append(
-            f"- [{'holds' if ok else 'FAILS'}] {m}: variance proportional to lambda_e: slope of "
+            f"- [{tag(m, ok)}] {m}: variance proportional to lambda_e: slope of "
             f"log var vs log lambda_e per N = {', '.join(f'{x:.3f}' for x in slopes)} (1 expected)"
         )
     for m in labels(rows_a):
@@ -189,7 +202,7 @@ def claims(rows_a, Ns, snrs):
             out.append(f"- [n/a] {m}: decrease with N needs >= 2 values of N")
             continue
         out.append(
-            f"- [{'holds' if mono else 'FAILS'}] {m}: std decreases with N: slope of log std vs "
+            f"- [{tag(m, mono)}] {m}: std decreases with N: slope of log std vs "
             f"log N per SNR = {', '.join(f'{x:.3f}' for x in slopes)} (-0.5 expected)"
         )
     return out
@@ -288,8 +301,8 @@ def main(argv=None) -> int:
     ap.add_argument("--iters-cold", type=int, default=20, help="iterations of study B")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
-    if args.quick:  # one N and equal iteration counts: every function is compiled once
-        Ns, snrs, snr_b, R = (256,), (10.0, 1000.0), 100.0, args.R or 64
+    if args.quick:  # three short N (the "against N" claims and panels), equal iteration counts
+        Ns, snrs, snr_b, R = (128, 256, 512), (10.0, 1000.0), 100.0, args.R or 128
         iters_a = iters_b = 4
     else:
         Ns, snrs, snr_b, R = (256, 1024, 4096), (10.0, 100.0, 1000.0), 100.0, args.R or 1000
@@ -370,7 +383,10 @@ def main(argv=None) -> int:
         "",
         *table(rows_b, f"B: white-noise initial input, {iters_b} noisy iterations"),
         "",
-        "Claims of Sec. III-C3, checked on study A:",
+        "Claims of Sec. III-C3, checked on study A. They are about the estimate from the exact "
+        "worst-case eigenvector ('paper n=1'); the iterated rows are measured beside them, "
+        "since after noisy iterations the input carries the noise (its bias is bounded on the "
+        "power-iteration concept page):",
         *claims(rows_a, Ns, snrs),
     ]
     text = "\n".join(lines)

@@ -29,6 +29,17 @@ def test_the_names_were_found():
     assert {p for p, _, _ in NAMES} == set(_apigen.PACKAGES)
 
 
+def test_every_public_name_is_in_one_task_of_the_api_index(monkeypatch):
+    where = _apigen.task_of()
+    public = {f"{p}.{n}" for p, n, o in NAMES if _apigen.kind(o) != "module"}
+    assert set(where) == public, public ^ set(where)
+    # a name written into two tasks is refused
+    tasks = (*_apigen.TASKS, ("Twice", "planted", "jaxhinf.lrm"))
+    monkeypatch.setattr(_apigen, "TASKS", tasks)
+    with pytest.raises(ValueError, match=r"jaxhinf.lrm is in two tasks"):
+        _apigen.task_of()
+
+
 @pytest.mark.parametrize(("package", "name", "obj"), NAMES, ids=IDS)
 def test_every_public_name_has_a_numpydoc_docstring_with_an_example(package, name, obj):
     doc = _apigen.docstring(package, name, obj)

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from _gallery_artifacts import keep
 from _reference import SUBPROCESS_TIMEOUT
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
@@ -27,6 +28,7 @@ def run_example(name: str, out: Path) -> str:
         check=False,
     )
     assert proc.returncode == 0, f"{name} failed:\n{proc.stdout}\n{proc.stderr}"
+    keep(name, out, proc.stdout, ["--quick", "--out", "OUT"])  # for the gallery, if asked
     return proc.stdout
 
 
@@ -43,6 +45,11 @@ def test_noise_study_quick(tmp_path):
     # the estimate from the exact eigenvector is unbiased (the paper's claim 1)
     assert re.search(r"\[holds\] paper n=1: essentially unbiased", out)
     assert re.search(r"\[holds\] paper n=1: variance proportional to lambda_e", out)
+    assert re.search(r"\[holds\] paper n=1: std decreases with N", out)
+    # the gallery publishes this run: three values of N, and no failing or unchecked claim
+    for N in (128, 256, 512):
+        assert re.search(rf"^\| {N} \| 10 \| paper n=1 \|", out, re.M), N
+    assert "[FAILS]" not in out and "[n/a]" not in out
 
 
 def test_local_models_quick(tmp_path):

@@ -1,23 +1,34 @@
 """
-Inter-grid estimates from local rational models (Tacx & Oomen, Figs. 5-6)
-=========================================================================
+Inter-grid estimates from local rational models ([TO] Figs. 5-6)
+================================================================
 
-A 2x2 system with two lightly damped modes, excited by an orthogonal random-phase multisine on a
-coarse 3.5 Hz grid: :func:`jaxhinf.lrm` fits a local rational model at every line and
-:func:`jaxhinf.local_peak` takes each model's maximum over its validity range (13). The figure
-shows the true largest singular value, the local models and the at-grid points; the table
-compares the at-grid and the inter-grid estimates with SLICOT's norm over noise realizations.
+A 2x2 system with two lightly damped modes, excited by an orthogonal random-phase multisine
+on a coarse 3.5 Hz grid: :func:`jaxhinf.lrm` fits a local rational model [TO (8)-(12)] at every
+line and :func:`jaxhinf.local_peak` takes each model's maximum over its validity range
+[TO (13)]. The figure shows the true largest singular value, the local models and the at-grid
+points; the table compares the at-grid and the inter-grid estimates with SLICOT's norm over
+noise realizations.
 
-Run it with ``python examples/local_models.py --quick`` (small sizes) or without ``--quick``
-for the published sizes; the figure and the table go to ``examples/output/``. It is not run
-while the site is built (its compilations would take the docs build past CI's budget); the slow
-test group runs it.
-
-The script, ``examples/local_models.py``:
-
-.. literalinclude:: ../../examples/local_models.py
-   :language: python
-   :lines: 1-
+The output and the figures below are those of the slow test group's run of
+``python examples/local_models.py --quick`` (smaller sizes than the paper's, the same code paths; the
+date, machine and commit of the run are printed under the output). The site's build does not
+run it: it takes about 2 minutes on two cores. Without ``--quick`` it runs the published sizes and
+writes to ``examples/output/``.
 """
 
-# from the root of a checkout:  python examples/local_models.py --quick
+# sphinx_gallery_thumbnail_number = 1
+# sphinx_gallery_start_ignore
+from _gallery_pages import slow_run
+
+OUT = slow_run("local_models")  # the slow run's figures, shown below
+# sphinx_gallery_end_ignore
+# python examples/local_models.py --quick --out OUT
+
+# %%
+# The script
+# ----------
+#
+# ``examples/local_models.py``, as it is in the repository (the download below is this file):
+#
+# .. literalinclude:: ../../examples/local_models.py
+#    :language: python

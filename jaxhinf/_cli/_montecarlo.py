@@ -43,8 +43,9 @@ def add_montecarlo(subparsers):
         help="run a Monte Carlo noise study described by a JSON/TOML file",
         description="Run the study of CONFIG (a .json or .toml file; keys: study = "
         "'power_iteration' | 'lrm_peak', system, n, N, noise_std | snr, n_iter, method, "
-        "n_window, orders, truth, seed, batch_size, chunk_size, checkpoint; see "
-        "jaxhinf.montecarlo._config) with jaxhinf.montecarlo.run, print its summary and write "
+        "n_window, orders, truth, seed, batch_size, chunk_size, checkpoint, distributed, "
+        "distributed_timeout; each is described on the documentation's command-line "
+        "reference, and examples/study.toml is one) with jaxhinf.montecarlo.run, print its summary and write "
         "summary.md, summary.json, results.npz and figures to --out. With --distributed or "
         "--coordinator/--num-processes/--process-id, one process of a job over several hosts: "
         "only process 0 prints, writes --out and the checkpoint (a directory all processes "

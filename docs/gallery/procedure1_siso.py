@@ -1,11 +1,11 @@
 """
-Procedure 1 on a resonant plant: the Rayleigh quotient (17) and the reported estimate
-=====================================================================================
+[O14] Procedure 1 on a resonant plant: the Rayleigh quotient [O14 (17)] and the reported estimate
+================================================================================================
 
-Procedure 1 of Oomen et al. (2014) iterates on :math:`\\mathcal{T}_N \\underline\\Delta`, which
+[O14] Procedure 1 iterates on :math:`\\mathcal{T}_N \\underline\\Delta`, which
 is symmetric with eigenvalues :math:`\\pm\\sigma_k`. A lightly damped mode gives a pair of
 nearly equal magnitude; the iterate keeps a share of both eigenvectors, and the Rayleigh
-quotient (17) of the paper cancels them: it oscillates and stays far below the norm. The norm
+quotient [O14 (17)] cancels them: it oscillates and stays far below the norm. The norm
 ratio :math:`\\|\\underline\\Delta u\\| / \\|u\\|` of the same experiments, which jaxhinf reports as
 ``gamma`` (keeping (17) in ``paper_history``), rises monotonically to the finite-time norm.
 
