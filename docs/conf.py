@@ -24,6 +24,7 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 os.environ.setdefault("JAXHINF_NO_COMPILATION_CACHE", "1")
 
 import _apigen  # noqa: E402
+import _citation  # noqa: E402
 import _gallery_pages  # noqa: E402
 import _cli_reference  # noqa: E402
 import _design_graph  # noqa: E402
@@ -69,6 +70,8 @@ _apigen.write_pages(DOCS / "api")
 _design_graph.write(ROOT, DOCS / "_generated")
 # --- the command-line reference, from the jaxhinf parser itself
 _cli_reference.write(DOCS / "_generated")
+# --- the "How to cite" page, from CITATION.cff
+_citation.write(DOCS / "_generated")
 
 autodoc_default_options = {"member-order": "bysource"}
 autodoc_typehints = "none"  # the numpydoc Parameters sections say the types

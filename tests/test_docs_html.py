@@ -108,3 +108,14 @@ def test_every_montecarlo_key_is_on_the_reference_page():
     described = {k for t in described for k in t if k}
     accepted = set().union(*STUDY_KEYS.values())
     assert accepted <= described, accepted - described
+
+
+def test_citation_cff_names_this_version():
+    """CITATION.cff (from which the citing page is generated) states the package's version."""
+    import re
+
+    import jaxhinf
+
+    cff = (Path(__file__).resolve().parents[1] / "CITATION.cff").read_text()
+    assert re.search(r"^cff-version: 1\.2\.0$", cff, re.M)
+    assert re.search(rf"^version: {re.escape(jaxhinf.__version__)}$", cff, re.M)

@@ -113,7 +113,7 @@ def test_worst_case_input_direction_and_frequency(method):
     assert float(res.frequency_hz) == pytest.approx(float(res.frequency) / (2 * np.pi * 1e-3))
 
 
-@pytest.mark.parametrize("constraint", ["energy", "power", "amplitude"])
+@pytest.mark.parametrize("constraint", ["energy", "rms", "amplitude"])
 def test_input_constraints_do_not_change_the_estimate(constraint):
     sys, _s, _, u0 = _case(7, 6, 2, 2, 128)
     exp = jh.Experiment.from_system(sys, 128)
@@ -125,7 +125,7 @@ def test_input_constraints_do_not_change_the_estimate(constraint):
     u = np.asarray(res.u)
     measured = {
         "energy": np.sqrt((u**2).sum()),
-        "power": np.sqrt((u**2).sum() / 128),
+        "rms": np.sqrt((u**2).sum() / 128),
         "amplitude": np.abs(u).max(),
     }[constraint]
     assert measured == pytest.approx(0.37, rel=1e-12)
@@ -137,7 +137,7 @@ def test_input_constraints_do_not_change_the_estimate(constraint):
         x = np.asarray(est.ask())
         m = {
             "energy": np.sqrt((x**2).sum()),
-            "power": np.sqrt((x**2).sum() / 128),
+            "rms": np.sqrt((x**2).sum() / 128),
             "amplitude": np.abs(x).max(),
         }
         assert m[constraint] == pytest.approx(0.37, rel=1e-12)

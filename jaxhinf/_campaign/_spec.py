@@ -22,8 +22,9 @@ from .._errors import InputError, token
 FORMAT = "jaxhinf.Campaign/1"
 PROCEDURES = (1, 2, 4)
 METHODS = ("paper", "lanczos")
-#: command-line names of the constraints of (23) -> the library's names
-CONSTRAINTS = {"energy": "energy", "rms": "power", "amplitude": "amplitude"}
+#: command-line names of the constraints of (23) -> the library's names (the same since "power"
+#: became "rms"; a campaign.json written before says "power", read as "rms")
+CONSTRAINTS = {"energy": "energy", "rms": "rms", "amplitude": "amplitude"}
 FILE_FORMATS = ("csv", "mat", "npz")
 MIMO_DESIGNS = ("orthogonal", "zippered")
 #: most samples one experiment may have (a record is read into memory whole)
@@ -226,6 +227,8 @@ class CampaignSpec:
             if not isinstance(d[k], list):
                 raise InputError(f"{name}: {k} must be a list")
             d[k] = tuple(d[k])
+        if d["constraint"] == "power":  # written before the rename, the same measure
+            d["constraint"] = "rms"
         try:
             return cls(**d).checked()
         except InputError as err:

@@ -202,7 +202,7 @@ def _init(args) -> int:
                                      f"{args.constraint[1]!r}") from None  # fmt: skip
         spec = CampaignSpec.power(cid, args.procedure, args.inputs, args.outputs, args.samples,
                                   args.dt, method=args.method, n_iter=args.iterations,
-                                  constraint={"rms": "power"}.get(kind, kind), level=level,
+                                  constraint=kind, level=level,
                                   **common)  # fmt: skip
     c = Campaign.create(args.dir, spec, controller=args.controller, model=args.model)
     what = (f"Procedure {spec.procedure} ({spec.method})" if spec.kind == "power"

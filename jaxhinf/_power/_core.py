@@ -48,7 +48,10 @@ RUNNING, CONVERGED, MAX_ITERATIONS, MAX_EXPERIMENTS, MAX_SAMPLES, NONFINITE = (
 STATUS_NAMES = {s.code: str(s) for s in _CODES}
 STATUS_MESSAGES = {s.code: s.message for s in _CODES}
 METHODS = ("paper", "lanczos")
-CONSTRAINTS = ("energy", "power", "amplitude")
+CONSTRAINTS = ("energy", "rms", "amplitude")
+#: the constraints' former names (still accepted, with a FutureWarning): ``"power"`` is ``"rms"``,
+#: the command line's name
+RENAMED_CONSTRAINTS = {"power": "rms"}
 
 
 def namespace(*arrays):
@@ -141,7 +144,7 @@ def constraint_measure(u: jax.Array, constraint: str) -> jax.Array:
     xp = namespace(u)
     if constraint == "energy":
         return xp.sqrt(xp.sum(u**2, axis=(-2, -1)))
-    if constraint == "power":  # mean power over samples, summed over channels
+    if constraint in ("rms", "power"):  # root mean power over samples, summed over channels
         return xp.sqrt(xp.sum(u**2, axis=(-2, -1)) / u.shape[-1])
     return xp.max(xp.abs(u), axis=(-2, -1))  # amplitude
 
