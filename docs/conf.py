@@ -25,12 +25,12 @@ os.environ.setdefault("JAXHINF_NO_COMPILATION_CACHE", "1")
 
 import _apigen  # noqa: E402
 import _citation  # noqa: E402
-import _gallery_pages  # noqa: E402
 import _cli_reference  # noqa: E402
 import _design_graph  # noqa: E402
+import _gallery_pages  # noqa: E402
+from numpydoc.xref import DEFAULT_LINKS  # noqa: E402
 
 import jaxhinf  # noqa: E402
-from numpydoc.xref import DEFAULT_LINKS  # noqa: E402
 
 project = "jaxhinf"
 author = "the jaxhinf developers"
@@ -131,6 +131,9 @@ sphinx_gallery_conf = {
     "remove_config_comments": True,
     "within_subsection_order": "FileNameSortKey",
     "show_memory": False,
+    # no computation-times pages: sphinx-gallery's load jQuery and DataTables from CDNs (the
+    # site fetches nothing); each example's page states its own running time
+    "write_computation_times": False,
     "min_reported_time": 1,
     "abort_on_example_error": True,
     "reset_modules": ("matplotlib",),

@@ -5,7 +5,8 @@
 - at least 60 % of the API pages (``api/generated/*.html``) have a "See also";
 - every entry of every Returns section names a linked type or is described;
 - every script of ``examples/`` has a gallery page with at least one figure of its own;
-- every option of every ``jaxhinf`` subcommand appears on the site.
+- every option of every ``jaxhinf`` subcommand appears on the site;
+- no page loads a script, stylesheet or image from another site (nothing from a CDN).
 
 Exit status 0 when all hold, 1 with one line per failure otherwise. Only the standard library
 and jaxhinf's parser are used (the HTML is parsed with :mod:`html.parser`).
@@ -117,6 +118,19 @@ def own_figures(page: Node, name: str) -> int:
     )
 
 
+def external_resources(page: Node) -> list[str]:
+    """``src``/``href`` of scripts, stylesheets and images that point to another site."""
+    out = []
+    for n in page.iter():
+        url = {"script": n.attrs.get("src", ""), "img": n.attrs.get("src", ""),
+               "link": n.attrs.get("href", "")}.get(n.tag, "")  # fmt: skip
+        if n.tag == "link" and "stylesheet" not in n.attrs.get("rel", "") and "preload" not in n.attrs.get("rel", ""):
+            continue
+        if url.startswith(("http://", "https://", "//")):
+            out.append(url)
+    return out
+
+
 def cli_options() -> list[tuple[str, str]]:
     """``(program, option)`` of every option of every ``jaxhinf`` (sub)command."""
     sys.path.insert(0, str(ROOT / "docs"))
@@ -151,10 +165,14 @@ def check(site: Path, examples: Path = ROOT / "examples", options=None) -> list[
             continue
         if own_figures(parse(page_file.read_text(encoding="utf-8")), script.stem) == 0:
             failures.append(f"examples/{script.name}: its gallery page shows no figure of its own")
-    text = "\n".join(
-        parse(f.read_text(encoding="utf-8")).text() for f in sorted(site.rglob("*.html"))
-        if "_modules" not in f.parts
-    )
+    texts = []
+    for f in sorted(site.rglob("*.html")):
+        page = parse(f.read_text(encoding="utf-8"))
+        failures += [f"{f.relative_to(site)}: loads {url} from another site"
+                     for url in external_resources(page)]  # fmt: skip
+        if "_modules" not in f.parts:
+            texts.append(page.text())
+    text = "\n".join(texts)
     for program, opt in options if options is not None else cli_options():
         if opt not in text:
             failures.append(f"{program} {opt}: the option appears nowhere on the site")

@@ -73,6 +73,18 @@ def test_an_option_missing_from_the_site_fails(tmp_path):
         "jaxhinf avis --quick: the option appears nowhere on the site"]
 
 
+def test_a_page_loading_from_a_cdn_fails(tmp_path):
+    site, examples = _site(tmp_path)
+    (site / "times.html").write_text(
+        '<html><head><script src="https://cdn.datatables.net/x.js"></script>'
+        '<link rel="stylesheet" href="//cdnjs.example/b.css"><link rel="canonical" '
+        'href="https://example.org/"></head><body><script src="_static/local.js"></script>'
+        "</body></html>")  # fmt: skip
+    assert check(site, examples, OPTIONS) == [
+        "times.html: loads https://cdn.datatables.net/x.js from another site",
+        "times.html: loads //cdnjs.example/b.css from another site"]
+
+
 def test_every_subcommand_option_is_enumerated():
     """The checker sees the parser's options, nested campaign actions included."""
     options = cli_options()
