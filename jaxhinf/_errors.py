@@ -26,6 +26,11 @@ class JaxhinfError(Exception):
     Catch it to handle anything jaxhinf raises on purpose (a bad argument or a failed
     computation), and nothing else.
 
+    See Also
+    --------
+    InputError : the argument or file was not what was expected.
+    NumericalError : a computation on acceptable input failed.
+
     Examples
     --------
     >>> import jaxhinf as jh
@@ -41,6 +46,12 @@ class InputError(JaxhinfError, ValueError):
     """An argument or a file is not what was expected; the message names it.
 
     A ``ValueError`` too. The command line prints it as one line and exits with status 2.
+
+    See Also
+    --------
+    JaxhinfError : the base class of both families.
+    NumericalError : the other family: a computation failed.
+    InputTypeError, ShapeError : the commonest kinds of bad argument.
 
     Examples
     --------
@@ -103,6 +114,11 @@ class UsageError(InputError):
 class InputTypeError(InputError, TypeError):
     """An argument has the wrong type.
 
+    See Also
+    --------
+    InputError : its base class (also a ``ValueError``).
+    ShapeError : an array of the wrong shape.
+
     Examples
     --------
     >>> import jaxhinf as jh
@@ -116,6 +132,11 @@ class InputTypeError(InputError, TypeError):
 
 class ShapeError(InputError):
     """An array has the wrong rank or inconsistent dimensions.
+
+    See Also
+    --------
+    InputError : its base class.
+    InputTypeError : an argument of the wrong type.
 
     Examples
     --------
@@ -131,6 +152,11 @@ class ShapeError(InputError):
 class NonFiniteError(InputError):
     """An array that must be finite contains NaN or Inf.
 
+    See Also
+    --------
+    InputError : its base class.
+    power_iteration : raises it for a NaN/Inf experiment unless ``throw=False``.
+
     Examples
     --------
     >>> import numpy as np
@@ -145,6 +171,12 @@ class NonFiniteError(InputError):
 
 class SampleTimeError(InputError):
     """Systems with different or incompatible sample times were combined.
+
+    See Also
+    --------
+    InputError : its base class.
+    c2d : from continuous to discrete time.
+    as_statespace : set the sample time of a system.
 
     Examples
     --------
@@ -162,6 +194,12 @@ class SampleTimeError(InputError):
 class UnstableSystemError(InputError):
     """A stable system was required.
 
+    See Also
+    --------
+    InputError : its base class.
+    is_stable : check stability first.
+    Experiment : ``from_system(..., allow_unstable=True)`` accepts one.
+
     Examples
     --------
     >>> import jaxhinf as jh
@@ -176,6 +214,11 @@ class UnstableSystemError(InputError):
 
 class IllPosedError(InputError):
     """An interconnection is not well posed (its algebraic loop is singular).
+
+    See Also
+    --------
+    InputError : its base class.
+    feedback, lft : the interconnections that close algebraic loops.
 
     Examples
     --------
@@ -193,6 +236,11 @@ class IllPosedError(InputError):
 
 class OrderError(InputError, RuntimeError):
     """A call out of order: the object's state does not allow it (``tell`` before ``ask``).
+
+    See Also
+    --------
+    InputError : its base class (also a ``RuntimeError``).
+    PowerIteration : the ask/tell protocol (``ask`` before every ``tell``).
 
     Examples
     --------
@@ -213,6 +261,12 @@ class NumericalError(JaxhinfError, RuntimeError):
     A ``RuntimeError`` too. The command line reports it as an internal failure (exit status 1)
     naming the stage.
 
+    See Also
+    --------
+    JaxhinfError : the base class of both families.
+    SolverError : an external solver failed.
+    InputError : the other family: the input was not acceptable.
+
     Examples
     --------
     >>> import jaxhinf as jh
@@ -227,6 +281,11 @@ class NumericalError(JaxhinfError, RuntimeError):
 
 class SolverError(NumericalError):
     """An external solver (SLICOT, an SDP solver) failed.
+
+    See Also
+    --------
+    NumericalError : its base class.
+    hinf_norm : raises it when AB13DD fails or exceeds ``timeout``.
 
     Examples
     --------

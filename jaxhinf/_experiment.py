@@ -2,8 +2,8 @@
 
 An experiment in jaxhinf is any callable ``u (..., q, N) -> y (..., p, N)``. Hardware is a plain
 Python callable (or an ask/tell loop); :meth:`Experiment.from_system` makes a pure one from a
-model, ``y = Delta u + e`` with the system at rest (the finite-time operator (13) of Oomen et al.
-2014) and Gaussian noise ``e`` from an explicit ``jax.random`` key.
+model, ``y = Delta u + e`` with the system at rest (the finite-time operator [O14 (13)]) and
+Gaussian noise ``e`` from an explicit ``jax.random`` key.
 """
 
 from __future__ import annotations
@@ -26,7 +26,9 @@ from ._system._statespace import StateSpace, as_statespace
 class Experiment:
     """A pure experiment ``u -> Delta u + e`` on records of ``N`` samples.
 
-    Build it with :meth:`from_system`. Calling ``exp(u, key)`` runs one experiment per leading
+    The experiment of the power iterations [1]_: the finite-time operator [O14 (13)] of a model
+    at rest, plus the additive output noise of [O14] Sec. III-C. Build it with
+    :meth:`from_system`. Calling ``exp(u, key)`` runs one experiment per leading
     index of ``u``; ``key`` draws the noise of that call (default: the key given at
     construction, so a call without a key is deterministic). Batch over noise realizations with
     ``jax.vmap(exp, in_axes=(None, 0))(u, keys)``.
@@ -45,6 +47,20 @@ class Experiment:
     noise_dtype : precision the Gaussian samples are drawn in (then cast to the signals' dtype).
     method : the simulation kernel of :func:`jaxhinf.simulate`, fixed when the experiment is built
         (inside a compiled power iteration every call runs that kernel, with no checks).
+
+    See Also
+    --------
+    power_iteration : the estimation that compiles with it (jitted, vmapped over the batch).
+    PowerIteration : the ask/tell driver, for the real system instead of a model.
+    simulate : the noise-free response that every call computes.
+    jaxhinf.montecarlo.power_iteration_study : many noise realizations of a power iteration.
+
+    References
+    ----------
+    .. [1] T. Oomen, R. van der Maas, C. R. Rojas and H. Hjalmarsson, "Iterative data-driven H∞
+       norm estimation of multivariable systems with application to robust active vibration
+       isolation," IEEE Trans. Control Syst. Technol., 2014, doi:10.1109/TCST.2014.2303047.
+       (12), (13), Sec. III-C.
 
     Examples
     --------
@@ -127,7 +143,8 @@ class Experiment:
             ``e = H w`` in steady state (``burn_in`` samples discarded), ``w`` white with
             ``noise_std`` (or scaled to ``snr`` after filtering).
         key : ``jax.random`` key used when a call passes none; required for noise.
-        x0 : ``(n,)`` initial state of ``sys`` (default at rest: the finite-time operator (13)).
+        x0 : ``(n,)`` initial state of ``sys`` (default at rest: the finite-time operator
+            [O14 (13)]).
         burn_in : samples simulated and discarded before the coloured noise record (default
             ``N``).
         noise_dtype : dtype the standard normal samples are drawn in, then cast. Drawing them
@@ -135,7 +152,7 @@ class Experiment:
             of float64 ones while their 24-bit resolution is immaterial for noise; pass
             ``jnp.float64`` for float64 draws.
         allow_unstable : accept an unstable ``sys`` (its H-infinity norm is infinite; power
-            iterations then estimate the finite-time norm (12), which grows without bound
+            iterations then estimate the finite-time norm [O14 (12)], which grows without bound
             with ``N``). By default an unstable system is refused.
         method : simulation kernel of :func:`jaxhinf.simulate` (``"auto"``: chosen from ``N``
             and the order, here, once).
@@ -241,7 +258,7 @@ class Experiment:
 
         Same distribution as picking those channels from ``self(u, key)``, but the noise of the
         channels nobody reads is not drawn (unless a noise filter couples the outputs). The
-        transposed experiments of Procedure 2 read one output each, so a batched Monte Carlo
+        transposed experiments of [O14] Procedure 2 read one output each, so a batched Monte Carlo
         study draws ``(1 + q) p`` instead of ``(1 + q p) p`` noise records per iteration.
 
         Parameters
@@ -252,7 +269,8 @@ class Experiment:
 
         Returns
         -------
-        (..., k, N)
+        y : (..., k, N)
+            The record of output ``outputs[k]`` of experiment ``k``, noise included.
 
         Examples
         --------

@@ -34,6 +34,12 @@ class HinfResult:
     method : ``"slicot"``, ``"grid"`` or ``"slicot+grid"`` (an AB13DD answer contradicted by
         the frequency response, replaced by the grid search's; see :func:`hinf_norm`).
 
+    See Also
+    --------
+    hinf_norm : the computation that returns it.
+    PowerIterationResult : the estimate from experiments, to compare with ``gamma``.
+    jaxhinf.LocalHinfResult : the estimate from local models of measured FRFs.
+
     Examples
     --------
     >>> import jaxhinf as jh
@@ -258,14 +264,24 @@ def hinf_norm(
 
     Returns
     -------
-    HinfResult
-        ``gamma`` is ``inf`` (``frequency`` ``nan``, ``stable`` False) for unstable systems,
-        whose H-infinity norm is unbounded even when the L-infinity norm is finite, and for
-        poles on the stability boundary to rounding (where the peak is unbounded). For a
-        continuous-time system whose supremum is approached as ``w -> inf`` (biproper,
-        ``sigma_max(D)`` above every finite peak) ``frequency`` is ``inf``. Complex-coefficient
-        systems are supported by the grid path only, over both signs of the frequency
-        (``frequency`` keeps its sign); ``method="slicot"`` refuses them.
+    result : HinfResult
+        The norm ``gamma``, its frequency (rad/sample or rad/s, and in Hz), whether each system is
+        stable, and the method that computed it; batch dimensions of ``sys`` lead every field.
+        ``gamma`` is ``inf`` (``frequency`` ``nan``, ``stable`` False) for unstable systems, whose
+        H-infinity norm is unbounded even when the L-infinity norm is finite, and for poles on the
+        stability boundary to rounding (where the peak is unbounded). For a continuous-time system
+        whose supremum is approached as ``w -> inf`` (biproper, ``sigma_max(D)`` above every finite
+        peak) ``frequency`` is ``inf``. Complex-coefficient systems are supported by the grid path
+        only, over both signs of the frequency (``frequency`` keeps its sign); ``method="slicot"``
+        refuses them.
+
+    See Also
+    --------
+    HinfResult : the fields of the result.
+    sigma_max : the largest singular value over frequency, whose peak this is.
+    finite_time_norm : the finite-time norm at ``N``, which approaches it from below.
+    power_iteration, PowerIteration : its estimate from experiments, without a model.
+    hinf_from_local_models : its estimate from local models of measured FRFs.
 
     Notes
     -----
@@ -278,6 +294,21 @@ def hinf_norm(
     >>> g = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]])
     >>> round(float(jh.hinf_norm(g).gamma), 12)
     2.0
+
+    The peak of ``sigma_max`` over frequency of a two-input, two-output mechanism sampled at
+    1 kHz, and the norm and frequency that ``hinf_norm`` returns:
+
+    .. plot::
+
+       g = jh.plants.two_mass()
+       res = jh.hinf_norm(g)
+       f = np.geomspace(0.5, 200.0, 800)  # Hz
+       plt.loglog(f, jh.sigma_max(g, f, unit="Hz"), label="sigma_max(G) over frequency")
+       plt.plot(res.frequency_hz, res.gamma, "o", color="C3",
+                label=f"hinf_norm: {res.gamma:.4f} at {res.frequency_hz:.2f} Hz")
+       plt.xlabel("frequency (Hz)")
+       plt.ylabel("largest singular value")
+       plt.legend(loc="lower left")
     """
     sys = as_statespace(sys)
     check_choice("method", method, ("auto", "slicot", "grid"))
@@ -347,11 +378,12 @@ def hinf_norm(
 
 
 def finite_time_norm(sys: StateSpace, N: int) -> float:
-    """``||Delta_N||_i2`` of (12) by ARPACK (scipy ``svds``) on the lifted operator.
+    """``||Delta_N||_i2`` of [O14 (12)] by ARPACK (scipy ``svds``) on the lifted operator.
 
     An independent check of the power iterations: Lanczos with products by the Toeplitz matrix
     of the Markov parameters and by its transpose. The power iterations estimate this norm
-    from below, and it approaches the H-infinity norm from below as ``N`` grows.
+    from below, and it approaches the H-infinity norm from below as ``N`` grows ([1]_,
+    [O14 (12)-(14)]).
 
     Parameters
     ----------
@@ -360,8 +392,22 @@ def finite_time_norm(sys: StateSpace, N: int) -> float:
 
     Returns
     -------
-    float
-        The largest singular value of the ``(p N, q N)`` lifted matrix.
+    norm : float
+        The largest singular value of the ``(p N, q N)`` lifted matrix [O14 (18)].
+
+    See Also
+    --------
+    power_iteration, PowerIteration : estimate this norm from experiments, without a model.
+    hinf_norm : its limit as ``N`` grows.
+    lifted_matrix : the matrix itself, for small ``N``.
+    markov : the Markov parameters the operator is built from.
+
+    References
+    ----------
+    .. [1] T. Oomen, R. van der Maas, C. R. Rojas and H. Hjalmarsson, "Iterative data-driven H∞
+       norm estimation of multivariable systems with application to robust active vibration
+       isolation," IEEE Trans. Control Syst. Technol., 2014, doi:10.1109/TCST.2014.2303047.
+       (12)-(14), (18).
 
     Examples
     --------

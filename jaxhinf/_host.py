@@ -44,8 +44,14 @@ def aligned_empty(shape: int | tuple[int, ...], dtype: DTypeLike = np.float64) -
 
     Returns
     -------
-    numpy.ndarray
-        Writeable, C-contiguous, uninitialised.
+    buffer : numpy.ndarray
+        Writeable, C-contiguous, uninitialised, of ``shape`` and ``dtype``; its data starts on
+        a 64-byte boundary.
+
+    See Also
+    --------
+    simulate : takes a filled buffer of inputs without a copy (1 MiB or more, on the CPU).
+    toeplitz_matvec, toeplitz_rmatvec : the same for products with Markov parameters.
 
     Examples
     --------

@@ -1,6 +1,6 @@
 """Excitation signals and the DFT convention of the papers.
 
-Tacx & Oomen, Sec. IV: ``U(k) = N^{-1/2} sum_n u(n) exp(-i 2 pi k n / N)``. With that scaling a
+[TO] Sec. IV: ``U(k) = N^{-1/2} sum_n u(n) exp(-i 2 pi k n / N)``. With that scaling a
 white sequence of variance ``s^2`` has DFT lines of variance ``s^2``, and Parseval reads
 ``sum |u(n)|^2 = sum |U(k)|^2``.
 """
@@ -35,6 +35,13 @@ class Multisine:
     N : int
         Samples per period.
 
+    See Also
+    --------
+    multisine : the design function that returns it.
+    excited_bins : the lines of a frequency band.
+    dft : the spectrum convention of ``spectrum``.
+    split_periods : cut the measured records into periods.
+
     Examples
     --------
     >>> import jax
@@ -55,6 +62,10 @@ class Multisine:
 def dft(x: ArrayLike, bins: Sequence[int] | ArrayLike | None = None) -> jax.Array:
     """DFT along the last axis with the papers' ``1/sqrt(N)`` scaling.
 
+    ``U(k) = N^{-1/2} sum_n u(n) exp(-i 2 pi k n / N)``, the convention of [TO] Sec. IV [1]_:
+    a white sequence of variance ``s^2`` has lines of variance ``s^2``, and Parseval reads
+    ``sum |u(n)|^2 = sum |U(k)|^2``.
+
     Parameters
     ----------
     x : (..., N) array
@@ -64,7 +75,20 @@ def dft(x: ArrayLike, bins: Sequence[int] | ArrayLike | None = None) -> jax.Arra
 
     Returns
     -------
-    (..., N) or (..., len(bins)) complex array
+    X : (..., N) or (..., len(bins)) complex array
+        The DFT lines ``U(k)``, all ``N`` of them or those of ``bins`` in their order.
+
+    See Also
+    --------
+    excited_bins : the lines of a frequency band.
+    multisine : excitations whose spectrum is given in this convention.
+    Multisine : the design, with its one-period ``spectrum``.
+    split_periods : cut periodic records into periods before the transform.
+
+    References
+    ----------
+    .. [1] P. Tacx and T. Oomen, "Accurate H∞-norm estimation via finite-frequency norms of local
+       parametric models." Sec. IV.
 
     Examples
     --------
@@ -138,7 +162,16 @@ def excited_bins(
 
     Returns
     -------
-    (K,) int array, sorted, DC and Nyquist excluded.
+    bins : (K,) int array
+        The line numbers ``k`` (frequency ``k / (N dt)`` Hz, or ``2 pi k / N`` rad/sample),
+        sorted, DC and Nyquist excluded.
+
+    See Also
+    --------
+    multisine : a multisine on these lines.
+    Multisine : the design, which keeps its ``bins``.
+    dft : the spectrum at these lines.
+    split_periods : cut the measured records into periods.
 
     Examples
     --------
@@ -220,9 +253,17 @@ def multisine(
 
     Returns
     -------
-    Multisine
+    design : Multisine
         ``u`` of shape ``(n_experiments, q, n_periods * N)``, the excited ``bins`` and the
         one-period ``spectrum`` at them.
+
+    See Also
+    --------
+    Multisine : the fields of the design.
+    excited_bins : the lines of a frequency band, to pass as ``bins``.
+    dft : the transform of its spectrum's convention.
+    split_periods : cut the measured records into periods.
+    jaxhinf.lrm : local rational models of the measured FRF.
 
     Examples
     --------
@@ -306,7 +347,15 @@ def split_periods(x: ArrayLike, n_periods: int) -> jax.Array:
 
     Returns
     -------
-    (..., P, channels, N) array
+    periods : (..., P, channels, N) array
+        ``periods[..., k, :, :]`` is period ``k`` of every channel.
+
+    See Also
+    --------
+    multisine : periodic excitations of ``n_periods`` periods.
+    Multisine : the design, whose ``N`` is the period.
+    excited_bins : the lines of a period.
+    dft : the transform of each period.
 
     Examples
     --------

@@ -1,8 +1,8 @@
 """Lifted (Toeplitz) finite-time representation and exact simulation at the user boundary.
 
-Oomen et al. (2014), (13) and (18): on ``N`` samples a system with ``q`` inputs and ``p`` outputs
-is the block lower-triangular Toeplitz matrix of its Markov parameters acting on the stacked
-signal; its transpose is applied by time reversal, (15) and (19)-(21).
+[O14 (13)] and [O14 (18)]: on ``N`` samples a system with ``q`` inputs and ``p`` outputs is the
+block lower-triangular Toeplitz matrix of its Markov parameters acting on the stacked signal;
+its transpose is applied by time reversal, [O14 (15)] and [O14 (19)-(21)].
 """
 
 from __future__ import annotations
@@ -42,6 +42,18 @@ def markov(sys: StateSpace, N: int) -> jax.Array:
     sys : a discrete-time system (batch dimensions lead).
     N : number of Markov parameters.
 
+    Returns
+    -------
+    h : (..., N, p, q) array
+        ``h[k, i, j]`` is the response of output ``i`` at sample ``k`` to a unit impulse at
+        sample 0 on input ``j`` (the ``delta_k`` of the lifted matrix [O14 (13)]).
+
+    See Also
+    --------
+    lifted_matrix : the Toeplitz matrix of these parameters.
+    toeplitz_matvec, toeplitz_rmatvec : its products with signals, and the transposed ones.
+    simulate : the response to any input, from the state-space matrices.
+
     Examples
     --------
     >>> import jaxhinf as jh
@@ -62,7 +74,7 @@ def _markov_arg(name: str, h) -> jax.Array:
 
 
 def lifted_matrix(sys_or_markov: SystemLike | ArrayLike, N: int) -> jax.Array:
-    """The ``(p N) x (q N)`` block lower-triangular Toeplitz matrix of (13)/(18).
+    """The ``(p N) x (q N)`` block lower-triangular Toeplitz matrix of [O14 (13)]/[O14 (18)].
 
     Channel-major layout: block ``(i, j)`` is the ``N x N`` Toeplitz matrix of ``h[:, i, j]``,
     so it multiplies ``u.reshape(..., q * N)`` for ``u`` of shape ``(..., q, N)``.
@@ -71,6 +83,26 @@ def lifted_matrix(sys_or_markov: SystemLike | ArrayLike, N: int) -> jax.Array:
     ----------
     sys_or_markov : a discrete-time system, or Markov parameters ``(..., Nh, p, q)``.
     N : number of samples.
+
+    Returns
+    -------
+    T : (..., p N, q N) array
+        The lifted matrix ``Delta`` of [1]_: ``T @ u.reshape(..., q * N)`` is the response from
+        rest, channel-major.
+
+    See Also
+    --------
+    simulate : the same response without forming the matrix.
+    toeplitz_matvec, toeplitz_rmatvec : products with it and its transpose, by FFT.
+    markov : the Markov parameters of its blocks.
+    finite_time_norm : its largest singular value, by ARPACK.
+
+    References
+    ----------
+    .. [1] T. Oomen, R. van der Maas, C. R. Rojas and H. Hjalmarsson, "Iterative data-driven H∞
+       norm estimation of multivariable systems with application to robust active vibration
+       isolation," IEEE Trans. Control Syst. Technol., 2014, doi:10.1109/TCST.2014.2303047.
+       (13), (18).
 
     Examples
     --------
@@ -123,6 +155,18 @@ def toeplitz_matvec(h: ArrayLike, u: ArrayLike, method: str = "fft") -> jax.Arra
     computed (:func:`markov`) or measured (an estimated impulse response). ``method`` is
     ``"fft"`` (zero-padded FFT, O(N log N)) or ``"dense"`` (lifted matrix product, a reference).
 
+    Returns
+    -------
+    y : (..., p, N) array
+        ``Delta u``, the lifted operator [O14 (18)] applied to ``u``.
+
+    See Also
+    --------
+    toeplitz_rmatvec : the transposed product.
+    lifted_matrix : the operator as a matrix.
+    markov : the Markov parameters of a model.
+    simulate : the same response from the state-space matrices.
+
     Examples
     --------
     >>> import jaxhinf as jh
@@ -138,11 +182,31 @@ def toeplitz_matvec(h: ArrayLike, u: ArrayLike, method: str = "fft") -> jax.Arra
 
 
 def toeplitz_rmatvec(h: ArrayLike, y: ArrayLike, method: str = "fft") -> jax.Array:
-    """Apply the transposed lifted operator to ``y`` (..., p, N) by time reversal, (15), (19)-(21).
+    """Apply the transposed lifted operator to ``y`` (..., p, N) by time reversal.
 
     ``x = T_qN T(h~) T_pN y``: reverse ``y`` in time, filter it with the transposed system
-    (``h~[k] = h[k]^T``), reverse the result. Returns ``(..., q, N)``. ``method`` as for
-    :func:`toeplitz_matvec`.
+    (``h~[k] = h[k]^T``), reverse the result: [O14 (15)] and [O14 (19)-(21)] [1]_. ``method`` as
+    for :func:`toeplitz_matvec`.
+
+    Returns
+    -------
+    x : (..., q, N) array
+        ``Delta^T y``, the transposed lifted operator applied to ``y``.
+
+    See Also
+    --------
+    toeplitz_matvec : the forward product.
+    lifted_matrix : the operator as a matrix (its transpose is ``T.mT``).
+    markov : the Markov parameters of a model.
+    simulate : the forward response from the state-space matrices.
+    power_iteration : the same time reversal done with experiments on the system.
+
+    References
+    ----------
+    .. [1] T. Oomen, R. van der Maas, C. R. Rojas and H. Hjalmarsson, "Iterative data-driven H∞
+       norm estimation of multivariable systems with application to robust active vibration
+       isolation," IEEE Trans. Control Syst. Technol., 2014, doi:10.1109/TCST.2014.2303047.
+       (15), (19)-(21).
 
     Examples
     --------
@@ -183,7 +247,8 @@ def simulate(
     ----------
     sys : discrete-time system; its batch dimensions broadcast against those of ``u``/``x0``.
     u : (..., q, N) input signals.
-    x0 : (..., n) initial state; ``None`` is the system at rest (the finite-time operator (13)).
+    x0 : (..., n) initial state; ``None`` is the system at rest (the finite-time operator
+        [O14 (13)]).
     method : ``"scan"`` (state recursion), ``"lifted"`` (block-lifted recursion: batched
         matrix products over chunks of ``block_length`` samples), ``"fft"`` (Toeplitz product
         by FFT from the Markov parameters), ``"dense"`` (lifted matrix times stacked signal,
@@ -193,7 +258,16 @@ def simulate(
 
     Returns
     -------
-    y : (..., p, N)
+    y : (..., p, N) array
+        The output record, one sample per input sample; batch dimensions are those of ``sys``,
+        ``u`` and ``x0`` broadcast.
+
+    See Also
+    --------
+    lifted_matrix : the same map from rest as a matrix, for small ``N``.
+    toeplitz_matvec, toeplitz_rmatvec : the response from Markov parameters, and the transposed one.
+    markov : the impulse response.
+    Experiment : fixed-length records with output noise, for the power iterations.
 
     Examples
     --------

@@ -22,11 +22,18 @@ class Status(enum.StrEnum):
 
     The power iterations: ``RUNNING``, ``CONVERGED``, ``MAX_ITER``, ``MAX_EXPERIMENTS``,
     ``MAX_SAMPLES``, ``NONFINITE`` (codes 0-5, stored in saved campaigns and Monte Carlo results,
-    so their order is fixed). The finite-frequency norms and the global estimate (5):
+    so their order is fixed). The finite-frequency norms and the global estimate [TO (5)]:
     ``SAMPLED``, ``POLE``, ``CERTIFIED``, ``CERTIFIED_WIDE``, ``INFEASIBLE``, ``FAILED``,
     ``PRUNED``, ``RANK_DEFICIENT``. IDDA: ``UNSTABLE``, ``NO_DECREASE``, ``FILTER`` (and
-    ``CONVERGED``, ``MAX_ITER``). Fits: ``OK``, ``PARTIAL``. ``MESSAGES`` (and :attr:`message`) says what
-    each means.
+    ``CONVERGED``, ``MAX_ITER``). Fits: ``OK``, ``PARTIAL``. ``MESSAGES`` (and :attr:`message`)
+    says what each means.
+
+    See Also
+    --------
+    STATUS_MESSAGES : the messages of the power iterations' codes.
+    PowerIterationResult : whose ``status`` holds a code.
+    jaxhinf.LocalHinfResult : whose per-model ``status`` holds codes of this table.
+    jaxhinf.kernels.STATUS_WORDS : the one table of codes, in code order.
 
     Examples
     --------

@@ -81,13 +81,13 @@ def _n_inputs(phase, cfg) -> int:
 
 
 class PowerIteration:
-    """Ask/tell power iterations (Procedures 1 and 2, or Lanczos) for one experiment at a time.
+    """Ask/tell power iterations ([O14] Procedures 1 and 2, or Lanczos), one experiment at a time.
 
-    The same state machine as :func:`power_iteration`, driven from Python: ``ask()`` gives the
-    next experiment's input (already scaled to the constraint (23)), the user runs it on the
-    system and hands the measured output to ``tell(y)``. ``save`` and ``load`` write and read the
-    whole state (plain ``.npz`` with a JSON header, no pickle), so a campaign interrupted after
-    any experiment resumes exactly where it stopped.
+    The same state machine as :func:`power_iteration` (the estimators of [1]_), driven from
+    Python: ``ask()`` gives the next experiment's input (already scaled to the constraint
+    [O14 (23)]), the user runs it on the system and hands the measured output to ``tell(y)``.
+    ``save`` and ``load`` write and read the whole state (plain ``.npz`` with a JSON header, no
+    pickle), so a campaign interrupted after any experiment resumes exactly where it stopped.
 
     ``n_inputs``, ``n_outputs`` and ``N`` go by position or keyword, the others by keyword, in
     the order of :func:`power_iteration` (passing them by position still works, with a
@@ -99,11 +99,26 @@ class PowerIteration:
     N : samples per experiment.
     n_iter : maximum number of iterations.
     method : ``"paper"`` or ``"lanczos"`` (see :func:`power_iteration`).
-    u0 : (q, N) initial input; default white noise from ``key`` (as in the paper, Sec. V-C).
+    u0 : (q, N) initial input; default white noise from ``key`` (as in [O14] Sec. V-C).
     key : ``jax.random`` key for the default ``u0``.
     constraint, level, rtol, max_experiments, max_samples, krylov_dim, resolution :
         as for :func:`power_iteration`.
     dt : sample time in seconds (for frequencies in Hz).
+
+    See Also
+    --------
+    power_iteration : the same estimation in one compiled call (models, Monte Carlo studies).
+    PowerIterationResult : what ``result()`` returns.
+    Experiment : a pure experiment on a model, to rehearse a campaign before the hardware.
+    finite_time_norm, hinf_norm : the model-based values it approaches (at ``N``; as ``N`` grows).
+    hinf_from_local_models : the estimate from local models of measured FRFs instead.
+
+    References
+    ----------
+    .. [1] T. Oomen, R. van der Maas, C. R. Rojas and H. Hjalmarsson, "Iterative data-driven H∞
+       norm estimation of multivariable systems with application to robust active vibration
+       isolation," IEEE Trans. Control Syst. Technol., 2014, doi:10.1109/TCST.2014.2303047.
+       Procedures 1 and 2, (12)-(23).
 
     Examples
     --------
@@ -301,6 +316,8 @@ class PowerIteration:
         if set(header) != fields:
             raise bad(f"the header must have the fields {sorted(fields)}, got {sorted(header)}")
         c = header["config"]
+        if isinstance(c, dict) and c.get("constraint") in core.RENAMED_CONSTRAINTS:
+            c = {**c, "constraint": core.RENAMED_CONSTRAINTS[c["constraint"]]}  # saved before
         if not isinstance(c, dict) or set(c) != set(core.Config._fields):
             raise bad(f"config must have the fields {list(core.Config._fields)}")
         try:  # the constructor's own checks, then the exact configuration it builds

@@ -189,8 +189,10 @@ def power_iteration(
 ) -> PowerIterationResult:
     """Estimate ``||Delta||_i2`` (and so the H-infinity norm) from experiments only.
 
-    ``experiment`` and ``u0`` go by position or keyword, the others by keyword, in the order of
-    :class:`PowerIteration` (passing them by position still works, with a ``FutureWarning``).
+    The power iterations of [1]_: every iteration runs experiments on the system and applies
+    the transposed system by time reversal, so no model is needed. ``experiment`` and ``u0`` go
+    by position or keyword, the others by keyword, in the order of :class:`PowerIteration`
+    (passing them by position still works, with a ``FutureWarning``).
 
     Parameters
     ----------
@@ -199,18 +201,19 @@ def power_iteration(
         Python loop; real hardware, external simulators). Each call runs ``k`` experiments.
     u0 : (..., q, N) initial inputs; leading dimensions are independent estimations.
     n_iter : maximum number of iterations (operator products).
-    method : ``"paper"`` (Procedure 1 for SISO with estimator (17), Procedure 2 for MIMO with
-        estimator (22), as published) or ``"lanczos"`` (Krylov acceleration on the same
-        experiments; see Notes).
+    method : ``"paper"`` ([O14] Procedure 1 for SISO with estimator [O14 (17)], [O14] Procedure 2
+        for MIMO with estimator [O14 (22)], as published) or ``"lanczos"`` (Krylov acceleration
+        on the same experiments; see Notes).
     key : ``jax.random`` key for the noise of a pure experiment; realization ``b`` of the batch
         uses ``fold_in(key, b)``, its experiments in iteration ``n`` ``fold_in(., 2n)`` and
         ``fold_in(., 2n + 1)``. ``None`` uses the experiment's own key (the same noise each call).
     n_outputs : number of outputs ``p`` of a plain callable (an ``Experiment`` knows it).
-    constraint : ``"energy"``, ``"power"`` (rms over samples) or ``"amplitude"``: every
-        experiment's input is scaled by ``mu`` of (23) to meet it and the outputs are divided by
-        ``mu``, so the estimates do not depend on the scaling.
+    constraint : ``"energy"``, ``"rms"`` (over samples; ``"power"`` is its former name) or
+        ``"amplitude"``: every
+        experiment's input is scaled by ``mu`` of [O14 (23)] to meet it and the outputs are
+        divided by ``mu``, so the estimates do not depend on the scaling.
     level : the constraint's level, scalar or one per realization; default: the value of
-        ``u0`` itself (experiments keep the energy/power/amplitude of the initial input).
+        ``u0`` itself (experiments keep the energy/rms/amplitude of the initial input).
     rtol : stop when the relative change of the estimate between iterations is below it.
     max_experiments, max_samples : budgets; the iteration stops before exceeding them.
     krylov_dim : ``lanczos`` basis size before a thick restart.
@@ -224,20 +227,32 @@ def power_iteration(
 
     Returns
     -------
-    PowerIterationResult
-        with ``converged``, ``shortfall`` and ``warnings`` saying whether ``gamma`` can be
+    result : PowerIterationResult
+        The estimate ``gamma`` of the finite-time norm [O14 (12)] at ``N`` (batch dimensions of
+        ``u0`` lead), the estimate after every iteration (``history``), the worst-case input
+        ``u`` and its output ``y``, the dominant frequency, the experiments and samples spent,
+        and ``converged``, ``shortfall`` and ``warnings`` saying whether ``gamma`` can be
         trusted.
+
+    See Also
+    --------
+    PowerIteration : the same iterations one experiment at a time (hardware, resumable).
+    PowerIterationResult : the fields of the result, one by one.
+    Experiment : the pure experiment on a model that the whole estimation compiles with.
+    finite_time_norm, hinf_norm : the model-based values it approaches (at ``N``; as ``N`` grows).
+    hinf_from_local_models : the estimate from local models of measured FRFs instead.
 
     Notes
     -----
-    SISO ``paper`` (Procedure 1) runs the published experiments (one per iteration, on
+    SISO ``paper`` ([O14] Procedure 1) runs the published experiments (one per iteration, on
     ``T_N Delta``) but reports the norm ratio ``||Delta u|| / ||u||`` of each, not the Rayleigh
-    quotient (17), which ``paper_history`` keeps. ``T_N Delta`` is symmetric with eigenvalues
-    ``+-sigma_k`` (a lightly damped mode gives a pair of nearly equal magnitude); the normalized
-    iterate keeps a share ``a`` of the ``+sigma`` and ``b`` of the ``-sigma`` eigenvector, and
-    (17) is ``sigma (a^2 - b^2)``, which alternates and need not approach ``sigma``, while
-    ``||M v||^2 = sigma^2 (a^2 + b^2)`` is a Rayleigh quotient of ``M^2 = Delta^T Delta``: without
-    noise the ratio rises monotonically to ``sigma_max`` and never exceeds it. With output noise
+    quotient [O14 (17)], which ``paper_history`` keeps. ``T_N Delta`` is symmetric [O14 (15)]
+    with eigenvalues ``+-sigma_k`` (a lightly damped mode gives a pair of nearly equal
+    magnitude); the normalized iterate keeps a share ``a`` of the ``+sigma`` and ``b`` of the
+    ``-sigma`` eigenvector, and [O14 (17)] is ``sigma (a^2 - b^2)``, which alternates and need
+    not approach ``sigma``, while ``||M v||^2 = sigma^2 (a^2 + b^2)`` is a Rayleigh quotient of
+    ``M^2 = Delta^T Delta``: without noise the ratio rises monotonically to ``sigma_max`` and
+    never exceeds it. With output noise
     ``e`` of energy ``epsilon ||u||^2`` per experiment (white noise of variance ``s^2`` on each
     of ``p`` outputs: ``epsilon = p N s^2 / ||u||^2``) the ratio is biased upward by at most
     the noise energy: in expectation ``sigma_N^2 <= E[gamma^2] <= sigma_N^2 + epsilon`` once
@@ -245,10 +260,10 @@ def power_iteration(
     ``||Delta u||^2`` by at least as much as the noise share of the iterate can give back, since
     ``||Delta||_2`` over white inputs is at most ``sigma``), so ``sqrt(gamma^2 - epsilon)`` is a
     conservative correction, and the relative bias is below ``epsilon / (2 gamma^2)``, one over
-    twice the output SNR at the worst-case input. MIMO ``paper`` (22) and ``lanczos`` are Rayleigh
-    quotients of the positive semidefinite ``Delta^T Delta`` (no cancelling signs); with noise the
-    iterate carries noise whose image is smaller than the signal's, so they are biased *down*
-    by about the same relative amount.
+    twice the output SNR at the worst-case input. MIMO ``paper`` [O14 (22)] and ``lanczos`` are
+    Rayleigh quotients of the positive semidefinite ``Delta^T Delta`` (no cancelling signs); with
+    noise the iterate carries noise whose image is smaller than the signal's, so they are biased
+    *down* by about the same relative amount.
 
     ``lanczos``: in exact arithmetic and without noise, every estimate is a Ritz value of the
     finite-time operator, hence a lower bound of ``||Delta||_i2`` that does not decrease from one
@@ -256,6 +271,33 @@ def power_iteration(
     eigenvalue. It needs the same experiments per iteration as ``paper`` and usually far fewer
     iterations. With noise the operator is perturbed in every experiment; the thick restart
     after ``krylov_dim`` products keeps that perturbation from accumulating in the basis.
+
+    On a lightly damped resonance both methods rise towards the finite-time norm at ``N``
+    (here 0.5 % below the H-infinity norm), ``lanczos`` settling in about 15 iterations while
+    ``paper`` is still climbing after 25:
+
+    .. plot::
+
+       r, w0 = 0.97, 0.3  # a lightly damped resonance: poles r exp(+-j w0)
+       g = jh.StateSpace([[2 * r * np.cos(w0), -r**2], [1.0, 0.0]], [[1.0], [0.0]],
+                         [[0.0, 0.1]], [[0.0]])
+       exp = jh.Experiment.from_system(g, 1024)
+       u0 = np.random.default_rng(0).standard_normal((1, 1024))
+       for method in ("paper", "lanczos"):
+           res = jh.power_iteration(exp, u0, n_iter=25, method=method)
+           plt.plot(np.arange(1, 26), res.history, "o-", ms=3, label=f'method="{method}"')
+       plt.axhline(jh.hinf_norm(g).gamma, color="k", ls="--", label="hinf_norm(g) (the truth)")
+       plt.ylim(4.0, 6.0)
+       plt.xlabel("iteration")
+       plt.ylabel("estimate of the H-infinity norm")
+       plt.legend(loc="lower right")
+
+    References
+    ----------
+    .. [1] T. Oomen, R. van der Maas, C. R. Rojas and H. Hjalmarsson, "Iterative data-driven H∞
+       norm estimation of multivariable systems with application to robust active vibration
+       isolation," IEEE Trans. Control Syst. Technol., 2014, doi:10.1109/TCST.2014.2303047.
+       Procedures 1 and 2, (12)-(23).
 
     Examples
     --------

@@ -8,6 +8,7 @@ with :func:`result_from_state`.
 from __future__ import annotations
 
 import math
+import warnings
 
 import jax
 import numpy as np
@@ -15,6 +16,7 @@ import numpy as np
 from .._checks import check_choice, check_positive_int
 from .._errors import InputError
 from .._result import result
+from .._status import Status
 from . import _core as core
 from . import _record_length
 from ._convergence import convergence as _convergence
@@ -25,17 +27,22 @@ from ._warnings import result_warnings as _warnings
 class PowerIterationResult:
     """Result of :func:`power_iteration` (batch dimensions of ``u0`` lead every field).
 
+    The estimate of the finite-time norm [O14 (12)] by the power iterations of [1]_, with the
+    worst-case input found and the diagnostics that say whether the estimate can be trusted.
+
     Attributes
     ----------
-    gamma : final estimate of ``||Delta||_i2`` (12), the finite-time norm at ``N``, which tends
-        to the H-infinity norm from below as ``N`` grows (see ``shortfall``). SISO ``"paper"``
-        (Procedure 1): the norm ratio ``||y|| / ||u||`` of the last experiment, not the
-        Rayleigh quotient (17) (see ``paper_history`` and the Notes of :func:`power_iteration`).
+    gamma : final estimate of ``||Delta||_i2`` [O14 (12)], the finite-time norm at ``N``, which
+        tends to the H-infinity norm from below as ``N`` grows (see ``shortfall``). SISO
+        ``"paper"`` ([O14] Procedure 1): the norm ratio ``||y|| / ||u||`` of the last experiment,
+        not the Rayleigh quotient [O14 (17)] (see ``paper_history`` and the Notes of
+        :func:`power_iteration`).
     history : (n_iter,) the estimate after every iteration, ``nan`` after the stop.
-    paper_history : (n_iter,) the published estimator after every iteration: (17) with its sign
-        for SISO ``"paper"`` (it oscillates when the iterate mixes ``+sigma`` and ``-sigma``),
-        (22) for MIMO ``"paper"`` (equal to ``history``), ``nan`` for ``"lanczos"``.
-    u : (q, N) worst-case input found, scaled to the input constraint (23).
+    paper_history : (n_iter,) the published estimator after every iteration: [O14 (17)] with
+        its sign for SISO ``"paper"`` (it oscillates when the iterate mixes ``+sigma`` and
+        ``-sigma``), [O14 (22)] for MIMO ``"paper"`` (equal to ``history``), ``nan`` for
+        ``"lanczos"``.
+    u : (q, N) worst-case input found, scaled to the input constraint [O14 (23)].
     y : (p, N) the output ``Delta u`` measured for it.
     input_direction : (q,) share of the energy of ``u`` in every input channel.
     output_direction : (p,) share of the energy of ``y`` in every output channel.
@@ -47,7 +54,7 @@ class PowerIterationResult:
     n_experiments : experiments spent (1 per SISO iteration, ``1 + p q`` per MIMO one).
     n_samples : samples spent (experiments times ``N``).
     status : termination code, see ``STATUS_MESSAGES``.
-    oscillating : SISO ``"paper"`` only: (17) is below the norm ratio of the same experiment
+    oscillating : SISO ``"paper"`` only: [O14 (17)] is below the norm ratio of the same experiment
         (the iterate mixes the eigenvectors of ``+sigma`` and ``-sigma``; ``gamma`` is not
         affected, ``paper_history`` is).
     residual : ``lanczos`` only: norm of ``M u - theta u`` for the top Ritz pair.
@@ -76,6 +83,20 @@ class PowerIterationResult:
 
     ``warnings`` (a property, not a field) gives these verdicts as sentences.
 
+    See Also
+    --------
+    power_iteration : the estimation that returns it.
+    PowerIteration : the ask/tell driver, whose ``result()`` returns it.
+    Status, STATUS_MESSAGES : what the ``status`` codes mean.
+    HinfResult : the model-based norm to compare ``gamma`` with.
+
+    References
+    ----------
+    .. [1] T. Oomen, R. van der Maas, C. R. Rojas and H. Hjalmarsson, "Iterative data-driven H∞
+       norm estimation of multivariable systems with application to robust active vibration
+       isolation," IEEE Trans. Control Syst. Technol., 2014, doi:10.1109/TCST.2014.2303047.
+       Procedures 1 and 2, (12), (17), (22), (23).
+
     Examples
     --------
     >>> import jax
@@ -86,7 +107,7 @@ class PowerIterationResult:
     >>> round(float(res.gamma), 3), res.u.shape, int(res.n_experiments)  # N = 1024 is short
     (1.337, (2, 1024), 150)
     >>> str(jh.Status.from_code(res.status)), jh.STATUS_MESSAGES[int(res.status)]
-    ('max_iter', ...)
+    ('max_iter', 'stopped after n_iter iterations')
     >>> res.history.shape, round(float(res.frequency_hz), 1)
     ((30,), 7.8)
     """
@@ -118,6 +139,11 @@ class PowerIterationResult:
                 "method")  # fmt: skip
 
     @property
+    def status_name(self) -> np.ndarray:
+        """``status`` as words (a str array of the same shape): ``converged``, ``max_iter`` ..."""
+        return Status.names(self.status)
+
+    @property
     def warnings(self) -> tuple[str, ...]:
         """What could make ``gamma`` wrong, as sentences (empty when nothing is known to).
 
@@ -136,6 +162,12 @@ The ``status`` field of :class:`PowerIterationResult` (and of Monte Carlo result
 these integer codes, the :attr:`Status.code` of ``running``, ``converged``, ``max_iter``,
 ``max_experiments``, ``max_samples`` and ``nonfinite`` (0-5, in that fixed order: saved
 campaigns store them); :meth:`Status.from_code` gives the :class:`Status` member.
+
+See Also
+--------
+- :class:`Status`: the status words, their codes and their messages.
+- :class:`PowerIterationResult`: whose ``status`` field holds these codes.
+- :data:`jaxhinf.kernels.STATUS_WORDS`: the one table of codes the kernels share.
 
 Examples
 --------
@@ -200,6 +232,11 @@ def make_config(
 ) -> core.Config:
     """Check the options and build the static configuration (shared with the ask/tell driver)."""
     check_choice("method", method, core.METHODS)
+    if constraint in core.RENAMED_CONSTRAINTS:
+        new = core.RENAMED_CONSTRAINTS[constraint]
+        warnings.warn(f"constraint={constraint!r} is now called {new!r} (as on the command "
+                      f"line); {constraint!r} will be removed", FutureWarning, stacklevel=3)  # fmt: skip
+        constraint = new
     check_choice("constraint", constraint, core.CONSTRAINTS)
     n_iter = check_positive_int("n_iter", n_iter)
     krylov_dim = check_positive_int("krylov_dim", krylov_dim, minimum=2)

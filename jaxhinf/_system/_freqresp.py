@@ -41,6 +41,18 @@ def freqresp(sys: StateSpace, w: ArrayLike, unit: str | None = None) -> jax.Arra
         continuous-time one unless ``unit`` says otherwise.
     unit : ``"rad/sample"``, ``"rad/s"`` or ``"Hz"`` (the last two use ``sys.dt``).
 
+    Returns
+    -------
+    G : (..., K, p, q) complex array
+        The ``p x q`` response matrix at each of the ``K`` frequencies.
+
+    See Also
+    --------
+    sigma_max : its largest singular value at each frequency.
+    StateSpace : the systems it evaluates.
+    hinf_norm : the peak over all frequencies.
+    jaxhinf.kernels.freqresp : the same on bare matrices and points ``s`` (inside ``jit``).
+
     Examples
     --------
     >>> import jaxhinf as jh
@@ -60,6 +72,18 @@ def sigma_max(sys: StateSpace, w: ArrayLike, unit: str | None = None) -> jax.Arr
     Parameters
     ----------
     sys, w, unit : as for :func:`freqresp`.
+
+    Returns
+    -------
+    s : (..., K) array
+        ``sigma_max(G)`` at each frequency; its supremum over frequency is the H-infinity norm.
+
+    See Also
+    --------
+    freqresp : the response matrices themselves.
+    StateSpace : the systems it evaluates.
+    hinf_norm : its peak over all frequencies, and where it lies.
+    jaxhinf.kernels.sigma_max : the same on response matrices (inside ``jit``).
 
     Examples
     --------

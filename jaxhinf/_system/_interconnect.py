@@ -41,6 +41,18 @@ def append(*systems: StateSpace) -> StateSpace:
     ----------
     *systems : systems with a common sample time; their batch dimensions broadcast.
 
+    Returns
+    -------
+    sys : StateSpace
+        Inputs, outputs and states of ``systems`` in order; the ``D`` blocks on the diagonal.
+
+    See Also
+    --------
+    series : the output of one system driving the next.
+    parallel : two systems on the same input, outputs added.
+    feedback : the closed loop of two systems.
+    lft : a generalized plant closed by a controller.
+
     Examples
     --------
     >>> import jaxhinf as jh
@@ -79,6 +91,19 @@ def _close(G: StateSpace, Q, R, S, what: str) -> StateSpace:
 def series(sys1: StateSpace, sys2: StateSpace) -> StateSpace:
     """``sys2 * sys1``: the output of ``sys1`` drives ``sys2`` (python-control's order).
 
+    Returns
+    -------
+    sys : StateSpace
+        From the input of ``sys1`` to the output of ``sys2``; the states of ``sys1``, then of
+        ``sys2``.
+
+    See Also
+    --------
+    parallel : two systems on the same input, outputs added.
+    feedback : the closed loop of two systems.
+    lft : a generalized plant closed by a controller.
+    append : systems side by side, block-diagonal.
+
     Examples
     --------
     >>> import jaxhinf as jh
@@ -103,6 +128,18 @@ def series(sys1: StateSpace, sys2: StateSpace) -> StateSpace:
 def parallel(sys1: StateSpace, sys2: StateSpace) -> StateSpace:
     """``sys1 + sys2``: same input, outputs added.
 
+    Returns
+    -------
+    sys : StateSpace
+        ``sys1 + sys2``; the states of ``sys1``, then of ``sys2``.
+
+    See Also
+    --------
+    series : the output of one system driving the next.
+    feedback : the closed loop of two systems.
+    lft : a generalized plant closed by a controller.
+    append : systems side by side, block-diagonal.
+
     Examples
     --------
     >>> import jaxhinf as jh
@@ -124,6 +161,18 @@ def feedback(sys1: StateSpace, sys2: StateSpace | None = None, sign: int = -1) -
     """Closed loop ``y = sys1 (r + sign * sys2 y)``; ``sign=-1`` is negative feedback.
 
     ``sys2=None`` means unit feedback (``sys2 = I``).
+
+    Returns
+    -------
+    sys : StateSpace
+        The closed loop from ``r`` to ``y``; the states of ``sys1``, then of ``sys2``.
+
+    See Also
+    --------
+    series : the output of one system driving the next.
+    parallel : two systems on the same input, outputs added.
+    lft : a generalized plant closed by a controller.
+    append : systems side by side, block-diagonal.
 
     Examples
     --------
@@ -168,6 +217,18 @@ def lft(P: StateSpace, K: StateSpace, n_u: int | None = None, n_y: int | None = 
 
     ``P`` maps ``[w; u]`` to ``[z; y]``, where ``u`` are its last ``n_u`` inputs and ``y`` its last
     ``n_y`` outputs (default: the sizes of ``K``); ``K`` maps ``y`` to ``u``. Returns ``w -> z``.
+
+    Returns
+    -------
+    sys : StateSpace
+        ``F_l(P, K)`` from ``w`` to ``z``; the states of ``P``, then of ``K``.
+
+    See Also
+    --------
+    series : the output of one system driving the next.
+    parallel : two systems on the same input, outputs added.
+    feedback : the closed loop of two systems.
+    append : systems side by side, block-diagonal.
 
     Examples
     --------

@@ -69,6 +69,13 @@ class StateSpace:
     of the same size. The matrices are the pytree leaves and ``dt`` is static, so systems pass
     through ``jit``, ``vmap`` and ``grad``.
 
+    See Also
+    --------
+    as_statespace : a python-control, scipy or tuple system as a ``StateSpace``.
+    c2d : zero-order-hold discretization of a continuous-time one.
+    freqresp : its frequency response.
+    sigma_max : the largest singular value of that response, over frequency.
+
     Examples
     --------
     >>> import jaxhinf as jh
@@ -190,6 +197,17 @@ def as_statespace(obj: Any, dt: Any = ...) -> StateSpace:
         ``None`` continuous time. Left out, the object's own is kept (a 4-tuple has none of
         its own and gets ``StateSpace``'s default 1.0).
 
+    Returns
+    -------
+    sys : StateSpace
+        The same system (``obj`` itself when it is one and ``dt`` does not change it).
+
+    See Also
+    --------
+    StateSpace : the class it returns.
+    c2d : discretize the continuous-time system it gives.
+    jaxhinf.load_system : read a system saved to a file.
+
     Examples
     --------
     >>> import control, jaxhinf as jh
@@ -242,6 +260,22 @@ def c2d(sys: StateSpace, dt: float) -> StateSpace:
 
     ``[[Ad, Bd], [0, I]] = expm([[A, B], [0, 0]] dt)``; ``C`` and ``D`` are unchanged.
 
+    Parameters
+    ----------
+    sys : continuous-time system (``dt=None``); batch dimensions lead.
+    dt : sample time in seconds.
+
+    Returns
+    -------
+    sysd : StateSpace
+        The discrete-time system with sample time ``dt``, same states, inputs and outputs.
+
+    See Also
+    --------
+    StateSpace : the systems it takes and returns.
+    as_statespace : convert a python-control or scipy system first.
+    jaxhinf.kernels.c2d_zoh : the same on bare matrices (inside ``jit``).
+
     Examples
     --------
     >>> import jaxhinf as jh
@@ -267,7 +301,16 @@ def is_stable(sys: StateSpace, margin: float = 0.0) -> np.ndarray | bool:
     sys : a system or a batch of systems.
     margin : required distance of the poles from the stability boundary.
 
-    Returns a bool, or a boolean array of the batch shape.
+    Returns
+    -------
+    stable : bool or numpy.ndarray of bool
+        A bool for a single system, an array of the batch shape for a batch.
+
+    See Also
+    --------
+    StateSpace : the systems it checks (``poles()`` gives the eigenvalues).
+    hinf_norm : whose ``gamma`` is ``inf`` for an unstable system.
+    UnstableSystemError : what an estimation that needs a stable system raises.
 
     Examples
     --------
