@@ -1,6 +1,6 @@
-"""Twin-rotor aerodynamic system, vertical (pitch) motion: the nonlinear model (34)–(35).
+"""Twin-rotor aerodynamic system, vertical (pitch) motion: the nonlinear model [R (34)-(35)].
 
-Radac, Precup, Petriu, Preitl, *Iterative data-driven controller tuning with actuator
+Radac, Precup, Petriu, Preitl ([R]), *Iterative data-driven controller tuning with actuator
 constraints and reduced sensitivity*, Sec. V, eq. (34)–(35). The paper gives the mechanics but
 not the static maps ``u -> omega -> F`` nor the rotor's friction torque; they are taken from
 the public literature on the Inteco TRAS (the paper's [61]) and documented in
@@ -33,26 +33,26 @@ _GU_U = 0.3
 
 
 class TRMSParams(NamedTuple):
-    """Figures of the twin-rotor vertical model (34): mechanics (35), rotor maps, sampling.
+    """Figures of the twin-rotor vertical model [R (34)]: mechanics [R (35)], rotor maps, sampling.
 
     Attributes
     ----------
-    J_v : moment of inertia of the beam, kg m^2. Paper (35): 0.02421.
-    I_v : moment of inertia of the main rotor, kg m^2. Paper (35): 4.5e-5.
-    k_v : viscous friction of the beam, N m s. Paper (35): 0.0127 (Gu et al. 2013 give the
+    J_v : moment of inertia of the beam, kg m^2. [R (35)]: 0.02421.
+    I_v : moment of inertia of the main rotor, kg m^2. [R (35)]: 4.5e-5.
+    k_v : viscous friction of the beam, N m s. [R (35)]: 0.0127 (Gu et al. 2013 give the
         same 0.0127095 for the TRAS).
-    B_minus_A : B - A of the return torque ``M_v1``, kg m. Paper (35): 0.05 (Gu et al.:
+    B_minus_A : B - A of the return torque ``M_v1``, kg m. [R (35)]: 0.05 (Gu et al.:
         0.05006).
-    C : C of the return torque, kg m. Paper (35): 0.0936 (Gu et al.: 0.09360).
-    l_m : arm of the main-rotor thrust, m. Paper (35): 0.2 (Gu et al.: 0.202).
-    gravity : factor in front of ``(A - B) cos(alpha) - C sin(alpha)``. (34) prints ``g``;
+    C : C of the return torque, kg m. [R (35)]: 0.0936 (Gu et al.: 0.09360).
+    l_m : arm of the main-rotor thrust, m. [R (35)]: 0.2 (Gu et al.: 0.202).
+    gravity : factor in front of ``(A - B) cos(alpha) - C sin(alpha)``. [R (34)] prints ``g``;
         we use 1.0, our reading: Gu et al. linearize the same TRAS with the same figures
         ``B - A``, ``C`` as a moment in N m without ``g`` (their ``R_v = 0.05006 sin(alpha)
         - 0.09360 cos(alpha)``), and with their thrust slope the rotor balances that moment
         near ``alpha = 0`` at ``u = 0.3``; with ``g`` the beam would need about 2.5 N of
-        thrust, far above that rotor's range. ``gravity=9.81`` gives the literal (34).
+        thrust, far above that rotor's range. ``gravity=9.81`` gives the literal [R (34)].
     k_u : active torque per unit control, ``M(U) = k_u U``, N m. Derived (see Notes) from
-        Gu et al.'s ``k_H_v`` and time constant with (35)'s ``I_v``: 0.028746, times
+        Gu et al.'s ``k_H_v`` and time constant with [R (35)]'s ``I_v``: 0.028746, times
         ``gain_scale`` of :func:`trms_vertical` (default 0.5: 0.014373).
     c1 : viscous part of the rotor's reactive friction torque
         ``M_r(omega) = c1 omega + c2 omega |omega|``, N m s. Derived: 3.379e-5.
@@ -61,8 +61,14 @@ class TRMSParams(NamedTuple):
     k_F : thrust coefficient, ``F_v(omega) = k_F omega |omega|`` (momentum theory), N s^2.
         Derived from Gu et al.'s ``k_F_v`` at the operating point: 7.675e-6.
     u_min, u_max : actuator range of the normalized PWM control (Inteco: -1 .. 1).
-    Ts : sample time of the measured output, s. Paper: 0.1.
+    Ts : sample time of the measured output, s. [R] Sec. V: 0.1.
     n_substeps : classical Runge–Kutta steps per sample (zero-order-hold input).
+
+    See Also
+    --------
+    trms_vertical : the plant with these figures, the rotor maps derived.
+    TRMSVertical : the plant that carries them.
+    jaxhinf.tuning.idda : the data-driven tuning run on that plant.
 
     Examples
     --------
@@ -108,12 +114,19 @@ class TRMSVertical(NamedTuple):
 
     A hashable NamedTuple of floats (usable as a static argument of ``jax.jit``) with pure,
     differentiable methods. It satisfies the plant protocol of :mod:`jaxhinf.tuning`
-    (``x0``, ``u0``, ``Ts``, ``step``, ``output``).
+    (``x0``, ``u0``, ``Ts``, ``step``, ``output``): the case study of [R] Sec. V, model
+    [R (34)-(35)].
 
     Attributes
     ----------
     params : the model's figures, :class:`TRMSParams`.
     alpha0 : pitch angle (rad) of the trim the experiments start from.
+
+    See Also
+    --------
+    trms_vertical : builds it, with the rotor maps derived.
+    TRMSParams : the figures.
+    jaxhinf.tuning.idda : the data-driven controller tuning of [R] on this plant.
 
     Examples
     --------
@@ -136,7 +149,7 @@ class TRMSVertical(NamedTuple):
         return self.params.Ts
 
     def return_torque(self, alpha: ArrayLike) -> jax.Array:
-        """``M_v1 = g((A - B) cos(alpha) - C sin(alpha))`` of (34), N m."""
+        """``M_v1 = g((A - B) cos(alpha) - C sin(alpha))`` of [R (34)], N m."""
         p = self.params
         return p.gravity * (-p.B_minus_A * jnp.cos(alpha) - p.C * jnp.sin(alpha))
 
@@ -150,7 +163,7 @@ class TRMSVertical(NamedTuple):
         return p.c1 * omega + p.c2 * omega * jnp.abs(omega)
 
     def dynamics(self, x: ArrayLike, u: ArrayLike) -> jax.Array:
-        """Right-hand side of (34): ``d/dt (alpha_v, Omega_v, omega_v)`` for a control ``u``."""
+        """Right-hand side of [R (34)]: ``d/dt (alpha_v, Omega_v, omega_v)`` for a control ``u``."""
         p = self.params
         alpha, Omega, omega = x[0], x[1], x[2]
         u = jnp.clip(u, p.u_min, p.u_max)
@@ -223,16 +236,17 @@ def trms_vertical(
     gain_scale: float = 0.5,
     n_substeps: int = 10,
 ) -> TRMSVertical:
-    """The twin-rotor aerodynamic system in vertical motion, model (34) with figures (35).
+    """The twin-rotor aerodynamic system in vertical motion, model [R (34)] with figures [R (35)].
 
     ``J_v dOmega_v/dt = l_m F_v(omega_v) - k_v Omega_v + g((A - B) cos alpha_v - C sin alpha_v)``,
     ``d alpha_v/dt = Omega_v``, ``I_v d omega_v/dt = M(U) - M_r(omega_v)``, sampled with
     zero-order hold at ``Ts = 0.1`` s (RK4 substeps in between). Control ``u = U_v`` in
-    [-1, 1] (clipped), output ``y = alpha_v`` in rad.
+    [-1, 1] (clipped), output ``y = alpha_v`` in rad: the plant of the case study of [R]
+    Sec. V [1]_, with the rotor's static maps, which [R] leaves out, from [2]_.
 
     Parameters
     ----------
-    params : the figures, :class:`TRMSParams`. ``None`` takes (35) for the mechanics and derives
+    params : the figures, :class:`TRMSParams`. ``None`` takes [R (35)] for the mechanics and derives
         the rotor maps from Gu et al. (2013) as described in the Notes; fields left ``nan``
         are derived the same way.
     alpha0 : pitch (rad) of the trim every experiment starts from.
@@ -240,19 +254,27 @@ def trms_vertical(
         when deriving ``c1``, ``c2`` (our reading; 0 makes ``u -> omega`` linear).
     gain_scale : factor on the derived active torque ``k_u``, i.e. the speed map becomes
         ``omega(u) = omega_Gu(gain_scale * u)`` (Gu et al.'s linearization then holds at
-        ``u = 0.3 / gain_scale``). Default 0.5: our calibration to the paper's Sec. V (see
-        the Notes); 1.0 is Gu et al.'s map unchanged.
+        ``u = 0.3 / gain_scale``). Default 0.5: our calibration to [R] Sec. V (see the
+        Notes); 1.0 is Gu et al.'s map unchanged.
     n_substeps : RK4 steps per sample period.
 
     Returns
     -------
-    TRMSVertical
-        A hashable plant with pure methods ``step``, ``output``, ``trim``, ``simulate``.
+    plant : TRMSVertical
+        A hashable plant with pure methods ``step``, ``output``, ``trim``, ``simulate``; the
+        ``nan`` fields of ``params`` filled with the derived rotor figures.
+
+    See Also
+    --------
+    TRMSVertical : the plant returned.
+    TRMSParams : the figures and their sources.
+    jaxhinf.tuning.idda : tunes a PI controller on this plant, as [R] does.
+    jaxhinf.tuning.run_closed_loop : one closed-loop experiment on it.
 
     Notes
     -----
-    Sources of the figures. Mechanics: the paper's (35) (which cites the Inteco TRAS manual,
-    its [61]); ``k_v``, ``B - A``, ``C``, ``l_m`` agree with Gu, Petkov & Konstantinov,
+    Sources of the figures. Mechanics: [R (35)] (which cites the Inteco TRAS manual, its
+    [61]); ``k_v``, ``B - A``, ``C``, ``l_m`` agree with Gu, Petkov & Konstantinov,
     *Robust Control Design with MATLAB*, 2nd ed., Springer 2013, TRAS case study. Rotor:
     that case study linearizes the measured Inteco characteristics at ``u = 0.3``:
     ``d omega/d u = 4874.57`` rpm, ``dF/d omega = 3.0772e-4`` N/rpm, time constant
@@ -267,15 +289,23 @@ def trms_vertical(
 
     Calibration (our reading, not a published figure): with Gu et al.'s map as it is
     (``gain_scale=1``) the static loop gain ``d alpha / d u`` is about 3.3 rad per unit
-    control, and the paper's J1 result ``rho = [0.0254, 0.0147]`` (Table 1) destabilizes the
+    control, and the paper's J1 result ``rho = [0.0254, 0.0147]`` ([R] Table 1) destabilizes the
     loop (J1 ~ 1e4). The paper's rig evidently has a lower gain from its control to the
     thrust; ``gain_scale=0.5`` halves it (trim ``u = 0.56`` at ``alpha = 0``). Then
     ``rho0 = [0.012, 0.001]`` is a stable, sluggish start (J1 = 2.1e-4), the paper's J1
     controller is stable and near the J1 minimum (J1 = 1.00e-4 vs 9.08e-5), and the
-    sensitivity criterion (38) of the paper's J1 / J2 controllers is 1.6e-8 / 8.3e-9 (paper:
-    5.88e-8 / 3.5e-8). The paper's Delta u bound 0.02 on ``(u(k) - u(k-1)) / Ts`` (32) then
-    bounds ``rho1`` and ``rho1 + rho2`` near 0.02 (the step of 0.1 rad), which is where
-    its constrained results ``[0.0189, 0.0011]`` and ``[0.0187, 0.0017]`` lie.
+    sensitivity criterion [R (38)] of the paper's J1 / J2 controllers is 1.6e-8 / 8.3e-9
+    (paper: 5.88e-8 / 3.5e-8). The paper's Delta u bound 0.02 on ``(u(k) - u(k-1)) / Ts``
+    [R (32)] then bounds ``rho1`` and ``rho1 + rho2`` near 0.02 (the step of 0.1 rad), which is
+    where its constrained results ``[0.0189, 0.0011]`` and ``[0.0187, 0.0017]`` lie.
+
+    References
+    ----------
+    .. [1] M.-B. Radac, R.-E. Precup, E. M. Petriu and S. Preitl, "Iterative data-driven
+       controller tuning with actuator constraints and reduced sensitivity." (32), (34)-(35),
+       (38), Sec. V, Table 1.
+    .. [2] D.-W. Gu, P. H. Petkov and M. M. Konstantinov, "Robust Control Design with
+       MATLAB," 2nd ed., Springer, 2013 (the TRAS case study, file ``mod_tras.m``).
 
     Examples
     --------

@@ -1,10 +1,16 @@
-"""Robust-control layer around the data-driven H-infinity estimate (Oomen et al. 2014, Sec. IV).
+"""Robust-control layer around the data-driven H-infinity estimate ([O14] Sec. IV).
 
-The four-block closed loop ``T(P, C)`` of (8) and the criterion (7); normalized,
-weighted-normalized and robust-control-relevant coprime factorizations (Oomen & Bosgra 2012,
-ref. [20] of the paper); the dual-Youla model set (27) with ``Delta_o`` of (29) and the
-worst-case bound (28); and Procedure 4, the experiment on ``Delta_o`` through the closed loop
-(30)-(31), usable as the experiment of :func:`jaxhinf.power_iteration`.
+The four-block closed loop ``T(P, C)`` of [O14 (8)] and the criterion [O14 (7)] with the
+weights of [O14] Sec. II-C; normalized, weighted-normalized and robust-control-relevant coprime
+factorizations (Oomen & Bosgra 2012, ref. [20] of the paper); the control-relevant nominal
+model [O14 (25)]; the dual-Youla model set [O14 (27)] with ``Delta_o`` of [O14 (29)] and the
+worst-case bound [O14 (28)]; [O14] Procedure 4, the experiment on ``Delta_o`` through the
+closed loop [O14 (30)-(31)], usable as the experiment of :func:`jaxhinf.power_iteration`; the
+controllers of [O14] Table I (H-infinity and D-K synthesis); and the AVIS study end to end.
+
+[O14]: T. Oomen, R. van der Maas, C. R. Rojas and H. Hjalmarsson, "Iterative data-driven H∞
+norm estimation of multivariable systems with application to robust active vibration
+isolation," IEEE Trans. Control Syst. Technol., 2014, doi:10.1109/TCST.2014.2303047.
 """
 
 from ._coprime import CoprimeFactorization as CoprimeFactorization

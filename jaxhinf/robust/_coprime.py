@@ -10,7 +10,7 @@ References
 [OB12] T. Oomen, O. Bosgra, "System identification for achieving robust performance",
     Automatica 48(9):1975-1987, 2012 (ref. [20] of Oomen et al. 2014): Def. 4 (the
     (W_u, W_y)-normalized coprime factorization of the controller) and Sec. 3.3 (the
-    robust-control-relevant coprime factorization of the model).
+    robust-control-relevant coprime factorization of the model), used in [O14 (27)-(28)].
 [ZDG96] K. Zhou, J. C. Doyle, K. Glover, "Robust and Optimal Control", Prentice Hall, 1996,
     Sec. 5.4 (coprime factorizations by state feedback, Bezout identities), Sec. 13.6/21.5
     (normalized coprime factorizations, inner-outer factorizations).
@@ -53,6 +53,13 @@ class CoprimeFactorization:
         (the realization the factors ``N`` and ``D`` are read from).
     side : ``"right"`` or ``"left"``.
 
+    See Also
+    --------
+    normalized_rcf, normalized_lcf : the normalized factorizations.
+    weighted_normalized_factorization : the controller's ``{N_c, D_c}`` of [O14 (27)].
+    robust_control_relevant_factorization : the model's ``{N^, D^}`` of [O14 (27)].
+    dual_youla : the model set built from two of them.
+
     Examples
     --------
     >>> import numpy as np, jaxhinf as jh, jaxhinf.robust as rb
@@ -60,7 +67,8 @@ class CoprimeFactorization:
     >>> f = rb.normalized_rcf(P)                               # P = N D^-1, both stable
     >>> w = np.linspace(0, np.pi, 5)
     >>> G = jh.freqresp(f.N, w) / jh.freqresp(f.D, w)
-    >>> f.side, bool(jh.is_stable(f.N) and jh.is_stable(f.D)), bool(np.allclose(G, jh.freqresp(P, w)))
+    >>> stable = bool(jh.is_stable(f.N) and jh.is_stable(f.D))
+    >>> f.side, stable, bool(np.allclose(G, jh.freqresp(P, w)))
     ('right', True, True)
     """
 
@@ -160,8 +168,9 @@ def _bezout_state_feedback(P: StateSpace, F, Z, L) -> tuple[StateSpace, StateSpa
 def normalized_rcf(P: SystemLike) -> CoprimeFactorization:
     """Normalized right coprime factorization ``P = N D^{-1}``, ``N^* N + D^* D = I``.
 
-    By the discrete-time Riccati formulas (ZDG96 Sec. 21.5 in discrete time, see
-    ``_state_feedback_rcf``); the Bezout partners use the observer gain of
+    By the discrete-time Riccati formulas ([1]_ Sec. 21.5, in discrete time: the stabilizing
+    solution of the Riccati equation of ``min sum |y|^2 + |u|^2`` gives the state feedback
+    that makes ``[N; D]`` inner); the Bezout partners use the observer gain of
     :func:`normalized_lcf`.
 
     Parameters
@@ -170,8 +179,20 @@ def normalized_rcf(P: SystemLike) -> CoprimeFactorization:
 
     Returns
     -------
-    CoprimeFactorization
-        ``N`` (p, q), ``D`` (q, q), and ``X`` (q, p), ``Y`` (q, q) with ``X N + Y D = I``.
+    factorization : CoprimeFactorization
+        ``side="right"``: ``N`` (p, q), ``D`` (q, q), both stable with ``[N; D]`` inner, and
+        ``X`` (q, p), ``Y`` (q, q) with ``X N + Y D = I``.
+
+    See Also
+    --------
+    normalized_lcf : the left factorization ``P = D^{-1} N``.
+    weighted_normalized_factorization : the same with ``W [D; -N]`` inner.
+    CoprimeFactorization : the fields returned.
+
+    References
+    ----------
+    .. [1] K. Zhou, J. C. Doyle and K. Glover, "Robust and Optimal Control," Prentice Hall,
+       1996. Sec. 5.4 (Bezout identities), Sec. 21.5.
 
     Examples
     --------
@@ -199,7 +220,7 @@ def _dual_gain(P: StateSpace):
 def normalized_lcf(P: SystemLike) -> CoprimeFactorization:
     """Normalized left coprime factorization ``P = D^{-1} N``, ``N N^* + D D^* = I``.
 
-    The transpose of the normalized right factorization of ``P^T``.
+    The transpose of the normalized right factorization of ``P^T`` (:func:`normalized_rcf`).
 
     Parameters
     ----------
@@ -207,8 +228,15 @@ def normalized_lcf(P: SystemLike) -> CoprimeFactorization:
 
     Returns
     -------
-    CoprimeFactorization
-        ``N`` (p, q), ``D`` (p, p), ``X`` (q, p), ``Y`` (p, p) with ``N X + D Y = I``.
+    factorization : CoprimeFactorization
+        ``side="left"``: ``N`` (p, q), ``D`` (p, p), both stable with ``[N, D]`` co-inner,
+        and ``X`` (q, p), ``Y`` (p, p) with ``N X + D Y = I``.
+
+    See Also
+    --------
+    normalized_rcf : the right factorization ``P = N D^{-1}``.
+    weighted_normalized_lcf : the same with ``[N, D] V`` co-inner.
+    CoprimeFactorization : the fields returned.
 
     Examples
     --------
@@ -279,13 +307,14 @@ def _weights(name_y, W_y, name_u, W_u, W, name, p, q, dt) -> StateSpace:
 def weighted_normalized_factorization(
     C: SystemLike, W_u: WeightLike = None, W_y: WeightLike = None, *, W: WeightLike = None
 ) -> CoprimeFactorization:
-    """The ``(W_u, W_y)``-normalized right coprime factorization ``C = N_c D_c^{-1}`` [OB12, Def. 4].
+    """The ``(W_u, W_y)``-normalized right coprime factorization ``C = N_c D_c^{-1}`` [OB12].
 
-    ``{N_c, D_c}`` is a right coprime factorization of the controller with
-    ``W [D_c; -N_c]`` inner, ``W = diag(W_y, W_u)`` the output weight of (7) (in Oomen et al.
-    2014, Sec. II-C: ``W_y = W2``, ``W_u = W1^{-1}``). This is the factor ``M21 = W [D_c; -N_c]``
-    through which ``Delta_u`` enters the weighted closed loop in the dual-Youla set (27); being
-    inner, it does not amplify ``Delta_u``, which is half of the bound (28).
+    ``{N_c, D_c}`` is a right coprime factorization of the controller with ``W [D_c; -N_c]``
+    inner [1]_ (Def. 4), ``W = diag(W_y, W_u)`` the output weight of [O14 (7)] (in [O14]
+    Sec. II-C: ``W_y = W2``, ``W_u = W1^{-1}``). This is the factor ``M21 = W [D_c; -N_c]``
+    through which ``Delta_u`` enters the weighted closed loop in the dual-Youla set
+    [O14 (27)] [2]_; being inner, it does not amplify ``Delta_u``, which is half of the bound
+    [O14 (28)].
 
     Parameters
     ----------
@@ -296,9 +325,26 @@ def weighted_normalized_factorization(
 
     Returns
     -------
-    CoprimeFactorization
-        ``N`` = ``N_c`` (q, p), ``D`` = ``D_c`` (p, p), with ``W [D_c; -N_c]`` inner; for
-        identity weights, the normalized right coprime factorization of ``C``.
+    factorization : CoprimeFactorization
+        ``side="right"``: ``N`` = ``N_c`` (q, p), ``D`` = ``D_c`` (p, p), with
+        ``W [D_c; -N_c]`` inner; for identity weights, the normalized right coprime
+        factorization of ``C``.
+
+    See Also
+    --------
+    normalized_rcf : the unweighted normalized factorization.
+    weighted_normalized_lcf : the left, input-weighted counterpart ``{N~_c, D~_c}``.
+    robust_control_relevant_factorization : the model's half of [O14 (27)].
+    dual_youla : the model set that uses both.
+
+    References
+    ----------
+    .. [1] T. Oomen and O. Bosgra, "System identification for achieving robust performance,"
+       Automatica 48(9):1975-1987, 2012 (ref. [20] of [O14]). Def. 4.
+    .. [2] T. Oomen, R. van der Maas, C. R. Rojas and H. Hjalmarsson, "Iterative data-driven
+       H∞ norm estimation of multivariable systems with application to robust active
+       vibration isolation," IEEE Trans. Control Syst. Technol., 2014,
+       doi:10.1109/TCST.2014.2303047. (7), (27)-(28).
 
     Examples
     --------
@@ -307,7 +353,8 @@ def weighted_normalized_factorization(
     >>> Wy = jh.StateSpace([[0.8]], [[1.0]], [[0.5]], [[2.0]])
     >>> f = rb.weighted_normalized_factorization(C, W_u=[[0.5]], W_y=Wy)
     >>> w = np.linspace(0, np.pi, 7)
-    >>> g = np.concatenate([jh.freqresp(Wy, w) @ jh.freqresp(f.D, w), 0.5 * jh.freqresp(f.N, w)], 1)
+    >>> Wyf = jh.freqresp(Wy, w)
+    >>> g = np.concatenate([Wyf @ jh.freqresp(f.D, w), 0.5 * jh.freqresp(f.N, w)], 1)
     >>> bool(np.allclose(np.einsum("kij,kil->kjl", g.conj(), g), 1.0))  # inner
     True
     """
@@ -327,10 +374,10 @@ def weighted_normalized_lcf(
 ) -> CoprimeFactorization:
     """The left coprime factorization ``C = D~_c^{-1} N~_c`` with ``[N~_c, D~_c] V`` co-inner.
 
-    ``V = diag(V_y, V_u)`` is the input weight of (7) on ``[r2; r1]``. This factor is
+    ``V = diag(V_y, V_u)`` is the input weight of [O14 (7)] on ``[r2; r1]``. This factor is
     ``M12 = [N~_c, D~_c] V``, through which the exogenous inputs reach ``Delta_u`` in the
-    dual-Youla set; being co-inner it does not amplify, the other half of (28). It defines the
-    robust-control-relevant factorization of the model, see
+    dual-Youla set; being co-inner it does not amplify, the other half of [O14 (28)]. It
+    defines the robust-control-relevant factorization of the model, see
     :func:`robust_control_relevant_factorization`.
 
     Parameters
@@ -341,8 +388,15 @@ def weighted_normalized_lcf(
 
     Returns
     -------
-    CoprimeFactorization
-        ``side="left"``: ``N`` = ``N~_c`` (q, p), ``D`` = ``D~_c`` (q, q).
+    factorization : CoprimeFactorization
+        ``side="left"``: ``N`` = ``N~_c`` (q, p), ``D`` = ``D~_c`` (q, q), with
+        ``[N~_c, D~_c] V`` co-inner.
+
+    See Also
+    --------
+    weighted_normalized_factorization : the right, output-weighted counterpart.
+    robust_control_relevant_factorization : the model factorization it defines.
+    normalized_lcf : the unweighted left factorization.
 
     Examples
     --------
@@ -369,32 +423,48 @@ def robust_control_relevant_factorization(
     ``[N^; D^] = [P^; I] (D~_c + N~_c P^)^{-1}``, with ``{N~_c, D~_c}`` the left coprime
     factorization of ``C`` for which ``[N~_c, D~_c] V`` is co-inner
     (:func:`weighted_normalized_lcf`). Then ``D^ + C N^ = D~_c^{-1}``, so the factor of the
-    dual-Youla set (27) that carries the exogenous inputs to ``Delta_u``,
+    dual-Youla set [O14 (27)] that carries the exogenous inputs to ``Delta_u``,
     ``(D^ + C N^)^{-1} [C, I] V = [N~_c, D~_c] V``, is co-inner, which with
-    :func:`weighted_normalized_factorization` gives the bound (28).
+    :func:`weighted_normalized_factorization` gives the bound [O14 (28)] [1]_, [2]_.
 
     Parameters
     ----------
     P_hat : (p, q) nominal model.
     C : (q, p) controller that internally stabilizes ``P_hat``.
-    V : ``(p + q) x (p + q)`` input weight of (7) (``None``: identity).
+    V : ``(p + q) x (p + q)`` input weight of [O14 (7)] (``None``: identity).
 
     Returns
     -------
-    CoprimeFactorization
-        ``N`` = ``N^`` (p, q), ``D`` = ``D^`` (q, q); the Bezout partners are the controller
-        factors, ``X = N~_c``, ``Y = D~_c`` (``N~_c N^ + D~_c D^ = I``).
+    factorization : CoprimeFactorization
+        ``side="right"``: ``N`` = ``N^`` (p, q), ``D`` = ``D^`` (q, q); the Bezout partners
+        are the controller factors, ``X = N~_c``, ``Y = D~_c`` (``N~_c N^ + D~_c D^ = I``).
 
     Raises
     ------
     UnstableSystemError
         If ``C`` does not internally stabilize ``P_hat``.
 
+    See Also
+    --------
+    weighted_normalized_factorization : the controller's half of [O14 (27)].
+    weighted_normalized_lcf : the left factorization of ``C`` it is built from.
+    CoprimeFactorization : the fields returned.
+    dual_youla : the model set built on it.
+
     Notes
     -----
     Realized as the closed loop of ``P^`` with the controller written as
     ``N~_c y + D~_c u = g``: its state matrix is the closed-loop matrix (order of ``P^`` plus
     that of the factorization), so the factors are stable exactly when the loop is.
+
+    References
+    ----------
+    .. [1] T. Oomen, R. van der Maas, C. R. Rojas and H. Hjalmarsson, "Iterative data-driven
+       H∞ norm estimation of multivariable systems with application to robust active
+       vibration isolation," IEEE Trans. Control Syst. Technol., 2014,
+       doi:10.1109/TCST.2014.2303047. (27)-(28), Sec. IV-C.
+    .. [2] T. Oomen and O. Bosgra, "System identification for achieving robust performance,"
+       Automatica 48(9):1975-1987, 2012 (ref. [20] of [O14]). Sec. 3.3.
 
     Examples
     --------

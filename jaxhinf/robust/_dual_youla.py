@@ -1,6 +1,6 @@
-"""The dual-Youla model set (27), Delta_o of (29) and the worst-case bound (28).
+"""The dual-Youla model set [O14 (27)], Delta_o of [O14 (29)] and the worst-case bound [O14 (28)].
 
-Oomen, van der Maas, Rojas, Hjalmarsson 2014, Sec. IV-C, with the factorizations of
+Oomen, van der Maas, Rojas, Hjalmarsson 2014 ([O14]), Sec. IV-C, with the factorizations of
 Oomen & Bosgra 2012 ([20] there; see ``_coprime``).
 """
 
@@ -34,26 +34,43 @@ from ._util import (
 
 @result
 class WorstCaseResult:
-    """Worst-case performance ``J_WC(P, C) = sup_{||Delta||_inf <= gamma} J(P(Delta), C)`` (26).
+    """Worst-case performance ``J_WC(P, C) = sup_{||Delta||_inf <= gamma} J(P(Delta), C)``.
+
+    ``J_WC`` of [O14 (26)] for the controller the dual-Youla set was built with, bounded from
+    above by [O14 (28)] and from below by samples on the boundary of the set [1]_.
 
     Attributes
     ----------
     nominal : ``J(P^, C)``.
     gamma : the uncertainty size.
-    bound : ``J(P^, C) + gamma``, the right-hand side of (28).
-    lft_bound : ``||M22|| + gamma ||M21|| ||M12||`` from the LFT (26) with ``M11 = 0`` (SLICOT
+    bound : ``J(P^, C) + gamma``, the right-hand side of [O14 (28)].
+    lft_bound : ``||M22|| + gamma ||M21|| ||M12||`` from the LFT [O14 (26)] with ``M11 = 0`` (SLICOT
         norms of the factors); equals ``bound`` when ``M21`` is inner and ``M12`` co-inner.
     sampled : ``max_k J(P(Delta_k), C)`` over the sampled ``Delta_k`` on ``||Delta|| = gamma``,
         a lower bound of ``J_WC``.
     values : (n_samples,) ``J(P(Delta_k), C)``.
     n_samples : number of sampled ``Delta``.
 
+    See Also
+    --------
+    dual_youla : the set whose ``worst_case`` method returns this.
+    random_delta : the boundary samples behind ``sampled``.
+    closed_loop_experiment : measure ``gamma`` through the closed loop instead.
+    worst_case_performance : ``J_WC`` of any other controller on the same set.
+
+    References
+    ----------
+    .. [1] T. Oomen, R. van der Maas, C. R. Rojas and H. Hjalmarsson, "Iterative data-driven
+       H∞ norm estimation of multivariable systems with application to robust active
+       vibration isolation," IEEE Trans. Control Syst. Technol., 2014,
+       doi:10.1109/TCST.2014.2303047. (26), (28).
+
     Examples
     --------
     >>> import jaxhinf as jh, jaxhinf.robust as rb
     >>> P = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]])
     >>> C = jh.StateSpace([[0.0]], [[0.0]], [[0.0]], [[0.4]])
-    >>> wc = rb.dual_youla(P, C).worst_case(0.3, n_samples=6)  # (26), sampled, and (28)
+    >>> wc = rb.dual_youla(P, C).worst_case(0.3, n_samples=6)  # [O14 (26)], bound (28)
     >>> round(wc.nominal, 4), round(wc.bound, 4), bool(wc.sampled <= wc.bound + 1e-9), wc.n_samples
     (1.7651, 2.0651, True, 6)
     """
@@ -91,12 +108,25 @@ def random_delta(
 
     Even entries are constant ``gamma U`` (``U`` with all singular values 1), odd entries
     random stable systems of order 1 to 3 scaled by SLICOT to ``||Delta||_inf = gamma``: the
-    boundary of the set of (10) on which (28) is tested.
+    boundary of the set of [O14 (10)] on which [O14 (28)] is tested.
 
     Parameters
     ----------
     gamma : the norm of every sample; p, q : the shape of ``Delta`` (the plant's);
     dt : sample time; n : number of samples; seed : seed of the numpy generator.
+
+    Returns
+    -------
+    deltas : list of StateSpace
+        ``n`` discrete-time ``(p, q)`` systems with sample time ``dt``, each of H-infinity norm
+        ``gamma`` (static ones at even indices, dynamic ones of order 1 to 3 at odd indices).
+
+    See Also
+    --------
+    DualYoula : ``plant(Delta)`` turns each sample into a plant of the set.
+    WorstCaseResult : the sampled worst case they give.
+    worst_case_performance : samples them for any controller.
+    jaxhinf.hinf_norm : the norm each sample is scaled to.
 
     Examples
     --------
@@ -120,23 +150,30 @@ def random_delta(
 
 
 class DualYoula:
-    """The dual-Youla model set (27) around ``P^`` for a controller ``C``.
+    """The dual-Youla model set [O14 (27)] around ``P^`` for a controller ``C``.
 
     ``P(Delta) = (N^ + D_c Delta)(D^ - N_c Delta)^{-1}`` with ``{N^, D^}`` the
     robust-control-relevant factorization of ``P^`` and ``{N_c, D_c}`` the
-    ``(W_u, W_y)``-normalized factorization of ``C``; build it with :func:`dual_youla`, which
-    passes ``P_hat, C, W, V``, the factorizations ``model``, ``controller``,
-    ``controller_left`` and the ``nominal`` criterion to the constructor.
+    ``(W_u, W_y)``-normalized factorization of ``C`` [1]_, [2]_; build it with
+    :func:`dual_youla`, which passes ``P_hat, C, W, V``, the factorizations ``model``,
+    ``controller``, ``controller_left`` and the ``nominal`` criterion to the constructor.
 
     Attributes
     ----------
-    P_hat, C, W, V : the model, the controller and the weights of (7).
+    P_hat, C, W, V : the model, the controller and the weights of [O14 (7)].
     model : :class:`CoprimeFactorization` ``{N^, D^}`` of ``P^`` (Bezout partners
         ``N~_c, D~_c``).
     controller : ``{N_c, D_c}``, right, ``C = N_c D_c^{-1}``, ``W [D_c; -N_c]`` inner.
     controller_left : ``{N~_c, D~_c}``, left, ``C = D~_c^{-1} N~_c``, ``[N~_c, D~_c] V``
         co-inner.
     nominal : :class:`CriterionResult` ``J(P^, C)``.
+
+    See Also
+    --------
+    dual_youla : builds it.
+    random_delta : samples of ``Delta`` on the boundary ``||Delta||_inf = gamma``.
+    DualYoulaExperiment : experiments on ``Delta_o`` of this set through the closed loop.
+    uncertain_generalized_plant : the set as an LFT for other controllers.
 
     Notes
     -----
@@ -145,8 +182,17 @@ class DualYoula:
     ``T(P(Delta), C) = T(P^, C) + [D_c; -N_c] Delta (D^ + C N^)^{-1} [C, I]``, and with
     ``D^ + C N^ = D~_c^{-1}``: ``W T V = M22 + M21 Delta M12`` with ``M22 = W T(P^, C) V``,
     ``M21 = W [D_c; -N_c]`` (inner), ``M12 = [N~_c, D~_c] V`` (co-inner), ``M11 = 0``. So
-    ``J(P(Delta), C) <= J(P^, C) + ||Delta||_inf``, which is (28); every ``P(Delta)`` with a
-    stable ``Delta`` is stabilized by ``C``.
+    ``J(P(Delta), C) <= J(P^, C) + ||Delta||_inf``, which is [O14 (28)]; every ``P(Delta)``
+    with a stable ``Delta`` is stabilized by ``C``.
+
+    References
+    ----------
+    .. [1] T. Oomen, R. van der Maas, C. R. Rojas and H. Hjalmarsson, "Iterative data-driven
+       H∞ norm estimation of multivariable systems with application to robust active
+       vibration isolation," IEEE Trans. Control Syst. Technol., 2014,
+       doi:10.1109/TCST.2014.2303047. (26)-(29), Sec. IV-C.
+    .. [2] T. Oomen and O. Bosgra, "System identification for achieving robust performance,"
+       Automatica 48(9):1975-1987, 2012 (ref. [20] of [O14]). Def. 4, Sec. 3.3.
 
     Examples
     --------
@@ -202,7 +248,7 @@ class DualYoula:
         return Delta
 
     def plant(self, Delta: SystemLike) -> StateSpace:
-        """``P(Delta) = (N^ + D_c Delta)(D^ - N_c Delta)^{-1}`` of (27).
+        """``P(Delta) = (N^ + D_c Delta)(D^ - N_c Delta)^{-1}`` of [O14 (27)].
 
         Parameters
         ----------
@@ -210,7 +256,7 @@ class DualYoula:
 
         Returns
         -------
-        StateSpace
+        P : StateSpace
             (p, q); a realization of order ``n(N^) + n(Delta) + n(N_c)`` whose hidden modes
             (common zeros of the coprime numerator and denominator) are stable.
 
@@ -247,7 +293,7 @@ class DualYoula:
         return ss(A, B, C[:p], D[:p], self.dt)
 
     def delta_from_plant(self, P_o: SystemLike) -> StateSpace:
-        """``Delta_o = D_c^{-1} (I + P_o C)^{-1} (P_o - P^) D^`` of (29), as a stable system.
+        """``Delta_o = D_c^{-1} (I + P_o C)^{-1} (P_o - P^) D^`` of [O14 (29)], as a stable system.
 
         Realized as ``(D_c + P_o N_c)^{-1} (P_o D^ - N^)``, a loop around ``P_o`` whose state
         matrix is the closed-loop matrix of ``(P_o, C)`` together with that of ``[N^; D^]``:
@@ -259,8 +305,9 @@ class DualYoula:
 
         Returns
         -------
-        StateSpace
-            (p, q) ``Delta_o`` with ``plant(Delta_o) = P_o``.
+        Delta_o : StateSpace
+            (p, q) ``Delta_o`` with ``plant(Delta_o) = P_o``; its H-infinity norm is the
+            smallest ``gamma`` of a set [O14 (10)] that holds ``P_o``.
 
         Raises
         ------
@@ -307,10 +354,16 @@ class DualYoula:
         return Delta
 
     def generalized_plant(self) -> StateSpace:
-        """``M^`` of (26) for this set: ``[z_Delta; z] = M^ [w_Delta; w]``, ``w_Delta = Delta z_Delta``.
+        """``M^`` of [O14 (26)]: ``[z_Delta; z] = M^ [w_Delta; w]``, ``w_Delta = Delta z_Delta``.
 
         ``M11 = 0``, ``M12 = [N~_c, D~_c] V`` (co-inner), ``M21 = W [D_c; -N_c]`` (inner),
-        ``M22 = W T(P^, C) V``; ``F_u(M^, Delta) = W T(P(Delta), C) V``.
+        ``M22 = W T(P^, C) V``; ``F_u(M^, Delta) = W T(P(Delta), C) V`` ([O14] Fig. 7).
+
+        Returns
+        -------
+        M : StateSpace
+            ``(q + p + q) x (p + p + q)``: inputs ``[w_Delta (p); w (p + q)]``, outputs
+            ``[z_Delta (q); z (p + q)]``.
 
         Examples
         --------
@@ -348,25 +401,27 @@ class DualYoula:
         return M12, M21, M22
 
     def bound(self, gamma: float) -> float:
-        """``J(P^, C) + gamma``, the right-hand side of (28)."""
+        """``J(P^, C) + gamma``, the right-hand side of [O14 (28)]."""
         return float(self.nominal.value) + float(gamma)
 
     def criterion(self, Delta: SystemLike) -> CriterionResult:
-        """``J(P(Delta), C) = ||W T(P(Delta), C) V||_inf`` (7)."""
+        """``J(P(Delta), C) = ||W T(P(Delta), C) V||_inf`` of [O14 (7)]."""
         return criterion(self.plant(Delta), self.C, self.W, self.V)
 
     def worst_case(self, gamma: float, n_samples: int = 100, seed: int = 0) -> WorstCaseResult:
-        """``J_WC`` of (26): sampled on ``||Delta||_inf = gamma`` and bounded by the LFT.
+        """``J_WC`` of [O14 (26)]: sampled on ``||Delta||_inf = gamma`` and bounded by the LFT.
 
         Parameters
         ----------
-        gamma : uncertainty size (``gamma`` of (10), e.g. ``||Delta_o||_inf``).
+        gamma : uncertainty size (``gamma`` of [O14 (10)], e.g. ``||Delta_o||_inf``).
         n_samples : number of ``Delta`` from :func:`random_delta`.
         seed : seed of the numpy generator.
 
         Returns
         -------
-        WorstCaseResult
+        result : WorstCaseResult
+            ``J(P^, C)``, the bound [O14 (28)] ``J(P^, C) + gamma``, the LFT bound and the
+            sampled lower bound ``max_k J(P(Delta_k), C)`` with every sample's value.
 
         Examples
         --------
@@ -398,26 +453,48 @@ class DualYoula:
 def dual_youla(
     P_hat: SystemLike, C: SystemLike, W: WeightLike = None, V: WeightLike = None
 ) -> DualYoula:
-    """The dual-Youla model set (27) with the factorizations that give the bound (28).
+    """The dual-Youla model set [O14 (27)] with the factorizations that give the bound [O14 (28)].
+
+    Step II of [O14] Procedure 3: the set ``P(Delta) = (N^ + D_c Delta)(D^ - N_c Delta)^{-1}``
+    around the model, with ``J(P(Delta), C) <= J(P^, C) + ||Delta||_inf`` for the controller
+    ``C`` it was built with, and ``Delta_o`` [O14 (29)] of the true plant, the system whose
+    norm [O14] Procedure 2 estimates through the closed loop of [O14] Procedure 4 [1]_, [2]_.
 
     Parameters
     ----------
     P_hat : (p, q) discrete-time nominal model.
     C : (q, p) controller (``C^exp``) that internally stabilizes ``P_hat``.
-    W, V : ``(p + q) x (p + q)`` stable, minimum-phase weights of (7) (``None``: identity),
-        e.g. ``W = diag(W2, W1^{-1})``, ``V = diag(W2^{-1}, W1)`` of Sec. II-C.
+    W, V : ``(p + q) x (p + q)`` stable, minimum-phase weights of [O14 (7)] (``None``:
+        identity), e.g. ``W = diag(W2, W1^{-1})``, ``V = diag(W2^{-1}, W1)`` of [O14] Sec. II-C.
 
     Returns
     -------
-    DualYoula
-        With ``{N^, D^}`` the robust-control-relevant factorization of ``P_hat`` and
+    model_set : DualYoula
+        The set, with ``{N^, D^}`` the robust-control-relevant factorization of ``P_hat`` and
         ``{N_c, D_c}`` the ``(W_u, W_y)``-normalized factorization of ``C`` (Oomen & Bosgra
-        2012, Sec. 3.3 and Def. 4).
+        2012, Sec. 3.3 and Def. 4) and the nominal ``J(P^, C)``.
 
     Raises
     ------
     UnstableSystemError
         If ``C`` does not internally stabilize ``P_hat``.
+
+    See Also
+    --------
+    DualYoula : the set: ``plant``, ``delta_from_plant``, ``worst_case``.
+    DualYoulaExperiment : [O14] Procedure 4, experiments on ``Delta_o`` of this set.
+    robust_control_relevant_factorization : the model's factorization ``{N^, D^}``.
+    weighted_normalized_factorization : the controller's factorization ``{N_c, D_c}``.
+    control_relevant_fit : the nominal model ``P^`` of Step I.
+
+    References
+    ----------
+    .. [1] T. Oomen, R. van der Maas, C. R. Rojas and H. Hjalmarsson, "Iterative data-driven
+       H∞ norm estimation of multivariable systems with application to robust active
+       vibration isolation," IEEE Trans. Control Syst. Technol., 2014,
+       doi:10.1109/TCST.2014.2303047. Procedure 3, (26)-(29), Sec. IV-C.
+    .. [2] T. Oomen and O. Bosgra, "System identification for achieving robust performance,"
+       Automatica 48(9):1975-1987, 2012 (ref. [20] of [O14]). Def. 4, Sec. 3.3.
 
     Examples
     --------
@@ -425,8 +502,44 @@ def dual_youla(
     >>> P = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]])
     >>> C = jh.StateSpace([[0.0]], [[0.0]], [[0.0]], [[0.4]])
     >>> dy = rb.dual_youla(P, C)
-    >>> round(dy.bound(0.1) - dy.nominal.value, 12)  # (28): J(P^, C) + gamma
+    >>> round(dy.bound(0.1) - dy.nominal.value, 12)  # [O14 (28)]: J(P^, C) + gamma
     0.1
+
+    The bound [O14 (28)] for a 2-state model of the 4-state two-mass system: ``gamma`` is the
+    norm of ``Delta_o`` [O14 (29)], ``J(P_o, C)`` stays below ``J(P^, C) + gamma``:
+
+    >>> import numpy as np
+    >>> P_o = jh.plants.two_mass()
+    >>> P_hat = rb.balanced_truncation(P_o, 2)
+    >>> C = jh.StateSpace(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((2, 0)), 0.3 * np.eye(2),
+    ...                   dt=P_o.dt)  # a static gain
+    >>> dy = rb.dual_youla(P_hat, C)
+    >>> res = jh.hinf_norm(dy.delta_from_plant(P_o))  # ||Delta_o||_inf, at the 2nd resonance
+    >>> round(float(res.gamma), 3), round(float(res.frequency_hz), 1)
+    (0.542, 39.6)
+    >>> round(float(rb.criterion(P_o, C).value), 2), round(dy.bound(float(res.gamma)), 2)
+    (1.85, 2.38)
+
+    The singular values of that ``Delta_o`` over frequency: the model keeps the first
+    resonance (8 Hz), so the model error is the second one (39.6 Hz), which the norm ``gamma``
+    of the set covers at every frequency:
+
+    .. plot::
+
+       P_o = jh.plants.two_mass()
+       P_hat = jh.robust.balanced_truncation(P_o, 2)
+       C = jh.StateSpace(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((2, 0)),
+                         0.3 * np.eye(2), dt=P_o.dt)
+       delta = jh.robust.dual_youla(P_hat, C).delta_from_plant(P_o)
+       f = np.logspace(0, np.log10(499), 400)
+       sv = np.linalg.svd(np.asarray(jh.freqresp(delta, f, unit="Hz")), compute_uv=False)
+       plt.loglog(f, sv[:, 0], label="sigma_1(Delta_o)")
+       plt.loglog(f, sv[:, 1], label="sigma_2(Delta_o)")
+       plt.axhline(float(jh.hinf_norm(delta).gamma), color="k", ls=":", label="gamma")
+       plt.xlabel("frequency [Hz]")
+       plt.ylabel("singular value")
+       plt.ylim(1e-6, 2)
+       plt.legend(loc="lower left")
     """
     P_hat, C = plant_and_controller(P_hat, C, ("P_hat", "C"))
     p, q = P_hat.shape

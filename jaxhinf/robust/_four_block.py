@@ -1,4 +1,4 @@
-"""The four-block closed loop T(P, C) of (8) and the control criterion (7) of Oomen et al. 2014."""
+"""The four-block closed loop T(P, C) of [O14 (8)] and the control criterion [O14 (7)]."""
 
 from __future__ import annotations
 
@@ -34,7 +34,11 @@ def plant_and_controller(
 
 
 def four_block(P: SystemLike, C: SystemLike) -> StateSpace:
-    """The four-block closed loop ``T(P, C) = [P; I] (I + C P)^{-1} [C  I]`` of (8).
+    """The four-block closed loop ``T(P, C) = [P; I] (I + C P)^{-1} [C  I]`` of [O14 (8)].
+
+    The four closed-loop maps of the loop of [O14] Fig. 3 at once: the process sensitivity,
+    the complementary sensitivity, the sensitivity and the control sensitivity, whose weighted
+    norm is the control criterion [O14 (7)] [1]_.
 
     Parameters
     ----------
@@ -43,17 +47,32 @@ def four_block(P: SystemLike, C: SystemLike) -> StateSpace:
 
     Returns
     -------
-    StateSpace
+    T : StateSpace
         ``(p + q) x (p + q)``: inputs ``[r2; r1]`` (``r2`` a reference added to the measured
-        output, ``r1`` the input disturbance ``d`` of Fig. 3), outputs ``[y; u]``.
+        output, ``r1`` the input disturbance ``d`` of [O14] Fig. 3), outputs ``[y; u]``; its
+        states are those of ``P`` and ``C`` stacked.
+
+    See Also
+    --------
+    weighted_four_block : ``W T(P, C) V``, the system whose norm is the criterion.
+    criterion : its weighted H-infinity norm, ``J(P, C)``.
+    internally_stable : whether the loop is stable (the poles of ``T``).
 
     Notes
     -----
-    Sign convention (negative feedback, as in (8) and Fig. 7): ``u = r1 + C (r2 - y)``,
-    ``y = P u``. Then ``u = (I + C P)^{-1} (C r2 + r1)`` and ``y = P u``, which is (8). The
-    realization has the stacked states of ``P`` and ``C``; its state matrix is the closed-loop
-    matrix, so its poles are the closed-loop poles and it is stable exactly when the loop is
-    internally stable (for stabilizable and detectable realizations of ``P`` and ``C``).
+    Sign convention (negative feedback, as in [O14 (8)] and [O14] Fig. 7):
+    ``u = r1 + C (r2 - y)``, ``y = P u``. Then ``u = (I + C P)^{-1} (C r2 + r1)`` and
+    ``y = P u``, which is [O14 (8)]. The realization has the stacked states of ``P`` and
+    ``C``; its state matrix is the closed-loop matrix, so its poles are the closed-loop poles
+    and it is stable exactly when the loop is internally stable (for stabilizable and
+    detectable realizations of ``P`` and ``C``).
+
+    References
+    ----------
+    .. [1] T. Oomen, R. van der Maas, C. R. Rojas and H. Hjalmarsson, "Iterative data-driven
+       H∞ norm estimation of multivariable systems with application to robust active
+       vibration isolation," IEEE Trans. Control Syst. Technol., 2014,
+       doi:10.1109/TCST.2014.2303047. (7)-(8), Fig. 3.
 
     Examples
     --------
@@ -63,7 +82,7 @@ def four_block(P: SystemLike, C: SystemLike) -> StateSpace:
     >>> T = rb.four_block(P, C)
     >>> T.shape  # [r2; r1] -> [y; u]
     (2, 2)
-    >>> round(float(jh.freqresp(T, [0.0])[0, 1, 1].real), 6)  # (1 + C P)^{-1} at z = 1: 1 / (1 + 0.8)
+    >>> round(float(jh.freqresp(T, [0.0])[0, 1, 1].real), 6)  # (1 + C P)^-1 at z = 1: 1/1.8
     0.555556
     """
     P, C = plant_and_controller(P, C)
@@ -84,12 +103,24 @@ def four_block(P: SystemLike, C: SystemLike) -> StateSpace:
 
 
 def internally_stable(P: SystemLike, C: SystemLike) -> bool:
-    """Whether the feedback loop of (8) is internally stable (closed-loop poles in ``|z| < 1``).
+    """Whether the loop of [O14 (8)] is internally stable (closed-loop poles in ``|z| < 1``).
 
     Parameters
     ----------
     P : (p, q) plant; C : (q, p) controller (same sample time), in the loop of
         :func:`four_block`.
+
+    Returns
+    -------
+    stable : bool
+        ``True`` when every pole of :func:`four_block`'s realization (the closed-loop poles)
+        lies strictly inside the unit circle.
+
+    See Also
+    --------
+    four_block : the closed loop whose poles are checked.
+    criterion : ``J(P, C)``, ``inf`` exactly when this is ``False``.
+    CriterionResult : carries the same verdict as ``stable``.
 
     Examples
     --------
@@ -103,7 +134,7 @@ def internally_stable(P: SystemLike, C: SystemLike) -> bool:
 
 @result
 class CriterionResult:
-    """The control criterion ``J = ||W T(P, C) V||_inf`` of (7).
+    """The control criterion ``J = ||W T(P, C) V||_inf`` of [O14 (7)].
 
     Attributes
     ----------
@@ -113,12 +144,19 @@ class CriterionResult:
     frequency_hz : the same in Hz (``dt`` of the systems).
     spectral_radius : largest closed-loop pole modulus (``>= 1`` means unstable).
 
+    See Also
+    --------
+    criterion : which returns it.
+    internally_stable : the ``stable`` verdict alone.
+    weighted_four_block : the system whose norm ``value`` is.
+    jaxhinf.HinfResult : the plain H-infinity norm result behind it.
+
     Examples
     --------
     >>> import jaxhinf as jh, jaxhinf.robust as rb
     >>> P = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]])
     >>> C = jh.StateSpace([[0.0]], [[0.0]], [[0.0]], [[0.4]])
-    >>> res = rb.criterion(P, C)  # J = ||T(P, C)||_inf of (7)
+    >>> res = rb.criterion(P, C)  # J = ||T(P, C)||_inf of [O14 (7)]
     >>> round(float(res.value), 6), res.stable, round(float(res.spectral_radius), 3)
     (1.765135, True, 0.1)
     """
@@ -135,10 +173,36 @@ class CriterionResult:
 def weighted_four_block(
     P: SystemLike, C: SystemLike, W: WeightLike = None, V: WeightLike = None
 ) -> StateSpace:
-    """``W T(P, C) V`` as one system (the weighted closed loop of (7)).
+    """``W T(P, C) V`` as one system (the weighted closed loop of [O14 (7)]).
 
     ``W`` and ``V`` are ``(p + q) x (p + q)`` stable weights: ``None`` (identity), a matrix or
-    a system, e.g. ``W = diag(W2, W1^{-1})``, ``V = diag(W2^{-1}, W1)`` of Sec. II-C.
+    a system, e.g. ``W = diag(W2, W1^{-1})``, ``V = diag(W2^{-1}, W1)`` of [O14] Sec. II-C
+    [1]_.
+
+    Parameters
+    ----------
+    P : (p, q) plant; C : (q, p) controller (same sample time).
+    W, V : ``(p + q) x (p + q)`` weights on the outputs ``[y; u]`` and the inputs
+        ``[r2; r1]`` of ``T`` (``None``: identity; a matrix; or a system).
+
+    Returns
+    -------
+    M : StateSpace
+        ``(p + q) x (p + q)``, the cascade ``V``, :func:`four_block`, ``W`` (its order is the
+        sum of theirs); its H-infinity norm is ``J(P, C)``.
+
+    See Also
+    --------
+    four_block : the unweighted ``T(P, C)``.
+    criterion : the norm of this system, by SLICOT.
+    dual_youla : the model set whose ``M22`` is this system.
+
+    References
+    ----------
+    .. [1] T. Oomen, R. van der Maas, C. R. Rojas and H. Hjalmarsson, "Iterative data-driven
+       H∞ norm estimation of multivariable systems with application to robust active
+       vibration isolation," IEEE Trans. Control Syst. Technol., 2014,
+       doi:10.1109/TCST.2014.2303047. (7)-(8), Sec. II-C.
 
     Examples
     --------
@@ -158,7 +222,10 @@ def weighted_four_block(
 def criterion(
     P: SystemLike, C: SystemLike, W: WeightLike = None, V: WeightLike = None
 ) -> CriterionResult:
-    """The control criterion ``J(P, C) = ||W T(P, C) V||_inf`` of (7), by SLICOT AB13DD.
+    """The control criterion ``J(P, C) = ||W T(P, C) V||_inf`` of [O14 (7)], by SLICOT AB13DD.
+
+    The performance of a controller ``C`` on a plant ``P`` in the loop-shaping form of
+    [O14] Sec. II-C [1]_; [O14] Table I lists it for the model (``J(P^, C)``).
 
     Parameters
     ----------
@@ -168,10 +235,24 @@ def criterion(
 
     Returns
     -------
-    CriterionResult
-        ``value`` is ``inf`` and ``stable`` is ``False`` when the loop is not internally
-        stable: the closed loop then has no finite H-infinity norm (it is not returned as a
-        number).
+    result : CriterionResult
+        ``value`` is ``J`` (with the peak's ``frequency`` and ``frequency_hz``); ``value`` is
+        ``inf`` and ``stable`` is ``False`` when the loop is not internally stable: the closed
+        loop then has no finite H-infinity norm (it is not returned as a number).
+
+    See Also
+    --------
+    CriterionResult : the fields returned.
+    weighted_four_block : the system whose norm this is.
+    internally_stable : the stability check alone.
+    jaxhinf.hinf_norm : the H-infinity norm of any system.
+
+    References
+    ----------
+    .. [1] T. Oomen, R. van der Maas, C. R. Rojas and H. Hjalmarsson, "Iterative data-driven
+       H∞ norm estimation of multivariable systems with application to robust active
+       vibration isolation," IEEE Trans. Control Syst. Technol., 2014,
+       doi:10.1109/TCST.2014.2303047. (7)-(8), Sec. II-C, Table I.
 
     Examples
     --------

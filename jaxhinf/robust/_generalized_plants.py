@@ -1,5 +1,5 @@
-"""The generalized plants of the H-infinity syntheses: the four-block problem (7) of a nominal
-model and the uncertain plant of the dual-Youla set (27) (Oomen et al. 2014, Sec. VI)."""
+"""The generalized plants of the H-infinity syntheses: the four-block problem [O14 (7)] of a
+nominal model and the uncertain plant of the dual-Youla set [O14 (27)] ([O14] Sec. VI)."""
 
 from __future__ import annotations
 
@@ -20,12 +20,25 @@ def four_block_generalized_plant(
 
     Inputs ``[w (p + q); c (q)]`` (``V w = [r2; r1]``, ``c`` the controller output), outputs
     ``[z (p + q); e (p)]`` with ``z = W [y; u]``, ``u = r1 + c``, ``y = P^ u`` and the
-    measurement ``e = r2 - y``; with ``c = C e`` this is the loop of (8).
+    measurement ``e = r2 - y``; with ``c = C e`` this is the loop of [O14 (8)].
 
     Parameters
     ----------
     P_hat : (p, q) discrete-time model.
-    W, V : ``(p + q) x (p + q)`` weights of (7) (``None``, a matrix or a stable system).
+    W, V : ``(p + q) x (p + q)`` weights of [O14 (7)] (``None``, a matrix or a stable system).
+
+    Returns
+    -------
+    G : StateSpace
+        ``(p + q + p) x (p + q + q)`` generalized plant (states of ``V``, ``P_hat`` and
+        ``W``); its last ``q`` inputs are the control, its last ``p`` outputs the measurement.
+
+    See Also
+    --------
+    hinf_synthesis : the synthesis on this plant.
+    hinf_controller : any generalized plant's H-infinity controller.
+    weighted_four_block : ``F_l(G, C)`` for a given ``C``.
+    uncertain_generalized_plant : the same with the model set's ``Delta`` channel.
 
     Examples
     --------
@@ -56,18 +69,31 @@ def four_block_generalized_plant(
 
 
 def uncertain_generalized_plant(model_set: DualYoula) -> StateSpace:
-    """Generalized plant of ``W T(P(Delta), C) V`` for any controller ``C`` on the set (27).
+    """Generalized plant of ``W T(P(Delta), C) V`` for any controller ``C`` on the set [O14 (27)].
 
     Inputs ``[w_Delta (p); w (p + q); c (q)]``, outputs ``[z_Delta (q); z (p + q); e (p)]``
     with ``w_Delta = Delta z_Delta``: ``y = N^ g + D_c w_Delta``, ``u = D^ g - N_c w_Delta``,
     ``z_Delta = g`` (so ``P(Delta) = (N^ + D_c Delta)(D^ - N_c Delta)^{-1}``), ``u = r1 + c``,
     ``e = r2 - y``, ``z = W [y; u]``, ``V w = [r2; r1]``. Closing ``c = C^exp e`` gives the
     ``M^`` of :meth:`DualYoula.generalized_plant` (``M11 = 0``); any other ``C`` gives an LFT
-    with ``M11 != 0``, whose robust stability and performance (26) need mu.
+    with ``M11 != 0``, whose robust stability and performance [O14 (26)] need mu.
 
     Parameters
     ----------
     model_set : :class:`DualYoula` from :func:`dual_youla`.
+
+    Returns
+    -------
+    G : StateSpace
+        ``(q + p + q + p) x (p + p + q + q)`` generalized plant, inputs
+        ``[w_Delta; w; c]`` and outputs ``[z_Delta; z; e]`` as above.
+
+    See Also
+    --------
+    robust_synthesis : the D-K iteration on this plant.
+    worst_case_performance : the skewed-mu bound of ``F_l(G, C)``.
+    DualYoula : the model set it encodes.
+    four_block_generalized_plant : the plant without ``Delta``.
 
     Examples
     --------

@@ -39,7 +39,7 @@ def _invariant_zeros(A, B, C, D) -> tuple[np.ndarray, int]:
 def check_hinf_assumptions(G: StateSpace, n_meas: int, n_con: int, tol: float = 1e-7) -> None:
     """Raise :class:`~jaxhinf.IllPosedError` unless the discrete H-infinity problem is regular.
 
-    The standard assumptions (those of SLICOT SB10DD / SB10AD, [ZDG96] Sec. 14.1 / 17.1) for
+    The standard assumptions (those of SLICOT SB10DD / SB10AD, [1]_ Sec. 14.1 / 17.1) for
     ``G = [A, [B1 B2]; [C1; C2], [[D11, D12], [D21, D22]]]``: (A1) ``(A, B2)`` stabilizable,
     ``(C2, A)`` detectable; (A2) ``D12`` full column rank, ``D21`` full row rank; (A3)/(A4)
     ``G12`` and ``G21`` have no invariant zeros on the unit circle (and full normal rank).
@@ -53,6 +53,25 @@ def check_hinf_assumptions(G: StateSpace, n_meas: int, n_con: int, tol: float = 
     n_con : number of control inputs (the last inputs ``u``).
     tol : relative rank tolerance; also the distance from the unit circle below which a mode
         counts as not asymptotically stable.
+
+    Raises
+    ------
+    IllPosedError
+        Naming the first assumption that fails (nothing is returned when all hold).
+    ShapeError
+        If ``n_meas`` or ``n_con`` do not fit the plant's sizes.
+
+    See Also
+    --------
+    hinf_controller : runs this check before SLICOT SB10AD.
+    SynthesisResult : what a synthesis that passes returns.
+    robust_synthesis : its K-steps are checked the same way.
+    four_block_generalized_plant : a plant that passes for any weights that penalize ``u``.
+
+    References
+    ----------
+    .. [1] K. Zhou, J. C. Doyle and K. Glover, "Robust and Optimal Control," Prentice Hall,
+       1996. Secs. 14.1, 17.1.
 
     Examples
     --------

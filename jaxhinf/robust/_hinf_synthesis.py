@@ -1,10 +1,10 @@
-"""H-infinity and robust controller synthesis for Table I of Oomen et al. 2014 (Sec. VI-A).
+"""H-infinity and robust controller synthesis for [O14] Table I ([O14] Sec. VI-A).
 
 * :func:`hinf_synthesis`: ``C^NP = argmin_C ||W T(P^, C) V||_inf``, the weighted four-block
-  problem (7)-(8) for the nominal model, by SLICOT SB10AD (the routine ``control.hinfsyn``
+  problem [O14 (7)-(8)] for the nominal model, by SLICOT SB10AD (the routine ``control.hinfsyn``
   wraps), after a bilinear map of the discrete problem to continuous time and back.
 * :func:`robust_synthesis`: a controller ``C^RP`` that reduces the worst-case criterion
-  ``J_WC`` (26) over the dual-Youla set (27) with ``||Delta_u||_inf <= gamma``, by a D-K
+  ``J_WC`` [O14 (26)] over the dual-Youla set [O14 (27)] with ``||Delta_u||_inf <= gamma``, by a D-K
   iteration on the skewed-mu upper bound with static (frequency-independent) D-scales.
 * :func:`worst_case_performance`: ``J_WC(P, C)`` of any controller on a dual-Youla set, sampled
   on ``||Delta|| = gamma`` (a lower bound) and bounded above by the skewed-mu upper bound of
@@ -82,7 +82,7 @@ class SynthesisResult:
 
     Attributes
     ----------
-    controller : ``C^NP`` (q, p), discrete, in the loop of (8) (``u = C (r2 - y) + r1``).
+    controller : ``C^NP`` (q, p), discrete, in the loop of [O14 (8)] (``u = C (r2 - y) + r1``).
     gamma : the H-infinity level the controller was built for, ``(1 + margin) gamma_optimal``,
         a bound on ``||W T(P^, C) V||_inf``.
     criterion : ``J(P^, C^NP)`` by SLICOT AB13DD, the independent check of ``gamma``.
@@ -90,6 +90,13 @@ class SynthesisResult:
     rcond : SB10AD's reciprocal condition estimates (control and measurement transformations,
         X- and Y-Riccati equations).
     gamma_optimal : SB10AD's estimate of the optimal level (its gamma iteration).
+
+    See Also
+    --------
+    hinf_synthesis : which returns it.
+    hinf_controller : the guarded synthesis for any generalized plant.
+    check_hinf_assumptions : what is checked before SB10AD runs.
+    RobustSynthesisResult : the robust counterpart, ``C^RP``.
 
     Examples
     --------
@@ -196,10 +203,16 @@ def hinf_controller(
 
     Returns
     -------
-    (K, gamma, rcond)
-        ``gamma = (1 + margin) gamma_opt`` bounds ``||F_l(G, K)||_inf``; ``gamma_opt`` is
-        SB10AD's estimate of the optimal level (``gamma_optimal`` of
-        :class:`SynthesisResult`).
+    K : StateSpace
+        The discrete controller ``(n_con, n_meas)``, ``u = K y``, with ``G``'s sample time;
+        ``F_l(G, K)`` is stable.
+    gamma : float
+        ``(1 + margin) gamma_opt``, a bound on ``||F_l(G, K)||_inf`` (checked by SLICOT
+        AB13DD); ``gamma_opt`` is SB10AD's estimate of the optimal level (``gamma_optimal``
+        of :class:`SynthesisResult`).
+    rcond : ndarray
+        SB10AD's reciprocal condition estimates, ``(4,)``: control and measurement
+        transformations, X- and Y-Riccati equations.
 
     Raises
     ------
@@ -209,12 +222,20 @@ def hinf_controller(
         If SB10AD fails, times out, or returns a controller that does not stabilize ``G`` or
         does not reach ``gamma``.
 
+    See Also
+    --------
+    hinf_synthesis : the four-block problem of a model, with this synthesis.
+    check_hinf_assumptions : the checks run first.
+    four_block_generalized_plant : a ``G`` for the criterion [O14 (7)].
+    jaxhinf.lft : ``F_l(G, K)``, the closed loop.
+
     Examples
     --------
     >>> import jaxhinf as jh, jaxhinf.robust as rb
     >>> P = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]])
-    >>> K, gam, _ = rb.hinf_controller(rb.four_block_generalized_plant(P), 1, 1)
-    >>> bool(abs(gam - float(jh.hinf_norm(jh.lft(rb.four_block_generalized_plant(P), K)).gamma)) < 1e-3 * gam)
+    >>> G = rb.four_block_generalized_plant(P)
+    >>> K, gam, _ = rb.hinf_controller(G, 1, 1)
+    >>> bool(abs(gam - float(jh.hinf_norm(jh.lft(G, K)).gamma)) < 1e-3 * gam)
     True
     """
     K, gamma, _, rcond = _hinf_controller(G, n_meas, n_con, margin=margin, timeout=timeout)
@@ -281,11 +302,15 @@ def hinf_synthesis(
     margin: float = DEFAULT_MARGIN,
     timeout: float = 60.0,
 ) -> SynthesisResult:
-    """``C^NP = argmin_C ||W T(P^, C) V||_inf``, the nominal controller of Table I.
+    """``C^NP = argmin_C ||W T(P^, C) V||_inf``, the nominal controller of [O14] Table I.
+
+    The H-infinity-optimal controller for the model alone, ``C^NP`` of [O14] Sec. VI-A [1]_:
+    the best ``J(P^, C)`` [O14 (7)], with no regard for the model error (in [O14] Table I its
+    worst case over the model set is unbounded).
 
     Parameters
     ----------
-    P_hat : (p, q) discrete-time model; W, V : ``(p + q) x (p + q)`` weights of (7) (``None``,
+    P_hat : (p, q) discrete-time model; W, V : ``(p + q) x (p + q)`` weights of [O14 (7)] (``None``,
         a matrix or a stable system); a weight whose feedthrough leaves a control input
         unpenalized makes the problem singular and is rejected.
     margin : the controller is SB10AD's central one at ``(1 + margin)`` times the optimal
@@ -294,9 +319,24 @@ def hinf_synthesis(
 
     Returns
     -------
-    SynthesisResult
-        ``gamma_optimal <= criterion.value <= gamma = (1 + margin) gamma_optimal`` (to SB10AD's
-        and AB13DD's tolerances; ``criterion`` is AB13DD on the closed loop of (8)).
+    result : SynthesisResult
+        The controller ``C^NP`` with ``gamma_optimal <= criterion.value <= gamma =
+        (1 + margin) gamma_optimal`` (to SB10AD's and AB13DD's tolerances; ``criterion`` is
+        AB13DD on the closed loop of [O14 (8)]).
+
+    See Also
+    --------
+    SynthesisResult : the fields returned.
+    hinf_controller : the guarded synthesis it runs.
+    four_block_generalized_plant : the generalized plant it solves.
+    robust_synthesis : ``C^RP``, for the model set instead of the model.
+
+    References
+    ----------
+    .. [1] T. Oomen, R. van der Maas, C. R. Rojas and H. Hjalmarsson, "Iterative data-driven
+       H∞ norm estimation of multivariable systems with application to robust active
+       vibration isolation," IEEE Trans. Control Syst. Technol., 2014,
+       doi:10.1109/TCST.2014.2303047. (7)-(8), Sec. VI-A, Table I.
 
     Examples
     --------

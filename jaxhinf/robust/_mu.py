@@ -1,6 +1,6 @@
 """Robust performance of the dual-Youla model set: the skewed-mu bound and D-K iteration.
 
-Oomen et al. (2014), (27)-(31): ``J_WC`` is bounded on a frequency grid by the skewed structured
+[O14 (26)-(28)]: ``J_WC`` is bounded on a frequency grid by the skewed structured
 singular value of the LFT of the uncertain generalized plant, with D scalings, and
 :func:`robust_synthesis` alternates H-infinity synthesis and the scalings.
 """
@@ -102,11 +102,11 @@ def _mu_bound_grid(Mf, p, q, gamma):
 
 @result
 class RobustPerformance:
-    """``J_WC(P, C)`` of (26) for a controller on a dual-Youla set with ``||Delta|| <= gamma``.
+    """``J_WC(P, C)`` of [O14 (26)] for a controller on a dual-Youla set, ``||Delta|| <= gamma``.
 
     Attributes
     ----------
-    nominal : the nominal performance ``J(P^, C)`` (7).
+    nominal : the nominal performance ``J(P^, C)`` of [O14 (7)].
     gamma : the size of the set, ``||Delta||_inf <= gamma``.
     sampled : ``max J(P(Delta), C)`` over ``n_samples`` ``Delta`` with ``||Delta|| = gamma``
         (:func:`jaxhinf.robust.random_delta`): a lower bound of ``J_WC``; ``inf`` when a
@@ -120,14 +120,22 @@ class RobustPerformance:
         ``P(Delta)`` is stabilized (small gain).
     stable_samples : fraction of the sampled ``P(Delta)`` that the controller stabilizes.
 
+    See Also
+    --------
+    worst_case_performance : which returns it.
+    RobustSynthesisResult : holds the one of ``C^RP``.
+    WorstCaseResult : the same for ``C^exp``, with the bound [O14 (28)].
+
     Examples
     --------
     >>> import jaxhinf as jh, jaxhinf.robust as rb
     >>> P = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]])
     >>> C = jh.StateSpace([[0.0]], [[0.0]], [[0.0]], [[0.4]])
     >>> r = rb.worst_case_performance(rb.dual_youla(P, C), C, 0.1, n_samples=4, n_grid=40)
-    >>> round(r.nominal, 4), r.gamma, bool(r.sampled <= r.mu_bound + 1e-6), bool(r.robust_stability < 1)
-    (1.7651, 0.1, True, True)
+    >>> bool(r.sampled <= r.mu_bound + 1e-6), bool(r.robust_stability < 1)
+    (True, True)
+    >>> round(r.nominal, 4), r.gamma, round(r.sampled, 3), round(r.mu_bound, 3)  # tight here
+    (1.7651, 0.1, 1.848, 1.848)
     """
 
     _summary = ("gamma", "nominal", "mu_bound", "static_bound", "robust_stability")
@@ -151,6 +159,12 @@ class RobustSynthesisResult:
     performance : :class:`RobustPerformance` of ``C^RP``.
     d_scale : the static D-scale of the last D-step.
     history : ``(iteration, hinfsyn gamma, static bound)`` per K-step.
+
+    See Also
+    --------
+    robust_synthesis : which returns it.
+    RobustPerformance : the type of ``performance``.
+    SynthesisResult : the nominal counterpart, ``C^NP``.
 
     Examples
     --------
@@ -183,17 +197,18 @@ def worst_case_performance(
     n_grid: int = 200,
     seed: int = 0,
 ) -> RobustPerformance:
-    """``J_WC(P, C) = sup_{||Delta|| <= gamma} J(P(Delta), C)`` of (26), bounded from both sides.
+    """``J_WC(P, C) = sup_{||Delta|| <= gamma} J(P(Delta), C)`` of [O14 (26)], from both sides.
 
-    The model set is the dual-Youla set (27) built with ``C^exp`` (``model_set``); ``C`` is any
+    The model set is the dual-Youla set [O14 (27)] built with ``C^exp`` (``model_set``) [1]_;
+    ``C`` is any
     controller. The lower bound samples ``Delta`` on ``||Delta||_inf = gamma``
     (:func:`jaxhinf.robust.random_delta`, each ``P(Delta)`` by :meth:`DualYoula.plant`, each
     ``J`` by SLICOT). The upper bound closes ``C`` around :func:`uncertain_generalized_plant`,
     ``M = F_l(G, C) = [[M11, M12], [M21, M22]]``, and takes the skewed structured singular
-    value of robust performance with ``Delta`` fixed to size ``gamma`` ([SP05] Sec. 8.10):
+    value of robust performance with ``Delta`` fixed to size ``gamma`` ([2]_ Sec. 8.10):
     ``J_WC <= beta`` if ``sigma_max(diag(gamma d, 1/beta) M diag(1/d, 1)) <= 1`` (full complex
     ``Delta`` and performance block: the D-scaled upper bound of mu), on the grid. For
-    ``C = C^exp``, ``M11 = 0`` and the bound is (28)'s ``J(P^, C) + gamma`` or smaller.
+    ``C = C^exp``, ``M11 = 0`` and the bound is [O14 (28)]'s ``J(P^, C) + gamma`` or smaller.
 
     Parameters
     ----------
@@ -203,6 +218,29 @@ def worst_case_performance(
     n_samples : number of boundary samples of ``Delta``.
     n_grid : size of the frequency grid of the mu bound (refined around the poles).
     seed : seed of the ``Delta`` samples.
+
+    Returns
+    -------
+    performance : RobustPerformance
+        ``J(P^, C)``, the sampled lower bound and the grid upper bounds (``mu_bound``,
+        ``static_bound``) of ``J_WC``, the robust-stability margin and the fraction of stable
+        samples.
+
+    See Also
+    --------
+    RobustPerformance : the fields returned.
+    robust_synthesis : the controller that minimizes the upper bound.
+    uncertain_generalized_plant : the LFT that is closed with ``C``.
+    random_delta : the samples of the lower bound.
+
+    References
+    ----------
+    .. [1] T. Oomen, R. van der Maas, C. R. Rojas and H. Hjalmarsson, "Iterative data-driven
+       H∞ norm estimation of multivariable systems with application to robust active
+       vibration isolation," IEEE Trans. Control Syst. Technol., 2014,
+       doi:10.1109/TCST.2014.2303047. (26)-(28), Sec. VI-A.
+    .. [2] S. Skogestad and I. Postlethwaite, "Multivariable Feedback Control," 2nd ed.,
+       Wiley, 2005. Sec. 8.10.
 
     Examples
     --------
@@ -259,19 +297,21 @@ def robust_synthesis(
 ) -> RobustSynthesisResult:
     """A robust controller ``C^RP`` for the dual-Youla set: D-K iteration with static D-scales.
 
-    Minimizes (an upper bound of) ``J_WC(P, C)`` (26) over the model set ``{P(Delta) :
-    ||Delta_u||_inf <= gamma}`` (27). With ``G`` of :func:`uncertain_generalized_plant` and
-    ``M = F_l(G, C)``, ``J_WC(P, C) <= beta`` whenever
+    Minimizes (an upper bound of) ``J_WC(P, C)`` [O14 (26)] over the model set ``{P(Delta) :
+    ||Delta_u||_inf <= gamma}`` [O14 (27)], which gives ``C^RP`` of [O14] Table I [1]_. With
+    ``G`` of :func:`uncertain_generalized_plant` and ``M = F_l(G, C)``, ``J_WC(P, C) <= beta``
+    whenever
     ``||diag(gamma d, 1/beta) M diag(1/d, 1)||_inf <= 1`` for some ``d > 0`` (the skewed-mu
     upper bound with a scalar, frequency-independent D-scale; full-block ``Delta``).
 
     K-step: for fixed ``(d, beta)``, the H-infinity-optimal ``C`` of the scaled plant
     (:func:`hinf_controller`); D-step: for fixed ``C``, the ``(d, beta)`` with the smallest
     ``beta`` on the frequency grid (golden-section search in ``log d``, bisection in
-    ``beta``). Starts from ``d = 1`` and ``beta = J(P^, C^exp) + gamma`` (28). Each step can
-    only lower the grid bound; the iteration keeps the best controller. It is a local method
-    (the joint problem is not convex) and a static ``D`` is more conservative than the
-    frequency-dependent scales of a full D-K iteration (the paper's skewed-mu synthesis).
+    ``beta``). Starts from ``d = 1`` and ``beta = J(P^, C^exp) + gamma`` [O14 (28)]. Each step
+    can only lower the grid bound; the iteration keeps the best controller. It is a local
+    method (the joint problem is not convex; [2]_ Sec. 8.12) and a static ``D`` is more
+    conservative than the frequency-dependent scales of a full D-K iteration (the skewed-mu
+    synthesis of [O14] Sec. VI-A).
 
     Parameters
     ----------
@@ -282,6 +322,29 @@ def robust_synthesis(
     timeout : seconds per SB10AD call.
     seed : seed of the ``Delta`` samples.
 
+    Returns
+    -------
+    result : RobustSynthesisResult
+        ``C^RP`` (the iterate with the smallest grid bound), its :class:`RobustPerformance`,
+        the last D-scale and the history of the K-steps.
+
+    See Also
+    --------
+    RobustSynthesisResult : the fields returned.
+    worst_case_performance : the bounds of ``J_WC`` for any controller.
+    check_hinf_assumptions : checked before each K-step's SB10AD call.
+    hinf_synthesis : ``C^NP``, the nominal counterpart.
+    uncertain_generalized_plant : the plant of the K-steps.
+
+    References
+    ----------
+    .. [1] T. Oomen, R. van der Maas, C. R. Rojas and H. Hjalmarsson, "Iterative data-driven
+       H∞ norm estimation of multivariable systems with application to robust active
+       vibration isolation," IEEE Trans. Control Syst. Technol., 2014,
+       doi:10.1109/TCST.2014.2303047. (26)-(28), Sec. VI-A, Table I.
+    .. [2] S. Skogestad and I. Postlethwaite, "Multivariable Feedback Control," 2nd ed.,
+       Wiley, 2005. Secs. 8.10, 8.12.
+
     Examples
     --------
     >>> import jaxhinf as jh, jaxhinf.robust as rb
@@ -291,6 +354,8 @@ def robust_synthesis(
     >>> res = rb.robust_synthesis(dy, 0.2, n_iter=1, n_grid=40, n_samples=4)
     >>> bool(res.performance.static_bound <= dy.bound(0.2) + 1e-6)
     True
+    >>> round(res.performance.static_bound, 3), round(dy.bound(0.2), 3)  # C^RP vs [O14 (28)]
+    (1.675, 1.965)
     """
     if not isinstance(model_set, DualYoula):
         raise InputTypeError(f"model_set must be a DualYoula, got {type(model_set).__name__}")

@@ -1,4 +1,4 @@
-"""Control-relevant identification of the nominal model ``P^`` (25) of Oomen et al. 2014.
+"""Control-relevant identification of the nominal model ``P^`` of [O14 (25)].
 
 ``P^ = argmin ||W (T(P_o, C) - T(P^, C)) V||_inf`` over models of a given order, approximated on
 a frequency grid from the frequency response of the true plant (or of measured FRF data).
@@ -16,7 +16,7 @@ Method (three steps, each documented in :func:`control_relevant_fit`):
 3. refinement of the exact (nonlinear) weighted error ``W (T_o - T(P^, C)) V`` on the grid by
    nonlinear least squares (``scipy.optimize.least_squares``) on a modal state-space
    parametrization that is stable by construction, followed by Lawson-type reweighting
-   [Law61] of the frequencies toward the max-norm of (25).
+   [Law61] of the frequencies toward the max-norm of [O14 (25)].
 
 References
 ----------
@@ -56,7 +56,7 @@ from ._util import WeightLike, check_system, check_weight, freqresp_at, mats, ss
 
 @result(static=("order", "status", "notes"))
 class NominalFit:
-    """The control-relevant nominal model of (25) and what the fit achieved.
+    """The control-relevant nominal model of [O14 (25)] and what the fit achieved.
 
     Attributes
     ----------
@@ -65,10 +65,10 @@ class NominalFit:
     order : the state dimension of ``P_hat``.
     frequencies : the grid (rad/sample) the criterion was fitted and evaluated on.
     weighted_error : ``max_k sigma_max(W (T(P_o, C) - T(P^, C)) V)`` on the grid, the
-        grid value of the control-relevant criterion (25) (a lower bound of the norm).
+        grid value of the control-relevant criterion [O14 (25)] (a lower bound of the norm).
     weighted_error_initial : the same for the model after steps 1-2 (before refinement).
     error_per_frequency : ``sigma_max`` of the weighted error at every grid frequency.
-    criterion : ``J(P^, C)`` of (7) by SLICOT (:func:`jaxhinf.robust.criterion`).
+    criterion : ``J(P^, C)`` of [O14 (7)] by SLICOT (:func:`jaxhinf.robust.criterion`).
     criterion_data : ``max_k sigma_max(W T(P_o, C) V)``, the grid value of ``J(P_o, C)``.
     n_reflected : denominator roots reflected into the unit disc during step 1.
     n_clamped : denominator roots moved radially inside ``|z| = RADIUS_MAX`` (``1 - 1e-8``).
@@ -82,12 +82,19 @@ class NominalFit:
     notes : tuple of str
         The reasons, one sentence each (empty for ``OK``).
 
+    See Also
+    --------
+    control_relevant_fit : which returns it.
+    balanced_truncation : the reduction of step 2 (and the plain alternative to the fit).
+    dual_youla : the model set around ``P_hat``.
+    CriterionResult : the type of ``criterion``.
+
     Examples
     --------
     >>> import numpy as np, jaxhinf as jh, jaxhinf.robust as rb
     >>> P = jh.StateSpace([[1.2, -0.5], [1.0, 0.0]], [[1.0], [0.0]], [[0.3, 0.2]], [[0.0]])
     >>> C = jh.StateSpace(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[0.5]])
-    >>> fit = rb.control_relevant_fit(P, C, order=2, n_grid=100)  # (25)
+    >>> fit = rb.control_relevant_fit(P, C, order=2, n_grid=100)  # [O14 (25)]
     >>> fit.order, fit.P_hat.n_states, bool(fit.weighted_error < 1e-8), fit.status_name, fit.notes
     (2, 2, True, 'ok', ())
     """
@@ -213,18 +220,21 @@ def control_relevant_fit(
     max_nfev: int = 30,
     tol: float = 1e-12,
 ) -> NominalFit:
-    """Fit a stable model ``P^`` of order ``order`` in the control-relevant sense of (25).
+    """Fit a stable model ``P^`` of order ``order`` in the control-relevant sense of [O14 (25)].
 
-    Approximately solves ``min ||W (T(P_o, C) - T(P^, C)) V||_inf`` (25) on a frequency grid,
-    with ``T`` the four-block closed loop (8) (:func:`jaxhinf.robust.four_block`).
+    Approximately solves ``min ||W (T(P_o, C) - T(P^, C)) V||_inf`` [O14 (25)] on a frequency
+    grid, with ``T`` the four-block closed loop [O14 (8)] (:func:`jaxhinf.robust.four_block`):
+    Step I of [O14] Procedure 3 [1]_. Its error is, to first order, the size ``gamma`` of the
+    dual-Youla set around the model ([O14] Sec. IV-C), so a small one gives a small bound
+    [O14 (28)].
 
     Parameters
     ----------
     P_o_or_frf : the true plant (a discrete-time ``(p, q)`` system, its FRF evaluated on a
         dense grid) or measured FRF data, a complex ``(K, p, q)`` array at ``frequencies``.
     C : (q, p) discrete-time controller (``C^exp``) that stabilizes the plant.
-    W, V : ``(p + q) x (p + q)`` stable weights of (7) (``None``, a matrix or a system).
-    order : state dimension of ``P^`` (the paper uses 8 for the 2 x 2 AVIS).
+    W, V : ``(p + q) x (p + q)`` stable weights of [O14 (7)] (``None``, a matrix or a system).
+    order : state dimension of ``P^`` ([O14] Sec. V-A uses 8 for the 2 x 2 AVIS).
     frequencies : (K,) grid in rad/sample in ``(0, pi]``; required with FRF data; for a
         system the default is a grid of ``n_grid`` points refined around the poles of the
         plant and the controller.
@@ -239,18 +249,26 @@ def control_relevant_fit(
 
     Returns
     -------
-    NominalFit
+    fit : NominalFit
         ``P_hat`` (stable; minimal where the balanced truncation kept only nonzero Hankel
-        singular values), the achieved grid criterion ``weighted_error`` and ``J(P^, C)``.
+        singular values), the achieved grid criterion ``weighted_error`` and ``J(P^, C)``,
+        with a ``status`` and ``notes`` on the steps taken.
+
+    See Also
+    --------
+    NominalFit : the fields returned.
+    balanced_truncation : the reduction of step 2, alone.
+    four_block : the closed loop ``T`` of the criterion.
+    dual_youla : the model set built around the fitted ``P^`` (Step II).
 
     Notes
     -----
-    Step 1 [SK63]: ``P^ = B(z)/a(z)``, ``a`` monic of degree ``order``, ``B`` a real
+    Step 1 [SK63]_: ``P^ = B(z)/a(z)``, ``a`` monic of degree ``order``, ``B`` a real
     ``p x q`` matrix polynomial of the same degree, fitted with the first-order
     control-relevant weights ``L = W [S_o; -C S_o]`` and ``R = S_i [C, I] V`` computed from the
-    data (the linearization of ``T(P, C)`` around ``P_o``, [Sch92]): the iteration minimizes
+    data (the linearization of ``T(P, C)`` around ``P_o``, [Sch92]_): the iteration minimizes
     ``sum_k ||L_k (a_k P_k - B_k) R_k||_F^2 / |a_prev,k|^2``, solved in the partial-fraction
-    basis at the previous roots (vector fitting [GS99, HD06]), never dividing by ``a_prev``.
+    basis at the previous roots (vector fitting [GS99]_, [HD06]_), never dividing by ``a_prev``.
     Denominator roots outside the unit circle are reflected (``z -> 1/conj(z)``, same
     magnitude response up to a scalar all-pass) and counted in ``n_reflected``; roots on or
     within ``1e-8`` of it are moved to radius ``1 - 1e-8`` (``n_clamped``); a step with a
@@ -259,15 +277,34 @@ def control_relevant_fit(
     ``order`` states by balanced truncation (SLICOT AB09AD, which also removes
     non-minimal states). Step 3 minimizes the exact weighted error
     ``sum_k w_k ||W_k (T_o,k - T(P^, C)_k) V_k||_F^2`` over a modal parametrization that is
-    stable by construction (``scipy.optimize.least_squares``, Levenberg-Marquardt, finite-difference Jacobian), then
-    ``n_lawson`` rounds of Lawson reweighting ``w_k <- w_k e_k / sum_j w_j e_j`` push the
+    stable by construction (``scipy.optimize.least_squares``, Levenberg-Marquardt,
+    finite-difference Jacobian), then ``n_lawson`` rounds of Lawson reweighting [Law61]_
+    ``w_k <- w_k e_k / sum_j w_j e_j`` push the
     solution toward the max-norm; the best model by the grid max-norm is kept (never worse
     than the initial one).
 
     Guarantees: ``P_hat`` is stable (poles in ``|z| <= 1 - 1e-12``) and has at most
-    ``order`` states. Not guaranteed: a global minimum of (25) (the problem is nonconvex),
-    a bound between grid points (``weighted_error`` is a grid value), or that ``C``
-    stabilizes ``P_hat`` (check ``criterion.stable``; it is ``inf`` when it does not).
+    ``order`` states. Not guaranteed: a global minimum of [O14 (25)] (the problem is
+    nonconvex), a bound between grid points (``weighted_error`` is a grid value), or that
+    ``C`` stabilizes ``P_hat`` (check ``criterion.stable``; it is ``inf`` when it does not).
+
+    References
+    ----------
+    .. [1] T. Oomen, R. van der Maas, C. R. Rojas and H. Hjalmarsson, "Iterative data-driven
+       H∞ norm estimation of multivariable systems with application to robust active
+       vibration isolation," IEEE Trans. Control Syst. Technol., 2014,
+       doi:10.1109/TCST.2014.2303047. (7)-(8), (25), Procedure 3, Secs. IV-B and V-A.
+    .. [SK63] C. K. Sanathanan and J. Koerner, "Transfer function synthesis as a ratio of two
+       complex polynomials," IEEE Trans. Autom. Control 8(1):56-58, 1963.
+    .. [Sch92] R. J. P. Schrama, "Accurate identification for control: the necessity of an
+       iterative scheme," IEEE Trans. Autom. Control 37(7):991-994, 1992.
+    .. [GS99] B. Gustavsen and A. Semlyen, "Rational approximation of frequency domain
+       responses by vector fitting," IEEE Trans. Power Delivery 14(3):1052-1061, 1999.
+    .. [HD06] W. Hendrickx and T. Dhaene, "A discussion of 'Rational approximation of
+       frequency domain responses by vector fitting'," IEEE Trans. Power Systems
+       21(1):441-443, 2006.
+    .. [Law61] C. L. Lawson, "Contributions to the theory of linear least maximum
+       approximation," PhD thesis, UCLA, 1961.
 
     Examples
     --------

@@ -1,4 +1,4 @@
-"""Procedure 4 of Oomen et al. 2014: experiments on Delta_o through the closed loop, (30)-(31)."""
+"""[O14] Procedure 4: experiments on Delta_o through the closed loop, [O14 (30)-(31)]."""
 
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ from ._util import WeightLike, connect, inverse, mats, spectral_radius, ss
 class ClosedLoopExperiment:
     """A simulated closed-loop experiment ``r -> (u, y)`` on a plant with a controller.
 
-    The loop of Procedure 4, step 2: ``u = r - C y_m``, ``y = P_o u``, measured
+    The loop of [O14] Procedure 4, step 2 [1]_: ``u = r - C y_m``, ``y = P_o u``, measured
     ``y_m = y + v`` with white Gaussian sensor noise ``v`` that the controller also sees (so
     the noise circulates in the loop, as on hardware). Build it with
     :func:`closed_loop_experiment`; the constructor takes the closed-loop ``system`` below,
@@ -34,6 +34,20 @@ class ClosedLoopExperiment:
     n_inputs, n_outputs : ``q`` (``r``, ``u``) and ``p`` (``y``).
     noise_std : (p,) standard deviation of ``v`` per output.
     n_experiments : records run so far (every leading index of ``r`` is one).
+
+    See Also
+    --------
+    closed_loop_experiment : builds it.
+    DualYoulaExperiment : turns it into an experiment on ``Delta_o``.
+    jaxhinf.power_iteration : the estimator that drives such experiments.
+    jaxhinf.simulate : the simulation behind each record.
+
+    References
+    ----------
+    .. [1] T. Oomen, R. van der Maas, C. R. Rojas and H. Hjalmarsson, "Iterative data-driven
+       H∞ norm estimation of multivariable systems with application to robust active
+       vibration isolation," IEEE Trans. Control Syst. Technol., 2014,
+       doi:10.1109/TCST.2014.2303047. Procedure 4.
 
     Examples
     --------
@@ -91,7 +105,10 @@ def closed_loop_experiment(
     key: jax.Array | None = None,
     method: str = "scan",
 ) -> ClosedLoopExperiment:
-    """Simulated closed-loop experiment ``r -> (u, y)`` with ``C`` on ``P_o`` (Procedure 4, 2)).
+    """Closed-loop experiment ``r -> (u, y)`` of ``C`` on ``P_o`` ([O14] Procedure 4, step 2).
+
+    The stand-in for the set-up in step 2 of [O14] Procedure 4 [1]_: ``C`` implemented on the
+    true plant, ``r`` applied, ``u`` and the noisy ``y`` measured.
 
     Parameters
     ----------
@@ -102,9 +119,23 @@ def closed_loop_experiment(
 
     Returns
     -------
-    ClosedLoopExperiment
+    experiment : ClosedLoopExperiment
         ``exp(r)`` returns the measured ``(u, y)``; ``r`` enters at the plant input as in
-        Procedure 4: noise-free, ``y = P_o (I + C P_o)^{-1} r``.
+        [O14] Procedure 4: noise-free, ``y = P_o (I + C P_o)^{-1} r``.
+
+    See Also
+    --------
+    ClosedLoopExperiment : the experiment returned.
+    DualYoulaExperiment : [O14 (30)-(31)] around it, an experiment on ``Delta_o``.
+    WorstCaseResult : what the estimated ``gamma`` bounds, [O14 (28)].
+    jaxhinf.power_iteration : estimates ``||Delta_o||_inf`` from such experiments.
+
+    References
+    ----------
+    .. [1] T. Oomen, R. van der Maas, C. R. Rojas and H. Hjalmarsson, "Iterative data-driven
+       H∞ norm estimation of multivariable systems with application to robust active
+       vibration isolation," IEEE Trans. Control Syst. Technol., 2014,
+       doi:10.1109/TCST.2014.2303047. Procedure 4, (30)-(31).
 
     Examples
     --------
@@ -133,20 +164,21 @@ def closed_loop_experiment(
 
 
 class DualYoulaExperiment:
-    """Procedure 4 as an experiment on ``Delta_o``: ``u_Delta (..., q, N) -> y_Delta (..., p, N)``.
+    """[O14] Procedure 4 as an experiment on ``Delta_o``: ``u_Delta -> y_Delta``.
 
-    1) ``r = (D^ + C N^) u_Delta`` (30); 2) one closed-loop experiment on the true plant with
-    ``C`` implemented, ``y = P_o (I + C P_o)^{-1} r`` (measured, noisy or hardware);
-    3) ``y_Delta = D_c^{-1} (y - P^ (I + C P^)^{-1} r)`` (31). Noise-free and from rest this is
-    ``Delta_o u_Delta`` of (29) exactly, for finite records too: every step is a causal LTI
-    operator started at rest, so the lifted (Toeplitz) operators compose exactly.
+    For ``u_Delta`` (..., q, N) and ``y_Delta`` (..., p, N): 1) ``r = (D^ + C N^) u_Delta``
+    [O14 (30)]; 2) one closed-loop experiment on the true plant with ``C`` implemented,
+    ``y = P_o (I + C P_o)^{-1} r`` (measured, noisy or hardware); 3) ``y_Delta = D_c^{-1}
+    (y - P^ (I + C P^)^{-1} r)`` [O14 (31)] [1]_. Noise-free and from rest this is
+    ``Delta_o u_Delta`` of [O14 (29)] exactly, for finite records too: every step is a causal
+    LTI operator started at rest, so the lifted (Toeplitz) operators compose exactly.
 
     Parameters
     ----------
     P_hat : (p, q) nominal model; C : (q, p) the controller implemented on the plant.
     experiment : the closed-loop experiment, any callable ``r (..., q, N) -> (u, y)`` (or
         ``-> y``), e.g. :func:`closed_loop_experiment` or hardware.
-    W, V : the weights of (7) that define the factorizations (see :func:`dual_youla`).
+    W, V : the weights of [O14 (7)] that define the factorizations (see :func:`dual_youla`).
     model_set : a :class:`DualYoula` to use instead of building one from ``P_hat, C, W, V``.
     method : simulation method of the filters (:func:`jaxhinf.simulate`); ``"scan"`` compiles
         fastest, which matters when the experiment is driven from Python with a few shapes;
@@ -156,19 +188,34 @@ class DualYoulaExperiment:
     Attributes
     ----------
     model_set : the :class:`DualYoula` set.
-    reference_filter : ``D^ + C N^`` (q, q) of (30).
-    nominal_filter : ``P^ (I + C P^)^{-1}`` (p, q) of (31).
-    output_filter : ``D_c^{-1}`` (p, p) of (31).
+    reference_filter : ``D^ + C N^`` (q, q) of [O14 (30)].
+    nominal_filter : ``P^ (I + C P^)^{-1}`` (p, q) of [O14 (31)].
+    output_filter : ``D_c^{-1}`` (p, p) of [O14 (31)].
     n_inputs, n_outputs : ``q`` and ``p``: pass ``n_outputs=exp.n_outputs`` to
         :func:`jaxhinf.power_iteration`.
     n_experiments : closed-loop records run so far.
 
+    See Also
+    --------
+    closed_loop_experiment : the simulated closed loop it wraps.
+    jaxhinf.power_iteration : [O14] Procedure 2, which drives it.
+    dual_youla : the model set whose ``Delta_o`` it measures.
+    ClosedLoopExperiment : the experiment of step 2.
+
     Notes
     -----
-    The filters of (30) and (31) have the poles of ``C`` (``D^ + C N^ = D~_c^{-1}``): for an
-    unstable controller they grow, and a warning says so. Use it with
-    ``jaxhinf.power_iteration(exp, u0, n_outputs=exp.n_outputs)``: Procedure 2 then estimates
-    ``||Delta_o||_inf`` through the closed loop, the ``gamma`` of (28).
+    The filters of [O14 (30)] and [O14 (31)] have the poles of ``C``
+    (``D^ + C N^ = D~_c^{-1}``): for an unstable controller they grow, and a warning says so.
+    Use it with ``jaxhinf.power_iteration(exp, u0, n_outputs=exp.n_outputs)``: [O14]
+    Procedure 2 then estimates ``||Delta_o||_inf`` through the closed loop, the ``gamma`` of
+    [O14 (28)].
+
+    References
+    ----------
+    .. [1] T. Oomen, R. van der Maas, C. R. Rojas and H. Hjalmarsson, "Iterative data-driven
+       H∞ norm estimation of multivariable systems with application to robust active
+       vibration isolation," IEEE Trans. Control Syst. Technol., 2014,
+       doi:10.1109/TCST.2014.2303047. Procedures 2 and 4, (28)-(31).
 
     Examples
     --------
@@ -179,7 +226,7 @@ class DualYoulaExperiment:
     >>> exp = rb.DualYoulaExperiment(P_hat, C, rb.closed_loop_experiment(P_o, C))
     >>> u = jax.random.normal(jax.random.PRNGKey(0), (1, 64))
     >>> d = exp.model_set.delta_from_plant(P_o)
-    >>> float(np.max(np.abs(exp(u) - jh.simulate(d, u)))) < 1e-12  # Procedure 4 = Delta_o u
+    >>> float(np.max(np.abs(exp(u) - jh.simulate(d, u)))) < 1e-12  # [O14] Procedure 4 = Delta_o u
     True
     """
 
@@ -246,7 +293,7 @@ class DualYoulaExperiment:
         self.n_experiments = 0
 
     def __call__(self, u: ArrayLike) -> jax.Array | np.ndarray:
-        """``y_Delta`` (..., p, N) for ``u_Delta`` (..., q, N) by (30) and (31)."""
+        """``y_Delta`` (..., p, N) for ``u_Delta`` (..., q, N) by [O14 (30)] and [O14 (31)]."""
         u = jnp.asarray(u)
         if u.ndim < 2 or u.shape[-2] != self.n_inputs:
             raise ShapeError(f"u_Delta must have shape (..., {self.n_inputs}, N), got {u.shape}")

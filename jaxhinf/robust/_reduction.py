@@ -20,9 +20,10 @@ def balanced_truncation(sys: SystemLike, order: int) -> StateSpace:
 
     Returns
     -------
-    StateSpace
-        The truncated system (``sys`` itself when it has at most ``order`` states); its
-        H-infinity error is at most twice the sum of the discarded Hankel singular values.
+    reduced : StateSpace
+        The truncated system (``sys`` itself when it has at most ``order`` states), with
+        ``sys``'s sample time and feedthrough; its H-infinity error is at most twice the sum
+        of the discarded Hankel singular values.
 
     Raises
     ------
@@ -30,6 +31,13 @@ def balanced_truncation(sys: SystemLike, order: int) -> StateSpace:
         If ``sys`` has a pole on or outside the unit circle.
     SolverError
         If AB09AD fails.
+
+    See Also
+    --------
+    control_relevant_fit : a nominal model fitted for control (it reduces by this in step 2).
+    NominalFit : what the control-relevant fit returns.
+    avis_setup : the AVIS study, with ``fit="balanced"`` the truncation as nominal model.
+    jaxhinf.hinf_norm : the error bound checked on a reduced model.
 
     Examples
     --------

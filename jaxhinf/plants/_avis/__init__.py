@@ -1,8 +1,8 @@
 """The active vibration isolation system (AVIS): a physical, differentiable model and ``C_exp``.
 
 Oomen, van der Maas, Rojas, Hjalmarsson, *Iterative data-driven H-infinity norm estimation of
-multivariable systems with application to robust active vibration isolation*, IEEE TCST 2014,
-Sec. II-A ((1)-(3), Figs. 1-4) and Sec. V-VI (Fig. 9, Table I). The figures of the real set-up
+multivariable systems with application to robust active vibration isolation*, IEEE TCST 2014
+([O14]), Sec. II-A ([O14 (1)-(3)], [O14] Figs. 1-4) and Secs. V-VI ([O14] Fig. 9, Table I). The figures of the real set-up
 (mass, inertias, module offsets, isolator stiffness and damping, ``K_act``, ``K_sens``, the
 geophone filter ``F`` and the experimental controller ``C_exp``) come from
 ``shared/data/avis_setup.json`` (read from E. Geerardyn's PhD thesis, VUB 2017); the package

@@ -1,7 +1,7 @@
 """The AVIS model: rigid payload on four isolators, motors, geophones, flexible modes.
 
-Oomen et al. (2014), Sec. II-A ((1)-(3), Figs. 1-4); the modelling choices are listed in
-:func:`avis`'s notes.
+[O14] (Oomen et al. 2014), Sec. II-A ([O14 (1)-(3)], [O14] Figs. 1-4); the modelling
+choices are listed in :func:`avis`'s notes.
 """
 
 from __future__ import annotations
@@ -57,6 +57,26 @@ def avis_mechanics(p: AVISParams) -> tuple[jax.Array, jax.Array, jax.Array]:
     velocity Jacobian ``J_i = [I, -skew(r_i)]`` of module ``i`` (``v_i = v + w x r_i``,
     small rotations), ``M = blockdiag(m I, J)``. Generalized coordinates ``(x, y, z,
     theta_x, theta_y, theta_z)`` of the centre of mass.
+
+    Parameters
+    ----------
+    p : AVISParams
+        The figures of the set-up (:func:`avis_params`).
+
+    Returns
+    -------
+    M : jax.Array
+        ``(6, 6)`` mass matrix, ``blockdiag(m I, J)``: kg and kg m^2.
+    D : jax.Array
+        ``(6, 6)`` damping matrix of the isolators, N s/m (and the rotational equivalents).
+    K : jax.Array
+        ``(6, 6)`` stiffness matrix of the isolators, N/m (and the rotational equivalents).
+
+    See Also
+    --------
+    AVISParams : the figures it is assembled from.
+    avis : the full model built on these matrices.
+    avis_controller : the controller that damps the suspension modes they give.
 
     Examples
     --------
@@ -177,7 +197,7 @@ def avis(
     amplifier: bool = True,
     sensor_dynamics: bool = True,
 ) -> StateSpace:
-    """Physical model of the AVIS of Oomen et al. (2014), Sec. II-A, sampled at ``Ts = 1 ms``.
+    """Physical model of the AVIS of [O14] Sec. II-A, sampled at ``Ts = 1 ms``.
 
     A rigid payload (six degrees of freedom: x, y, z and the rotations about x (phi), y, z
     of the centre of mass; mass and inertias) on four isolator modules (springs and dampers
@@ -186,6 +206,7 @@ def avis(
     geophones (second-order inertial velocity sensors followed by the filter ``F``). Every
     matrix is assembled in ``jax.numpy`` from ``params``, so any scalar of the model is
     differentiable with respect to every physical parameter (also through the ZOH ``c2d``).
+    The set-up is the one of [O14] Figs. 1-3 [1]_; its figures come from ``avis_setup.json``.
 
     Parameters
     ----------
@@ -196,7 +217,7 @@ def avis(
 
         - ``"full"``: 6x8, motor voltages ``a`` -> geophone signals ``s`` (velocities along
           the geophone axes in m/s, signed by ``sensor_polarity``);
-        - ``"cartesian"``: 6x6 decoupled plant ``P_o: u -> y`` of (1)-(2), ``y = gain K_sens
+        - ``"cartesian"``: 6x6 decoupled plant ``P_o: u -> y`` of [O14 (1)-(2)], ``y = gain K_sens
           diag(pol_s) s`` and ``a = diag(pol_a) K_act u``; inputs and outputs in the order
           x, y, z, rx (phi), ry, rz;
         - ``"zphi"``: the paper's 2x2 block (inputs ``u_z``, ``u_phi``; outputs ``y_z``,
@@ -210,9 +231,17 @@ def avis(
 
     Returns
     -------
-    StateSpace
+    P : StateSpace
         Continuous (``dt=None``) or discrete; ``12 + 2 n_modes + 8 + 24`` states (rigid
         body, modes, amplifiers, geophones and filters) plus the delay states (8, 6 or 2).
+
+    See Also
+    --------
+    avis_params : the figures, with fields changed.
+    AVISParams : what each figure means and where it comes from.
+    avis_mechanics : the mass, damping and stiffness matrices alone.
+    avis_controller : ``C^exp`` of the set-up, for the loop of [O14 (3)].
+    jaxhinf.robust.avis_setup : the uncertainty-modelling study on this model.
 
     Notes
     -----
@@ -223,8 +252,8 @@ def avis(
     2. motor geometry reconstructed from ``K_act`` (its pseudo-inverse reproduces the module
        offsets ``px, py, pz`` exactly), so the commanded generalized force is
        ``T diag(tau) K_act u ~ tau u`` (``T K_act = I`` up to the four printed digits):
-       the Cartesian plant is nearly diagonal at low frequency, as the paper's decoupling
-       ``T_u`` intends;
+       the Cartesian plant is nearly diagonal at low frequency, as the decoupling ``T_u`` of
+       [O14 (1)] intends;
     3. geophone positions read from ``K_sens^{-1}`` (modules 1-3, horizontal ones 0.11 m below
        the centre of mass), so ``K_sens S ~ I``;
     4. geophone ``-s^2/(s^2 + 2 zeta w s + w^2)`` (unit sensitivity; ``w``, ``zeta`` inferred
@@ -239,13 +268,20 @@ def avis(
     vertical mode of a decoupled body (the JSON's 3.4 Hz); with the figures as given, module
     4 is much softer vertically, so z couples with the tilts and the six suspension modes
     are at 1.53, 1.58, 2.14 (horizontal), 3.17 (z with tilt), 4.01 (phi) and 4.79 Hz: the
-    z and phi responses peak at 3.17 and 4.0 Hz (the paper: 3.2 Hz in Fig. 4, 4 Hz in
-    Fig. 9), roll off at about -20 dB/decade and show the flexible resonance at 135 Hz.
+    z and phi responses peak at 3.17 and 4.0 Hz (3.2 Hz in [O14] Fig. 4, 4 Hz in
+    [O14] Fig. 9), roll off at about -20 dB/decade and show the flexible resonance at 135 Hz.
 
     Batching: call it under ``jax.vmap`` over a batched :class:`AVISParams` (shapes are
     checked per set; value checks are skipped for traced parameters), e.g.
     ``jax.vmap(lambda m: avis(avis_params()._replace(mass=m)))(masses)`` gives a
     ``StateSpace`` with batch shape ``masses.shape``.
+
+    References
+    ----------
+    .. [1] T. Oomen, R. van der Maas, C. R. Rojas and H. Hjalmarsson, "Iterative data-driven
+       H∞ norm estimation of multivariable systems with application to robust active
+       vibration isolation," IEEE Trans. Control Syst. Technol., 2014,
+       doi:10.1109/TCST.2014.2303047. Sec. II-A, (1)-(3), Figs. 1-4 and 9.
 
     Examples
     --------
@@ -259,6 +295,21 @@ def avis(
     ...                                   unit="Hz")[0, 2, 2])
     >>> bool(jax.grad(f)(289.28) < 0)  # heavier payload: smaller velocity above resonance
     True
+
+    The singular values of the 2x2 (z, phi) model over frequency: the suspension modes between
+    1.5 and 4.8 Hz, the roll-off above them and the flexible modes at 135 and 296 Hz (the
+    first run compiles the model's assembly, a few seconds):
+
+    .. plot::
+
+       P = jh.plants.avis(output="zphi")
+       f = np.logspace(-1, np.log10(499), 600)  # Hz, up to the Nyquist frequency 500 Hz
+       sv = np.linalg.svd(np.asarray(jh.freqresp(P, f, unit="Hz")), compute_uv=False)
+       plt.loglog(f, sv[:, 0], label="sigma_1")
+       plt.loglog(f, sv[:, 1], label="sigma_2")
+       plt.xlabel("frequency [Hz]")
+       plt.ylabel("singular values of P_o (z, phi)")
+       plt.legend()
     """
     check_choice("output", output, OUTPUTS)
     dt = check_dt(dt)

@@ -43,7 +43,7 @@ class AVISParams(NamedTuple):
         real-time software, which applies ``diag(polarity) K_act u``; the Cartesian plant does
         not depend on it, the 6x8 plant does.
     K_act : ``(8, 6)`` Cartesian commands -> motor voltages, JSON ``K_act.matrix`` (``T_u`` of
-        (1) up to the pseudo-inverse).
+        [O14 (1)] up to the pseudo-inverse).
     amplifier_bandwidth_hz : first-order bandwidth of the motor amplifiers, Hz (assumed 1000).
     sensor_height : height of the horizontal geophones below the centre of mass, m. Inferred:
         0.11 m reproduces ``K_sens``'s entries 0.1158 and 0.1467 (the vertical ones do not
@@ -71,11 +71,11 @@ class AVISParams(NamedTuple):
         ``actuator_polarity`` (each geophone signal is ``polarity * velocity``, and the
         Cartesian output is ``gain K_sens diag(polarity) s``).
     K_sens : ``(6, 6)`` geophone velocities -> Cartesian (angular) velocities, JSON
-        ``K_sens.matrix`` (``T_y`` of (2)).
+        ``K_sens.matrix`` (``T_y`` of [O14 (2)]).
     sensor_gain : scalar gain of the Cartesian outputs, JSON ``K_sens.gain`` (32000).
     mode_frequency_hz : ``(n_modes,)`` undamped frequencies of the flexible payload modes, Hz
-        (assumed: 135, the first resonance of Fig. 9 / Sec. V-A, and 296, where the paper's
-        model error peaks, Sec. V-B; any number of modes, also none).
+        (assumed: 135, the first resonance of [O14] Fig. 9 / Sec. V-A, and 296, where the
+        paper's model error peaks, [O14] Sec. V-B; any number of modes, also none).
     mode_damping : ``(n_modes,)`` modal damping ratios (assumed 0.015 and 0.02).
     mode_shapes : ``(n_modes, 6)`` Cartesian shape of each mass-normalized mode (1/sqrt(kg),
         1/sqrt(kg m^2)): a point ``r`` of the payload moves along ``e`` with
@@ -84,6 +84,12 @@ class AVISParams(NamedTuple):
         defaults enter the z and phi channels only (assumed), mode 1 with ``psi = (0.032,
         0.105)`` (a peak about 10x above the rigid-body line in each channel,
         ``psi^2 m / (2 zeta) ~ 10``) and mode 2 with ``(0.02, -0.08)``.
+
+    See Also
+    --------
+    avis_params : the defaults with some fields replaced.
+    avis : the model built from them.
+    avis_mechanics : the mass, damping and stiffness matrices they give.
 
     Examples
     --------
@@ -177,6 +183,23 @@ def _from_figures(f: dict) -> AVISParams:
 
 def avis_params(**changes) -> AVISParams:
     """:meth:`AVISParams.default` with some fields replaced (``changes`` are field=value).
+
+    Parameters
+    ----------
+    **changes : float or array_like
+        New values of :class:`AVISParams` fields by name (converted to float arrays), e.g.
+        ``mass=300.0`` or ``mode_frequency_hz=[140.0, 296.0]``.
+
+    Returns
+    -------
+    params : AVISParams
+        The set-up's figures (``avis_setup.json`` and the documented assumptions) with the
+        given fields replaced; shapes and values are checked when the model is built.
+
+    See Also
+    --------
+    AVISParams : the fields, their units and sources.
+    avis : the model of a parameter set.
 
     Examples
     --------

@@ -1,17 +1,17 @@
-"""The AVIS uncertainty-modelling study of Oomen et al. (2014), Secs. II, IV-VI, end to end.
+"""The AVIS uncertainty-modelling study of [O14] (Oomen et al. 2014), Secs. II, IV-VI, end to end.
 
 1. The true plant ``P_o``: the 2x2 (z, phi) AVIS model (:func:`jaxhinf.plants.avis`), ``C^exp``
-   of the set-up, the loop-shaping weights of Sec. II-C, ``W = diag(W2, W1^-1)``,
+   of the set-up, the loop-shaping weights of [O14] Sec. II-C, ``W = diag(W2, W1^-1)``,
    ``V = diag(W2^-1, W1)`` with ``W1 = I``, ``W2 = diag(19.9, 11.75) C^exp``.
-2. The nominal model ``P^`` of order 8 (Step I): the control-relevant fit (25), or SLICOT
+2. The nominal model ``P^`` of order 8 (Step I): the control-relevant fit [O14 (25)], or SLICOT
    AB09AD balanced truncation; the fit used is reported.
-3. The dual-Youla set (27) around ``P^`` with ``C^exp``, ``Delta_o`` of (29), its H-infinity norm
-   (SLICOT AB13DD: the truth), the bound (28) ``J(P_o, C^exp) <= J(P^, C^exp) + gamma``
-   (``_setup``).
+3. The dual-Youla set [O14 (27)] around ``P^`` with ``C^exp``, ``Delta_o`` of [O14 (29)], its
+   H-infinity norm (SLICOT AB13DD: the truth), the bound [O14 (28)]
+   ``J(P_o, C^exp) <= J(P^, C^exp) + gamma`` (``_setup``).
 4. Data-driven estimates of ``gamma = ||Delta_o||_inf``, every experiment through the noisy closed
-   loop of Procedure 4 (30)-(31): the FRF grid, local rational models with the KYP peak,
-   Procedure 2 and its Lanczos variant (``_run``).
-5. Table I (``_table``), the figures (``_figures``) and the report (``_report``).
+   loop of [O14] Procedure 4 [O14 (30)-(31)]: the FRF grid, local rational models with the KYP
+   peak [TO (5)], [O14] Procedure 2 and its Lanczos variant (``_run``).
+5. [O14] Table I (``_table``), the figures (``_figures``) and the report (``_report``).
 
 ``jaxhinf avis`` and ``examples/avis_uncertainty.py`` both run this.
 """

@@ -108,7 +108,12 @@ def write_avis_report(
     log: Callable[[str], Any] | None = print,
     rp_options: dict | None = None,
 ) -> dict:
-    """Table I, the figures, ``avis.md`` and ``avis.json`` in ``out``; returns the JSON dict.
+    """[O14] Table I, the figures, ``avis.md`` and ``avis.json`` in ``out``; returns the JSON dict.
+
+    [O14] Table I for the study's set: ``J(P^, C)`` and the worst case ``J_WC`` over the
+    dual-Youla set (sampled, and bounded by [O14 (28)] or the skewed-mu bound) of ``C_exp``,
+    ``C_NP`` (:func:`hinf_synthesis`) and ``C_RP`` (:func:`robust_synthesis`), beside
+    :data:`PAPER_TABLE_I`; the figures after [O14] Figs. 4/9 and 10-13 [1]_.
 
     Parameters
     ----------
@@ -117,7 +122,7 @@ def write_avis_report(
     out : str or Path
         The directory (created when missing).
     n_samples : int, default 100
-        Boundary ``Delta`` that estimate each sampled ``J_WC`` of Table I.
+        Boundary ``Delta`` that estimate each sampled ``J_WC`` of the report's Table I.
     log : callable, default print
         Receives one line per step (``None``: silent).
     rp_options : dict, optional
@@ -125,13 +130,23 @@ def write_avis_report(
 
     Returns
     -------
-    dict
-        What ``avis.json`` holds (the estimates, Table I, the bound (28), the options) and
-        the ``markdown`` of ``avis.md``.
+    report : dict
+        What ``avis.json`` holds (the estimates, the table, the bound [O14 (28)], the options)
+        and the ``markdown`` of ``avis.md``.
 
     See Also
     --------
     avis_study : the study this reports.
+    avis_setup : the set-up whose truth the report compares with.
+    PAPER_TABLE_I : [O14] Table I as published, printed beside the study's.
+    robust_synthesis : how ``C_RP`` is computed.
+
+    References
+    ----------
+    .. [1] T. Oomen, R. van der Maas, C. R. Rojas and H. Hjalmarsson, "Iterative data-driven
+       H∞ norm estimation of multivariable systems with application to robust active
+       vibration isolation," IEEE Trans. Control Syst. Technol., 2014,
+       doi:10.1109/TCST.2014.2303047. (28), Figs. 4, 9-13, Table I.
 
     Examples
     --------

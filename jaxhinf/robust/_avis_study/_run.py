@@ -1,5 +1,5 @@
 """The AVIS study's estimates: the FRF grid, local models with the KYP peak, Procedure 2 and
-Lanczos, every experiment through the closed loop of Procedure 4 (Oomen et al. 2014, Sec. V).
+Lanczos, every experiment through the closed loop of Procedure 4 ([O14] Sec. V).
 """
 
 from __future__ import annotations
@@ -29,6 +29,14 @@ AVIS_FULL_SIZES = {"N": 4096, "n_iter": 40, "n_ms": 2048, "periods": 4}
 
 AVIS_QUICK_SIZES = {"N": 1024, "n_iter": 10, "n_ms": 512, "periods": 3}
 """The sizes of a quick study (``avis_study(quick=True)``, ``jaxhinf avis --quick``).
+
+Records of ``N`` samples and ``n_iter`` power iterations, and a multisine of ``n_ms`` samples
+per period and ``periods`` periods; the paper's sizes ([O14] Sec. V) are 4096, 40, 2048 and 4.
+
+See Also
+--------
+:func:`avis_study`
+    The study these sizes shorten.
 
 Examples
 --------
@@ -76,13 +84,14 @@ def avis_study(
     fit: str = "control_relevant",
     log: Callable[[str], Any] | None = print,
 ) -> dict:
-    """The AVIS uncertainty-modelling study of Oomen et al. (2014), Secs. II, IV-VI, end to end.
+    """The AVIS uncertainty-modelling study of [O14] Secs. II, IV-VI, end to end.
 
     The set-up of :func:`avis_setup` (the truth ``||Delta_o||_inf`` by SLICOT), then the
     data-driven estimates of ``||Delta_o||_inf``, every experiment through the noisy closed
-    loop of Procedure 4 (30)-(31): the FRF grid (a periodic orthogonal multisine, H1 over
-    periods, Sec. V-B), local rational models of the same data with the KYP peak (5) (Tacx &
-    Oomen), Procedure 2 (estimator (22)) and its Lanczos variant. What ``jaxhinf avis`` runs.
+    loop of [O14] Procedure 4 (equations [O14 (30)-(31)]) [1]_: the FRF grid (a periodic orthogonal
+    multisine, H1 over periods, [O14] Sec. V-B), local rational models of the same data with
+    the KYP peak [TO (5)] [2]_, [O14] Procedure 2 (estimator [O14 (22)]) and its Lanczos
+    variant. What ``jaxhinf avis`` runs.
 
     Parameters
     ----------
@@ -104,38 +113,55 @@ def avis_study(
     lmi : bool, default True
         Certify the local-model peak with the KYP LMIs (else the level-set bound only).
     fit : {"control_relevant", "balanced"}, default "control_relevant"
-        The nominal model: the control-relevant fit (25) or balanced truncation (AB09AD).
+        The nominal model: the control-relevant fit [O14 (25)] or balanced truncation
+        (AB09AD).
     log : callable, default print
         Receives one line per step (``None``: silent).
 
     Returns
     -------
-    dict
+    study : dict
         ``rows`` (one per estimate: ``method``, ``estimate``, ``error`` against
         ``||Delta_o||_inf``, ``experiments``, ``samples``, ``seconds``, ``status``,
         ``converged`` and ``convergence`` in words), ``gamma`` (the truth), ``setup``
         (:func:`avis_setup`), ``finite_time_norm``, ``options``, and the signals and results
         the figures of :func:`write_avis_report` draw.
 
-    Besides the H-infinity norm, the finite-time norm ``||Delta_o,N||_i2`` (12) of the
+    See Also
+    --------
+    write_avis_report : [O14] Table I, the figures and the report of a study.
+    avis_setup : the model-based part alone.
+    AVIS_QUICK_SIZES : the sizes of ``quick=True``.
+    DualYoulaExperiment : the experiment on ``Delta_o`` behind every estimate.
+    jaxhinf.power_iteration : [O14] Procedure 2, the main estimator.
+
+    Notes
+    -----
+    Besides the H-infinity norm, the finite-time norm ``||Delta_o,N||_i2`` [O14 (12)] of the
     experiment's record length ``N`` is computed from the model
     (:func:`jaxhinf.finite_time_norm`: Lanczos on the lifted Toeplitz operator, about 0.5 s
     for the 66-state ``Delta_o`` and ``N = 4096`` after a few seconds of compilation): it is
-    what Procedure 2 converges to, a little below ``||Delta_o||_inf``.
+    what [O14] Procedure 2 converges to, a little below ``||Delta_o||_inf``.
 
-    See Also
-    --------
-    write_avis_report : Table I, the figures and the report of a study.
-    avis_setup : the model-based part alone.
+    References
+    ----------
+    .. [1] T. Oomen, R. van der Maas, C. R. Rojas and H. Hjalmarsson, "Iterative data-driven
+       H∞ norm estimation of multivariable systems with application to robust active
+       vibration isolation," IEEE Trans. Control Syst. Technol., 2014,
+       doi:10.1109/TCST.2014.2303047. Procedures 2 and 4, (12), (22), (30)-(31), Sec. V.
+    .. [2] P. Tacx and T. Oomen, "Accurate H∞-norm estimation via finite-frequency norms of
+       local parametric models." (5).
 
     Examples
     --------
-    A quick run takes about a minute on two cores (``jaxhinf avis --quick`` runs it):
+    A quick run takes about two minutes on two cores (``jaxhinf avis --quick`` runs it); the
+    truth by SLICOT, the FRF grid, the local models' peak and the two power iterations:
 
     >>> from jaxhinf import robust
     >>> r = robust.avis_study(quick=True, log=None)  # doctest: +SKIP
-    >>> [(row["method"][:14], round(row["estimate"], 3)) for row in r["rows"]]  # doctest: +SKIP
-    [('SLICOT AB13DD ', 2.245), ('FRF grid (255 ', ...), ('LRM (N_W 8, o', ...), ...]
+    >>> [(row["method"][:14], round(row["estimate"], 2)) for row in r["rows"]]  # doctest: +SKIP
+    [('SLICOT AB13DD ', 2.25), ('FRF grid (255 ', 2.21), ('LRM (N_W 8, or', 2.25),
+     ('Procedure 2 (p', 2.17), ('Procedure 2 (l', 2.18)]
 
     The sizes a quick run uses:
 

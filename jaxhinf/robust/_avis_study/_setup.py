@@ -1,5 +1,5 @@
 """The AVIS study's model-based part: the plant, the controller, the weights, the nominal
-model, the dual-Youla set and the truth ``||Delta_o||_inf`` (Oomen et al. 2014, Secs. II, IV).
+model, the dual-Youla set and the truth ``||Delta_o||_inf`` ([O14] Secs. II, IV).
 """
 
 from __future__ import annotations
@@ -23,9 +23,21 @@ if TYPE_CHECKING:  # plants is imported lazily, where the set-up is built
     from ...plants._avis._params import AVISParams
 
 PAPER_TABLE_I = {"C_exp": (14.3, 16.3), "C_NP": (1.87, float("inf")), "C_RP": (4.8, 5.02)}
-"""Table I of Oomen et al. (2014) as published: ``(J(P^, C), J_WC(P, C))`` per controller.
+"""[O14] Table I as published: ``(J(P^, C), J_WC(P, C))`` per controller.
 
-The report of :func:`write_avis_report` prints the study's values beside these.
+``C_exp`` is the experimental controller, ``C_NP`` the H-infinity-optimal one for the model
+``P^`` and ``C_RP`` the robust one for the model set; ``J`` is the criterion [O14 (7)],
+``J_WC`` its worst case over the dual-Youla set [O14 (26)-(28)]. The report of
+:func:`write_avis_report` prints the study's values beside these.
+
+See Also
+--------
+:func:`write_avis_report`
+    Table I of a study, beside these figures.
+:func:`avis_study`
+    The study whose report compares with them.
+:func:`robust_synthesis`
+    How the study computes ``C_RP``.
 
 Examples
 --------
@@ -72,28 +84,46 @@ def avis_setup(
 ) -> dict:
     """Everything model-based of the AVIS study (no data yet): the truth the estimates meet.
 
+    The 2x2 (z, phi) AVIS model as the true plant ``P_o``, ``C^exp``, the weights
+    ``W = diag(W2, W1^-1)``, ``V = diag(W2^-1, W1)`` with ``W1 = I``,
+    ``W2 = diag(19.9, 11.75) C^exp`` ([O14] Sec. II-C), the nominal model ``P^`` of Step I
+    [O14 (25)], the dual-Youla set [O14 (27)] and its ``Delta_o`` [O14 (29)], whose norm
+    the data-driven estimates of :func:`avis_study` aim at [1]_.
+
     Parameters
     ----------
     order : int, default 8
         Order of the nominal model ``P^`` (Step I).
     fit : {"control_relevant", "balanced"}, default "control_relevant"
-        The nominal model: the control-relevant fit (25) (:func:`control_relevant_fit`, on a
-        200-point grid with a short refinement) or balanced truncation (SLICOT AB09AD).
+        The nominal model: the control-relevant fit [O14 (25)] (:func:`control_relevant_fit`,
+        on a 200-point grid with a short refinement) or balanced truncation (SLICOT AB09AD).
     params : AVISParams, optional
         The set-up's figures (:func:`jaxhinf.plants.avis`); the published ones by default.
 
     Returns
     -------
-    dict
-        ``P_o`` (the 2x2 (z, phi) AVIS model), ``C`` (``C^exp``), ``W``, ``V`` (Sec. II-C),
-        ``P_hat``, ``fit`` (its description) and ``fit_status`` (``"ok"`` or the fit's notes), ``model_set`` (the
-        dual-Youla set (27)), ``delta`` (``Delta_o`` (29)), ``truth`` (its
-        :class:`~jaxhinf.HinfResult` by SLICOT AB13DD), ``J_true`` and ``J_nominal`` (the
-        criterion (7) of ``P_o`` and ``P^`` with ``C^exp``).
+    setup : dict
+        ``P_o`` (the 2x2 (z, phi) AVIS model), ``C`` (``C^exp``), ``W``, ``V`` ([O14]
+        Sec. II-C), ``P_hat``, ``fit`` (its description) and ``fit_status`` (``"ok"`` or the
+        fit's notes), ``model_set`` (the dual-Youla set [O14 (27)], a :class:`DualYoula`),
+        ``delta`` (``Delta_o`` [O14 (29)]), ``truth`` (its :class:`~jaxhinf.HinfResult` by
+        SLICOT AB13DD), ``J_true`` and ``J_nominal`` (the criterion [O14 (7)] of ``P_o`` and
+        ``P^`` with ``C^exp``).
 
     See Also
     --------
     avis_study : the data-driven estimates of ``||Delta_o||_inf`` around this set-up.
+    write_avis_report : [O14] Table I and the figures of a study built on it.
+    jaxhinf.plants.avis : the true plant ``P_o``.
+    dual_youla : the model set and ``Delta_o``.
+    control_relevant_fit : the nominal model ``P^``.
+
+    References
+    ----------
+    .. [1] T. Oomen, R. van der Maas, C. R. Rojas and H. Hjalmarsson, "Iterative data-driven
+       H∞ norm estimation of multivariable systems with application to robust active
+       vibration isolation," IEEE Trans. Control Syst. Technol., 2014,
+       doi:10.1109/TCST.2014.2303047. Secs. II-C, IV, (7), (25)-(29).
 
     Examples
     --------
