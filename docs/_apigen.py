@@ -100,7 +100,10 @@ def _by_task_page() -> str:
                 package, name, obj = objects[full]
                 rows.append((f":{_ROLE[kind(obj)]}:`~{full}`",
                              _summary(docstring(package, name, obj))))  # fmt: skip
-        lines += [task, "-" * len(task), "", blurb[0].upper() + blurb[1:] + ".", ""]
+        # a task's names are of one package: the short names in their summaries resolve there
+        package = objects[next(f for f, t in where.items() if t == task)][0]
+        lines += [task, "-" * len(task), "", f".. currentmodule:: {package}", ""]
+        lines += [blurb[0].upper() + blurb[1:] + ".", ""]
         lines += _table(rows)
     return "\n".join(lines) + "\n"
 
@@ -212,8 +215,9 @@ def has_example(doc: str | None) -> bool:
 
 
 def _summary(doc: str | None) -> str:
+    """The first paragraph, on one line, without citations (``[1]_`` has no target in a table)."""
     first = (doc or "").strip().split("\n\n")[0]
-    return " ".join(first.split())
+    return re.sub(r"\s*\[\w+\]_", "", " ".join(first.split()))
 
 
 _ROLE = {"function": "func", "class": "class", "exception": "exc", "data": "data", "module": "mod"}

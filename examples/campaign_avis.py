@@ -58,13 +58,14 @@ def main(argv=None) -> int:
     campaign = jh.Campaign.create(out / "campaign", spec, controller=str(out / "controller.npz"),
                                   model=str(out / "model.npz"))  # fmt: skip
     rig = jh.CampaignRig(P_o, noise_std=1e-5, seed=1, controller=C)
-    history = []  # (experiment, estimate) after each told record
+    history = []  # (experiment, estimate) after each completed iteration (1 + p q experiments)
     while not campaign.done:
         exc = campaign.next_excitation()  # the file the rig reads
         rig.answer(exc.path, exc.record)  # the file the rig writes
         seq = campaign.tell(exc.record)  # validated, then the estimate advances
         s = campaign.summary()
-        history.append((seq, s["gamma"]))
+        if s["n_iterations"] > len(history):
+            history.append((seq, s["gamma"]))
         print(f"experiment {seq:3d}: estimate {s['gamma']:.5g} after {s['n_iterations']} iteration(s)")
 
     s = campaign.summary()
@@ -86,15 +87,16 @@ def main(argv=None) -> int:
 
 
 def plot(history, truth, finite, path):
-    """The estimate after each told record, against the model's norms."""
+    """The estimate after each iteration, against the model's norms."""
     fig, ax = plt.subplots(figsize=(7, 3.8), constrained_layout=True)
     seq, gamma = zip(*history, strict=True)
-    ax.plot(seq, gamma, "o-", label="campaign estimate (after each record)")
+    ax.plot(seq, gamma, "o-", label="campaign estimate (after each iteration)")
     ax.axhline(truth, color="k", ls="--", label=f"SLICOT ||Delta_o||_inf = {truth:.4g}")
     ax.axhline(finite, color="C1", ls=":", label=f"finite-time norm at N = {finite:.4g}")
-    ax.set_xlabel("experiment (record told)")
+    ax.set_xlabel("experiments told")
     ax.set_ylabel("estimate of ||Delta_o||")
     ax.set_title("Procedure 4 on the AVIS model, through excitation and record files")
+    ax.set_ylim(0, 1.1 * truth)
     ax.legend(loc="lower right")
     fig.savefig(path, dpi=110)
     plt.close(fig)

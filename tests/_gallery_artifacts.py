@@ -62,7 +62,7 @@ def keep(name: str, out: Path, stdout: str, argv: list[str]) -> Path | None:
         "machine": machine(),
         "python": platform.python_version(),
         "commit": _commit(),
-        "by": "the slow test group (.ci/slow)",
+        "by": os.environ.get("JAXHINF_GALLERY_RUN_BY", "the example tests (tests/test_examples.py)"),
     }
     (dest / "run.json").write_text(json.dumps(run, indent=1) + "\n")
     return dest

@@ -1,6 +1,6 @@
 """
 [O14] Procedure 1 on a resonant plant: the Rayleigh quotient [O14 (17)] and the reported estimate
-================================================================================================
+=================================================================================================
 
 [O14] Procedure 1 iterates on :math:`\\mathcal{T}_N \\underline\\Delta`, which
 is symmetric with eigenvalues :math:`\\pm\\sigma_k`. A lightly damped mode gives a pair of
