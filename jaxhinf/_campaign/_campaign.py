@@ -1,5 +1,7 @@
 """``Campaign``: a measurement campaign in a directory, one experiment at a time, through files.
 
+[O14] = Oomen, van der Maas, Rojas, Hjalmarsson (IEEE TCST 2014).
+
 The library side of ``jaxhinf campaign``: ``next_excitation`` writes the file the rig applies,
 ``tell`` reads back what it measured, validates it and advances the estimate, ``summary`` and
 ``report`` say where the estimate stands. Power campaigns keep their state as the library's
@@ -57,13 +59,53 @@ class Excitation(NamedTuple):
 
 
 class Campaign:
-    """A measurement campaign in directory ``path`` (Oomen et al. 2014, Procedures 1, 2, 4, or
-    multisines for local models), driven through excitation and record files.
+    """A measurement campaign in directory ``path`` ([O14] Procedures 1, 2, 4, or multisines
+    for local models), driven through excitation and record files.
 
     Create one with :meth:`create` (``jaxhinf campaign init``); ``Campaign(path)`` opens an
     existing one. Every method that changes the directory holds its lock (a second writer is
     refused) and changes it atomically: a process killed at any point leaves a campaign that
     resumes with nothing lost or repeated.
+
+    Parameters
+    ----------
+    path : str or Path
+        The directory of a campaign made by :meth:`create`. Its ``campaign.json`` is read and
+        checked, and so is its state: a state of another campaign, or a description changed
+        since init, is refused (:class:`~jaxhinf.InputError`, naming the file).
+
+    Attributes
+    ----------
+    spec : CampaignSpec
+        The campaign's description, as read from ``campaign.json``.
+
+    See Also
+    --------
+    CampaignSpec : what a campaign measures and how (``campaign.json``).
+    CampaignRig : a simulated rig that answers the excitation files, to rehearse a campaign.
+    load_system, save_system : the controller and nominal-model files of Procedure 4.
+    PowerIteration : the state of a power campaign (``DIR/state.npz``), to resume or inspect.
+    power_iteration : the same iteration in one call, on a system simulated in Python.
+    hinf_norm : the model-based truth, to compare a rehearsal's estimate with.
+
+    Notes
+    -----
+    The command line drives the same directory (``jaxhinf campaign init``, ``next``, ``tell``,
+    ``status``, ``report``, and ``simulate``, ``systems``, ``watch``): :doc:`/concepts/cli`
+    describes every command, with complete sessions.
+
+    A power campaign runs the time-reversal power iteration [1]_ of [O14] Procedure 1 (SISO,
+    estimator [O14 (17)]), Procedure 2 (MIMO, [O14 (22)]) or Procedure 4 (on ``Delta_o``
+    [O14 (29)] through the closed loop, [O14 (30)-(31)]), every input scaled to the constraint
+    [O14 (23)]; a multisine campaign collects the periodic records that
+    :func:`hinf_from_records` turns into the local-model estimate.
+
+    References
+    ----------
+    .. [1] T. Oomen, R. van der Maas, C. R. Rojas and H. Hjalmarsson, "Iterative data-driven H∞
+       norm estimation of multivariable systems with application to robust active vibration
+       isolation," IEEE Trans. Control Syst. Technol., 2014, doi:10.1109/TCST.2014.2303047.
+       Procedures 1, 2 and 4, (17), (22), (23), (29)-(31).
 
     Examples
     --------
@@ -75,7 +117,8 @@ class Campaign:
     ...     exc = c.next_excitation()                       # the file the rig applies ...
     ...     jh.CampaignRig(g).answer(exc.path, exc.record)  # (a simulated rig here)
     ...     told = c.tell(exc.record)                       # ... and the record it wrote back
-    ...     print(told, exc.record.name, c.waiting(), jh.PowerIteration.load(f"{d}/state.npz").n_experiments)
+    ...     state = jh.PowerIteration.load(f"{d}/state.npz")  # the state, the library's class
+    ...     print(told, exc.record.name, c.waiting(), state.n_experiments)
     1 rec-0001.csv 2 1
     """
 
@@ -101,12 +144,35 @@ class Campaign:
         """Start a campaign described by ``spec`` in the (new or empty) directory ``path``.
 
         Procedure 4 needs the ``controller`` C implemented on the rig and the nominal ``model``
-        P^ (systems or saved-system files): the rig's excitation is the reference of (30),
-        its record the plant output from which (31) gives the output of ``Delta_o``.
+        P^ (systems or saved-system files): the rig's excitation is the reference of
+        [O14 (30)], its record the plant output from which [O14 (31)] gives the output of
+        ``Delta_o``.
 
         Everything is checked before the directory is touched (the specification, the
         systems and the power iteration are built in memory first); an init that fails all
         the same removes what it made, so that the same init can be run again.
+
+        Parameters
+        ----------
+        path : str or Path
+            The campaign's directory: new (it is made, with its parents) or empty.
+        spec : CampaignSpec
+            What the campaign measures (:meth:`CampaignSpec.power`,
+            :meth:`CampaignSpec.multisine`); checked first.
+        controller, model : StateSpace or str or Path, optional
+            Procedure 4 only (and needed there): the controller ``C`` (``q x p``) and the
+            nominal model ``P^`` (``p x q``), as systems or saved-system files
+            (:func:`save_system`), sampled at ``spec.dt``.
+
+        Returns
+        -------
+        campaign : Campaign
+            The new campaign, opened, waiting for experiment 1.
+
+        Raises
+        ------
+        InputError
+            An invalid ``spec``, systems that do not fit it, or a directory that is not empty.
         """
         spec = spec.checked()
         if (spec.procedure == 4) != (controller is not None and model is not None):
@@ -150,14 +216,34 @@ class Campaign:
 
     @staticmethod
     def new_id() -> str:
-        """A fresh random campaign id (16 hex digits)."""
+        """A fresh random campaign id (16 hex digits).
+
+        Returns
+        -------
+        id : str
+            16 random hexadecimal digits (``secrets.token_hex(8)``), for :class:`CampaignSpec`.
+        """
         return secrets.token_hex(8)
 
     # ------------------------------------------------------------------ progress
     def iteration(self) -> PowerIteration:
         """The power campaign's :class:`~jaxhinf.PowerIteration`, as last saved; refused
         (one line naming the file) unless it is this campaign's state for this very
-        description: the campaign id and the hash of ``campaign.json`` it was saved with."""
+        description: the campaign id and the hash of ``campaign.json`` it was saved with.
+
+        Returns
+        -------
+        iteration : PowerIteration
+            The iteration after the experiments told so far (``iteration.result()`` is the
+            estimate, ``n_experiments`` the records accepted).
+
+        Raises
+        ------
+        OrderError
+            For a multisine campaign (it has no power iteration).
+        InputError
+            A missing state, or one of another campaign or another description.
+        """
         if self.spec.kind != "power":
             raise OrderError("a multisine campaign has no power iteration")
         path = self.directory.check_file(STATE)
@@ -211,7 +297,13 @@ class Campaign:
 
     def waiting(self) -> int | None:
         """The number of the experiment waited for, ``None`` once the campaign has finished
-        (one read of the state: ``done`` and ``sequence`` in one)."""
+        (one read of the state: ``done`` and ``sequence`` in one).
+
+        Returns
+        -------
+        sequence : int or None
+            The experiment's number (1, 2, and so on), or ``None`` when no experiment waits.
+        """
         if self.spec.kind == "power":
             est = self.iteration()
             return None if est.done else est.n_experiments + 1
@@ -221,7 +313,23 @@ class Campaign:
     # ------------------------------------------------------------------ the two steps
     def next_excitation(self) -> Excitation:
         """Write the excitation of the experiment waited for (again, identically, if it was
-        written before) and say which record the rig must return."""
+        written before) and say which record the rig must return.
+
+        For Procedure 4 the file holds the loop's reference ``r`` of [O14 (30)], not the
+        input of ``Delta_o``.
+
+        Returns
+        -------
+        excitation : Excitation
+            ``sequence`` (the experiment's number), ``path`` (the excitation file, in
+            ``spec.file_format``), ``record`` (the file the rig must write) and ``channels``
+            (the channel names the record must hold).
+
+        Raises
+        ------
+        OrderError
+            When the campaign has finished.
+        """
         s, cd = self.spec, self.directory
         with cd.locked():
             est, seq = self._waiting(f"{cd.path}: the campaign has finished; write its report")
@@ -236,7 +344,27 @@ class Campaign:
     def tell(self, record: str | os.PathLike) -> int:
         """Validate the rig's record of the experiment waited for and advance; returns its
         sequence number. A refused record leaves the directory unchanged: the new state is
-        computed in memory before anything is written."""
+        computed in memory before anything is written.
+
+        Parameters
+        ----------
+        record : str or Path
+            The record the rig wrote (``Excitation.record``): its header must name this
+            campaign and experiment and the sample time; its channels, length and range are
+            checked (a record that reaches ``spec.output_range`` is clipped and refused).
+
+        Returns
+        -------
+        sequence : int
+            The number of the experiment accepted.
+
+        Raises
+        ------
+        OrderError
+            When the campaign has finished.
+        InputError
+            A record of another campaign or experiment, or one that fails a check.
+        """
         s, cd = self.spec, self.directory
         with cd.locked():
             est, seq = self._waiting(f"{record}: the campaign has finished; no experiment waits")
@@ -275,7 +403,7 @@ class Campaign:
         if s.kind == "multisine":
             return np.asarray(multisine_design(s).u[seq - 1])
         u = np.asarray(est.ask())
-        if s.procedure == 4:  # the reference r = (D^ + C N^) u_Delta of (30)
+        if s.procedure == 4:  # the reference r = (D^ + C N^) u_Delta of [O14 (30)]
             captured = []
 
             def loop(r):  # the rig is not run here: only r is wanted
@@ -288,7 +416,7 @@ class Campaign:
 
     def _iteration_output(self, est: PowerIteration, y: np.ndarray) -> np.ndarray:
         """What the power iteration is told: the record itself, or for Procedure 4 the output
-        of ``Delta_o``, ``D_c^{-1} (y - P^ (I + C P^)^{-1} r)`` of (31)."""
+        of ``Delta_o``, ``D_c^{-1} (y - P^ (I + C P^)^{-1} r)`` of [O14 (31)]."""
         if self.spec.procedure != 4:
             return y
         return np.asarray(self._procedure4(lambda r: y)(np.asarray(est.ask())))
@@ -303,7 +431,14 @@ class Campaign:
 
     # ------------------------------------------------------------------ results
     def accepted_records(self) -> np.ndarray:
-        """The accepted records, ``(n_accepted, p, samples)``, in sequence order."""
+        """The accepted records, ``(n_accepted, p, samples)``, in sequence order.
+
+        Returns
+        -------
+        records : (n_accepted, p, samples) ndarray
+            The outputs of every accepted experiment, as the rig measured them (for
+            Procedure 4 the plant outputs, not those of ``Delta_o``).
+        """
         s = self.spec
         out = []
         for k in range(1, self._accepted() + 1):
@@ -317,7 +452,17 @@ class Campaign:
         ``error_estimate``, ``warnings``: sentences naming what could make it wrong, as
         :attr:`PowerIterationResult.warnings`), its history, the dominant frequency (and whether
         it has settled) and directions, experiments and samples used (power campaigns), or the
-        multisine's progress."""
+        multisine's progress.
+
+        Returns
+        -------
+        summary : dict
+            JSON-ready values: ``campaign``, ``kind``, ``procedure``, the sizes and ``dt``; for
+            a power campaign ``gamma`` (and ``dB``), ``converged``, ``error_estimate``,
+            ``history``, ``frequency_hz``, the directions, ``n_experiments``, ``done``,
+            ``status`` and ``warnings``; for a multisine campaign the experiments measured
+            and needed: what ``jaxhinf campaign status`` prints and ``report.json`` holds.
+        """
         s = self.spec
         base = {"campaign": s.id, "kind": s.kind, "procedure": s.procedure,
                 "n_inputs": s.n_inputs, "n_outputs": s.n_outputs, "N": s.N, "dt": s.dt}  # fmt: skip
@@ -413,7 +558,7 @@ def json_obj(spec: CampaignSpec) -> dict:
 
 def _new_iteration(spec: CampaignSpec) -> PowerIteration:
     """The power iteration a campaign starts from: white noise from ``PRNGKey(seed)`` (as in
-    the paper, Sec. V-C), so ``power_iteration`` with ``u0 = normal(PRNGKey(seed), (q, N))``
+    [O14] Sec. V-C), so ``power_iteration`` with ``u0 = normal(PRNGKey(seed), (q, N))``
     runs the same experiments."""
     return PowerIteration(
         spec.n_inputs, spec.n_outputs, spec.N, method=spec.method, n_iter=spec.n_iter,

@@ -1,8 +1,8 @@
 """A simulated rig: answers excitation files as a real-time target would, for tests and rehearsal.
 
 It reads an excitation file, runs it through a plant (open loop; or, for Procedure 4, the
-closed loop ``y = P_o (I + C P_o)^{-1} r`` with the campaign's controller, Oomen et al. 2014,
-Procedure 4 step 2), adds white measurement noise drawn from ``fold_in(PRNGKey(seed),
+closed loop ``y = P_o (I + C P_o)^{-1} r`` with the campaign's controller, [O14] Procedure 4
+step 2, Oomen et al. 2014), adds white measurement noise drawn from ``fold_in(PRNGKey(seed),
 sequence)`` (so the answer to an experiment never depends on what happened before), and can
 clip at a range or drop samples, to rehearse the campaign's validation of records.
 """
@@ -28,15 +28,33 @@ _MAX_SAMPLES, _MAX_CHANNELS = 2**26, 256
 class CampaignRig:
     """Answer campaign excitation files with simulated records.
 
+    What ``jaxhinf campaign simulate`` runs: a stand-in for the real-time target, to rehearse
+    a :class:`Campaign` (and its refusals of bad records) before the set-up is booked.
+
     Parameters
     ----------
-    plant : the system under test (``p x q``, discrete-time).
-    noise_std : standard deviation of the white measurement noise on every output.
-    seed : the noise seed; experiment ``k`` uses ``fold_in(PRNGKey(seed), k)``.
-    clip : clip every output at ``+-clip`` (as a saturated ADC would).
-    drop : drop this many samples at the end of every record (as a lost buffer would).
-    controller : a controller ``C`` (``q x p``): run the closed loop of Procedure 4, the
-        excitation being its reference ``r``.
+    plant : StateSpace
+        The system under test (``p x q``, discrete-time; anything :func:`as_statespace`
+        takes; a saved system is read by :func:`load_system`).
+    noise_std : float
+        Standard deviation of the white measurement noise on every output.
+    seed : int
+        The noise seed; experiment ``k`` uses ``fold_in(PRNGKey(seed), k)``.
+    clip : float, optional
+        Clip every output at ``+-clip`` (as a saturated ADC would).
+    drop : int
+        Drop this many samples at the end of every record (as a lost buffer would).
+    controller : StateSpace, optional
+        A controller ``C`` (``q x p``): run the closed loop of [O14] Procedure 4 (step 2), the
+        excitation being its reference ``r`` of [O14 (30)].
+
+    See Also
+    --------
+    Campaign : the campaign whose excitation files it answers.
+    CampaignSpec : the description the excitations follow (channels, ``dt``, length).
+    load_system, save_system : the plant and controller as saved-system files.
+    simulate : the simulation it runs in open loop.
+    jaxhinf.robust.closed_loop_experiment : the closed loop it runs for Procedure 4.
 
     Examples
     --------
@@ -76,7 +94,17 @@ class CampaignRig:
         self.controller = None if controller is None else as_statespace(controller)
 
     def answer(self, excitation: str | os.PathLike, record: str | os.PathLike) -> None:
-        """Read ``excitation``, simulate the experiment, write the record to ``record``."""
+        """Read ``excitation``, simulate the experiment, write the record to ``record``.
+
+        Parameters
+        ----------
+        excitation : str or Path
+            An excitation file written by :meth:`Campaign.next_excitation` (its header gives
+            the campaign, the sequence number, ``dt`` and the channels to return).
+        record : str or Path
+            Where to write the record (``Excitation.record``), atomically, with the header
+            fields the campaign checks.
+        """
         from .._simulate import simulate
 
         exc = read_signals(excitation, _MAX_SAMPLES, _MAX_CHANNELS)

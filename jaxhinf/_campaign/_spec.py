@@ -2,10 +2,11 @@
 
 Two kinds of campaign:
 
-- ``"power"``: the time-reversal power iterations of Oomen et al. (2014), Procedure 1 (SISO,
-  estimator (17)), Procedure 2 (MIMO, estimator (22)) or Procedure 4 (Procedure 2 on
-  ``Delta_o`` of (29) through the closed loop, (30)-(31)), every experiment's input scaled to
-  the constraint (23). The iteration's state is the library's :class:`~jaxhinf.PowerIteration`.
+- ``"power"``: the time-reversal power iterations of Oomen et al. (2014) [O14], Procedure 1
+  (SISO, estimator [O14 (17)]), Procedure 2 (MIMO, estimator [O14 (22)]) or Procedure 4
+  (Procedure 2 on ``Delta_o`` of [O14 (29)] through the closed loop, [O14 (30)-(31)]), every
+  experiment's input scaled to the constraint [O14 (23)]. The iteration's state is the
+  library's :class:`~jaxhinf.PowerIteration`.
 - ``"multisine"``: periodic multisines (orthogonal or zippered MIMO design) for the local
   rational models and the inter-grid peak of Tacx & Oomen, as ``jaxhinf estimate`` computes.
 """
@@ -22,8 +23,8 @@ from .._errors import InputError, token
 FORMAT = "jaxhinf.Campaign/1"
 PROCEDURES = (1, 2, 4)
 METHODS = ("paper", "lanczos")
-#: command-line names of the constraints of (23) -> the library's names (the same since "power"
-#: became "rms"; a campaign.json written before says "power", read as "rms")
+#: command-line names of the constraints of [O14 (23)] -> the library's names (the same since
+#: "power" became "rms"; a campaign.json written before says "power", read as "rms")
 CONSTRAINTS = {"energy": "energy", "rms": "rms", "amplitude": "amplitude"}
 FILE_FORMATS = ("csv", "mat", "npz")
 MIMO_DESIGNS = ("orthogonal", "zippered")
@@ -35,21 +36,59 @@ MAX_SAMPLES = 2**26
 class CampaignSpec:
     """Everything ``jaxhinf campaign init`` fixed; written once to ``campaign.json``.
 
+    A frozen dataclass: build one with :meth:`power` ([O14] Procedures 1, 2, 4 [1]_) or
+    :meth:`multisine` (periodic records for local models), which check it; :class:`Campaign`
+    creates a campaign from it, and reads it back from ``campaign.json`` (:meth:`from_json`).
+
     Attributes
     ----------
-    id : random identifier written into every excitation and expected back in every record.
-    kind : ``"power"`` or ``"multisine"``.
-    procedure : 1, 2 or 4 (power campaigns), ``None`` for multisine.
-    n_inputs, n_outputs : ``q`` and ``p`` of the system under test (for Procedure 4 those of
-        the plant: the rig applies ``q`` references and returns ``p`` measured outputs).
-    N : samples per experiment (multisine: per period).
-    dt : sample time in seconds.
-    method, n_iter, constraint, level, seed : the power iteration (see
-        :class:`jaxhinf.PowerIteration`; ``constraint`` is the library's name).
-    file_format : ``"csv"``, ``"mat"`` or ``"npz"`` for excitations and records.
-    excitation_channels, record_channels : channel names in the files.
-    output_range : the rig's declared measurement range: a record reaching it is clipped.
-    bins, periods, design, rms : the multisine (lines, periods per record, MIMO design, rms).
+    id : str
+        Random identifier written into every excitation and expected back in every record
+        (:meth:`Campaign.new_id`).
+    kind : str
+        ``"power"`` or ``"multisine"``.
+    procedure : int or None
+        1, 2 or 4 (power campaigns), ``None`` for multisine.
+    n_inputs, n_outputs : int
+        ``q`` and ``p`` of the system under test (for Procedure 4 those of the plant: the rig
+        applies ``q`` references and returns ``p`` measured outputs).
+    N : int
+        Samples per experiment (multisine: per period).
+    dt : float
+        Sample time in seconds.
+    method, n_iter, constraint, level, seed
+        The power iteration (see :class:`jaxhinf.PowerIteration`; ``constraint`` is the
+        library's name of the input constraint [O14 (23)]).
+    file_format : str
+        ``"csv"``, ``"mat"`` or ``"npz"`` for excitations and records.
+    excitation_channels, record_channels : tuple of str
+        Channel names in the files.
+    output_range : float or None
+        The rig's declared measurement range: a record reaching it is clipped (and refused).
+    bins, periods, design, rms
+        The multisine: excited lines, periods per record, MIMO design, rms of every input.
+
+    See Also
+    --------
+    Campaign : the campaign run from this description.
+    CampaignRig : a simulated rig that answers its excitations.
+    PowerIteration : the iteration a power campaign runs ([O14] Procedures 1, 2, 4).
+    jaxhinf.multisine : the excitation of a multisine campaign.
+    hinf_from_records : the estimate from a multisine campaign's records.
+
+    Notes
+    -----
+    On the command line ``jaxhinf campaign init`` builds it from its options (``--procedure``,
+    ``--inputs``, ``--samples``, ``--dt``, ``--design multisine`` ...; the option names are
+    those in its error messages); :doc:`/concepts/cli` describes them and the campaign's
+    files.
+
+    References
+    ----------
+    .. [1] T. Oomen, R. van der Maas, C. R. Rojas and H. Hjalmarsson, "Iterative data-driven H∞
+       norm estimation of multivariable systems with application to robust active vibration
+       isolation," IEEE Trans. Control Syst. Technol., 2014, doi:10.1109/TCST.2014.2303047.
+       Procedures 1, 2 and 4, (17), (22), (23), (29)-(31).
 
     Examples
     --------
@@ -84,7 +123,30 @@ class CampaignSpec:
     def power(
         cls, id: str, procedure: int, q: int, p: int, N: int, dt: float, **kw
     ) -> CampaignSpec:
-        """A power campaign (Procedure 1, 2 or 4) with default channel names."""
+        """A power campaign ([O14] Procedure 1, 2 or 4) with default channel names.
+
+        Parameters
+        ----------
+        id : str
+            The campaign id (alphanumeric, at most 64 characters).
+        procedure : {1, 2, 4}
+            [O14] Procedure 1 (SISO), 2 (MIMO) or 4 (on ``Delta_o`` in closed loop).
+        q, p : int
+            Inputs and outputs of the system under test (of the plant for Procedure 4).
+        N : int
+            Samples per experiment.
+        dt : float
+            Sample time in seconds.
+        **kw
+            The other fields: ``method``, ``n_iter``, ``constraint``, ``level``, ``seed``,
+            ``file_format``, ``output_range`` and the channel names (default ``u1 ..``, or
+            ``r1 ..`` for Procedure 4, and ``y1 ..``).
+
+        Returns
+        -------
+        spec : CampaignSpec
+            The description, checked (:meth:`checked`).
+        """
         ref = "r" if procedure == 4 else "u"  # Procedure 4 excites the loop's reference (30)
         kw.setdefault("excitation_channels", tuple(f"{ref}{i + 1}" for i in range(q)))
         kw.setdefault("record_channels", tuple(f"y{j + 1}" for j in range(p)))
@@ -103,7 +165,33 @@ class CampaignSpec:
         design: str,
         **kw,
     ) -> CampaignSpec:
-        """A multisine campaign (local models, as ``jaxhinf estimate``)."""
+        """A multisine campaign (local models, as ``jaxhinf estimate``).
+
+        Parameters
+        ----------
+        id : str
+            The campaign id (alphanumeric, at most 64 characters).
+        q, p : int
+            Inputs and outputs of the system under test.
+        N : int
+            Samples per period.
+        dt : float
+            Sample time in seconds.
+        bins : sequence of int
+            The excited lines, increasing, in ``1 .. (N - 1) // 2``.
+        periods : int
+            Periods per record (the first is discarded as a transient by the estimate).
+        design : {"orthogonal", "zippered"}
+            The MIMO design: ``q`` experiments (orthogonal) or one (zippered lines).
+        **kw
+            The other fields: ``rms``, ``seed``, ``file_format``, ``output_range`` and the
+            channel names (default ``u1 ..`` and ``y1 ..``).
+
+        Returns
+        -------
+        spec : CampaignSpec
+            The description, checked (:meth:`checked`).
+        """
         kw.setdefault("excitation_channels", tuple(f"u{i + 1}" for i in range(q)))
         kw.setdefault("record_channels", tuple(f"y{j + 1}" for j in range(p)))
         spec = cls(id, "multisine", None, q, p, N, dt, bins=tuple(int(b) for b in bins),
@@ -117,11 +205,24 @@ class CampaignSpec:
 
     @property
     def samples_per_record(self) -> int:
+        """Samples of one record: ``N`` (power), ``N * periods`` (multisine)."""
         return self.N * (self.periods if self.kind == "multisine" else 1)
 
     def checked(self) -> CampaignSpec:
         """``self`` if it is a campaign jaxhinf can run, else an :class:`InputError` naming the
-        option that is wrong (the command line's names)."""
+        option that is wrong (the command line's names).
+
+        Returns
+        -------
+        spec : CampaignSpec
+            ``self``, unchanged.
+
+        Raises
+        ------
+        InputError
+            The first field that is wrong, by its command-line option (``--samples``,
+            ``--procedure`` ...).
+        """
 
         def bad(msg):
             raise InputError(msg)
@@ -207,13 +308,39 @@ class CampaignSpec:
 
     # ------------------------------------------------------------------ persistence
     def to_json(self) -> str:
+        """The canonical ``campaign.json`` text (its hash identifies the description).
+
+        Returns
+        -------
+        text : str
+            Indented JSON with a ``format`` field and every attribute (tuples as lists).
+        """
         d = dataclasses.asdict(self)
         d = {"format": FORMAT, **{k: list(v) if isinstance(v, tuple) else v for k, v in d.items()}}
         return json.dumps(d, indent=2) + "\n"
 
     @classmethod
     def from_json(cls, text: str, name: str = "campaign.json") -> CampaignSpec:
-        """Parse and validate ``campaign.json`` (untrusted: every field is checked)."""
+        """Parse and validate ``campaign.json`` (untrusted: every field is checked).
+
+        Parameters
+        ----------
+        text : str
+            The file's text (what :meth:`to_json` wrote).
+        name : str
+            The file's name, for the messages.
+
+        Returns
+        -------
+        spec : CampaignSpec
+            The description, checked.
+
+        Raises
+        ------
+        InputError
+            Not JSON, not a jaxhinf campaign, fields missing or unexpected, or a field that
+            fails :meth:`checked`; the message starts with ``name``.
+        """
         try:
             d = json.loads(text)
         except json.JSONDecodeError as err:

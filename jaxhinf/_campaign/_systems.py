@@ -39,6 +39,19 @@ def save_system(path: str | os.PathLike, system: SystemLike, dt: float | None = 
         The sample time in seconds where the system has none of its own (python-control's
         ``dt=True``, an ``(A, B, C, D)`` tuple); where it has one, ``dt`` must agree with it.
 
+    Raises
+    ------
+    InputError
+        A continuous-time system, a batch of systems, no sample time, or a ``dt`` that
+        disagrees with the system's.
+
+    See Also
+    --------
+    load_system : which reads the file back.
+    Campaign : whose Procedure 4 takes the controller and the nominal model as such files.
+    CampaignRig : the simulated rig, whose plant may be such a file.
+    c2d : a zero-order-hold discretization, for a continuous-time plant.
+
     Examples
     --------
     >>> import os, tempfile, control, jaxhinf as jh
@@ -91,7 +104,23 @@ def load_system(path: str | os.PathLike, dt: float | None = None) -> StateSpace:
         The sample time in seconds of a file that holds only ``A, B, C, D`` (the matrices of
         a discrete-time system); a file's own sample time must agree with it.
 
-    Raises :class:`jaxhinf.InputError` naming the file when it is not such a system.
+    Returns
+    -------
+    system : StateSpace
+        The discrete-time system of the file, with its sample time ``dt``.
+
+    Raises
+    ------
+    InputError
+        Naming the file, when it is not such a system (missing or non-finite matrices, no
+        sample time, too many states, a ``dt`` that disagrees).
+
+    See Also
+    --------
+    save_system : which writes such a file.
+    Campaign : whose Procedure 4 reads its controller and nominal model this way.
+    CampaignRig : the simulated rig, to run a loaded plant.
+    as_statespace : systems of python-control and scipy, without a file.
 
     Examples
     --------

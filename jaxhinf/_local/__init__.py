@@ -1,12 +1,13 @@
-"""Frequency-domain estimates from data: FRFs, local models and their norms (Tacx & Oomen).
+"""Frequency-domain estimates from data: FRFs, local models and their norms (Tacx & Oomen, [TO]).
 
 Nonparametric FRFs (``_frf``); local rational/polynomial models (``_models`` the container,
-``_fit`` the fits (8)-(13)); the finite-frequency L-infinity norm of each (``_linf``, with the
-generalized-KYP LMIs of Theorem 1 in ``_kyp`` run by ``_executor``); per-bin peaks (``_peak``)
-and the global estimate (5) (``_global``); whether it can be trusted: the period-to-period
-drift test (``_periodicity``) and the spread over model choices (``_sensitivity``). From raw
-records: the file reader (``_io_data``), the periods, excited lines and band check
-(``_record_checks``) and the whole estimate with its checks (``_from_records``).
+``_fit`` the fits [TO (8)-(13)]); the finite-frequency L-infinity norm of each (``_linf``, with
+the generalized-KYP LMIs of [TO] Theorem 1 in ``_kyp`` run by ``_executor``); per-bin peaks
+(``_peak``) and the global estimate [TO (5)] (``_global``); whether it can be trusted: the
+period-to-period drift test (``_periodicity``) and the spread over model choices
+(``_sensitivity``). From raw records: the file reader (``_io_data``), the periods, excited
+lines and band check (``_record_checks``) and the whole estimate with its checks
+(``_from_records``).
 """
 
 from ._fit import lpm as lpm

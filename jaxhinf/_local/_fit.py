@@ -1,6 +1,6 @@
 """Local polynomial (LPM) and local rational (LRM) models of a frequency response.
 
-Tacx & Oomen, Sec. IV, (6)-(13); Pintelon & Schoukens (LPM), McKelvey & Guerin 2012 (LRM),
+Tacx & Oomen, [TO] Sec. IV, [TO (6)-(13)]; Pintelon & Schoukens (LPM), McKelvey & Guerin 2012 (LRM),
 Voorhoeve, van der Maas & Oomen 2018 (MIMO LRM with a matrix denominator). Around every bin
 ``k`` a model ``D_k(x)^{-1} N_k(x)`` with transient ``D_k(x)^{-1} M_k(x)`` is fitted to the
 ``2 N_W + 1`` lines of a window (shifted inwards at the band edges); all bins are solved at once
@@ -14,7 +14,7 @@ Local frequency variable ``xi`` of model ``k`` (zero at its bin, about one per l
   ``e^{i t} = (1 + i tan(t/2)) / (1 - i tan(t/2))``, a rational function of ``z`` of degree
   ``n`` is a rational function of ``xi`` of degree ``n``: an LRM of orders ``>= n`` is exact for
   a discrete-time system of order ``n`` and its transient (same poles). The validity range is
-  still a real segment, as Theorem 1 needs.
+  still a real segment, as [TO] Theorem 1 needs.
 """
 
 from __future__ import annotations
@@ -216,13 +216,13 @@ def lrm(
     solver: str = "qr",
     transient: bool = True,
 ) -> LocalModels:
-    """Local rational models ``D_k(xi)^{-1} N_k(xi)`` at every bin (Tacx & Oomen (8)-(13)).
+    """Local rational models ``D_k(xi)^{-1} N_k(xi)`` at every bin ([TO (8)-(13)]).
 
     At bin ``k`` the lines ``k - N_W .. k + N_W`` (shifted inwards at the band edges) of every
-    experiment give ``D_k Y = N_k U + M_k`` (+ noise), linear in the coefficients of (10)-(12)
-    (Levy's linearization); ``sk_iterations`` Sanathanan-Koerner steps then re-weight the
-    equation error by ``D_prev^{-1}`` so it approaches the output error. All bins are solved as
-    one batched, column-scaled QR problem.
+    experiment give ``D_k Y = N_k U + M_k`` (+ noise), linear in the coefficients of
+    [TO (10)-(12)] (Levy's linearization) [1]_; ``sk_iterations`` Sanathanan-Koerner steps
+    then re-weight the equation error by ``D_prev^{-1}`` so it approaches the output error.
+    All bins are solved as one batched, column-scaled QR problem.
 
     Parameters
     ----------
@@ -242,7 +242,7 @@ def lrm(
     dt : float, optional
         Sample time, for frequencies in Hz (``frequency_hz``).
     denominator : {"matrix", "scalar"}
-        ``p x p`` matrix ``D_k`` as in (10), or a common scalar ``d_k I``.
+        ``p x p`` matrix ``D_k`` as in [TO (10)], or a common scalar ``d_k I``.
     sk_iterations : int
         Sanathanan-Koerner iterations after the linearized solution (0: Levy only).
     variable : {"auto", "bilinear", "linear"}
@@ -250,20 +250,31 @@ def lrm(
         systems and is the default when ``frequency`` is given; ``"linear"`` is the paper's
         ``r``.
     validity : (float, float)
-        Validity range (13) ``[r_min, r_max]`` in lines around each bin (``(-1, 1)`` in the
-        paper's example; the default ``(-0.5, 0.5)`` tiles the band once).
+        Validity range [TO (13)] ``[r_min, r_max]`` in lines around each bin (``(-1, 1)`` in
+        the paper's example, [TO] Sec. VI; the default ``(-0.5, 0.5)`` tiles the band once).
     at : sequence of int, optional
         Indices (into the ``K`` lines) of the bins to model; all lines by default.
     solver : {"qr", "svd"}
         ``"qr"`` raises when a local regression is rank deficient; ``"svd"`` returns the
         minimum-norm solution and reports ``full_rank``.
     transient : bool
-        Estimate the transient term (9) (default). ``False`` drops it (``M_k = 0``), which is
-        right only for steady-state periodic data.
+        Estimate the transient term [TO (9)] (default). ``False`` drops it (``M_k = 0``), which
+        is right only for steady-state periodic data.
 
     Returns
     -------
-    LocalModels
+    models : LocalModels
+        One model per bin of ``at`` (batched like ``U`` and ``Y``): ``frf`` ``(..., K, p, q)``
+        at the bins, the coefficients, the noise and FRF covariances, the validity ranges in
+        rad/sample; ``models.evaluate`` and ``models.sigma_max`` give it between the lines.
+
+    See Also
+    --------
+    lpm : the polynomial special case (``N_D = 0``): no bias under noise, not exact.
+    etfe, h1, FrfEstimate : the plain FRF at the lines, for comparison (no transient removed).
+    LocalModels : what it returns; its descriptor feeds the KYP LMI.
+    local_peak, hinf_from_local_models : the peak [TO (5)] of the models between the lines.
+    finite_frequency_linf : one model's peak [TO (4)] over its validity range.
 
     Notes
     -----
@@ -278,6 +289,35 @@ def lrm(
     over-parameterized ``(2, 2, 2)`` the noise variance is under-estimated (0.88 of the truth),
     because the extra denominator freedom fits part of the noise. Noise-free (or high-SNR)
     data are where the LRM is exact and the LPM is not.
+
+    On a noisy SISO resonance, the local models (each drawn over its validity range) against
+    the true FRF and the ETFE ``Y / U`` at the lines; the window of ``2 N_W + 1 = 17`` lines
+    averages the noise that the ETFE keeps:
+
+    .. plot::
+
+       sys = jh.StateSpace([[1.6, -0.9], [1.0, 0.0]], [[1.0], [0.0]], [[0.0, 0.1]], [[0.0]])
+       wf = np.linspace(0, np.pi, 64 * 8 + 1)          # a fine grid; every 8th point is a line
+       Gf = jh.freqresp(sys, wf)[:, 0, 0]               # the true FRF
+       w, G = wf[8:-8:8], Gf[8:-8:8]                    # the lines 1 .. 63 of a period of 128
+       rng = np.random.default_rng(0)
+       U = np.exp(2j * np.pi * rng.random((1, 1, 63)))  # a random-phase multisine, steady state
+       V = 0.01 * (rng.standard_normal(U.shape) + 1j * rng.standard_normal(U.shape))
+       Y = G * U + V                                     # its response, with output noise
+       m = jh.lrm(U, Y, 8, (2, 2, 2), frequency=w)
+       wk = m.validity_grid(9)                           # each model over its validity range
+       plt.semilogy(wf, abs(Gf), "k", lw=1, label="true FRF")
+       plt.semilogy(w, abs(jh.etfe(U, Y).frf[:, 0, 0]), ".", color="C1", label="ETFE (noisy)")
+       plt.semilogy(wk.T, m.sigma_max(wk).T, "C0", lw=1.5)
+       plt.plot([], [], "C0", label="LRM (2, 2, 2), N_W = 8")
+       plt.xlabel("frequency (rad/sample)")
+       plt.ylabel("|G|")
+       plt.legend()
+
+    References
+    ----------
+    .. [1] P. Tacx and T. Oomen, "Accurate H∞-norm estimation via finite-frequency norms of
+       local parametric models." (6)-(13).
 
     Examples
     --------
@@ -320,8 +360,9 @@ def lpm(
 ) -> LocalModels:
     """Local polynomial models ``G_k(xi) = sum_s G_s xi^s`` with a polynomial transient.
 
-    The local polynomial method of Pintelon & Schoukens: (8)-(12) with ``N_D = 0``, so the
-    regression is exact (no noisy regressor) and the noise-covariance estimate is unbiased.
+    The local polynomial method of Pintelon & Schoukens: [TO (8)-(12)] [1]_ with ``N_D = 0``,
+    so the regression is exact (no noisy regressor) and the noise-covariance estimate is
+    unbiased.
 
     Parameters
     ----------
@@ -352,7 +393,23 @@ def lpm(
 
     Returns
     -------
-    LocalModels
+    models : LocalModels
+        One polynomial model per bin (``orders = (order, 0, transient_order)``): the FRF
+        ``(..., K, p, q)`` at the bins, the coefficients, the (unbiased) noise and FRF
+        covariances and the validity ranges.
+
+    See Also
+    --------
+    lrm : rational models, exact for a resonance between the lines.
+    LocalModels : what it returns.
+    local_peak, hinf_from_local_models : the peak [TO (5)] of the models between the lines.
+    finite_frequency_linf : one model's peak [TO (4)] over its validity range.
+    model_sensitivity : whether the peak changes from an LPM to an LRM.
+
+    References
+    ----------
+    .. [1] P. Tacx and T. Oomen, "Accurate H∞-norm estimation via finite-frequency norms of
+       local parametric models." (8)-(13), with ``N_D = 0``.
 
     Examples
     --------

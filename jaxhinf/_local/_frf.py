@@ -22,6 +22,7 @@ class FrfEstimate:
     Attributes
     ----------
     frf : (..., K, p, q) complex array
+        The estimate at every bin.
     noise_cov : (..., K, p, p) complex array or None
         Output-noise covariance ``E[V V^H]`` of one DFT line from the residual (``None`` when
         no degrees of freedom are left).
@@ -29,6 +30,12 @@ class FrfEstimate:
         Covariance of ``vec(frf)`` (row-major).
     n_averages : int
         Number of records (periods x experiments) that each bin averages.
+
+    See Also
+    --------
+    etfe, h1 : which return it.
+    lrm : local models: the FRF with the transient removed, and between the lines.
+    LocalModels : what the local models return, with the same ``frf`` and covariances.
 
     Examples
     --------
@@ -91,9 +98,16 @@ def etfe(U: ArrayLike, Y: ArrayLike) -> FrfEstimate:
 
     Returns
     -------
-    FrfEstimate
-        With more experiments than inputs, the least-squares fit over experiments and its
-        residual noise estimate.
+    estimate : FrfEstimate
+        ``frf`` ``(..., K, p, q)`` at the bins; with more experiments than inputs, the
+        least-squares fit over the experiments and its residual noise estimate (else
+        ``noise_cov`` and ``frf_cov`` are ``None``).
+
+    See Also
+    --------
+    h1 : the same averaged over periods, with a noise estimate from them.
+    FrfEstimate : what it returns.
+    lrm, lpm : local models, which remove the transient and fill in between the lines.
 
     Examples
     --------
@@ -131,9 +145,17 @@ def h1(U: ArrayLike, Y: ArrayLike) -> FrfEstimate:
 
     Returns
     -------
-    FrfEstimate
-        ``noise_cov`` from the period-to-period residual (the sample covariance over periods
-        for a periodic input), ``frf_cov`` its first-order FRF covariance.
+    estimate : FrfEstimate
+        ``frf`` ``(..., K, p, q)`` at the bins, ``noise_cov`` from the period-to-period
+        residual (the sample covariance over periods for a periodic input), ``frf_cov`` its
+        first-order FRF covariance, ``n_averages`` the records averaged.
+
+    See Also
+    --------
+    etfe : one record per experiment, no averaging over periods.
+    FrfEstimate : what it returns.
+    lrm, lpm : local models, which remove the transient and fill in between the lines.
+    split_periods : the periods of a record, to transform with :func:`dft`.
 
     Examples
     --------

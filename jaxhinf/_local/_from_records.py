@@ -1,9 +1,9 @@
 """The H-infinity norm from measured input/output records, with what the number rests on.
 
-:func:`hinf_from_records` is the whole data path of Tacx & Oomen (Sec. IV) on raw records, as
-``jaxhinf estimate`` runs it: the periods found and averaged in the frequency domain, the
-excited lines found, local rational (8)-(13) or polynomial models at every line, the
-inter-grid peak (5) of those models next to the at-grid peak and the measured ETFE, and the
+:func:`hinf_from_records` is the whole data path of Tacx & Oomen ([TO] Sec. IV) on raw records,
+as ``jaxhinf estimate`` runs it: the periods found and averaged in the frequency domain, the
+excited lines found, local rational [TO (8)-(13)] or polynomial models at every line, the
+inter-grid peak [TO (5)] of those models next to the at-grid peak and the measured ETFE, and the
 checks that say whether the number can be trusted: the record periodic (no drift beyond the
 noise, :func:`periodicity_test`), the peak inside the measured band
 (:func:`band_edge_warning`), and the peak independent of the local-model choice
@@ -44,7 +44,7 @@ class RecordsEstimate:
     Attributes
     ----------
     gamma : float
-        The inter-grid estimate: the peak (5) of the local models between the lines (for
+        The inter-grid estimate: the peak [TO (5)] of the local models between the lines (for
         ``peak="lmi"`` a certified upper bound of the models' peak).
     frequency : float
         Where, rad/sample.
@@ -75,7 +75,8 @@ class RecordsEstimate:
     See Also
     --------
     hinf_from_records : which returns it (its example prints one).
-    jaxhinf.LocalHinfResult : the estimate of the models alone.
+    LocalHinfResult : the estimate of the models alone.
+    read_io_data, IOData : the records of a ``.npz``, ``.mat`` or ``.csv`` file.
 
     Examples
     --------
@@ -238,8 +239,8 @@ def hinf_from_records(
     """The H-infinity norm of a system from measured input/output records, with its checks.
 
     What ``jaxhinf estimate`` computes, on arrays: the records cut into periods and averaged
-    in the frequency domain, local models (8)-(13) of Tacx & Oomen at the excited lines, the
-    inter-grid peak (5) between the lines, the at-grid peak and the measured ETFE at them, and
+    in the frequency domain, local models [TO (8)-(13)] [1]_ at the excited lines, the
+    inter-grid peak [TO (5)] between the lines, the at-grid peak and the measured ETFE at them, and
     three checks, each a warning sentence when it fails: the record periodic
     (:func:`periodicity_test`, level 0.01), the peak inside the measured
     band (:func:`band_edge_warning`), the peak independent of the local-model choice
@@ -281,9 +282,9 @@ def hinf_from_records(
 
     Returns
     -------
-    RecordsEstimate
-        ``gamma``, where, the at-grid value, the certificate, the checks' verdicts and their
-        ``warnings``, the models, and the JSON-ready ``report``.
+    estimate : RecordsEstimate
+        ``gamma``, where (rad/sample, and Hz with ``dt``), the at-grid value, the certificate,
+        the checks' verdicts and their ``warnings``, the models, and the JSON-ready ``report``.
 
     Raises
     ------
@@ -295,9 +296,16 @@ def hinf_from_records(
 
     See Also
     --------
-    read_io_data : the records of a ``.npz``, ``.mat`` or ``.csv`` file.
+    read_io_data, IOData : the records of a ``.npz``, ``.mat`` or ``.csv`` file.
+    RecordsEstimate : what it returns.
     hinf_from_local_models : the estimate of local models already fitted.
-    lrm, lpm : the local models.
+    periodicity_test, model_sensitivity, band_edge_warning : its checks, one by one.
+    hinf_norm, power_iteration : the model-based truth; the time-domain data-driven estimate.
+
+    References
+    ----------
+    .. [1] P. Tacx and T. Oomen, "Accurate H∞-norm estimation via finite-frequency norms of
+       local parametric models." Sec. IV, (5)-(13).
 
     Examples
     --------

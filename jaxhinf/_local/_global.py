@@ -1,12 +1,12 @@
-"""Global H-infinity estimate from local models: the maximum (5) of finite-frequency norms (4).
+"""Global H-infinity estimate from local models: the maximum [TO (5)] of their peaks [TO (4)].
 
-Tacx & Oomen, (4)-(5) and Sec. V: ``gamma~ = max_k gamma_k`` with ``gamma_k`` the peak of the
-``k``-th local model over its validity range (13). The paper computes every ``gamma_k`` by an
-LMI bisection; here the batched level-set path computes all of them at once, and the LMI
-(one SDP per model, verified) certifies only the models whose peak is within ``prune_rtol``
-of the global maximum. For every other model the level test already proves ``gamma_k <=
-fast_k (1 + 1e-10) < (1 - prune_rtol) max``, so the certified global bound is the larger of
-the certified ``gamma_k`` and those.
+Tacx & Oomen, [TO (4)-(5)] and [TO] Sec. V: ``gamma~ = max_k gamma_k`` with ``gamma_k`` the
+peak of the ``k``-th local model over its validity range [TO (13)]. The paper computes every
+``gamma_k`` by an LMI bisection; here the batched level-set path computes all of them at once,
+and the LMI (one SDP per model, verified) certifies only the models whose peak is within
+``prune_rtol`` of the global maximum. For every other model the level test already proves
+``gamma_k <= fast_k (1 + 1e-10) < (1 - prune_rtol) max``, so the certified global bound is the
+larger of the certified ``gamma_k`` and those.
 """
 
 from __future__ import annotations
@@ -37,22 +37,23 @@ class LocalHinfResult:
     Attributes
     ----------
     gamma : (...) array
-        The estimate ``max_k gamma_k`` (5); for the LMI methods the certified upper bound of
+        The estimate ``max_k gamma_k`` [TO (5)]; for the LMI methods the certified upper bound of
         the local models' peak (a bound on the models, not on the system: how well they fit is
         what :func:`model_sensitivity` and :func:`periodicity_test` look at).
         Models from a rank-deficient local regression (``models.full_rank`` False: a line the
         input does not excite) are left out, with status ``"rank-deficient"`` and a warning;
         ``nan`` when no model is left.
     gamma_lower : (...) array
-        ``max_k`` of the attained peaks (a lower bound of (5)).
+        ``max_k`` of the attained peaks (a lower bound of [TO (5)]).
     bin : (...) int array
         Index of the model attaining ``gamma``.
     frequency, frequency_hz : (...) arrays
         Where (rad/sample; Hz when the models know ``dt``, else ``None``).
     gamma_k : (..., K) array
-        Every local model's finite-frequency peak (4): certified upper bounds where
+        Every local model's finite-frequency peak [TO (4)]: certified upper bounds where
         ``certified``, the fast path's value elsewhere.
     frequency_k : (..., K) array
+        Where each ``gamma_k`` is attained, rad/sample.
     gamma_at_grid, frequency_at_grid : (...) arrays
         The traditional estimate: ``max_k sigma_max`` of the local models' FRF
         (``models.frf``) at the bins only: the models' value at the lines, not the measured
@@ -75,6 +76,13 @@ class LocalHinfResult:
         Free text: one line per model the LMIs could not solve (what every realization and
         solver answered).
 
+    See Also
+    --------
+    hinf_from_local_models : which returns it.
+    LocalPeakResult : the gridded peak of :func:`local_peak` (no bounds).
+    LinfResult : one model's peak with its bounds (:func:`finite_frequency_linf`).
+    RecordsEstimate : the estimate from raw records, which holds one as ``local``.
+
     Examples
     --------
     >>> import jax, numpy as np
@@ -83,7 +91,7 @@ class LocalHinfResult:
     >>> ms = jh.multisine(128, np.arange(1, 64), key=jax.random.key(0))
     >>> U, Y = jh.dft(ms.u, ms.bins), jh.dft(jh.simulate(sys, ms.u), ms.bins)
     >>> models = jh.lrm(U, Y, 3, (1, 1, 1), frequency=2 * np.pi * ms.bins / 128)
-    >>> est = jh.hinf_from_local_models(models)  # the global estimate (5), level sets
+    >>> est = jh.hinf_from_local_models(models)  # the global estimate [TO (5)], level sets
     >>> round(float(est.gamma), 4), est.gamma_k.shape, int(est.bin)  # the norm, 2, is at w = 0
     (1.9988, (63,), 0)
     >>> bool(est.gamma_at_grid < est.gamma)  # the first line is at 2 pi / 128, not at 0
@@ -126,7 +134,12 @@ def hinf_from_local_models(
     rtol: float | None = None,
     executor: str | Executor | None = "auto",
 ) -> LocalHinfResult:
-    """Global H-infinity estimate (5) from local models, each peak (4) over its validity range.
+    """Global H-infinity estimate [TO (5)] from local models, each peak [TO (4)] on its range.
+
+    ``gamma = max_k gamma_k`` [1]_: every local model's finite-frequency peak ``gamma_k`` over
+    its validity range [TO (13)], the largest of them the estimate. Between the lines a
+    resonance the DFT grid misses is found (``gamma_at_grid`` is the traditional at-grid
+    value).
 
     Parameters
     ----------
@@ -135,9 +148,9 @@ def hinf_from_local_models(
         e.g. Monte Carlo runs) are allowed for ``"fast"`` and ``"grid"``.
     method : {"fast", "grid", "lmi", "bisection"}
         ``"fast"``: batched level sets (:func:`jaxhinf.finite_frequency_linf`); ``"grid"``: the
-        sub-grid of :func:`jaxhinf.local_peak`; ``"lmi"``: the fast path, then Theorem 1 as one
-        verified SDP for the models within ``prune_rtol`` of the maximum; ``"bisection"``: the
-        same with the paper's Algorithm 1.
+        sub-grid of :func:`jaxhinf.local_peak`; ``"lmi"``: the fast path, then [TO] Theorem 1
+        as one verified SDP for the models within ``prune_rtol`` of the maximum;
+        ``"bisection"``: the same with [TO] Algorithm 1.
     prune_rtol : float
         Relative distance from the maximum within which models get an LMI.
     certify_all : bool
@@ -149,7 +162,52 @@ def hinf_from_local_models(
 
     Returns
     -------
-    LocalHinfResult
+    result : LocalHinfResult
+        The estimate ``gamma`` [TO (5)] and where (rad/sample; Hz with ``dt``), every model's
+        peak ``gamma_k`` and status, the certificates of the LMI methods, and the at-grid
+        value ``gamma_at_grid`` for comparison.
+
+    See Also
+    --------
+    lrm, lpm : the local models it takes.
+    local_peak, finite_frequency_linf : each model's peak [TO (4)], by gridding or with bounds.
+    LocalHinfResult : what it returns.
+    model_sensitivity, ModelSensitivity : whether the estimate depends on the model choice.
+    hinf_norm, power_iteration : the model-based truth; the time-domain data-driven estimate.
+
+    Notes
+    -----
+    The figure: a lightly damped resonance between two lines of a period of 128 samples. The
+    lines (the FRF the data give) miss the peak; each local model, drawn over its validity
+    range, follows the true ``sigma_max`` between the lines, and the estimate lands on the
+    true peak (``method="grid"`` here, the quickest to compile; the default finds the same).
+
+    .. plot::
+
+       w0, r = 2 * np.pi * 13.5 / 128, 0.98              # a resonance between lines 13 and 14
+       sys = jh.StateSpace([[2 * r * np.cos(w0), -r**2], [1, 0]], [[1], [0]], [[0, 0.05]], [[0]])
+       wf = np.linspace(0, np.pi, 64 * 16 + 1)           # a fine grid; every 16th point is a line
+       Gf = jh.freqresp(sys, wf)[:, 0, 0]                # the true FRF (sigma_max = |G|)
+       w, G = wf[16:-16:16], Gf[16:-16:16]               # the lines 1 .. 63 of a period of 128
+       U = np.exp(2j * np.pi * np.random.default_rng(0).random((1, 1, 63)))  # a multisine
+       models = jh.lrm(U, G * U, 4, (2, 2, 2), frequency=w)  # its steady-state response
+       est = jh.hinf_from_local_models(models, method="grid")
+       wk = models.validity_grid(9)                      # each model over its validity range
+       plt.plot(wf, abs(Gf), "k--", lw=1, zorder=3, label="true sigma_max")
+       plt.plot(wk.T, models.sigma_max(wk).T, "C0", lw=2)
+       plt.plot([], [], "C0", lw=2, label="local models between the lines")
+       plt.plot(w, abs(G), "o", color="C1", label=f"at the lines: {float(est.gamma_at_grid):.3g}")
+       plt.plot(est.frequency, est.gamma, "r*", ms=12, zorder=4,
+                label=f"global estimate: {float(est.gamma):.4g}")
+       plt.xlim(w0 - 0.3, w0 + 0.6)
+       plt.xlabel("frequency (rad/sample)")
+       plt.ylabel("gain")
+       plt.legend(loc="upper right")
+
+    References
+    ----------
+    .. [1] P. Tacx and T. Oomen, "Accurate H∞-norm estimation via finite-frequency norms of
+       local parametric models." (4)-(5), (13), Theorem 1, Algorithm 1.
 
     Examples
     --------
@@ -167,8 +225,10 @@ def hinf_from_local_models(
     >>> true = jh.hinf_norm(sys).gamma
     >>> bool(abs(est.gamma / true - 1) < 1e-6), bool(est.gamma_at_grid < 0.8 * true)
     (True, True)
-    >>> int(est.n_certified) >= 1
-    True
+    >>> round(float(est.gamma), 3), round(float(true), 3), round(float(est.gamma_at_grid), 2)
+    (49.059, 49.059, 23.93)
+    >>> int(est.n_certified) >= 1, str(est.status_name[est.bin])
+    (True, 'certified')
     """
     check_choice("method", method, ("fast", "grid", "lmi", "bisection"))
     if not isinstance(models, LocalModels):

@@ -54,7 +54,8 @@ class IOData(NamedTuple):
     See Also
     --------
     read_io_data : which returns it.
-    hinf_from_records : the estimate from ``u`` and ``y``.
+    hinf_from_records : the estimate from ``u`` and ``y`` (``dt=data.dt``).
+    RecordsEstimate : what that estimate returns.
 
     Examples
     --------
@@ -214,8 +215,9 @@ def read_io_data(
 
     Returns
     -------
-    IOData
-        The records, ``(n_experiments, channels, N)``, the sample time and the names.
+    data : IOData
+        The records ``u`` and ``y``, ``(n_experiments, channels, N)`` floats, the sample time
+        ``dt`` in seconds (or ``None``) and the names of the variables read.
 
     Raises
     ------
@@ -228,7 +230,9 @@ def read_io_data(
 
     See Also
     --------
-    hinf_from_records : the estimate from the records read.
+    IOData : what it returns.
+    hinf_from_records, RecordsEstimate : the estimate from the records read, with its checks.
+    detect_periods : the periods of the records, before choosing what to fit.
 
     Examples
     --------

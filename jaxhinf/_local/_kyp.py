@@ -1,15 +1,15 @@
 """Finite-frequency L-infinity norm of a local model by the generalized KYP lemma (CVXPY).
 
-Tacx & Oomen, Sec. V: for ``G(xi) = C (xi E - A)^{-1} B + D`` on the segment ``[r_min, r_max]``
-(the curve ``Lambda(Phi, Psi)`` of (17) with ``Phi`` (18) and ``Psi`` (19)), Theorem 1 says
-``sup sigma_max(G) < gamma`` on the segment exactly when Hermitian ``P``, ``Q`` exist with
-``Q > 0`` (22) and
+Tacx & Oomen, [TO] Sec. V: for ``G(xi) = C (xi E - A)^{-1} B + D`` on the segment
+``[r_min, r_max]`` (the curve ``Lambda(Phi, Psi)`` of [TO (17)] with ``Phi`` [TO (18)] and
+``Psi`` [TO (19)]), [TO] Theorem 1 says ``sup sigma_max(G) < gamma`` on the segment exactly
+when Hermitian ``P``, ``Q`` exist with ``Q > 0`` [TO (22)] and
 
     F = [A B; E 0]^* (Phi (x) P + Psi (x) Q) [A B; E 0] + [C D; 0 I]^* diag(I, -gamma^2 I) [C D; 0 I] < 0
 
-(23) (Iwasaki & Hara 2005, the generalized KYP lemma). ``F`` is linear in ``(P, Q, gamma^2)``,
-so besides the paper's Algorithm 1 (bisection on ``gamma`` over feasibility problems) the
-smallest ``gamma^2`` is one SDP. This is the only module of jaxhinf that uses CVXPY.
+[TO (23)] (Iwasaki & Hara 2005, the generalized KYP lemma). ``F`` is linear in
+``(P, Q, gamma^2)``, so besides [TO] Algorithm 1 (bisection on ``gamma`` over feasibility
+problems) the smallest ``gamma^2`` is one SDP. This is the only module of jaxhinf that uses CVXPY.
 
 How it is made reliable (the companion/Horner realizations of local models are badly
 conditioned, and a bare solver status is not a proof):

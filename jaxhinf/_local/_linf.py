@@ -1,15 +1,15 @@
 """Finite-frequency L-infinity norm of descriptor models on a segment: fast, grid, or LMI.
 
-``finite_frequency_linf`` computes (4) of Tacx & Oomen, ``sup sigma_max(C (xi E - A)^{-1} B +
-D)`` over real ``xi`` in ``[r_min, r_max]``, for one model or a batch:
+``finite_frequency_linf`` computes [TO (4)] (Tacx & Oomen), ``sup sigma_max(C (xi E - A)^{-1} B
++ D)`` over real ``xi`` in ``[r_min, r_max]``, for one model or a batch:
 
 * ``"fast"``: the batched level-set method of :func:`jaxhinf.kernels.segment_peak` (global
   maximum with an eigenvalue-based upper bound), continued only for the models that need more
   than one level test;
 * ``"grid"``: samples, the poles' real parts and golden-section refinement (no bound);
-* ``"lmi"``: Theorem 1 as one SDP that minimizes ``gamma^2``, verified in numpy (a certified
-  upper bound), the fast path's value as the lower bound;
-* ``"bisection"``: the paper's Algorithm 1 on the same LMI.
+* ``"lmi"``: [TO] Theorem 1 as one SDP that minimizes ``gamma^2``, verified in numpy (a
+  certified upper bound), the fast path's value as the lower bound;
+* ``"bisection"``: [TO] Algorithm 1 on the same LMI.
 
 LMIs run through any ``concurrent.futures.Executor`` (a spawn process pool by default for more
 than 8 of them; a ``dask.distributed`` client's ``get_executor()`` works too).
@@ -78,6 +78,11 @@ class LinfResult:
         every realization and solver answered).
     time : float
         Wall-clock seconds of the whole call.
+
+    See Also
+    --------
+    finite_frequency_linf : which returns it.
+    LocalHinfResult : the same per local model, and their maximum [TO (5)].
 
     Examples
     --------
@@ -199,23 +204,26 @@ def finite_frequency_linf(
     max_iter: int = 30,
     executor: str | Executor | None = "auto",
 ) -> LinfResult:
-    """Finite-frequency L-infinity norm (4) of ``C (xi E - A)^{-1} B + D`` on ``[r_min, r_max]``.
+    """Finite-frequency L-infinity norm [TO (4)] of ``C (xi E - A)^{-1} B + D`` on a segment.
 
-    Tacx & Oomen, Sec. V. ``E`` may be singular (descriptor and polynomial models).
+    [TO] Sec. V [1]_: the peak of ``sigma_max`` over the real segment ``[r_min, r_max]``, by
+    level sets, a grid, or the generalized-KYP LMI [TO (22)-(23)] of [TO] Theorem 1 (one SDP,
+    or the bisection of [TO] Algorithm 1). ``E`` may be singular (descriptor and polynomial
+    models).
 
     Parameters
     ----------
     E, A : (..., n, n) arrays (complex allowed)
     B : (..., n, q); C : (..., p, n); D : (..., p, q)
     r_min, r_max : float or (...) arrays
-        The segment (13) of the real variable ``xi``.
+        The segment [TO (13)] of the real variable ``xi``.
     method : {"fast", "grid", "lmi", "bisection"}
         See the module docstring. The LMI methods solve one model at a time (through
         ``executor``) and also run the fast path for the lower bound.
     rtol : float, optional
         ``"fast"``: relative tolerance of the final level test (default 1e-10);
         ``"lmi"``: the relative width of the certified bracket ``[lower, gamma]`` worked to
-        (default 1e-6); ``"bisection"``: the stopping width of Algorithm 1 (default 1e-7),
+        (default 1e-6); ``"bisection"``: the stopping width of [TO] Algorithm 1 (default 1e-7),
         also worked to afterwards. The certificate is guaranteed, the width is not (it is
         reached when the SDP solver's accuracy allows): ``status`` is ``"certified"`` within
         ``rtol`` and ``"certified-wide"`` for a verified but wider bracket.
@@ -227,7 +235,22 @@ def finite_frequency_linf(
 
     Returns
     -------
-    LinfResult
+    result : LinfResult
+        Per model (shape ``(...)``): the peak ``gamma`` and where (``xi``), its lower and upper
+        bounds, whether ``certified``, the ``status`` and the solver statistics.
+
+    See Also
+    --------
+    LinfResult : what it returns.
+    hinf_from_local_models : the maximum [TO (5)] of these peaks over all local models.
+    local_peak : the peaks of local models by gridding, without a bound.
+    lrm, lpm : local models; ``models.descriptor()`` gives ``E, A, B, C, D`` and the segments.
+    hinf_norm : the H-infinity norm of a state-space model (the whole frequency axis).
+
+    References
+    ----------
+    .. [1] P. Tacx and T. Oomen, "Accurate H∞-norm estimation via finite-frequency norms of
+       local parametric models." (4), Lemma 1, (13)-(23), Theorem 1, Algorithm 1.
 
     Examples
     --------

@@ -1,7 +1,7 @@
 """The container of local models (:class:`LocalModels`), their descriptor realization and the local variable.
 
-Tacx & Oomen (7)-(13): the model of bin ``k`` is ``N_k(x) / D_k(x)`` in the local variable ``x``
-of :func:`to_variable` (``"linear"`` or ``"bilinear"``, see :func:`jaxhinf.lrm`).
+[TO (7)-(13)] (Tacx & Oomen): the model of bin ``k`` is ``N_k(x) / D_k(x)`` in the local
+variable ``x`` of :func:`to_variable` (``"linear"`` or ``"bilinear"``, see :func:`jaxhinf.lrm`).
 """
 
 from __future__ import annotations
@@ -49,7 +49,10 @@ def _from_bilinear(xi, center, spacing):
 
 @result(static=("variable",))
 class Descriptor:
-    """Descriptor realizations ``C (xi E - A)^{-1} B + D`` of local models (Theorem 1's (20)).
+    """Descriptor realizations ``C (xi E - A)^{-1} B + D`` of local models ([TO (20)]).
+
+    The form [TO] Theorem 1 [1]_ takes: one realization per bin, returned by
+    :meth:`LocalModels.descriptor`, in the model's own variable ``xi``.
 
     Attributes
     ----------
@@ -58,9 +61,20 @@ class Descriptor:
     C : (..., K, p, n) complex array
     D : (..., K, p, q) complex array
     lower, upper : (K,) arrays
-        Validity range (13) of each model in its variable ``xi``.
+        Validity range [TO (13)] of each model in its variable ``xi``.
     variable : str
         ``"linear"`` or ``"bilinear"`` (see :func:`lrm`).
+
+    See Also
+    --------
+    LocalModels : whose ``descriptor()`` returns it.
+    finite_frequency_linf : the peak [TO (4)] of each realization on ``[lower, upper]``.
+    hinf_from_local_models : the same for all models at once, and their maximum [TO (5)].
+
+    References
+    ----------
+    .. [1] P. Tacx and T. Oomen, "Accurate H∞-norm estimation via finite-frequency norms of
+       local parametric models." Theorem 1, (20).
 
     Examples
     --------
@@ -70,7 +84,7 @@ class Descriptor:
     >>> ms = jh.multisine(128, np.arange(1, 64), key=jax.random.key(0))
     >>> U, Y = jh.dft(ms.u, ms.bins), jh.dft(jh.simulate(sys, ms.u), ms.bins)
     >>> models = jh.lrm(U, Y, 3, (1, 1, 1), frequency=2 * np.pi * ms.bins / 128)
-    >>> d = models.descriptor()  # one realization per bin, for Theorem 1
+    >>> d = models.descriptor()  # one realization per bin, for [TO] Theorem 1
     >>> d.E.shape, d.B.shape, d.variable
     ((63, 2, 2), (63, 2, 1), 'bilinear')
     """
@@ -121,10 +135,17 @@ class LocalModels:
     spacing, scale : (K,) arrays
         Line spacing ``delta_k`` used by the local variable, and the window's ``max |xi|``.
     lower, upper : (K,) arrays
-        Validity range (13) in rad/sample.
+        Validity range [TO (13)] in rad/sample.
     method, variable, orders, denominator, n_window, dof, dt, sk_iterations
         How the models were fitted; ``orders = (n_num, n_den, n_trans)``; ``dof`` is the residual
         degrees of freedom of one output equation (of all of them for a scalar denominator).
+
+    See Also
+    --------
+    lrm, lpm : which return it.
+    local_peak, hinf_from_local_models : the models' peak [TO (5)] between the lines.
+    Descriptor : the realizations of :meth:`descriptor`, for the KYP LMI.
+    FrfEstimate : the plain FRF at the lines (:func:`etfe`, :func:`h1`).
 
     Examples
     --------
@@ -186,7 +207,8 @@ class LocalModels:
 
         Returns
         -------
-        (..., K, M, p, q) complex array
+        frf : (..., K, M, p, q) complex array
+            Model ``k``'s frequency response at ``omega[..., k, m]``.
 
         Examples
         --------
@@ -207,7 +229,7 @@ class LocalModels:
 
         Returns
         -------
-        (..., K, M) array
+        gain : (..., K, M) array
             ``sigma_max`` of :meth:`evaluate` (the gain a figure of the models draws).
 
         Examples
@@ -217,12 +239,18 @@ class LocalModels:
         return jnp.linalg.svd(self.evaluate(omega), compute_uv=False)[..., 0]
 
     def validity_grid(self, n: int) -> jax.Array:
-        """``(K, n)`` frequencies equally spaced over each model's validity range (13).
+        """``(K, n)`` frequencies equally spaced over each model's validity range [TO (13)].
 
         Parameters
         ----------
         n : int
             Points per model, both ends included.
+
+        Returns
+        -------
+        omega : (K, n) array
+            Row ``k`` runs from ``lower[k]`` to ``upper[k]`` (rad/sample): the argument
+            :meth:`evaluate` and :meth:`sigma_max` take.
 
         Examples
         --------
@@ -238,7 +266,14 @@ class LocalModels:
         The size is ``p (d + 1)`` for ``d = max(n_num, n_den)`` (see
         :func:`jaxhinf.kernels.local_descriptor`); ``E`` is singular. The realization is in the
         model's variable ``xi`` and comes with the validity range in ``xi``, ready for the
-        generalized KYP lemma (Theorem 1).
+        generalized KYP lemma ([TO] Theorem 1).
+
+        Returns
+        -------
+        realizations : Descriptor
+            ``E, A, B, C, D`` of every bin's model (``(K, n, n)`` to ``(K, p, q)``) and its
+            validity range ``lower``, ``upper`` in ``xi``: the arguments of
+            :func:`finite_frequency_linf`.
 
         Examples
         --------

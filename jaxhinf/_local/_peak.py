@@ -23,7 +23,7 @@ class LocalPeakResult:
     Attributes
     ----------
     gamma : (...) array
-        Inter-grid estimate ``max_k gamma_k`` (5) of the H-infinity norm.
+        Inter-grid estimate ``max_k gamma_k`` [TO (5)] of the H-infinity norm.
     frequency : (...) array
         Where it is attained, rad/sample.
     frequency_hz : (...) array or None
@@ -31,13 +31,19 @@ class LocalPeakResult:
     bin : (...) int array
         Index of the model (into ``models.frequency``) that attains it.
     gamma_k : (..., K) array
-        Finite-frequency peak (4) of every local model over its validity range.
+        Finite-frequency peak [TO (4)] of every local model over its validity range.
     frequency_k : (..., K) array
         Where each ``gamma_k`` is attained.
     gamma_at_grid : (...) array
         ``max_k sigma_max(frf_k)``: the traditional at-grid estimate.
     frequency_at_grid : (...) array
         The bin frequency of the at-grid maximum.
+
+    See Also
+    --------
+    local_peak : which returns it.
+    LocalHinfResult : the same from :func:`hinf_from_local_models`, with bounds and
+        certificates.
 
     Examples
     --------
@@ -102,13 +108,14 @@ def _peaks(models, n_grid, n_refine):
 
 @keyword_only_after(1, ("n_grid", "n_refine"))
 def local_peak(models: LocalModels, *, n_grid: int = 32, n_refine: int = 40) -> LocalPeakResult:
-    """Inter-grid and at-grid peaks of local models (Tacx & Oomen (4)-(5), by gridding).
+    """Inter-grid and at-grid peaks of local models ([TO (4)-(5)], by gridding).
 
-    Every model is sampled at ``n_grid`` points of its validity range (13); the best sample is
-    refined by golden-section search on its neighbouring interval. This finds the global
-    maximum over the range whenever the sub-grid separates the local maxima (the models are
-    smooth over one line; a certified bound is the KYP issue's job). The at-grid estimate is
-    the maximum of ``sigma_max`` at the bins only.
+    Every model is sampled at ``n_grid`` points of its validity range [TO (13)]; the best
+    sample is refined by golden-section search on its neighbouring interval. This finds the
+    global maximum over the range whenever the sub-grid separates the local maxima (the models
+    are smooth over one line; a certified bound is :func:`hinf_from_local_models` with
+    ``method="lmi"``). The at-grid estimate is the maximum of ``sigma_max`` at the bins only:
+    the traditional estimate that [1]_ shows to miss a resonance between the lines.
 
     Parameters
     ----------
@@ -121,7 +128,22 @@ def local_peak(models: LocalModels, *, n_grid: int = 32, n_refine: int = 40) -> 
 
     Returns
     -------
-    LocalPeakResult
+    result : LocalPeakResult
+        The inter-grid peak ``gamma`` [TO (5)], where (rad/sample, and Hz with ``dt``) and in
+        which bin's model, every model's peak ``gamma_k`` [TO (4)], and the at-grid peak.
+
+    See Also
+    --------
+    LocalPeakResult : what it returns.
+    hinf_from_local_models : the same peak by level sets (default) or certified LMIs.
+    finite_frequency_linf : one model's peak [TO (4)], with bounds.
+    lrm, lpm : the local models.
+    hinf_norm : the model-based truth, for a system known in state space.
+
+    References
+    ----------
+    .. [1] P. Tacx and T. Oomen, "Accurate H∞-norm estimation via finite-frequency norms of
+       local parametric models." (2)-(5), (13).
 
     Examples
     --------
@@ -139,6 +161,8 @@ def local_peak(models: LocalModels, *, n_grid: int = 32, n_refine: int = 40) -> 
     >>> true = jh.hinf_norm(sys).gamma
     >>> bool(abs(pk.gamma / true - 1) < 1e-6), bool(pk.gamma_at_grid < 0.8 * true)
     (True, True)
+    >>> round(float(pk.gamma), 3), round(float(true), 3), round(float(pk.gamma_at_grid), 2)
+    (49.059, 49.059, 23.93)
     """
     if not isinstance(models, LocalModels):
         raise InputTypeError(

@@ -1,6 +1,6 @@
 """Is a multi-period record periodic? A test for period-to-period drift beyond the noise.
 
-Local models of periodic data (Tacx & Oomen, Sec. IV) average the periods and assume they
+Local models of periodic data (Tacx & Oomen, [TO] Sec. IV) average the periods and assume they
 repeat: the steady-state response to a periodic input is periodic, and what differs between
 periods is noise. A slow drift (a sensor offset creeping, a temperature change) breaks that: the
 DFT lines of consecutive periods then follow a smooth trend over the periods instead of
@@ -56,6 +56,11 @@ class PeriodicityResult:
         sample).
     n_tests : int
         Number of lines x channels x records tested.
+
+    See Also
+    --------
+    periodicity_test : which returns it.
+    hinf_from_records : which runs the test and reports it (``report["periodicity"]``).
 
     Examples
     --------
@@ -125,7 +130,17 @@ def periodicity_test(
 
     Returns
     -------
-    PeriodicityResult
+    result : PeriodicityResult
+        The verdict ``periodic`` and its Bonferroni ``p_value``, and per line the F statistic,
+        p-value, drift and noise (in the signal's units), and every period's mean.
+
+    See Also
+    --------
+    PeriodicityResult : what it returns.
+    detect_periods : the number of periods, when it is not known.
+    detect_lines, band_edge_warning : the record's other checks: the lines it excites, and
+        whether a peak lies inside them.
+    hinf_from_records : which runs this test on every channel before trusting the estimate.
 
     Examples
     --------

@@ -1,4 +1,4 @@
-"""Conditioned realizations of a local model for the KYP LMI (Tacx & Oomen, Sec. V, (20)).
+"""Conditioned realizations of a local model for the KYP LMI ([TO] Sec. V, [TO (20)]).
 
 The companion/Horner realization of a local rational model is badly conditioned; the LMI of
 :mod:`jaxhinf._local._kyp` is solved on, in this order of preference, a modal realization (the

@@ -46,8 +46,11 @@ def detect_periods(u: ArrayLike, min_period: int = 8) -> int:
 
     See Also
     --------
-    jaxhinf.split_periods : the periods as an array.
-    jaxhinf.periodicity_test : whether the periods agree to their noise (a statistical test).
+    split_periods : the periods as an array.
+    periodicity_test : whether the periods agree to their noise (a statistical test).
+    detect_lines, band_edge_warning : the lines the record excites, and whether a peak lies
+        inside them.
+    hinf_from_records : which calls it when ``periods`` is not given.
 
     Examples
     --------
@@ -99,8 +102,10 @@ def detect_lines(U: ArrayLike, threshold_db: float = 60.0) -> np.ndarray:
 
     See Also
     --------
-    jaxhinf.excited_bins : the lines of a band, to design an excitation.
-    jaxhinf.multisine : an excitation of chosen lines.
+    excited_bins : the lines of a band, to design an excitation.
+    multisine : an excitation of chosen lines.
+    detect_periods, periodicity_test : the periods of the record, and whether they agree.
+    band_edge_warning : whether a peak found lies inside the excited lines.
 
     Examples
     --------
@@ -159,6 +164,8 @@ def band_edge_warning(
     See Also
     --------
     hinf_from_records : which adds this warning to its result.
+    detect_lines : the excited lines, the band this checks against.
+    detect_periods, periodicity_test : the record's other checks.
 
     Examples
     --------

@@ -1,10 +1,11 @@
 """How much does the inter-grid estimate depend on the choice of local model?
 
-The global estimate (5) of Tacx & Oomen is the peak of the local models, so it is only as good
-as the models: at a band edge, under drift or distortion, the choices a user could reasonably
-make (the transient term (9) on or off, rational or polynomial models, neighbouring orders) can
-give different peaks. :func:`model_sensitivity` refits those alternatives on the same data and
-reports the spread of their peaks next to the noise-level uncertainty of the peak.
+The global estimate [TO (5)] of Tacx & Oomen is the peak of the local models, so it is only as
+good as the models: at a band edge, under drift or distortion, the choices a user could
+reasonably make (the transient term [TO (9)] on or off, rational or polynomial models,
+neighbouring orders) can give different peaks. :func:`model_sensitivity` refits those
+alternatives on the same data and reports the spread of their peaks next to the noise-level
+uncertainty of the peak.
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ class ModelSensitivity:
     relative_spread : float array
         ``spread`` over the first (the given) model's peak.
     estimates : (n,) array
-        The peak (5) of every model, computed alike for all of them (a refined grid over the
+        The peak [TO (5)] of every model, computed alike for all of them (a refined grid over the
         validity ranges, so the given model's entry may differ from a level-set or LMI value in
         the last digits).
     frequencies : (n,) array
@@ -71,6 +72,12 @@ class ModelSensitivity:
         (the smallest output-noise variance a model implies, with a single period).
     threshold, alpha : float
         The rule for ``sensitive`` and the level of the fit test.
+
+    See Also
+    --------
+    model_sensitivity : which returns it.
+    hinf_from_local_models : the estimate of one model choice, whose spread this measures.
+    hinf_from_records : which reports it (``report["model_sensitivity"]``) and warns.
 
     Examples
     --------
@@ -250,7 +257,7 @@ def model_sensitivity(
 
     The given model and its alternatives are fitted to the same (period-averaged) lines: the
     transient term off; the orders one lower and one higher; the other family (LPM for an LRM
-    and vice versa, same orders). Every model's peak (5) is computed the same way (its validity
+    and vice versa, same orders). Every model's peak [TO (5)] is computed the same way (its validity
     grid, refined twice around the best point). Not every alternative fits: at a resonance the
     LPM leaves a residual far above the noise. A model counts in the spread when the residual
     of its own least-squares equation (Levy's ``D Y - N U - M``, the criterion the fit
@@ -295,7 +302,16 @@ def model_sensitivity(
 
     Returns
     -------
-    ModelSensitivity
+    result : ModelSensitivity
+        Every model's name, peak and fit test, the ``spread`` of the counted peaks, the
+        noise-level standard deviation it is compared with, and the verdict ``sensitive``.
+
+    See Also
+    --------
+    ModelSensitivity : what it returns.
+    hinf_from_local_models : the estimate of one model choice.
+    lrm, lpm : the model families it compares.
+    hinf_from_records : which runs this check on measured records.
 
     Examples
     --------
