@@ -35,18 +35,32 @@ class Experiment:
 
     Attributes
     ----------
-    system : the simulated system ``Delta``.
-    N : record length.
-    noise_std : (p,) standard deviation of the white driving noise per output, or ``None``.
-    snr : signal-to-noise power ratio per output (noise scaled to each output's power), or
+    system : StateSpace
+        The simulated system ``Delta``.
+    N : int
+        Record length.
+    noise_std : jax.Array or None, shape (p,)
+        Standard deviation of the white driving noise per output, or ``None``.
+    snr : jax.Array or None, shape (p,)
+        Signal-to-noise power ratio per output (noise scaled to each output's power), or
         ``None``.
-    noise_filter : ``StateSpace`` ``H`` colouring the noise, ``e = H w`` (``None``: white).
-    key : default noise key.
-    x0 : initial state of ``Delta`` (``None``: at rest).
-    burn_in : samples of coloured noise discarded before each record (steady state).
-    noise_dtype : precision the Gaussian samples are drawn in (then cast to the signals' dtype).
-    method : the simulation kernel of :func:`jaxhinf.simulate`, fixed when the experiment is built
+    noise_filter : StateSpace or None
+        ``H`` colouring the noise, ``e = H w`` (``None``: white).
+    key : jax.Array or None
+        Default noise key.
+    x0 : jax.Array or None, shape (n,)
+        Initial state of ``Delta`` (``None``: at rest).
+    burn_in : int
+        Samples of coloured noise discarded before each record (steady state).
+    noise_dtype : str
+        Precision the Gaussian samples are drawn in (then cast to the signals' dtype).
+    method : {"scan", "lifted", "fft", "dense"}
+        The simulation kernel of :func:`jaxhinf.simulate`, fixed when the experiment is built
         (inside a compiled power iteration every call runs that kernel, with no checks).
+    n_inputs, n_outputs : int
+        ``q`` and ``p`` of ``system`` (properties).
+    noisy : bool
+        Whether the experiment adds noise (``noise_std`` or ``snr`` given; a property).
 
     See Also
     --------
@@ -103,14 +117,17 @@ class Experiment:
 
     @property
     def n_inputs(self) -> int:
+        """Number of inputs ``q`` of ``system``."""
         return self.system.n_inputs
 
     @property
     def n_outputs(self) -> int:
+        """Number of outputs ``p`` of ``system``."""
         return self.system.n_outputs
 
     @property
     def noisy(self) -> bool:
+        """Whether the experiment adds output noise (``noise_std`` or ``snr`` is set)."""
         return self.noise_std is not None or self.snr is not None
 
     @classmethod
@@ -132,30 +149,45 @@ class Experiment:
 
         Parameters
         ----------
-        sys : discrete-time system ``Delta`` (``q`` inputs, ``p`` outputs).
-        N : record length of every experiment.
-        noise_std : scalar or ``(p,)`` standard deviation of the (driving) white noise; ``0`` or
-            ``None`` for none. Mutually exclusive with ``snr``.
-        snr : scalar or ``(p,)`` power ratio ``mean(y_clean^2) / mean(e^2)`` per output,
+        sys : StateSpace
+            Discrete-time system ``Delta`` (``q`` inputs, ``p`` outputs).
+        N : int
+            Record length of every experiment.
+        noise_std : array_like or None, optional
+            Scalar or ``(p,)`` standard deviation of the (driving) white noise; ``0`` or
+            ``None`` (the default) for none. Mutually exclusive with ``snr``.
+        snr : array_like or None, optional
+            Scalar or ``(p,)`` power ratio ``mean(y_clean^2) / mean(e^2)`` per output,
             evaluated on each experiment's own noise-free output (noise scales with the input,
             as for a fixed-gain sensor chain whose noise floor the user states relative to it).
-        noise_filter : stable discrete ``H`` with ``p`` inputs and ``p`` outputs; the noise is
-            ``e = H w`` in steady state (``burn_in`` samples discarded), ``w`` white with
-            ``noise_std`` (or scaled to ``snr`` after filtering).
-        key : ``jax.random`` key used when a call passes none; required for noise.
-        x0 : ``(n,)`` initial state of ``sys`` (default at rest: the finite-time operator
-            [O14 (13)]).
-        burn_in : samples simulated and discarded before the coloured noise record (default
-            ``N``).
-        noise_dtype : dtype the standard normal samples are drawn in, then cast. Drawing them
-            dominates the cost of a CPU Monte Carlo study, and float32 draws cost about half
-            of float64 ones while their 24-bit resolution is immaterial for noise; pass
-            ``jnp.float64`` for float64 draws.
-        allow_unstable : accept an unstable ``sys`` (its H-infinity norm is infinite; power
-            iterations then estimate the finite-time norm [O14 (12)], which grows without bound
-            with ``N``). By default an unstable system is refused.
-        method : simulation kernel of :func:`jaxhinf.simulate` (``"auto"``: chosen from ``N``
-            and the order, here, once).
+        noise_filter : StateSpace or None, optional
+            Stable discrete ``H`` with ``p`` inputs and ``p`` outputs; the noise is ``e = H w``
+            in steady state (``burn_in`` samples discarded), ``w`` white with ``noise_std`` (or
+            scaled to ``snr`` after filtering).
+        key : jax.Array or None, optional
+            ``jax.random`` key used when a call passes none; required for noise.
+        x0 : array_like, shape (n,), optional
+            Initial state of ``sys`` (default at rest: the finite-time operator [O14 (13)]).
+        burn_in : int or None, optional
+            Samples simulated and discarded before the coloured noise record (default ``N``).
+        noise_dtype : dtype, optional
+            Dtype the standard normal samples are drawn in, then cast (default float32).
+            Drawing them dominates the cost of a CPU Monte Carlo study, and float32 draws cost
+            about half of float64 ones while their 24-bit resolution is immaterial for noise;
+            pass ``jnp.float64`` for float64 draws.
+        allow_unstable : bool, optional
+            Accept an unstable ``sys`` (its H-infinity norm is infinite; power iterations then
+            estimate the finite-time norm [O14 (12)], which grows without bound with ``N``). By
+            default an unstable system is refused.
+        method : str, optional
+            Simulation kernel of :func:`jaxhinf.simulate` (``"auto"``, the default: chosen from
+            ``N`` and the order, here, once).
+
+        Returns
+        -------
+        experiment : Experiment
+            The experiment, with ``noise_std``/``snr`` broadcast to ``(p,)`` and ``method``
+            resolved.
 
         Examples
         --------
@@ -263,13 +295,16 @@ class Experiment:
 
         Parameters
         ----------
-        u : (..., k, q, N) inputs of ``k`` experiments.
-        outputs : (k,) integer output channel read in each experiment.
-        key : noise key (default: the experiment's own).
+        u : array_like, shape (..., k, q, N)
+            Inputs of ``k`` experiments.
+        outputs : array_like of int, shape (k,)
+            Output channel read in each experiment.
+        key : jax.Array or None, optional
+            Noise key (default: the experiment's own).
 
         Returns
         -------
-        y : (..., k, N)
+        y : jax.Array, shape (..., k, N)
             The record of output ``outputs[k]`` of experiment ``k``, noise included.
 
         Examples

@@ -23,16 +23,23 @@ from ._system._statespace import StateSpace, as_statespace
 class HinfResult:
     """H-infinity norm of a system (or a batch of systems).
 
+    The batch dimensions of the system lead every field (a single system gives scalars).
+
     Attributes
     ----------
-    gamma : peak of the largest singular value over frequency (``inf`` if unstable).
-    frequency : frequency of the peak, rad/sample (discrete) or rad/s (continuous); ``nan``
-        if unstable.
-    frequency_hz : the same in Hz when the sample time is known (``dt`` of the system;
-        for continuous time ``frequency / 2 pi``).
-    stable : whether each system is asymptotically stable.
-    method : ``"slicot"``, ``"grid"`` or ``"slicot+grid"`` (an AB13DD answer contradicted by
-        the frequency response, replaced by the grid search's; see :func:`hinf_norm`).
+    gamma : float or numpy.ndarray, shape (...)
+        Peak of the largest singular value over frequency (``inf`` if unstable).
+    frequency : float or numpy.ndarray, shape (...)
+        Frequency of the peak, rad/sample (discrete) or rad/s (continuous); ``nan`` if
+        unstable.
+    frequency_hz : float or numpy.ndarray, shape (...)
+        The same in Hz when the sample time is known (``dt`` of the system; for continuous
+        time ``frequency / 2 pi``).
+    stable : bool or numpy.ndarray, shape (...)
+        Whether each system is asymptotically stable.
+    method : {"slicot", "grid", "slicot+grid"}
+        ``"slicot"``, ``"grid"`` or ``"slicot+grid"`` (an AB13DD answer contradicted by the
+        frequency response, replaced by the grid search's; see :func:`hinf_norm`).
 
     See Also
     --------
@@ -248,19 +255,24 @@ def hinf_norm(
 
     Parameters
     ----------
-    sys : a system or a batch of systems (discrete or continuous time).
-    method : ``"slicot"`` (SLICOT AB13DD through slycot: the model-based ground truth; every
-        answer is checked against the frequency response at its own frequency and at the
-        resonances, and a contradicted one is replaced by the grid search's, with a warning and
-        ``method="slicot+grid"``),
-        ``"grid"`` (batched JAX path: a grid with points around every pole, then golden-section
-        refinement of the largest local maxima) or ``"auto"`` (SLICOT for a single system, the
-        grid for a batch).
-    tol : relative tolerance passed to AB13DD.
-    n_grid : base grid size of the JAX path (pole-adapted points are added).
-    timeout : seconds each AB13DD call may take (it then runs in a child process that is
-        killed after that, raising :class:`jaxhinf.SolverError`); ``None``: no limit, with a
-        warning above 500 states, where AB13DD takes minutes.
+    sys : StateSpace
+        A system or a batch of systems (discrete or continuous time; or anything
+        :func:`as_statespace` accepts).
+    method : {"auto", "slicot", "grid"}, optional
+        ``"slicot"`` (SLICOT AB13DD through slycot: the model-based ground truth; every answer
+        is checked against the frequency response at its own frequency and at the resonances,
+        and a contradicted one is replaced by the grid search's, with a warning and
+        ``method="slicot+grid"``), ``"grid"`` (batched JAX path: a grid with points around
+        every pole, then golden-section refinement of the largest local maxima) or ``"auto"``
+        (the default: SLICOT for a single system, the grid for a batch).
+    tol : float, optional
+        Relative tolerance passed to AB13DD. Default 1e-12.
+    n_grid : int, optional
+        Base grid size of the JAX path (pole-adapted points are added). Default 2048.
+    timeout : float or None, optional
+        Seconds each AB13DD call may take (it then runs in a child process that is killed
+        after that, raising :class:`jaxhinf.SolverError`); ``None`` (the default): no limit,
+        with a warning above 500 states, where AB13DD takes minutes.
 
     Returns
     -------
@@ -387,8 +399,10 @@ def finite_time_norm(sys: StateSpace, N: int) -> float:
 
     Parameters
     ----------
-    sys : discrete-time system (unbatched).
-    N : record length of the finite-time operator.
+    sys : StateSpace
+        Discrete-time system (unbatched).
+    N : int
+        Record length of the finite-time operator.
 
     Returns
     -------

@@ -26,12 +26,13 @@ class Multisine:
 
     Attributes
     ----------
-    u : (n_experiments, n_inputs, n_periods * N) array
-        The input records; experiment ``e`` applies ``u[e]``.
-    bins : (K,) int array
+    u : jax.Array, shape (n_experiments, q, P N)
+        The input records, ``P = n_periods`` periods of ``N`` samples for each of the
+        ``q = n_inputs`` inputs; experiment ``e`` applies ``u[e]``.
+    bins : numpy.ndarray of int, shape (K,)
         The DFT lines that any input excites (sorted).
-    spectrum : (n_experiments, n_inputs, K) complex array
-        ``dft`` of one period of ``u`` at ``bins``.
+    spectrum : jax.Array, shape (n_experiments, q, K)
+        ``dft`` (complex) of one period of ``u`` at ``bins``.
     N : int
         Samples per period.
 
@@ -68,9 +69,9 @@ def dft(x: ArrayLike, bins: Sequence[int] | ArrayLike | None = None) -> jax.Arra
 
     Parameters
     ----------
-    x : (..., N) array
+    x : array_like, shape (..., N)
         Signals with time last (``(..., channels, N)`` as everywhere in jaxhinf).
-    bins : sequence of int, optional
+    bins : sequence of int or None, optional
         Keep only these lines (``0 <= bin < N``); all ``N`` lines by default.
 
     Returns
@@ -151,13 +152,13 @@ def excited_bins(
         Samples per period.
     f_min, f_max : float
         Band edges, in Hz when ``dt`` is given, in rad/sample otherwise.
-    dt : float, optional
+    dt : float or None, optional
         Sample time in seconds.
-    grid : {"linear", "log"}
+    grid : {"linear", "log"}, optional
         ``"linear"``: every line of the band, or ``n_lines`` equally spaced ones; ``"log"``:
         ``n_lines`` lines spaced logarithmically (rounded to lines, duplicates removed, so a
-        dense low end may give fewer).
-    n_lines : int, optional
+        dense low end may give fewer). Default ``"linear"``.
+    n_lines : int or None, optional
         Number of lines (required for ``"log"``).
 
     Returns
@@ -225,31 +226,34 @@ def multisine(
         Samples per period.
     bins : sequence of int
         Excited lines, ``1 <= bin < N / 2`` (see :func:`excited_bins`).
-    n_inputs : int
-        Number of input channels ``q``.
-    amplitude : float or (K,) array
-        Cosine amplitude ``a_k`` of each line (the same for every input).
-    phases : {"random", "schroeder"}
-        Independent uniform phases (needs ``key``), or Schroeder's low-crest-factor phases
-        ``phi_k = -pi k (k - 1) / K`` (then inputs of a MIMO design differ by a random-free
-        shift of one line per input).
-    design : {"orthogonal", "zippered", "independent"}
-        MIMO design: ``"orthogonal"`` gives ``q`` experiments with spectra ``A_k e^{i phi_ik}
-        T_ie`` for the unitary DFT matrix ``T`` (Hadamard ``[[1, 1], [1, -1]]`` for ``q = 2``),
-        which makes the ``q x q`` input matrix of every line well conditioned; ``"zippered"``
-        gives one experiment in which input ``i`` excites ``bins[i::q]`` only (local models
-        recover every entry from neighbouring lines); ``"independent"`` gives
-        ``n_experiments`` experiments with independent random phases per input.
-    n_experiments : int, optional
+    n_inputs : int, optional
+        Number of input channels ``q``. Default 1.
+    amplitude : array_like, shape (K,), optional
+        Cosine amplitude ``a_k`` of each line, a float or one per line (the same for every
+        input). Default 1.
+    phases : {"random", "schroeder"}, optional
+        Independent uniform phases (the default; needs ``key``), or Schroeder's
+        low-crest-factor phases ``phi_k = -pi k (k - 1) / K`` (then inputs of a MIMO design
+        differ by a random-free shift of one line per input).
+    design : str, optional
+        MIMO design, one of ``"orthogonal"`` (the default), ``"zippered"`` and
+        ``"independent"``: ``"orthogonal"`` gives ``q`` experiments with spectra
+        ``A_k e^{i phi_ik} T_ie`` for the unitary DFT matrix ``T`` (Hadamard
+        ``[[1, 1], [1, -1]]`` for ``q = 2``), which makes the ``q x q`` input matrix of every
+        line well conditioned; ``"zippered"`` gives one experiment in which input ``i`` excites
+        ``bins[i::q]`` only (local models recover every entry from neighbouring lines);
+        ``"independent"`` gives ``n_experiments`` experiments with independent random phases
+        per input.
+    n_experiments : int or None, optional
         Only for ``"independent"`` (default ``q``).
-    n_periods : int
+    n_periods : int, optional
         Periods in each record (discard the first ones as transient, or keep them all and let a
-        local model with a transient term absorb it).
-    rms : float, optional
+        local model with a transient term absorb it). Default 1.
+    rms : float or None, optional
         Scale every input of every experiment to this root-mean-square value (overrides the
         overall level of ``amplitude``, keeps its shape).
-    key : jax.random key, optional
-        Required for random phases.
+    key : jax.Array or None, optional
+        ``jax.random`` key; required for random phases.
 
     Returns
     -------
@@ -341,7 +345,8 @@ def split_periods(x: ArrayLike, n_periods: int) -> jax.Array:
 
     Parameters
     ----------
-    x : (..., channels, P * N) array
+    x : array_like, shape (..., channels, P N)
+        Records of ``P`` periods of ``N`` samples, time last.
     n_periods : int
         ``P``; the record length must be a multiple of it.
 

@@ -39,8 +39,10 @@ def markov(sys: StateSpace, N: int) -> jax.Array:
 
     Parameters
     ----------
-    sys : a discrete-time system (batch dimensions lead).
-    N : number of Markov parameters.
+    sys : StateSpace
+        A discrete-time system (batch dimensions lead).
+    N : int
+        Number of Markov parameters.
 
     Returns
     -------
@@ -81,8 +83,10 @@ def lifted_matrix(sys_or_markov: SystemLike | ArrayLike, N: int) -> jax.Array:
 
     Parameters
     ----------
-    sys_or_markov : a discrete-time system, or Markov parameters ``(..., Nh, p, q)``.
-    N : number of samples.
+    sys_or_markov : StateSpace or array_like
+        A discrete-time system, or Markov parameters ``(..., Nh, p, q)``.
+    N : int
+        Number of samples.
 
     Returns
     -------
@@ -245,16 +249,21 @@ def simulate(
 
     Parameters
     ----------
-    sys : discrete-time system; its batch dimensions broadcast against those of ``u``/``x0``.
-    u : (..., q, N) input signals.
-    x0 : (..., n) initial state; ``None`` is the system at rest (the finite-time operator
+    sys : StateSpace
+        Discrete-time system; its batch dimensions broadcast against those of ``u``/``x0``.
+    u : array_like, shape (..., q, N)
+        Input signals.
+    x0 : array_like, shape (..., n), optional
+        Initial state; ``None`` (the default) is the system at rest (the finite-time operator
         [O14 (13)]).
-    method : ``"scan"`` (state recursion), ``"lifted"`` (block-lifted recursion: batched
-        matrix products over chunks of ``block_length`` samples), ``"fft"`` (Toeplitz product
-        by FFT from the Markov parameters), ``"dense"`` (lifted matrix times stacked signal,
-        small ``N``) or ``"auto"``. All are exact to rounding.
-    block_length : chunk length of ``"lifted"`` (default chosen from ``N``, the order and the
-        numbers of inputs and outputs: ``kernels.default_block_length``).
+    method : str, optional
+        ``"scan"`` (state recursion), ``"lifted"`` (block-lifted recursion: batched matrix
+        products over chunks of ``block_length`` samples), ``"fft"`` (Toeplitz product by FFT
+        from the Markov parameters), ``"dense"`` (lifted matrix times stacked signal, small
+        ``N``) or ``"auto"`` (the default). All are exact to rounding.
+    block_length : int or None, optional
+        Chunk length of ``"lifted"`` (default chosen from ``N``, the order and the numbers of
+        inputs and outputs: ``kernels.default_block_length``).
 
     Returns
     -------

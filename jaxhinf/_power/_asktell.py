@@ -95,15 +95,22 @@ class PowerIteration:
 
     Parameters
     ----------
-    n_inputs, n_outputs : ``q`` and ``p`` of the system under test.
-    N : samples per experiment.
-    n_iter : maximum number of iterations.
-    method : ``"paper"`` or ``"lanczos"`` (see :func:`power_iteration`).
-    u0 : (q, N) initial input; default white noise from ``key`` (as in [O14] Sec. V-C).
-    key : ``jax.random`` key for the default ``u0``.
-    constraint, level, rtol, max_experiments, max_samples, krylov_dim, resolution :
-        as for :func:`power_iteration`.
-    dt : sample time in seconds (for frequencies in Hz).
+    n_inputs, n_outputs : int
+        ``q`` and ``p`` of the system under test.
+    N : int
+        Samples per experiment.
+    n_iter : int, optional
+        Maximum number of iterations. Default 40.
+    method : {"paper", "lanczos"}, optional
+        ``"paper"`` (the default) or ``"lanczos"`` (see :func:`power_iteration`).
+    u0 : array_like, shape (q, N), optional
+        Initial input; default white noise from ``key`` (as in [O14] Sec. V-C).
+    key : jax.Array or None, optional
+        ``jax.random`` key for the default ``u0`` (needed when ``u0`` is not given).
+    constraint, level, rtol, max_experiments, max_samples, krylov_dim, resolution : optional
+        As for :func:`power_iteration`.
+    dt : float or None, optional
+        Sample time in seconds (for frequencies in Hz).
 
     See Also
     --------

@@ -196,34 +196,49 @@ def power_iteration(
 
     Parameters
     ----------
-    experiment : an :class:`Experiment` (pure: the whole estimation is jitted and vmapped over
-        the batch of ``u0``), or any callable ``u (..., k, q, N) -> y (..., k, p, N)`` (run in a
-        Python loop; real hardware, external simulators). Each call runs ``k`` experiments.
-    u0 : (..., q, N) initial inputs; leading dimensions are independent estimations.
-    n_iter : maximum number of iterations (operator products).
-    method : ``"paper"`` ([O14] Procedure 1 for SISO with estimator [O14 (17)], [O14] Procedure 2
-        for MIMO with estimator [O14 (22)], as published) or ``"lanczos"`` (Krylov acceleration
-        on the same experiments; see Notes).
-    key : ``jax.random`` key for the noise of a pure experiment; realization ``b`` of the batch
+    experiment : Experiment or callable
+        An :class:`Experiment` (pure: the whole estimation is jitted and vmapped over the batch
+        of ``u0``), or any callable ``u (..., k, q, N) -> y (..., k, p, N)`` (run in a Python
+        loop; real hardware, external simulators). Each call runs ``k`` experiments.
+    u0 : array_like, shape (..., q, N)
+        Initial inputs; leading dimensions are independent estimations.
+    n_iter : int, optional
+        Maximum number of iterations (operator products). Default 40.
+    method : {"paper", "lanczos"}, optional
+        ``"paper"`` (the default: [O14] Procedure 1 for SISO with estimator [O14 (17)], [O14]
+        Procedure 2 for MIMO with estimator [O14 (22)], as published) or ``"lanczos"`` (Krylov
+        acceleration on the same experiments; see Notes).
+    key : jax.Array or None, optional
+        ``jax.random`` key for the noise of a pure experiment; realization ``b`` of the batch
         uses ``fold_in(key, b)``, its experiments in iteration ``n`` ``fold_in(., 2n)`` and
-        ``fold_in(., 2n + 1)``. ``None`` uses the experiment's own key (the same noise each call).
-    n_outputs : number of outputs ``p`` of a plain callable (an ``Experiment`` knows it).
-    constraint : ``"energy"``, ``"rms"`` (over samples; ``"power"`` is its former name) or
-        ``"amplitude"``: every
-        experiment's input is scaled by ``mu`` of [O14 (23)] to meet it and the outputs are
-        divided by ``mu``, so the estimates do not depend on the scaling.
-    level : the constraint's level, scalar or one per realization; default: the value of
-        ``u0`` itself (experiments keep the energy/rms/amplitude of the initial input).
-    rtol : stop when the relative change of the estimate between iterations is below it.
-    max_experiments, max_samples : budgets; the iteration stops before exceeding them.
-    krylov_dim : ``lanczos`` basis size before a thick restart.
-    resolution : required frequency resolution (Hz when ``dt`` is known, else rad/sample);
-        raises if ``N`` is too short for it.
-    dt : sample time, for Hz (default: the experiment's system's ``dt``).
-    throw : raise :class:`NonFiniteError` if an experiment returned NaN/Inf (else the status
-        says so). It acts on concrete values only:
-        under ``jit``/``vmap`` (a Monte Carlo study) nothing can be raised, so read ``status``
-        (:class:`jaxhinf.Status` codes) instead.
+        ``fold_in(., 2n + 1)``. ``None`` (the default) uses the experiment's own key (the same
+        noise each call).
+    n_outputs : int or None, optional
+        Number of outputs ``p`` of a plain callable (an ``Experiment`` knows it).
+    constraint : {"energy", "rms", "amplitude"}, optional
+        ``"energy"`` (the default), ``"rms"`` (over samples; ``"power"`` is its former name) or
+        ``"amplitude"``: every experiment's input is scaled by ``mu`` of [O14 (23)] to meet it
+        and the outputs are divided by ``mu``, so the estimates do not depend on the scaling.
+    level : array_like or None, optional
+        The constraint's level, scalar or one per realization; default: the value of ``u0``
+        itself (experiments keep the energy/rms/amplitude of the initial input).
+    rtol : float, optional
+        Stop when the relative change of the estimate between iterations is below it. Default
+        0 (never).
+    max_experiments, max_samples : int or None, optional
+        Budgets; the iteration stops before exceeding them. Default ``None`` (no budget).
+    krylov_dim : int, optional
+        ``lanczos`` basis size before a thick restart. Default 20.
+    resolution : float or None, optional
+        Required frequency resolution (Hz when ``dt`` is known, else rad/sample); raises if
+        ``N`` is too short for it. Default ``None`` (no requirement).
+    dt : float or None, optional
+        Sample time, for Hz (default: the experiment's system's ``dt``).
+    throw : bool, optional
+        Raise :class:`NonFiniteError` if an experiment returned NaN/Inf (else the status says
+        so); default ``True``. It acts on concrete values only: under ``jit``/``vmap`` (a Monte
+        Carlo study) nothing can be raised, so read ``status`` (:class:`jaxhinf.Status` codes)
+        instead.
 
     Returns
     -------
@@ -261,9 +276,11 @@ def power_iteration(
     ``||Delta||_2`` over white inputs is at most ``sigma``), so ``sqrt(gamma^2 - epsilon)`` is a
     conservative correction, and the relative bias is below ``epsilon / (2 gamma^2)``, one over
     twice the output SNR at the worst-case input. MIMO ``paper`` [O14 (22)] and ``lanczos`` are
-    Rayleigh quotients of the positive semidefinite ``Delta^T Delta`` (no cancelling signs); with
-    noise the iterate carries noise whose image is smaller than the signal's, so they are biased
-    *down* by about the same relative amount.
+    Rayleigh quotients of the positive semidefinite ``Delta^T Delta`` (no cancelling signs); their
+    bias under noise is small and of either sign (measured on ``two_mass``, N = 1024, SNR 10:
+    ``lanczos`` +0.06 %, ``paper`` -0.64 % after 30 iterations, mostly not yet converged; the
+    power-iteration concept page has the set-up). ``error_estimate`` and ``converged`` say how
+    far the iteration is from its limit on the data, not how far the noise moved that limit.
 
     ``lanczos``: in exact arithmetic and without noise, every estimate is a Ritz value of the
     finite-time operator, hence a lower bound of ``||Delta||_i2`` that does not decrease from one

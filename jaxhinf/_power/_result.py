@@ -30,58 +30,80 @@ class PowerIterationResult:
     The estimate of the finite-time norm [O14 (12)] by the power iterations of [1]_, with the
     worst-case input found and the diagnostics that say whether the estimate can be trusted.
 
+    ``warnings`` (a property, not a field) gives the verdicts of the diagnostics below as
+    sentences.
+
     Attributes
     ----------
-    gamma : final estimate of ``||Delta||_i2`` [O14 (12)], the finite-time norm at ``N``, which
+    gamma : jax.Array, shape (...)
+        Final estimate of ``||Delta||_i2`` [O14 (12)], the finite-time norm at ``N``, which
         tends to the H-infinity norm from below as ``N`` grows (see ``shortfall``). SISO
         ``"paper"`` ([O14] Procedure 1): the norm ratio ``||y|| / ||u||`` of the last experiment,
         not the Rayleigh quotient [O14 (17)] (see ``paper_history`` and the Notes of
         :func:`power_iteration`).
-    history : (n_iter,) the estimate after every iteration, ``nan`` after the stop.
-    paper_history : (n_iter,) the published estimator after every iteration: [O14 (17)] with
-        its sign for SISO ``"paper"`` (it oscillates when the iterate mixes ``+sigma`` and
-        ``-sigma``), [O14 (22)] for MIMO ``"paper"`` (equal to ``history``), ``nan`` for
-        ``"lanczos"``.
-    u : (q, N) worst-case input found, scaled to the input constraint [O14 (23)].
-    y : (p, N) the output ``Delta u`` measured for it.
-    input_direction : (q,) share of the energy of ``u`` in every input channel.
-    output_direction : (p,) share of the energy of ``y`` in every output channel.
-    frequency : dominant frequency of ``u`` (rad/sample), the peak of its periodogram; the
-        worst-case frequency only once ``frequency_stable``.
-    frequency_hz : the same in Hz when the experiment's sample time is known, else ``nan``.
-    frequency_history : (n_iter,) the dominant frequency (rad/sample) after every iteration.
-    n_iterations : iterations done (operator products).
-    n_experiments : experiments spent (1 per SISO iteration, ``1 + p q`` per MIMO one).
-    n_samples : samples spent (experiments times ``N``).
-    status : termination code, see ``STATUS_MESSAGES``.
-    oscillating : SISO ``"paper"`` only: [O14 (17)] is below the norm ratio of the same experiment
-        (the iterate mixes the eigenvectors of ``+sigma`` and ``-sigma``; ``gamma`` is not
-        affected, ``paper_history`` is).
-    residual : ``lanczos`` only: norm of ``M u - theta u`` for the top Ritz pair.
-    converged : ``status`` is ``converged`` (the ``rtol`` rule fired), or ``error_estimate`` is
-        at most ``CONVERGENCE_RTOL`` (1 %) and the dominant frequency stayed within one
-        frequency bin over the last ``CONVERGENCE_WINDOW`` (3) iterations.
-    relative_change : largest relative change of the estimate between consecutive iterations
-        over the last ``CONVERGENCE_WINDOW`` iterations (``inf`` before there are that many).
-        A power iteration moves slowly while still far off (the singular values near a peak
-        cluster as ``N`` grows), so a small change alone does not mean converged.
-    error_estimate : estimated relative distance of ``gamma`` from the value the iteration
-        converges to: twice the geometric (Aitken) extrapolation of the last two changes (the
-        tail of an error falling like ``1 / n``, as it does when singular values cluster),
-        the last change when the changes alternate (noise), ``inf`` when they grow. A
-        heuristic, not a bound: on the random resonant systems of the tests it is within a
-        factor of 5 of the true error. ``"lanczos"``: the residual bound of the top Ritz
-        value, ``residual / gamma`` (``residual / (2 gamma^2)`` MIMO), the distance to *an*
-        eigenvalue, usually well above the true error.
-    frequency_stable : the dominant frequency stayed within one bin (``2 pi / N``) over the last
+    history : jax.Array, shape (..., n_iter)
+        The estimate after every iteration, ``nan`` after the stop.
+    paper_history : jax.Array, shape (..., n_iter)
+        The published estimator after every iteration: [O14 (17)] with its sign for SISO
+        ``"paper"`` (it oscillates when the iterate mixes ``+sigma`` and ``-sigma``),
+        [O14 (22)] for MIMO ``"paper"`` (equal to ``history``), ``nan`` for ``"lanczos"``.
+    u : jax.Array, shape (..., q, N)
+        Worst-case input found, scaled to the input constraint [O14 (23)].
+    y : jax.Array, shape (..., p, N)
+        The output ``Delta u`` measured for it.
+    input_direction : jax.Array, shape (..., q)
+        Share of the energy of ``u`` in every input channel.
+    output_direction : jax.Array, shape (..., p)
+        Share of the energy of ``y`` in every output channel.
+    frequency : jax.Array, shape (...)
+        Dominant frequency of ``u`` (rad/sample), the peak of its periodogram; the worst-case
+        frequency only once ``frequency_stable``.
+    frequency_hz : jax.Array, shape (...)
+        The same in Hz when the experiment's sample time is known, else ``nan``.
+    frequency_history : jax.Array, shape (..., n_iter)
+        The dominant frequency (rad/sample) after every iteration.
+    n_iterations : jax.Array of int, shape (...)
+        Iterations done (operator products).
+    n_experiments : jax.Array of int, shape (...)
+        Experiments spent (1 per SISO iteration, ``1 + p q`` per MIMO one).
+    n_samples : jax.Array of int, shape (...)
+        Samples spent (experiments times ``N``).
+    status : jax.Array of int, shape (...)
+        Termination code, see ``STATUS_MESSAGES``.
+    oscillating : jax.Array of bool, shape (...)
+        SISO ``"paper"`` only: [O14 (17)] is below the norm ratio of the same experiment (the
+        iterate mixes the eigenvectors of ``+sigma`` and ``-sigma``; ``gamma`` is not affected,
+        ``paper_history`` is).
+    residual : jax.Array, shape (...)
+        ``lanczos`` only: norm of ``M u - theta u`` for the top Ritz pair.
+    converged : jax.Array of bool, shape (...)
+        ``status`` is ``converged`` (the ``rtol`` rule fired), or ``error_estimate`` is at most
+        ``CONVERGENCE_RTOL`` (1 %) and the dominant frequency stayed within one frequency bin
+        over the last ``CONVERGENCE_WINDOW`` (3) iterations.
+    relative_change : jax.Array, shape (...)
+        Largest relative change of the estimate between consecutive iterations over the last
+        ``CONVERGENCE_WINDOW`` iterations (``inf`` before there are that many). A power
+        iteration moves slowly while still far off (the singular values near a peak cluster as
+        ``N`` grows), so a small change alone does not mean converged.
+    error_estimate : jax.Array, shape (...)
+        Estimated relative distance of ``gamma`` from the value the iteration converges to:
+        twice the geometric (Aitken) extrapolation of the last two changes (the tail of an
+        error falling like ``1 / n``, as it does when singular values cluster), the last change
+        when the changes alternate (noise), ``inf`` when they grow. A heuristic, not a bound: on
+        the random resonant systems of the tests it is within a factor of 5 of the true error.
+        ``"lanczos"``: the residual bound of the top Ritz value, ``residual / gamma``
+        (``residual / (2 gamma^2)`` MIMO), the distance to *an* eigenvalue, usually well above
+        the true error.
+    frequency_stable : jax.Array of bool, shape (...)
+        The dominant frequency stayed within one bin (``2 pi / N``) over the last
         ``CONVERGENCE_WINDOW`` iterations.
-    shortfall : estimated ``1 - ||Delta||_i2 / ||G||_oo``, how far below the H-infinity norm the
+    shortfall : jax.Array, shape (...)
+        Estimated ``1 - ||Delta||_i2 / ||G||_oo``, how far below the H-infinity norm the
         finite-time norm at this ``N`` lies, from the lag of ``y`` behind ``u`` and a one-pole
-        model of the peak (the rule and its table: "Record length" in the power-iteration concept
-        page); ``warnings`` names records too short for the peak (shortfall above 1 %).
-    method : ``"paper"`` or ``"lanczos"``.
-
-    ``warnings`` (a property, not a field) gives these verdicts as sentences.
+        model of the peak (the rule and its table: "Record length" in the power-iteration
+        concept page); ``warnings`` names records too short for the peak (shortfall above 1 %).
+    method : {"paper", "lanczos"}
+        ``"paper"`` or ``"lanczos"``.
 
     See Also
     --------

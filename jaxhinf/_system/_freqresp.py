@@ -34,12 +34,16 @@ def freqresp(sys: StateSpace, w: ArrayLike, unit: str | None = None) -> jax.Arra
 
     Parameters
     ----------
-    sys : StateSpace (or anything :func:`as_statespace` accepts); batch dimensions lead.
+    sys : StateSpace
+        The system (or anything :func:`as_statespace` accepts); batch dimensions lead.
         Complex coefficients are allowed; then ``G`` at ``-w`` is not ``conj(G)`` at ``w``,
         so evaluate both signs (negative ``w`` are taken as given).
-    w : (..., K) frequencies, in rad/sample for a discrete-time system and rad/s for a
-        continuous-time one unless ``unit`` says otherwise.
-    unit : ``"rad/sample"``, ``"rad/s"`` or ``"Hz"`` (the last two use ``sys.dt``).
+    w : array_like, shape (..., K)
+        Frequencies, in rad/sample for a discrete-time system and rad/s for a continuous-time
+        one unless ``unit`` says otherwise.
+    unit : {"rad/sample", "rad/s", "Hz"}, optional
+        ``"rad/sample"``, ``"rad/s"`` or ``"Hz"`` (the last two use ``sys.dt``); ``None`` (the
+        default): the system's native unit, as for ``w`` above.
 
     Returns
     -------
@@ -71,7 +75,12 @@ def sigma_max(sys: StateSpace, w: ArrayLike, unit: str | None = None) -> jax.Arr
 
     Parameters
     ----------
-    sys, w, unit : as for :func:`freqresp`.
+    sys : StateSpace
+        As for :func:`freqresp`.
+    w : array_like, shape (..., K)
+        As for :func:`freqresp`.
+    unit : {"rad/sample", "rad/s", "Hz"}, optional
+        As for :func:`freqresp`.
 
     Returns
     -------

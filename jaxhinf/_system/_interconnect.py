@@ -39,7 +39,8 @@ def append(*systems: StateSpace) -> StateSpace:
 
     Parameters
     ----------
-    *systems : systems with a common sample time; their batch dimensions broadcast.
+    *systems : StateSpace
+        Systems with a common sample time; their batch dimensions broadcast.
 
     Returns
     -------

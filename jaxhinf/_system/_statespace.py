@@ -55,19 +55,42 @@ def _numeric(name: str, X):
 class StateSpace:
     """Linear time-invariant system ``x+ = A x + B u, y = C x + D u``; a JAX pytree.
 
-    Parameters
-    ----------
-    A : (..., n, n) array
-    B : (..., n, q) array
-    C : (..., p, n) array
-    D : (..., p, q) array
-    dt : float or None
-        Sample time; ``None`` means continuous time (``dx/dt = A x + B u``). The default 1.0 is
-        a discrete-time system with frequencies in rad/sample.
-
     Leading batch dimensions of the matrices broadcast: one ``StateSpace`` can hold many systems
     of the same size. The matrices are the pytree leaves and ``dt`` is static, so systems pass
     through ``jit``, ``vmap`` and ``grad``.
+
+    Parameters
+    ----------
+    A : array_like, shape (..., n, n)
+        State matrix.
+    B : array_like, shape (..., n, q)
+        Input matrix.
+    C : array_like, shape (..., p, n)
+        Output matrix.
+    D : array_like, shape (..., p, q)
+        Feedthrough matrix.
+    dt : float or None, optional
+        Sample time; ``None`` means continuous time (``dx/dt = A x + B u``). The default 1.0 is
+        a discrete-time system with frequencies in rad/sample.
+
+    Attributes
+    ----------
+    A, B, C, D : jax.Array
+        The matrices, in a common floating dtype (batch dimensions as given, not broadcast).
+    dt : float or None
+        Sample time; ``None`` for continuous time.
+    n_states : int
+        Number of states ``n``.
+    n_inputs : int
+        Number of inputs ``q``.
+    n_outputs : int
+        Number of outputs ``p``.
+    shape : tuple of int
+        ``(n_outputs, n_inputs)``, like python-control.
+    batch_shape : tuple of int
+        The broadcast batch dimensions of the matrices (``()`` for a single system).
+    is_discrete : bool
+        Whether the system is discrete time (``dt`` is not ``None``).
 
     See Also
     --------
@@ -80,8 +103,10 @@ class StateSpace:
     --------
     >>> import jaxhinf as jh
     >>> sys = jh.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]], dt=0.01)
-    >>> sys.shape, sys.n_states
-    ((1, 1), 1)
+    >>> sys.shape, sys.n_states, sys.n_inputs, sys.n_outputs
+    ((1, 1), 1, 1, 1)
+    >>> sys.batch_shape, sys.is_discrete
+    ((), True)
     """
 
     def __init__(
@@ -128,14 +153,17 @@ class StateSpace:
 
     @property
     def n_states(self) -> int:
+        """Number of states ``n`` (the size of ``A``)."""
         return self.A.shape[-1]
 
     @property
     def n_inputs(self) -> int:
+        """Number of inputs ``q`` (the columns of ``B`` and ``D``)."""
         return self.B.shape[-1]
 
     @property
     def n_outputs(self) -> int:
+        """Number of outputs ``p`` (the rows of ``C`` and ``D``)."""
         return self.C.shape[-2]
 
     @property
@@ -145,10 +173,12 @@ class StateSpace:
 
     @property
     def batch_shape(self) -> tuple[int, ...]:
+        """The broadcast batch dimensions of ``A``, ``B``, ``C``, ``D`` (``()``: one system)."""
         return jnp.broadcast_shapes(*(X.shape[:-2] for X in (self.A, self.B, self.C, self.D)))
 
     @property
     def is_discrete(self) -> bool:
+        """Whether the system is discrete time (``dt`` is not ``None``)."""
         return self.dt is not None
 
     def __repr__(self) -> str:
@@ -191,7 +221,10 @@ def as_statespace(obj: Any, dt: Any = ...) -> StateSpace:
 
     Parameters
     ----------
-    obj : the system.
+    obj : StateSpace, tuple or LTI object
+        The system: a ``StateSpace``, a ``control.StateSpace`` or ``control.TransferFunction``,
+        a ``scipy.signal`` ``dlti``/``lti`` object, or a tuple ``(A, B, C, D)`` /
+        ``(A, B, C, D, dt)``.
     dt : float or None, optional
         The sample time of the result, as for :class:`StateSpace`: a float is discrete time,
         ``None`` continuous time. Left out, the object's own is kept (a 4-tuple has none of
@@ -262,8 +295,10 @@ def c2d(sys: StateSpace, dt: float) -> StateSpace:
 
     Parameters
     ----------
-    sys : continuous-time system (``dt=None``); batch dimensions lead.
-    dt : sample time in seconds.
+    sys : StateSpace
+        Continuous-time system (``dt=None``); batch dimensions lead.
+    dt : float
+        Sample time in seconds.
 
     Returns
     -------
@@ -298,8 +333,10 @@ def is_stable(sys: StateSpace, margin: float = 0.0) -> np.ndarray | bool:
 
     Parameters
     ----------
-    sys : a system or a batch of systems.
-    margin : required distance of the poles from the stability boundary.
+    sys : StateSpace
+        A system or a batch of systems (or anything :func:`as_statespace` accepts).
+    margin : float, optional
+        Required distance of the poles from the stability boundary. Default 0.
 
     Returns
     -------
