@@ -226,6 +226,20 @@ def test_estimate_lpm_and_multichannel_records(capsys, resonance, tmp_path):
     assert rc == 0, err
     assert "output y1,y2 (2 channels), 2 experiment(s)" in out
     assert "lpm, orders (2, 2)" in out
+    # lpm's own names, as lpm(order=, transient_order=) takes them
+    rc, out, err = run(capsys, "estimate", "--data", path, "--output", "y1,y2", "--dt", 1 / FS,
+                       "--method", "lpm", "--order", "2", "--transient-order", "1",
+                       "--peak", "grid")  # fmt: skip
+    assert rc == 0, err
+    assert "lpm, orders (2, 1)" in out
+    # the orders of one family are refused for the other, and two spellings at once
+    user_error(capsys, "estimate", r"--order is for --method lpm; lrm takes --orders",
+               "estimate", "--data", path, "--output", "y1", "--order", "2")  # fmt: skip
+    user_error(capsys, "estimate", r"give --orders or --transient-order, not both",
+               "estimate", "--data", path, "--output", "y1", "--method", "lpm", "--orders", "2",
+               "--transient-order", "1")  # fmt: skip
+    user_error(capsys, "estimate", r"argument --order: expected an integer >= 0, got '-1'",
+               "estimate", "--data", path, "--order", "-1")  # fmt: skip
 
 
 # ----------------------------------------------------------------------------- user mistakes

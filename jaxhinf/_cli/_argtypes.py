@@ -19,6 +19,16 @@ def int_list(text: str) -> tuple[int, ...]:
     return values
 
 
+def nonnegative_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        v = -1
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+    return v
+
+
 def line_range(text: str) -> tuple[int, int]:
     parts = text.split(":")
     try:

@@ -16,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .._errors import InputError, RecordError
+from .._errors import InputError, RecordError, UsageError
 from .._records import FORMATS
-from ._argtypes import int_list, line_range, positive_float, positive_int
+from ._argtypes import int_list, line_range, nonnegative_int, positive_float, positive_int
 
 
 def add_estimate(subparsers):
@@ -99,8 +99,21 @@ def add_estimate(subparsers):
         "--orders",
         type=int_list,
         metavar="ORDERS",
-        help="lrm: numerator,denominator,transient (default 2,2,2); lpm: order[,transient] "
-        "(default 2)",
+        help="lrm: numerator,denominator,transient, as lrm(orders=) (default 2,2,2); lpm: "
+        "order[,transient] (lpm's --order and --transient-order, in the former spelling)",
+    )
+    g.add_argument(
+        "--order",
+        type=nonnegative_int,
+        metavar="N",
+        help="lpm: the polynomial order, as lpm(order=) (default 2)",
+    )
+    g.add_argument(
+        "--transient-order",
+        type=nonnegative_int,
+        metavar="N",
+        help="lpm: the order of the transient polynomial, as lpm(transient_order=) (default: "
+        "--order)",
     )
     g = p.add_argument_group("peak and output")
     g.add_argument(
@@ -160,6 +173,26 @@ def _check_outputs(args):
             )
 
 
+def _orders(args):
+    """The ``orders=`` of :func:`jaxhinf.hinf_from_records` from ``--orders``, ``--order`` and
+    ``--transient-order`` (lpm's names; ``--orders`` is lrm's, and lpm's former spelling)."""
+    lpm_options = [o for o, v in (("--order", args.order),
+                                  ("--transient-order", args.transient_order)) if v is not None]  # fmt: skip
+    if args.method == "lrm":
+        if lpm_options:
+            raise UsageError(f"{lpm_options[0]} is for --method lpm; lrm takes --orders "
+                             "NUMERATOR,DENOMINATOR,TRANSIENT")  # fmt: skip
+        return args.orders
+    if args.orders is not None:
+        if lpm_options:
+            raise UsageError(f"give --orders or {' and '.join(lpm_options)}, not both")
+        return args.orders
+    if not lpm_options:
+        return None
+    order = 2 if args.order is None else args.order
+    return (order, order if args.transient_order is None else args.transient_order)
+
+
 def estimate(args):
     """Read the file of parsed ``args`` and run :func:`jaxhinf.hinf_from_records` on it;
     returns the report (the result's, with the file and the reading time) and the result."""
@@ -174,7 +207,7 @@ def estimate(args):
         est = jh.hinf_from_records(
             d.u, d.y, dt=d.dt, periods=args.periods, keep_transient=args.keep_transient,
             bins=bins, threshold_db=args.threshold, method=args.method, window=args.window,
-            orders=args.orders, peak=args.peak, sensitivity=not args.no_sensitivity,
+            orders=_orders(args), peak=args.peak, sensitivity=not args.no_sensitivity,
             input_names=d.input, output_names=d.output,
         )  # fmt: skip
     except InputError as err:  # name the file and this command's options
