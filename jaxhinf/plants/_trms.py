@@ -37,32 +37,45 @@ class TRMSParams(NamedTuple):
 
     Attributes
     ----------
-    J_v : moment of inertia of the beam, kg m^2. [R (35)]: 0.02421.
-    I_v : moment of inertia of the main rotor, kg m^2. [R (35)]: 4.5e-5.
-    k_v : viscous friction of the beam, N m s. [R (35)]: 0.0127 (Gu et al. 2013 give the
-        same 0.0127095 for the TRAS).
-    B_minus_A : B - A of the return torque ``M_v1``, kg m. [R (35)]: 0.05 (Gu et al.:
-        0.05006).
-    C : C of the return torque, kg m. [R (35)]: 0.0936 (Gu et al.: 0.09360).
-    l_m : arm of the main-rotor thrust, m. [R (35)]: 0.2 (Gu et al.: 0.202).
-    gravity : factor in front of ``(A - B) cos(alpha) - C sin(alpha)``. [R (34)] prints ``g``;
-        we use 1.0, our reading: Gu et al. linearize the same TRAS with the same figures
+    J_v : float
+        Moment of inertia of the beam, kg m^2. [R (35)]: 0.02421.
+    I_v : float
+        Moment of inertia of the main rotor, kg m^2. [R (35)]: 4.5e-5.
+    k_v : float
+        Viscous friction of the beam, N m s. [R (35)]: 0.0127 (Gu et al. 2013 give the same
+        0.0127095 for the TRAS).
+    B_minus_A : float
+        B - A of the return torque ``M_v1``, kg m. [R (35)]: 0.05 (Gu et al.: 0.05006).
+    C : float
+        C of the return torque, kg m. [R (35)]: 0.0936 (Gu et al.: 0.09360).
+    l_m : float
+        Arm of the main-rotor thrust, m. [R (35)]: 0.2 (Gu et al.: 0.202).
+    gravity : float
+        Factor in front of ``(A - B) cos(alpha) - C sin(alpha)``. [R (34)] prints ``g``; we
+        use 1.0, our reading: Gu et al. linearize the same TRAS with the same figures
         ``B - A``, ``C`` as a moment in N m without ``g`` (their ``R_v = 0.05006 sin(alpha)
         - 0.09360 cos(alpha)``), and with their thrust slope the rotor balances that moment
         near ``alpha = 0`` at ``u = 0.3``; with ``g`` the beam would need about 2.5 N of
         thrust, far above that rotor's range. ``gravity=9.81`` gives the literal [R (34)].
-    k_u : active torque per unit control, ``M(U) = k_u U``, N m. Derived (see Notes) from
-        Gu et al.'s ``k_H_v`` and time constant with [R (35)]'s ``I_v``: 0.028746, times
+    k_u : float
+        Active torque per unit control, ``M(U) = k_u U``, N m. Derived (see Notes) from Gu et
+        al.'s ``k_H_v`` and time constant with [R (35)]'s ``I_v``: 0.028746, times
         ``gain_scale`` of :func:`trms_vertical` (default 0.5: 0.014373).
-    c1 : viscous part of the rotor's reactive friction torque
+    c1 : float
+        Viscous part of the rotor's reactive friction torque
         ``M_r(omega) = c1 omega + c2 omega |omega|``, N m s. Derived: 3.379e-5.
-    c2 : propeller-drag part of ``M_r``, N m s^2. Derived: 5.883e-8. The drag share of
-        ``M_r`` at ``u = 0.3`` (25 %) is our reading, not a published figure.
-    k_F : thrust coefficient, ``F_v(omega) = k_F omega |omega|`` (momentum theory), N s^2.
+    c2 : float
+        Propeller-drag part of ``M_r``, N m s^2. Derived: 5.883e-8. The drag share of ``M_r``
+        at ``u = 0.3`` (25 %) is our reading, not a published figure.
+    k_F : float
+        Thrust coefficient, ``F_v(omega) = k_F omega |omega|`` (momentum theory), N s^2.
         Derived from Gu et al.'s ``k_F_v`` at the operating point: 7.675e-6.
-    u_min, u_max : actuator range of the normalized PWM control (Inteco: -1 .. 1).
-    Ts : sample time of the measured output, s. [R] Sec. V: 0.1.
-    n_substeps : classical Runge–Kutta steps per sample (zero-order-hold input).
+    u_min, u_max : float
+        Actuator range of the normalized PWM control (Inteco: -1 .. 1).
+    Ts : float
+        Sample time of the measured output, s. [R] Sec. V: 0.1.
+    n_substeps : int
+        Classical Runge–Kutta steps per sample (zero-order-hold input).
 
     See Also
     --------
@@ -119,8 +132,10 @@ class TRMSVertical(NamedTuple):
 
     Attributes
     ----------
-    params : the model's figures, :class:`TRMSParams`.
-    alpha0 : pitch angle (rad) of the trim the experiments start from.
+    params : TRMSParams
+        The model's figures.
+    alpha0 : float
+        Pitch angle (rad) of the trim the experiments start from.
 
     See Also
     --------
@@ -246,17 +261,22 @@ def trms_vertical(
 
     Parameters
     ----------
-    params : the figures, :class:`TRMSParams`. ``None`` takes [R (35)] for the mechanics and derives
-        the rotor maps from Gu et al. (2013) as described in the Notes; fields left ``nan``
-        are derived the same way.
-    alpha0 : pitch (rad) of the trim every experiment starts from.
-    drag_share : share of propeller drag in the rotor's friction torque at ``u = 0.3`` used
-        when deriving ``c1``, ``c2`` (our reading; 0 makes ``u -> omega`` linear).
-    gain_scale : factor on the derived active torque ``k_u``, i.e. the speed map becomes
+    params : TRMSParams or None, optional
+        The figures. ``None`` (the default) takes [R (35)] for the mechanics and derives the
+        rotor maps from Gu et al. (2013) as described in the Notes; fields left ``nan`` are
+        derived the same way.
+    alpha0 : float, optional
+        Pitch (rad) of the trim every experiment starts from. Default 0.
+    drag_share : float, optional
+        Share of propeller drag in the rotor's friction torque at ``u = 0.3`` used when
+        deriving ``c1``, ``c2`` (our reading; 0 makes ``u -> omega`` linear). Default 0.25.
+    gain_scale : float, optional
+        Factor on the derived active torque ``k_u``, i.e. the speed map becomes
         ``omega(u) = omega_Gu(gain_scale * u)`` (Gu et al.'s linearization then holds at
         ``u = 0.3 / gain_scale``). Default 0.5: our calibration to [R] Sec. V (see the
         Notes); 1.0 is Gu et al.'s map unchanged.
-    n_substeps : RK4 steps per sample period.
+    n_substeps : int, optional
+        RK4 steps per sample period (replaces ``params.n_substeps``). Default 10.
 
     Returns
     -------

@@ -20,7 +20,7 @@ def two_mass(dt: float = 1e-3) -> StateSpace:
 
     Parameters
     ----------
-    dt : float
+    dt : float, optional
         Sample time in seconds (default 1 ms).
 
     Returns

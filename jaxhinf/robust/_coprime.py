@@ -45,13 +45,17 @@ class CoprimeFactorization:
 
     Attributes
     ----------
-    N, D : the numerator and denominator factors (stable): ``P = N D^{-1}`` for
+    N, D : StateSpace
+        The numerator and denominator factors (stable): ``P = N D^{-1}`` for
         ``side="right"``, ``P = D^{-1} N`` for ``side="left"``.
-    X, Y : stable Bezout partners, ``X N + Y D = I`` (right) or ``N X + D Y = I`` (left),
-        which certify coprimeness.
-    stacked : ``[N; D]`` (right) or ``[N, D]`` (left) as one realization with shared states
-        (the realization the factors ``N`` and ``D`` are read from).
-    side : ``"right"`` or ``"left"``.
+    X, Y : StateSpace
+        Stable Bezout partners, ``X N + Y D = I`` (right) or ``N X + D Y = I`` (left), which
+        certify coprimeness.
+    stacked : StateSpace
+        ``[N; D]`` (right) or ``[N, D]`` (left) as one realization with shared states (the
+        realization the factors ``N`` and ``D`` are read from).
+    side : {"right", "left"}
+        Which side the factorization is on.
 
     See Also
     --------
@@ -175,7 +179,8 @@ def normalized_rcf(P: SystemLike) -> CoprimeFactorization:
 
     Parameters
     ----------
-    P : (p, q) discrete-time system, stabilizable and detectable.
+    P : StateSpace, shape (p, q)
+        Discrete-time system, stabilizable and detectable.
 
     Returns
     -------
@@ -224,7 +229,8 @@ def normalized_lcf(P: SystemLike) -> CoprimeFactorization:
 
     Parameters
     ----------
-    P : (p, q) discrete-time system, stabilizable and detectable.
+    P : StateSpace, shape (p, q)
+        Discrete-time system, stabilizable and detectable.
 
     Returns
     -------
@@ -318,10 +324,17 @@ def weighted_normalized_factorization(
 
     Parameters
     ----------
-    C : (q, p) discrete-time controller (stabilizable and detectable).
-    W_u : (q, q) stable, minimum-phase weight on the plant input ``u`` (``None``: identity).
-    W_y : (p, p) stable, minimum-phase weight on the plant output ``y`` (``None``: identity).
-    W : a full ``(p + q) x (p + q)`` weight on ``[y; u]`` instead of ``diag(W_y, W_u)``.
+    C : StateSpace, shape (q, p)
+        Discrete-time controller (stabilizable and detectable).
+    W_u : StateSpace or array_like, optional
+        ``(q, q)`` stable, minimum-phase weight on the plant input ``u`` (``None``, the
+        default: identity).
+    W_y : StateSpace or array_like, optional
+        ``(p, p)`` stable, minimum-phase weight on the plant output ``y`` (``None``, the
+        default: identity).
+    W : StateSpace or array_like, optional
+        A full ``(p + q) x (p + q)`` weight on ``[y; u]`` instead of ``diag(W_y, W_u)``
+        (keyword-only; not together with ``W_u``, ``W_y``).
 
     Returns
     -------
@@ -382,9 +395,15 @@ def weighted_normalized_lcf(
 
     Parameters
     ----------
-    C : (q, p) discrete-time controller.
-    V_y : (p, p) weight on ``r2``; V_u : (q, q) weight on ``r1`` (``None``: identity).
-    V : a full ``(p + q) x (p + q)`` input weight instead of ``diag(V_y, V_u)``.
+    C : StateSpace, shape (q, p)
+        Discrete-time controller.
+    V_y : StateSpace or array_like, optional
+        ``(p, p)`` weight on ``r2`` (``None``, the default: identity).
+    V_u : StateSpace or array_like, optional
+        ``(q, q)`` weight on ``r1`` (``None``, the default: identity).
+    V : StateSpace or array_like, optional
+        A full ``(p + q) x (p + q)`` input weight instead of ``diag(V_y, V_u)`` (keyword-only;
+        not together with ``V_y``, ``V_u``).
 
     Returns
     -------
@@ -429,9 +448,12 @@ def robust_control_relevant_factorization(
 
     Parameters
     ----------
-    P_hat : (p, q) nominal model.
-    C : (q, p) controller that internally stabilizes ``P_hat``.
-    V : ``(p + q) x (p + q)`` input weight of [O14 (7)] (``None``: identity).
+    P_hat : StateSpace, shape (p, q)
+        Nominal model.
+    C : StateSpace, shape (q, p)
+        Controller that internally stabilizes ``P_hat``.
+    V : StateSpace or array_like, optional
+        ``(p + q) x (p + q)`` input weight of [O14 (7)] (``None``, the default: identity).
 
     Returns
     -------

@@ -41,15 +41,22 @@ class WorstCaseResult:
 
     Attributes
     ----------
-    nominal : ``J(P^, C)``.
-    gamma : the uncertainty size.
-    bound : ``J(P^, C) + gamma``, the right-hand side of [O14 (28)].
-    lft_bound : ``||M22|| + gamma ||M21|| ||M12||`` from the LFT [O14 (26)] with ``M11 = 0`` (SLICOT
+    nominal : float
+        ``J(P^, C)``.
+    gamma : float
+        The uncertainty size.
+    bound : float
+        ``J(P^, C) + gamma``, the right-hand side of [O14 (28)].
+    lft_bound : float
+        ``||M22|| + gamma ||M21|| ||M12||`` from the LFT [O14 (26)] with ``M11 = 0`` (SLICOT
         norms of the factors); equals ``bound`` when ``M21`` is inner and ``M12`` co-inner.
-    sampled : ``max_k J(P(Delta_k), C)`` over the sampled ``Delta_k`` on ``||Delta|| = gamma``,
-        a lower bound of ``J_WC``.
-    values : (n_samples,) ``J(P(Delta_k), C)``.
-    n_samples : number of sampled ``Delta``.
+    sampled : float
+        ``max_k J(P(Delta_k), C)`` over the sampled ``Delta_k`` on ``||Delta|| = gamma``, a
+        lower bound of ``J_WC``.
+    values : numpy.ndarray, shape (n_samples,)
+        ``J(P(Delta_k), C)``.
+    n_samples : int
+        Number of sampled ``Delta``.
 
     See Also
     --------
@@ -112,8 +119,16 @@ def random_delta(
 
     Parameters
     ----------
-    gamma : the norm of every sample; p, q : the shape of ``Delta`` (the plant's);
-    dt : sample time; n : number of samples; seed : seed of the numpy generator.
+    gamma : float
+        The norm of every sample.
+    p, q : int
+        The shape of ``Delta`` (the plant's).
+    dt : float
+        Sample time.
+    n : int
+        Number of samples.
+    seed : int, optional
+        Seed of the numpy generator. Default 0.
 
     Returns
     -------
@@ -160,13 +175,16 @@ class DualYoula:
 
     Attributes
     ----------
-    P_hat, C, W, V : the model, the controller and the weights of [O14 (7)].
-    model : :class:`CoprimeFactorization` ``{N^, D^}`` of ``P^`` (Bezout partners
-        ``N~_c, D~_c``).
-    controller : ``{N_c, D_c}``, right, ``C = N_c D_c^{-1}``, ``W [D_c; -N_c]`` inner.
-    controller_left : ``{N~_c, D~_c}``, left, ``C = D~_c^{-1} N~_c``, ``[N~_c, D~_c] V``
-        co-inner.
-    nominal : :class:`CriterionResult` ``J(P^, C)``.
+    P_hat, C, W, V : StateSpace
+        The model, the controller and the weights of [O14 (7)].
+    model : CoprimeFactorization
+        ``{N^, D^}`` of ``P^`` (Bezout partners ``N~_c, D~_c``).
+    controller : CoprimeFactorization
+        ``{N_c, D_c}``, right, ``C = N_c D_c^{-1}``, ``W [D_c; -N_c]`` inner.
+    controller_left : CoprimeFactorization
+        ``{N~_c, D~_c}``, left, ``C = D~_c^{-1} N~_c``, ``[N~_c, D~_c] V`` co-inner.
+    nominal : CriterionResult
+        ``J(P^, C)``.
 
     See Also
     --------
@@ -252,12 +270,13 @@ class DualYoula:
 
         Parameters
         ----------
-        Delta : (p, q) stable discrete-time system (or anything ``as_statespace`` accepts).
+        Delta : StateSpace, shape (p, q)
+            Stable discrete-time system (or anything ``as_statespace`` accepts).
 
         Returns
         -------
-        P : StateSpace
-            (p, q); a realization of order ``n(N^) + n(Delta) + n(N_c)`` whose hidden modes
+        P : StateSpace, shape (p, q)
+            The plant; a realization of order ``n(N^) + n(Delta) + n(N_c)`` whose hidden modes
             (common zeros of the coprime numerator and denominator) are stable.
 
         Examples
@@ -301,13 +320,14 @@ class DualYoula:
 
         Parameters
         ----------
-        P_o : (p, q) plant (the true system) with the model's sample time.
+        P_o : StateSpace, shape (p, q)
+            Plant (the true system) with the model's sample time.
 
         Returns
         -------
-        Delta_o : StateSpace
-            (p, q) ``Delta_o`` with ``plant(Delta_o) = P_o``; its H-infinity norm is the
-            smallest ``gamma`` of a set [O14 (10)] that holds ``P_o``.
+        Delta_o : StateSpace, shape (p, q)
+            ``Delta_o`` with ``plant(Delta_o) = P_o``; its H-infinity norm is the smallest
+            ``gamma`` of a set [O14 (10)] that holds ``P_o``.
 
         Raises
         ------
@@ -413,9 +433,12 @@ class DualYoula:
 
         Parameters
         ----------
-        gamma : uncertainty size (``gamma`` of [O14 (10)], e.g. ``||Delta_o||_inf``).
-        n_samples : number of ``Delta`` from :func:`random_delta`.
-        seed : seed of the numpy generator.
+        gamma : float
+            Uncertainty size (``gamma`` of [O14 (10)], e.g. ``||Delta_o||_inf``).
+        n_samples : int, optional
+            Number of ``Delta`` from :func:`random_delta`. Default 100.
+        seed : int, optional
+            Seed of the numpy generator. Default 0.
 
         Returns
         -------
@@ -462,10 +485,14 @@ def dual_youla(
 
     Parameters
     ----------
-    P_hat : (p, q) discrete-time nominal model.
-    C : (q, p) controller (``C^exp``) that internally stabilizes ``P_hat``.
-    W, V : ``(p + q) x (p + q)`` stable, minimum-phase weights of [O14 (7)] (``None``:
-        identity), e.g. ``W = diag(W2, W1^{-1})``, ``V = diag(W2^{-1}, W1)`` of [O14] Sec. II-C.
+    P_hat : StateSpace, shape (p, q)
+        Discrete-time nominal model.
+    C : StateSpace, shape (q, p)
+        Controller (``C^exp``) that internally stabilizes ``P_hat``.
+    W, V : StateSpace or array_like, optional
+        ``(p + q) x (p + q)`` stable, minimum-phase weights of [O14 (7)] (``None``, the
+        default: identity), e.g. ``W = diag(W2, W1^{-1})``, ``V = diag(W2^{-1}, W1)`` of
+        [O14] Sec. II-C.
 
     Returns
     -------

@@ -42,15 +42,17 @@ def four_block(P: SystemLike, C: SystemLike) -> StateSpace:
 
     Parameters
     ----------
-    P : (p, q) discrete-time plant (any system :func:`jaxhinf.as_statespace` accepts).
-    C : (q, p) discrete-time controller with the same sample time.
+    P : StateSpace, shape (p, q)
+        Discrete-time plant (any system :func:`jaxhinf.as_statespace` accepts).
+    C : StateSpace, shape (q, p)
+        Discrete-time controller with the same sample time.
 
     Returns
     -------
-    T : StateSpace
-        ``(p + q) x (p + q)``: inputs ``[r2; r1]`` (``r2`` a reference added to the measured
-        output, ``r1`` the input disturbance ``d`` of [O14] Fig. 3), outputs ``[y; u]``; its
-        states are those of ``P`` and ``C`` stacked.
+    T : StateSpace, shape (p + q, p + q)
+        Inputs ``[r2; r1]`` (``r2`` a reference added to the measured output, ``r1`` the
+        input disturbance ``d`` of [O14] Fig. 3), outputs ``[y; u]``; its states are those of
+        ``P`` and ``C`` stacked.
 
     See Also
     --------
@@ -107,8 +109,10 @@ def internally_stable(P: SystemLike, C: SystemLike) -> bool:
 
     Parameters
     ----------
-    P : (p, q) plant; C : (q, p) controller (same sample time), in the loop of
-        :func:`four_block`.
+    P : StateSpace, shape (p, q)
+        Plant, in the loop of :func:`four_block`.
+    C : StateSpace, shape (q, p)
+        Controller (same sample time).
 
     Returns
     -------
@@ -138,11 +142,16 @@ class CriterionResult:
 
     Attributes
     ----------
-    value : ``J``; ``inf`` when the loop is not internally stable.
-    stable : whether the loop ``(P, C)`` is internally stable.
-    frequency : frequency of the peak, rad/sample (``nan`` if unstable).
-    frequency_hz : the same in Hz (``dt`` of the systems).
-    spectral_radius : largest closed-loop pole modulus (``>= 1`` means unstable).
+    value : float
+        ``J``; ``inf`` when the loop is not internally stable.
+    stable : bool
+        Whether the loop ``(P, C)`` is internally stable.
+    frequency : float
+        Frequency of the peak, rad/sample (``nan`` if unstable).
+    frequency_hz : float
+        The same in Hz (``dt`` of the systems).
+    spectral_radius : float
+        Largest closed-loop pole modulus (``>= 1`` means unstable).
 
     See Also
     --------
@@ -181,15 +190,19 @@ def weighted_four_block(
 
     Parameters
     ----------
-    P : (p, q) plant; C : (q, p) controller (same sample time).
-    W, V : ``(p + q) x (p + q)`` weights on the outputs ``[y; u]`` and the inputs
-        ``[r2; r1]`` of ``T`` (``None``: identity; a matrix; or a system).
+    P : StateSpace, shape (p, q)
+        Plant.
+    C : StateSpace, shape (q, p)
+        Controller (same sample time).
+    W, V : StateSpace or array_like, optional
+        ``(p + q) x (p + q)`` weights on the outputs ``[y; u]`` and the inputs ``[r2; r1]``
+        of ``T`` (``None``, the default: identity; a matrix; or a system).
 
     Returns
     -------
-    M : StateSpace
-        ``(p + q) x (p + q)``, the cascade ``V``, :func:`four_block`, ``W`` (its order is the
-        sum of theirs); its H-infinity norm is ``J(P, C)``.
+    M : StateSpace, shape (p + q, p + q)
+        The cascade ``V``, :func:`four_block`, ``W`` (its order is the sum of theirs); its
+        H-infinity norm is ``J(P, C)``.
 
     See Also
     --------
@@ -229,9 +242,13 @@ def criterion(
 
     Parameters
     ----------
-    P : (p, q) plant; C : (q, p) controller (same sample time).
-    W, V : ``(p + q) x (p + q)`` stable weights on the outputs ``[y; u]`` and the inputs
-        ``[r2; r1]`` of ``T`` (``None``: identity; a matrix; or a system).
+    P : StateSpace, shape (p, q)
+        Plant.
+    C : StateSpace, shape (q, p)
+        Controller (same sample time).
+    W, V : StateSpace or array_like, optional
+        ``(p + q) x (p + q)`` stable weights on the outputs ``[y; u]`` and the inputs
+        ``[r2; r1]`` of ``T`` (``None``, the default: identity; a matrix; or a system).
 
     Returns
     -------

@@ -24,8 +24,11 @@ def four_block_generalized_plant(
 
     Parameters
     ----------
-    P_hat : (p, q) discrete-time model.
-    W, V : ``(p + q) x (p + q)`` weights of [O14 (7)] (``None``, a matrix or a stable system).
+    P_hat : StateSpace, shape (p, q)
+        Discrete-time model.
+    W, V : StateSpace or array_like, optional
+        ``(p + q) x (p + q)`` weights of [O14 (7)] (``None``, the default: identity; a matrix
+        or a stable system).
 
     Returns
     -------
@@ -80,7 +83,8 @@ def uncertain_generalized_plant(model_set: DualYoula) -> StateSpace:
 
     Parameters
     ----------
-    model_set : :class:`DualYoula` from :func:`dual_youla`.
+    model_set : DualYoula
+        The model set, from :func:`dual_youla`.
 
     Returns
     -------

@@ -48,11 +48,15 @@ def check_hinf_assumptions(G: StateSpace, n_meas: int, n_con: int, tol: float = 
 
     Parameters
     ----------
-    G : discrete generalized plant ``[w; u] -> [z; y]``.
-    n_meas : number of measurements (the last outputs ``y``).
-    n_con : number of control inputs (the last inputs ``u``).
-    tol : relative rank tolerance; also the distance from the unit circle below which a mode
-        counts as not asymptotically stable.
+    G : StateSpace
+        Discrete generalized plant ``[w; u] -> [z; y]``.
+    n_meas : int
+        Number of measurements (the last outputs ``y``).
+    n_con : int
+        Number of control inputs (the last inputs ``u``).
+    tol : float, optional
+        Relative rank tolerance; also the distance from the unit circle below which a mode
+        counts as not asymptotically stable. Default 1e-7.
 
     Raises
     ------

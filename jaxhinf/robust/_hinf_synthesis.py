@@ -82,14 +82,20 @@ class SynthesisResult:
 
     Attributes
     ----------
-    controller : ``C^NP`` (q, p), discrete, in the loop of [O14 (8)] (``u = C (r2 - y) + r1``).
-    gamma : the H-infinity level the controller was built for, ``(1 + margin) gamma_optimal``,
-        a bound on ``||W T(P^, C) V||_inf``.
-    criterion : ``J(P^, C^NP)`` by SLICOT AB13DD, the independent check of ``gamma``.
-    generalized_plant : the plant of :func:`four_block_generalized_plant`.
-    rcond : SB10AD's reciprocal condition estimates (control and measurement transformations,
+    controller : StateSpace, shape (q, p)
+        ``C^NP``, discrete, in the loop of [O14 (8)] (``u = C (r2 - y) + r1``).
+    gamma : float
+        The H-infinity level the controller was built for, ``(1 + margin) gamma_optimal``, a
+        bound on ``||W T(P^, C) V||_inf``.
+    criterion : CriterionResult
+        ``J(P^, C^NP)`` by SLICOT AB13DD, the independent check of ``gamma``.
+    generalized_plant : StateSpace
+        The plant of :func:`four_block_generalized_plant`.
+    rcond : numpy.ndarray, shape (4,)
+        SB10AD's reciprocal condition estimates (control and measurement transformations,
         X- and Y-Riccati equations).
-    gamma_optimal : SB10AD's estimate of the optimal level (its gamma iteration).
+    gamma_optimal : float
+        SB10AD's estimate of the optimal level (its gamma iteration).
 
     See Also
     --------
@@ -193,13 +199,22 @@ def hinf_controller(
 
     Parameters
     ----------
-    G : discrete generalized plant ``[w; u] -> [z; y]``; ``u`` its last ``n_con`` inputs and
+    G : StateSpace
+        Discrete generalized plant ``[w; u] -> [z; y]``; ``u`` its last ``n_con`` inputs and
         ``y`` its last ``n_meas`` outputs; ``K`` maps ``y`` to ``u`` (``u = K y``, the
         convention of :func:`jaxhinf.lft`).
-    margin : relative distance above ``gamma_opt`` of the level the controller is built for,
+    n_meas : int
+        Number of measurements ``y`` (the last outputs of ``G``).
+    n_con : int
+        Number of control inputs ``u`` (the last inputs of ``G``).
+    margin : float, optional
+        Relative distance above ``gamma_opt`` of the level the controller is built for,
         ``0 <= margin < 1``; ``0`` returns SB10AD's near-optimal controller as it is
-        (checked, so an ill-conditioned one raises instead of being returned).
-    timeout : seconds before the solver process is killed and :class:`~jaxhinf.SolverError` raised.
+        (checked, so an ill-conditioned one raises instead of being returned). Default 1e-3
+        (controllers at ``1.001 gamma_opt``).
+    timeout : float, optional
+        Seconds before the solver process is killed and :class:`~jaxhinf.SolverError` raised.
+        Default 60.
 
     Returns
     -------
@@ -210,9 +225,9 @@ def hinf_controller(
         ``(1 + margin) gamma_opt``, a bound on ``||F_l(G, K)||_inf`` (checked by SLICOT
         AB13DD); ``gamma_opt`` is SB10AD's estimate of the optimal level (``gamma_optimal``
         of :class:`SynthesisResult`).
-    rcond : ndarray
-        SB10AD's reciprocal condition estimates, ``(4,)``: control and measurement
-        transformations, X- and Y-Riccati equations.
+    rcond : numpy.ndarray, shape (4,)
+        SB10AD's reciprocal condition estimates: control and measurement transformations, X-
+        and Y-Riccati equations.
 
     Raises
     ------
@@ -310,12 +325,17 @@ def hinf_synthesis(
 
     Parameters
     ----------
-    P_hat : (p, q) discrete-time model; W, V : ``(p + q) x (p + q)`` weights of [O14 (7)] (``None``,
-        a matrix or a stable system); a weight whose feedthrough leaves a control input
-        unpenalized makes the problem singular and is rejected.
-    margin : the controller is SB10AD's central one at ``(1 + margin)`` times the optimal
-        level (see :func:`hinf_controller` for why not at the optimum itself).
-    timeout : seconds allowed to SB10AD (see :func:`hinf_controller`).
+    P_hat : StateSpace, shape (p, q)
+        Discrete-time model.
+    W, V : StateSpace or array_like, optional
+        ``(p + q) x (p + q)`` weights of [O14 (7)] (``None``, the default: identity; a matrix
+        or a stable system); a weight whose feedthrough leaves a control input unpenalized
+        makes the problem singular and is rejected.
+    margin : float, optional
+        The controller is SB10AD's central one at ``(1 + margin)`` times the optimal level
+        (see :func:`hinf_controller` for why not at the optimum itself). Default 1e-3.
+    timeout : float, optional
+        Seconds allowed to SB10AD (see :func:`hinf_controller`). Default 60.
 
     Returns
     -------

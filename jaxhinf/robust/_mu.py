@@ -106,19 +106,26 @@ class RobustPerformance:
 
     Attributes
     ----------
-    nominal : the nominal performance ``J(P^, C)`` of [O14 (7)].
-    gamma : the size of the set, ``||Delta||_inf <= gamma``.
-    sampled : ``max J(P(Delta), C)`` over ``n_samples`` ``Delta`` with ``||Delta|| = gamma``
+    nominal : float
+        The nominal performance ``J(P^, C)`` of [O14 (7)].
+    gamma : float
+        The size of the set, ``||Delta||_inf <= gamma``.
+    sampled : float
+        ``max J(P(Delta), C)`` over ``n_samples`` ``Delta`` with ``||Delta|| = gamma``
         (:func:`jaxhinf.robust.random_delta`): a lower bound of ``J_WC``; ``inf`` when a
         sample is destabilized.
-    mu_bound : the skewed-mu upper bound of ``J_WC`` on the frequency grid with a scalar
-        D-scale optimized at every frequency (``inf`` when robust stability fails on the
-        grid); an upper bound up to the grid.
-    static_bound : the same bound with one frequency-independent D-scale (the one the D-K
-        iteration uses).
-    robust_stability : ``gamma * max_w sigma_max(M11)`` on the grid; ``< 1`` means every
-        ``P(Delta)`` is stabilized (small gain).
-    stable_samples : fraction of the sampled ``P(Delta)`` that the controller stabilizes.
+    mu_bound : float
+        The skewed-mu upper bound of ``J_WC`` on the frequency grid with a scalar D-scale
+        optimized at every frequency (``inf`` when robust stability fails on the grid); an
+        upper bound up to the grid.
+    static_bound : float
+        The same bound with one frequency-independent D-scale (the one the D-K iteration
+        uses).
+    robust_stability : float
+        ``gamma * max_w sigma_max(M11)`` on the grid; ``< 1`` means every ``P(Delta)`` is
+        stabilized (small gain).
+    stable_samples : float
+        Fraction of the sampled ``P(Delta)`` that the controller stabilizes.
 
     See Also
     --------
@@ -155,10 +162,15 @@ class RobustSynthesisResult:
 
     Attributes
     ----------
-    controller : ``C^RP`` (the iterate with the smallest ``static_bound``).
-    performance : :class:`RobustPerformance` of ``C^RP``.
-    d_scale : the static D-scale of the last D-step.
-    history : ``(iteration, hinfsyn gamma, static bound)`` per K-step.
+    controller : StateSpace
+        ``C^RP`` (the iterate with the smallest ``static_bound``).
+    performance : RobustPerformance
+        The robust performance of ``C^RP``.
+    d_scale : float
+        The static D-scale of the last D-step.
+    history : list of tuple
+        ``(iteration, hinfsyn gamma, static bound)`` per K-step (the bound is a message
+        string when that K-step failed).
 
     See Also
     --------
@@ -212,12 +224,19 @@ def worst_case_performance(
 
     Parameters
     ----------
-    model_set : :class:`DualYoula` (built with ``C^exp``).
-    C : (q, p) controller to evaluate (it must stabilize ``P^``).
-    gamma : uncertainty size ``||Delta_u||_inf <= gamma``.
-    n_samples : number of boundary samples of ``Delta``.
-    n_grid : size of the frequency grid of the mu bound (refined around the poles).
-    seed : seed of the ``Delta`` samples.
+    model_set : DualYoula
+        The model set (built with ``C^exp``).
+    C : StateSpace, shape (q, p)
+        Controller to evaluate (it must stabilize ``P^``; or anything
+        :func:`jaxhinf.as_statespace` accepts).
+    gamma : float
+        Uncertainty size ``||Delta_u||_inf <= gamma``.
+    n_samples : int, optional
+        Number of boundary samples of ``Delta``. Default 40.
+    n_grid : int, optional
+        Size of the frequency grid of the mu bound (refined around the poles). Default 200.
+    seed : int, optional
+        Seed of the ``Delta`` samples. Default 0.
 
     Returns
     -------
@@ -315,12 +334,20 @@ def robust_synthesis(
 
     Parameters
     ----------
-    model_set : :class:`DualYoula` from :func:`dual_youla` (built with ``C^exp``).
-    gamma : uncertainty size (e.g. ``||Delta_o||_inf``).
-    n_iter : D-K iterations. n_grid : frequency-grid size of the D-step and the bounds.
-    n_samples : ``Delta`` samples of the reported :class:`RobustPerformance`.
-    timeout : seconds per SB10AD call.
-    seed : seed of the ``Delta`` samples.
+    model_set : DualYoula
+        The model set from :func:`dual_youla` (built with ``C^exp``).
+    gamma : float
+        Uncertainty size (e.g. ``||Delta_o||_inf``).
+    n_iter : int, optional
+        D-K iterations. Default 4.
+    n_grid : int, optional
+        Frequency-grid size of the D-step and the bounds. Default 200.
+    n_samples : int, optional
+        ``Delta`` samples of the reported :class:`RobustPerformance`. Default 40.
+    timeout : float, optional
+        Seconds per SB10AD call. Default 60.
+    seed : int, optional
+        Seed of the ``Delta`` samples. Default 0.
 
     Returns
     -------

@@ -60,25 +60,38 @@ class NominalFit:
 
     Attributes
     ----------
-    P_hat : the stable discrete-time model of order ``order`` (or lower where the balanced
+    P_hat : StateSpace
+        The stable discrete-time model of order ``order`` (or lower where the balanced
         truncation found fewer nonzero Hankel singular values).
-    order : the state dimension of ``P_hat``.
-    frequencies : the grid (rad/sample) the criterion was fitted and evaluated on.
-    weighted_error : ``max_k sigma_max(W (T(P_o, C) - T(P^, C)) V)`` on the grid, the
-        grid value of the control-relevant criterion [O14 (25)] (a lower bound of the norm).
-    weighted_error_initial : the same for the model after steps 1-2 (before refinement).
-    error_per_frequency : ``sigma_max`` of the weighted error at every grid frequency.
-    criterion : ``J(P^, C)`` of [O14 (7)] by SLICOT (:func:`jaxhinf.robust.criterion`).
-    criterion_data : ``max_k sigma_max(W T(P_o, C) V)``, the grid value of ``J(P_o, C)``.
-    n_reflected : denominator roots reflected into the unit disc during step 1.
-    n_clamped : denominator roots moved radially inside ``|z| = RADIUS_MAX`` (``1 - 1e-8``).
-    sk_iterations : Sanathanan-Koerner iterations run.
-    sk_converged : whether the denominator's relative change fell below ``tol`` (else the
-        iterate with the smallest linearized weighted error is used, which is usual: SK has
-        no convergence guarantee for a model of lower order than the data).
-    status : a :class:`~jaxhinf.Status` code: ``OK`` (every step taken), or ``PARTIAL`` (a
-        step was rejected, the refinement was skipped or stopped, or the result is doubtful;
-        ``notes`` says which). ``status_name`` gives the word.
+    order : int
+        The state dimension of ``P_hat``.
+    frequencies : numpy.ndarray, shape (K,)
+        The grid (rad/sample) the criterion was fitted and evaluated on.
+    weighted_error : float
+        ``max_k sigma_max(W (T(P_o, C) - T(P^, C)) V)`` on the grid, the grid value of the
+        control-relevant criterion [O14 (25)] (a lower bound of the norm).
+    weighted_error_initial : float
+        The same for the model after steps 1-2 (before refinement).
+    error_per_frequency : numpy.ndarray, shape (K,)
+        ``sigma_max`` of the weighted error at every grid frequency.
+    criterion : CriterionResult
+        ``J(P^, C)`` of [O14 (7)] by SLICOT (:func:`jaxhinf.robust.criterion`).
+    criterion_data : float
+        ``max_k sigma_max(W T(P_o, C) V)``, the grid value of ``J(P_o, C)``.
+    n_reflected : int
+        Denominator roots reflected into the unit disc during step 1.
+    n_clamped : int
+        Denominator roots moved radially inside ``|z| = RADIUS_MAX`` (``1 - 1e-8``).
+    sk_iterations : int
+        Sanathanan-Koerner iterations run.
+    sk_converged : bool
+        Whether the denominator's relative change fell below ``tol`` (else the iterate with
+        the smallest linearized weighted error is used, which is usual: SK has no convergence
+        guarantee for a model of lower order than the data).
+    status : int
+        A :class:`~jaxhinf.Status` code: ``OK`` (every step taken), or ``PARTIAL`` (a step was
+        rejected, the refinement was skipped or stopped, or the result is doubtful; ``notes``
+        says which). ``status_name`` gives the word.
     notes : tuple of str
         The reasons, one sentence each (empty for ``OK``).
 
@@ -230,22 +243,36 @@ def control_relevant_fit(
 
     Parameters
     ----------
-    P_o_or_frf : the true plant (a discrete-time ``(p, q)`` system, its FRF evaluated on a
-        dense grid) or measured FRF data, a complex ``(K, p, q)`` array at ``frequencies``.
-    C : (q, p) discrete-time controller (``C^exp``) that stabilizes the plant.
-    W, V : ``(p + q) x (p + q)`` stable weights of [O14 (7)] (``None``, a matrix or a system).
-    order : state dimension of ``P^`` ([O14] Sec. V-A uses 8 for the 2 x 2 AVIS).
-    frequencies : (K,) grid in rad/sample in ``(0, pi]``; required with FRF data; for a
-        system the default is a grid of ``n_grid`` points refined around the poles of the
-        plant and the controller.
-    n_grid : size of the default grid.
-    n_iter : maximal Sanathanan-Koerner iterations.
-    n_lawson : Lawson reweighting rounds after the first least-squares refinement (0: the
-        refinement minimizes the frequency-summed squared error only).
-    refine : run step 3 (nonlinear least squares); ``False`` returns the model of steps 1-2.
-    max_nfev : function evaluations per least-squares solve, in units of ``(n_params + 1)``
-        (one finite-difference Jacobian).
-    tol : relative change of the denominator that stops the Sanathanan-Koerner iteration.
+    P_o_or_frf : StateSpace or array_like
+        The true plant (a discrete-time ``(p, q)`` system, its FRF evaluated on a dense grid)
+        or measured FRF data, a complex ``(K, p, q)`` array at ``frequencies``.
+    C : StateSpace, shape (q, p)
+        Discrete-time controller (``C^exp``) that stabilizes the plant.
+    W, V : StateSpace or array_like, optional
+        ``(p + q) x (p + q)`` stable weights of [O14 (7)] (``None``, the default: identity; a
+        matrix or a system).
+    order : int, optional
+        State dimension of ``P^`` ([O14] Sec. V-A uses 8 for the 2 x 2 AVIS). Default 8.
+    frequencies : array_like or None, shape (K,), optional
+        Grid in rad/sample in ``(0, pi]``; required with FRF data; for a system the default
+        is a grid of ``n_grid`` points refined around the poles of the plant and the
+        controller.
+    n_grid : int, optional
+        Size of the default grid. Default 400.
+    n_iter : int, optional
+        Maximal Sanathanan-Koerner iterations. Default 30.
+    n_lawson : int, optional
+        Lawson reweighting rounds after the first least-squares refinement (0: the refinement
+        minimizes the frequency-summed squared error only). Default 3.
+    refine : bool, optional
+        Run step 3 (nonlinear least squares); ``False`` returns the model of steps 1-2.
+        Default True.
+    max_nfev : int, optional
+        Function evaluations per least-squares solve, in units of ``(n_params + 1)`` (one
+        finite-difference Jacobian). Default 30.
+    tol : float, optional
+        Relative change of the denominator that stops the Sanathanan-Koerner iteration.
+        Default 1e-12.
 
     Returns
     -------

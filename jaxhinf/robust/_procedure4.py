@@ -30,10 +30,14 @@ class ClosedLoopExperiment:
 
     Attributes
     ----------
-    system : the closed loop, inputs ``[r; v]``, outputs ``[y_m; u]`` (a ``StateSpace``).
-    n_inputs, n_outputs : ``q`` (``r``, ``u``) and ``p`` (``y``).
-    noise_std : (p,) standard deviation of ``v`` per output.
-    n_experiments : records run so far (every leading index of ``r`` is one).
+    system : StateSpace
+        The closed loop, inputs ``[r; v]``, outputs ``[y_m; u]``.
+    n_inputs, n_outputs : int
+        ``q`` (``r``, ``u``) and ``p`` (``y``).
+    noise_std : numpy.ndarray, shape (p,)
+        Standard deviation of ``v`` per output.
+    n_experiments : int
+        Records run so far (every leading index of ``r`` is one).
 
     See Also
     --------
@@ -112,10 +116,16 @@ def closed_loop_experiment(
 
     Parameters
     ----------
-    P_o : (p, q) the (true) plant; C : (q, p) the controller implemented.
-    noise_std : sensor-noise standard deviation, scalar or one per output (default 0).
-    key : ``jax.random`` key of the noise (default ``PRNGKey(0)``).
-    method : simulation method (:func:`jaxhinf.simulate`).
+    P_o : StateSpace, shape (p, q)
+        The (true) plant.
+    C : StateSpace, shape (q, p)
+        The controller implemented.
+    noise_std : float or array_like, optional
+        Sensor-noise standard deviation, scalar or one per output (default 0).
+    key : jax.Array or None, optional
+        ``jax.random`` key of the noise (default ``None``: ``PRNGKey(0)``).
+    method : str, optional
+        Simulation method (:func:`jaxhinf.simulate`). Default ``"scan"``.
 
     Returns
     -------
@@ -175,25 +185,40 @@ class DualYoulaExperiment:
 
     Parameters
     ----------
-    P_hat : (p, q) nominal model; C : (q, p) the controller implemented on the plant.
-    experiment : the closed-loop experiment, any callable ``r (..., q, N) -> (u, y)`` (or
-        ``-> y``), e.g. :func:`closed_loop_experiment` or hardware.
-    W, V : the weights of [O14 (7)] that define the factorizations (see :func:`dual_youla`).
-    model_set : a :class:`DualYoula` to use instead of building one from ``P_hat, C, W, V``.
-    method : simulation method of the filters (:func:`jaxhinf.simulate`); ``"scan"`` compiles
-        fastest, which matters when the experiment is driven from Python with a few shapes;
-        ``"numpy"`` runs them as a plain numpy recursion and compiles nothing (one record at a
-        time from Python, as a campaign command does: milliseconds instead of a compilation).
+    P_hat : StateSpace, shape (p, q)
+        Nominal model.
+    C : StateSpace, shape (q, p)
+        The controller implemented on the plant.
+    experiment : callable
+        The closed-loop experiment, any callable ``r (..., q, N) -> (u, y)`` (or ``-> y``),
+        e.g. :func:`closed_loop_experiment` or hardware.
+    W, V : StateSpace or array_like, optional
+        The weights of [O14 (7)] that define the factorizations (see :func:`dual_youla`;
+        ``None``, the default: identity).
+    model_set : DualYoula or None, optional
+        A set to use instead of building one from ``P_hat, C, W, V`` (then those are ignored:
+        the filters use ``model_set.P_hat`` and ``model_set.C``).
+    method : str, optional
+        Simulation method of the filters (:func:`jaxhinf.simulate`), default ``"scan"``;
+        ``"scan"`` compiles fastest, which matters when the experiment is driven from Python
+        with a few shapes; ``"numpy"`` runs them as a plain numpy recursion and compiles
+        nothing (one record at a time from Python, as a campaign command does: milliseconds
+        instead of a compilation).
 
     Attributes
     ----------
-    model_set : the :class:`DualYoula` set.
-    reference_filter : ``D^ + C N^`` (q, q) of [O14 (30)].
-    nominal_filter : ``P^ (I + C P^)^{-1}`` (p, q) of [O14 (31)].
-    output_filter : ``D_c^{-1}`` (p, p) of [O14 (31)].
-    n_inputs, n_outputs : ``q`` and ``p``: pass ``n_outputs=exp.n_outputs`` to
-        :func:`jaxhinf.power_iteration`.
-    n_experiments : closed-loop records run so far.
+    model_set : DualYoula
+        The dual-Youla set.
+    reference_filter : StateSpace, shape (q, q)
+        ``D^ + C N^`` of [O14 (30)].
+    nominal_filter : StateSpace, shape (p, q)
+        ``P^ (I + C P^)^{-1}`` of [O14 (31)].
+    output_filter : StateSpace, shape (p, p)
+        ``D_c^{-1}`` of [O14 (31)].
+    n_inputs, n_outputs : int
+        ``q`` and ``p``: pass ``n_outputs=exp.n_outputs`` to :func:`jaxhinf.power_iteration`.
+    n_experiments : int
+        Closed-loop records run so far.
 
     See Also
     --------

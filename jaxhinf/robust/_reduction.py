@@ -14,9 +14,11 @@ def balanced_truncation(sys: SystemLike, order: int) -> StateSpace:
 
     Parameters
     ----------
-    sys : a stable discrete-time system (anything :func:`jaxhinf.as_statespace` takes).
-    order : the largest state dimension of the result; fewer states are kept where the
-        Hankel singular values beyond them are zero to machine precision.
+    sys : StateSpace
+        A stable discrete-time system (anything :func:`jaxhinf.as_statespace` takes).
+    order : int
+        The largest state dimension of the result; fewer states are kept where the Hankel
+        singular values beyond them are zero to machine precision.
 
     Returns
     -------

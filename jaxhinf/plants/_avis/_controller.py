@@ -59,8 +59,9 @@ def avis_controller(kind: str = "zphi") -> StateSpace:
 
     Parameters
     ----------
-    kind : ``"zphi"`` (2x2: z translation, phi rotation) or ``"cartesian"`` (6x6 in the order
-        x, y, z, rx, ry, rz).
+    kind : {"zphi", "cartesian"}, optional
+        ``"zphi"`` (2x2: z translation, phi rotation; the default) or ``"cartesian"`` (6x6 in
+        the order x, y, z, rx, ry, rz).
 
     Returns
     -------

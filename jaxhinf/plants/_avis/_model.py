@@ -65,12 +65,12 @@ def avis_mechanics(p: AVISParams) -> tuple[jax.Array, jax.Array, jax.Array]:
 
     Returns
     -------
-    M : jax.Array
-        ``(6, 6)`` mass matrix, ``blockdiag(m I, J)``: kg and kg m^2.
-    D : jax.Array
-        ``(6, 6)`` damping matrix of the isolators, N s/m (and the rotational equivalents).
-    K : jax.Array
-        ``(6, 6)`` stiffness matrix of the isolators, N/m (and the rotational equivalents).
+    M : jax.Array, shape (6, 6)
+        Mass matrix, ``blockdiag(m I, J)``: kg and kg m^2.
+    D : jax.Array, shape (6, 6)
+        Damping matrix of the isolators, N s/m (and the rotational equivalents).
+    K : jax.Array, shape (6, 6)
+        Stiffness matrix of the isolators, N/m (and the rotational equivalents).
 
     See Also
     --------
@@ -210,24 +210,31 @@ def avis(
 
     Parameters
     ----------
-    params : :class:`AVISParams`; ``None`` takes :meth:`AVISParams.default`.
-    dt : sample time of the zero-order-hold discretization (:func:`jaxhinf.c2d`), s;
-        ``None`` returns the continuous-time model.
-    output : which system:
+    params : AVISParams or None, optional
+        The set-up's figures; ``None`` (the default) takes :meth:`AVISParams.default`.
+    dt : float or None, optional
+        Sample time of the zero-order-hold discretization (:func:`jaxhinf.c2d`), s; ``None``
+        returns the continuous-time model. Default 1e-3 (``Ts = 1 ms``).
+    output : {"full", "cartesian", "zphi"}, optional
+        Which system (default ``"cartesian"``):
 
         - ``"full"``: 6x8, motor voltages ``a`` -> geophone signals ``s`` (velocities along
           the geophone axes in m/s, signed by ``sensor_polarity``);
-        - ``"cartesian"``: 6x6 decoupled plant ``P_o: u -> y`` of [O14 (1)-(2)], ``y = gain K_sens
-          diag(pol_s) s`` and ``a = diag(pol_a) K_act u``; inputs and outputs in the order
-          x, y, z, rx (phi), ry, rz;
+        - ``"cartesian"``: 6x6 decoupled plant ``P_o: u -> y`` of [O14 (1)-(2)],
+          ``y = gain K_sens diag(pol_s) s`` and ``a = diag(pol_a) K_act u``; inputs and
+          outputs in the order x, y, z, rx (phi), ry, rz;
         - ``"zphi"``: the paper's 2x2 block (inputs ``u_z``, ``u_phi``; outputs ``y_z``,
           ``y_phi``) of the Cartesian plant.
-    delay : add one sample of computation delay (``z^{-1}`` at the inputs, as states after
-        ``c2d``). ``None`` (default) means yes for a discrete model, no for ``dt=None``
-        (a continuous model has no finite-state sample delay; ``delay=True`` raises there).
-    amplifier : include the amplifiers' first-order lag (``params.amplifier_bandwidth_hz``).
-    sensor_dynamics : include the geophones and ``F``; ``False`` measures the velocities
-        ideally (useful to check the mechanics against hand computations).
+    delay : bool or None, optional
+        Add one sample of computation delay (``z^{-1}`` at the inputs, as states after
+        ``c2d``). ``None`` (default) means yes for a discrete model, no for ``dt=None`` (a
+        continuous model has no finite-state sample delay; ``delay=True`` raises there).
+    amplifier : bool, optional
+        Include the amplifiers' first-order lag (``params.amplifier_bandwidth_hz``). Default
+        True.
+    sensor_dynamics : bool, optional
+        Include the geophones and ``F``; ``False`` measures the velocities ideally (useful to
+        check the mechanics against hand computations). Default True.
 
     Returns
     -------

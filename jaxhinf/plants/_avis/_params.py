@@ -25,65 +25,83 @@ class AVISParams(NamedTuple):
 
     Attributes
     ----------
-    mass : payload mass, kg. JSON ``rigid_body.mass_kg`` (289.28).
-    inertia : ``(3,)`` principal inertias ``(Jx, Jy, Jz)`` about the centre of mass, kg m^2,
-        JSON ``rigid_body.inertia_kgm2``; a symmetric positive definite ``(3, 3)`` matrix is
-        also accepted.
-    module_offsets : ``(px, py, pz)``, m. JSON ``rigid_body.module_offsets_m``; module ``i``
-        sits at ``(sx px, sy py, -pz)`` with signs ``(+,+), (+,-), (-,-), (-,+)`` for modules
-        1-4 (assumed order; it is the order in which ``K_act`` places the motor pairs).
-    stiffness : ``(4, 3)`` isolator stiffness per module and direction x, y, z, N/m. JSON
+    mass : jax.Array
+        Payload mass, kg. JSON ``rigid_body.mass_kg`` (289.28).
+    inertia : jax.Array, shape (3,) or (3, 3)
+        Principal inertias ``(Jx, Jy, Jz)`` about the centre of mass, kg m^2, JSON
+        ``rigid_body.inertia_kgm2``; a symmetric positive definite ``(3, 3)`` matrix is also
+        accepted.
+    module_offsets : jax.Array, shape (3,)
+        ``(px, py, pz)``, m. JSON ``rigid_body.module_offsets_m``; module ``i`` sits at
+        ``(sx px, sy py, -pz)`` with signs ``(+,+), (+,-), (-,-), (-,+)`` for modules 1-4
+        (assumed order; it is the order in which ``K_act`` places the motor pairs).
+    stiffness : jax.Array, shape (4, 3)
+        Isolator stiffness per module and direction x, y, z, N/m. JSON
         ``isolator_modules.stiffness_N_per_m``.
-    damping : ``(4, 3)`` isolator viscous damping, N s/m. JSON
-        ``isolator_modules.damping_Ns_per_m``.
-    actuator_gains : ``(8,)`` force per amplifier input of each Lorentz motor, N/V. JSON
-        ``actuator_gains_tau`` (2 each; the JSON reads them as N per V, and so do we).
-    actuator_polarity : ``(8,)`` signs +-1, JSON ``K_act.polarity``; our reading: the wiring
-        sign of each motor (its force is ``polarity * gain * voltage``), compensated by the
-        real-time software, which applies ``diag(polarity) K_act u``; the Cartesian plant does
-        not depend on it, the 6x8 plant does.
-    K_act : ``(8, 6)`` Cartesian commands -> motor voltages, JSON ``K_act.matrix`` (``T_u`` of
-        [O14 (1)] up to the pseudo-inverse).
-    amplifier_bandwidth_hz : first-order bandwidth of the motor amplifiers, Hz (assumed 1000).
-    sensor_height : height of the horizontal geophones below the centre of mass, m. Inferred:
-        0.11 m reproduces ``K_sens``'s entries 0.1158 and 0.1467 (the vertical ones do not
-        depend on it).
-    geophone_frequency_hz : natural frequency of the geophones' seismic mass, Hz. Inferred
-        from ``F`` (default ``sqrt(11.3 / 6.51) / 2 pi = 0.2097`` Hz): our reading is that
-        ``F``'s numerator is the geophone's own denominator, so that ``F`` replaces it by
-        its denominator (the usual inverse filter that extends a geophone's band).
-    geophone_damping : damping ratio of the geophones. Inferred the same way,
+    damping : jax.Array, shape (4, 3)
+        Isolator viscous damping, N s/m. JSON ``isolator_modules.damping_Ns_per_m``.
+    actuator_gains : jax.Array, shape (8,)
+        Force per amplifier input of each Lorentz motor, N/V. JSON ``actuator_gains_tau`` (2
+        each; the JSON reads them as N per V, and so do we).
+    actuator_polarity : jax.Array, shape (8,)
+        Signs +-1, JSON ``K_act.polarity``; our reading: the wiring sign of each motor (its
+        force is ``polarity * gain * voltage``), compensated by the real-time software, which
+        applies ``diag(polarity) K_act u``; the Cartesian plant does not depend on it, the
+        6x8 plant does.
+    K_act : jax.Array, shape (8, 6)
+        Cartesian commands -> motor voltages, JSON ``K_act.matrix`` (``T_u`` of [O14 (1)] up
+        to the pseudo-inverse).
+    amplifier_bandwidth_hz : jax.Array
+        First-order bandwidth of the motor amplifiers, Hz (assumed 1000).
+    sensor_height : jax.Array
+        Height of the horizontal geophones below the centre of mass, m. Inferred: 0.11 m
+        reproduces ``K_sens``'s entries 0.1158 and 0.1467 (the vertical ones do not depend on
+        it).
+    geophone_frequency_hz : jax.Array
+        Natural frequency of the geophones' seismic mass, Hz. Inferred from ``F`` (default
+        ``sqrt(11.3 / 6.51) / 2 pi = 0.2097`` Hz): our reading is that ``F``'s numerator is
+        the geophone's own denominator, so that ``F`` replaces it by its denominator (the
+        usual inverse filter that extends a geophone's band).
+    geophone_damping : jax.Array
+        Damping ratio of the geophones. Inferred the same way,
         ``122 / (2 sqrt(11.3 * 6.51)) = 7.11``: an overdamped (shunted) geophone with real
         poles at -0.093 and -18.65 rad/s, i.e. essentially a 2.97 Hz first-order corner.
         Then geophone times ``F`` is ``1.017 s^2 / (s^2 + 2.594 s + 0.344)``, a velocity
         sensor flat above 0.4 Hz. (A typical under-damped geophone, 3 Hz and 0.7, leaves so
         much phase lead near the 1.5 Hz horizontal modes that ``C_exp`` destabilizes the 6x6
         loop; 1-2 Hz with 0.7 behaves much like the default.)
-    sensor_filter_num, sensor_filter_den : ``(3,)`` coefficients (highest power first) of the
-        filter ``F(s)`` that turns coil voltage into velocity, JSON ``sensor_filter_F``, the
-        denominator's signs as stored. ``F`` is stable (its denominator ``-(6.4 s^2 + 16.6 s
-        + 2.2)`` has roots -0.140 and -2.454), its high-frequency gain is ``6.51 / -6.4 =
-        -1.017``: the minus sign undoes the geophone's own sign (its coil sees the velocity
-        of the seismic mass relative to the case, ``-v`` above the corner), so the measured
-        velocity is ``+1.017 v`` at high frequency; its DC gain is ``11.3 / -2.2 = -5.14``
-        (a lag-lead that lifts the response between 0.39 and 2.97 Hz).
-    sensor_polarity : ``(6,)`` signs +-1, JSON ``K_sens.polarity``; read like
-        ``actuator_polarity`` (each geophone signal is ``polarity * velocity``, and the
-        Cartesian output is ``gain K_sens diag(polarity) s``).
-    K_sens : ``(6, 6)`` geophone velocities -> Cartesian (angular) velocities, JSON
-        ``K_sens.matrix`` (``T_y`` of [O14 (2)]).
-    sensor_gain : scalar gain of the Cartesian outputs, JSON ``K_sens.gain`` (32000).
-    mode_frequency_hz : ``(n_modes,)`` undamped frequencies of the flexible payload modes, Hz
-        (assumed: 135, the first resonance of [O14] Fig. 9 / Sec. V-A, and 296, where the
-        paper's model error peaks, [O14] Sec. V-B; any number of modes, also none).
-    mode_damping : ``(n_modes,)`` modal damping ratios (assumed 0.015 and 0.02).
-    mode_shapes : ``(n_modes, 6)`` Cartesian shape of each mass-normalized mode (1/sqrt(kg),
-        1/sqrt(kg m^2)): a point ``r`` of the payload moves along ``e`` with
-        ``[e; r x e]^T psi`` per unit modal coordinate, so the modal force of the motors is
-        ``psi^T f`` (``f`` the generalized force) and the geophones see ``S psi eta'``. The
-        defaults enter the z and phi channels only (assumed), mode 1 with ``psi = (0.032,
-        0.105)`` (a peak about 10x above the rigid-body line in each channel,
-        ``psi^2 m / (2 zeta) ~ 10``) and mode 2 with ``(0.02, -0.08)``.
+    sensor_filter_num, sensor_filter_den : jax.Array, shape (3,)
+        Coefficients (highest power first) of the filter ``F(s)`` that turns coil voltage
+        into velocity, JSON ``sensor_filter_F``, the denominator's signs as stored. ``F`` is
+        stable (its denominator ``-(6.4 s^2 + 16.6 s + 2.2)`` has roots -0.140 and -2.454),
+        its high-frequency gain is ``6.51 / -6.4 = -1.017``: the minus sign undoes the
+        geophone's own sign (its coil sees the velocity of the seismic mass relative to the
+        case, ``-v`` above the corner), so the measured velocity is ``+1.017 v`` at high
+        frequency; its DC gain is ``11.3 / -2.2 = -5.14`` (a lag-lead that lifts the response
+        between 0.39 and 2.97 Hz).
+    sensor_polarity : jax.Array, shape (6,)
+        Signs +-1, JSON ``K_sens.polarity``; read like ``actuator_polarity`` (each geophone
+        signal is ``polarity * velocity``, and the Cartesian output is
+        ``gain K_sens diag(polarity) s``).
+    K_sens : jax.Array, shape (6, 6)
+        Geophone velocities -> Cartesian (angular) velocities, JSON ``K_sens.matrix``
+        (``T_y`` of [O14 (2)]).
+    sensor_gain : jax.Array
+        Scalar gain of the Cartesian outputs, JSON ``K_sens.gain`` (32000).
+    mode_frequency_hz : jax.Array, shape (n_modes,)
+        Undamped frequencies of the flexible payload modes, Hz (assumed: 135, the first
+        resonance of [O14] Fig. 9 / Sec. V-A, and 296, where the paper's model error peaks,
+        [O14] Sec. V-B; any number of modes, also none).
+    mode_damping : jax.Array, shape (n_modes,)
+        Modal damping ratios (assumed 0.015 and 0.02).
+    mode_shapes : jax.Array, shape (n_modes, 6)
+        Cartesian shape of each mass-normalized mode (1/sqrt(kg), 1/sqrt(kg m^2)): a point
+        ``r`` of the payload moves along ``e`` with ``[e; r x e]^T psi`` per unit modal
+        coordinate, so the modal force of the motors is ``psi^T f`` (``f`` the generalized
+        force) and the geophones see ``S psi eta'``. The defaults enter the z and phi
+        channels only (assumed), mode 1 with ``psi = (0.032, 0.105)`` (a peak about 10x above
+        the rigid-body line in each channel, ``psi^2 m / (2 zeta) ~ 10``) and mode 2 with
+        ``(0.02, -0.08)``.
 
     See Also
     --------

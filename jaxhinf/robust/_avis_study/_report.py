@@ -121,11 +121,12 @@ def write_avis_report(
         A study (:func:`avis_study`).
     out : str or Path
         The directory (created when missing).
-    n_samples : int, default 100
+    n_samples : int, optional
         Boundary ``Delta`` that estimate each sampled ``J_WC`` of the report's Table I.
-    log : callable, default print
-        Receives one line per step (``None``: silent).
-    rp_options : dict, optional
+        Default 100.
+    log : callable or None, optional
+        Receives one line per step (``None``: silent). Default ``print``.
+    rp_options : dict or None, optional
         Keywords of :func:`robust_synthesis` for ``C_RP`` (default 3 D-K iterations).
 
     Returns

@@ -95,28 +95,30 @@ def avis_study(
 
     Parameters
     ----------
-    quick : bool, default False
+    quick : bool, optional
         Small sizes (``N = 1024``, 10 iterations, a multisine of 512 x 3), not the paper's;
-        the report says so. Sizes given explicitly win.
+        the report says so. Sizes given explicitly win. Default False.
     N : int, optional
         Samples per power-iteration experiment (default 4096, the paper's).
     n_iter : int, optional
         Power iterations (default 40, the paper's).
-    snr : float, default 1e4
+    snr : float, optional
         Power ratio of ``y`` to the sensor noise in the closed loop, set once from a
         noise-free experiment with a white ``u_Delta`` of the power iteration's energy.
+        Default 1e4.
     n_ms, periods : int, optional
         Multisine period (default 2048) and number of periods (default 4; the first is
         dropped) of the FRF-grid experiment; the grid is every line ``1 .. n_ms/2 - 1``.
-    seed : int, default 0
-        Seed of the noise and of the initial input.
-    lmi : bool, default True
+    seed : int, optional
+        Seed of the noise and of the initial input. Default 0.
+    lmi : bool, optional
         Certify the local-model peak with the KYP LMIs (else the level-set bound only).
-    fit : {"control_relevant", "balanced"}, default "control_relevant"
+        Default True.
+    fit : {"control_relevant", "balanced"}
         The nominal model: the control-relevant fit [O14 (25)] or balanced truncation
-        (AB09AD).
-    log : callable, default print
-        Receives one line per step (``None``: silent).
+        (AB09AD). Default ``"control_relevant"``.
+    log : callable or None, optional
+        Receives one line per step (``None``: silent). Default ``print``.
 
     Returns
     -------

@@ -92,13 +92,15 @@ def avis_setup(
 
     Parameters
     ----------
-    order : int, default 8
-        Order of the nominal model ``P^`` (Step I).
-    fit : {"control_relevant", "balanced"}, default "control_relevant"
+    order : int, optional
+        Order of the nominal model ``P^`` (Step I). Default 8.
+    fit : {"control_relevant", "balanced"}
         The nominal model: the control-relevant fit [O14 (25)] (:func:`control_relevant_fit`,
         on a 200-point grid with a short refinement) or balanced truncation (SLICOT AB09AD).
-    params : AVISParams, optional
-        The set-up's figures (:func:`jaxhinf.plants.avis`); the published ones by default.
+        Default ``"control_relevant"``.
+    params : AVISParams or None, optional
+        The set-up's figures (:func:`jaxhinf.plants.avis`); the published ones by default
+        (``None``).
 
     Returns
     -------
