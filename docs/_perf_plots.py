@@ -66,7 +66,7 @@ def _case_title(data: dict, key: str, label: str) -> str:
 def simulation_times() -> None:
     """Milliseconds per experiment of every method, both system sizes (log scale)."""
     data = load()
-    fig, axes = plt.subplots(1, 2, figsize=(9.6, 5.2), sharey=True)
+    fig, axes = plt.subplots(1, 2, figsize=(9.6, 6.4), sharey=True)
     for ax, (key, label) in zip(axes, CASES):
         c = data["cases"][key]
         rows = [(lab, c["peers"][k]["ms_per_experiment"], PEER_COLOR) for k, lab in PEER_ROWS]
@@ -81,21 +81,21 @@ def simulation_times() -> None:
         y = np.arange(len(rows))[::-1]
         ax.barh(y, ms, color=colors)
         for yi, v in zip(y, ms):
-            ax.text(v * 1.15, yi, f"{v:.3g}", va="center", fontsize=7)
+            ax.text(v * 1.15, yi, f"{v:.3g}", va="center", fontsize=9.8)
         ax.set_xscale("log")
         ax.set_xlim(0.01, 3000)
-        ax.set_yticks(y, labels, fontsize=8)
+        ax.set_yticks(y, labels, fontsize=11.2)
         ax.set_xlabel("ms per experiment (log scale)")
-        ax.set_title(_case_title(data, key, label), fontsize=9)
+        ax.set_title(_case_title(data, key, label), fontsize=12.6)
         ax.grid(axis="x", which="major", alpha=0.3)
-    fig.suptitle(f"Simulation from rest, median of 5 runs; {run_label(data)}", fontsize=8)
+    fig.suptitle(f"Simulation from rest, median of 5 runs; {run_label(data)}", fontsize=11.2)
     fig.tight_layout()
 
 
 def speedup() -> None:
     """jaxhinf's rows against the faster scipy lfilter and against control.forced_response."""
     data = load()
-    fig, axes = plt.subplots(1, 2, figsize=(9.6, 4.2), sharey=True)
+    fig, axes = plt.subplots(1, 2, figsize=(9.6, 5.6), sharey=True)
     width = 0.38
     for ax, ref, ref_label in ((axes[0], "lfilter", "the faster scipy.signal.lfilter"),
                                (axes[1], "forced_response", "control.forced_response")):  # fmt: skip
@@ -113,19 +113,19 @@ def speedup() -> None:
                     b.get_y() + b.get_height() / 2,
                     f"{v:.0f}x" if v >= 100 else f"{v:.3g}x",
                     va="center",
-                    fontsize=6.5,
+                    fontsize=9.1,
                 )
         ax.axvline(1.0, color="k", lw=0.8)
-        ax.set_yticks(y, [lab for _, lab in JAXHINF_ROWS], fontsize=8)
+        ax.set_yticks(y, [lab for _, lab in JAXHINF_ROWS], fontsize=11.2)
         ax.set_xscale("log")
-        ax.set_xlabel(f"speed-up against {ref_label} (log scale)", fontsize=8)
+        ax.set_xlabel(f"speed-up against {ref_label} (log scale)", fontsize=11.2)
         ax.grid(axis="x", which="major", alpha=0.3)
     axes[0].set_xlim(0.2, 20)
     axes[1].set_xlim(50, 5000)
     handles, labels = axes[0].get_legend_handles_labels()
-    fig.suptitle(f"Speed-up per experiment, batch 1000 x N = 16384; {run_label(data)}", fontsize=8)
+    fig.suptitle(f"Speed-up per experiment, batch 1000 x N = 16384; {run_label(data)}", fontsize=11.2)
     fig.tight_layout(rect=(0, 0, 1, 0.93))
-    fig.legend(handles, labels, fontsize=8, ncol=2, loc="upper center", bbox_to_anchor=(0.5, 0.95))
+    fig.legend(handles, labels, fontsize=11.2, ncol=2, loc="upper center", bbox_to_anchor=(0.5, 0.95))
 
 
 def exactness() -> None:
@@ -146,10 +146,10 @@ def exactness() -> None:
                edgecolor="k", linewidth=0.4)  # fmt: skip
     ax.set_yscale("log")
     ax.set_xticks(x, [c.replace(", eigenvector", ",\neigenvector").replace(" (w", "\n(w")
-                      for c in cases], fontsize=7)  # fmt: skip
+                      for c in cases], fontsize=9.8)  # fmt: skip
     ax.set_ylabel("max rel. error vs longdouble")
-    ax.legend(fontsize=7, ncol=5, loc="upper left")
+    ax.legend(fontsize=9.8, ncol=5, loc="upper left")
     ax.set_ylim(1e-16, 1e-1)
     ax.grid(axis="y", alpha=0.3)
-    ax.set_title(f"N = {data['config']['exact_N']} samples; {run_label(data)}", fontsize=8)
+    ax.set_title(f"N = {data['config']['exact_N']} samples; {run_label(data)}", fontsize=11.2)
     fig.tight_layout()
