@@ -56,6 +56,48 @@ def test_every_public_name_has_a_numpydoc_docstring_with_an_example(package, nam
     assert any(t.examples for t in found), f"{package}.{name}: doctest finds no example"
 
 
+def numpydoc_problems(doc: str) -> list[str]:
+    """What a docstring lacks for a numpydoc page: ``name : type`` entries with a description
+    (a type line of prose is read as the type), and a See Also section."""
+    from numpydoc.docscrape import NumpyDocString
+
+    d = NumpyDocString(doc)
+    out = []
+    for section in ("Parameters", "Other Parameters", "Attributes", "Returns"):
+        for p in d[section]:
+            label = p.name or p.type
+            if not "".join(p.desc).strip() and section != "Returns":
+                out.append(f"{section} {label}: no description")
+            if len(p.type) > TYPE_LINE:
+                out.append(f"{section} {label}: the type line is prose ({len(p.type)} characters)")
+    if not d["See Also"]:
+        out.append("no See Also")
+    return out
+
+
+TYPE_LINE = 60  # characters: "jax.Array or None, shape (..., q, N), optional" fits
+DOCUMENTED = [(p, n, o) for p, n, o in NAMES if _apigen.kind(o) in ("function", "class", "exception")]
+
+
+@pytest.mark.parametrize(("package", "name", "obj"), DOCUMENTED,
+                         ids=[f"{p}.{n}" for p, n, _ in DOCUMENTED])  # fmt: skip
+def test_every_docstring_is_numpydoc_with_see_also(package, name, obj):
+    """numpydoc's ``name : type`` everywhere (types short, descriptions indented) and a See
+    Also on every function and class page (issue 31: API pages like scipy's)."""
+    problems = numpydoc_problems(_apigen.docstring(package, name, obj) or "")
+    assert not problems, f"{package}.{name}: {problems}"
+
+
+def test_the_numpydoc_check_fails_on_prose_types_and_missing_see_also():
+    prose = "Sum.\n\nParameters\n----------\nx : the first input, any array of the samples\n"
+    assert numpydoc_problems(prose) == ["Parameters x: no description", "no See Also"]
+    long = "Sum.\n\nParameters\n----------\nx : " + "a" * 61 + "\n    Text.\n"
+    assert "Parameters x: the type line is prose (61 characters)" in numpydoc_problems(long)
+    good = ("Sum.\n\nParameters\n----------\nx : int\n    The input.\n\nReturns\n-------\n"
+            "y : int\n    Twice x.\n\nSee Also\n--------\nabs : other\n")
+    assert numpydoc_problems(good) == []
+
+
 DATA = [(p, n, o) for p, n, o in NAMES if _apigen.kind(o) == "data"]
 
 
