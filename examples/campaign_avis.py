@@ -1,12 +1,13 @@
-"""Rehearse Procedure 4 of Oomen et al. (2014) on the AVIS model, through files only.
+"""Rehearse [O14] Procedure 4 (Oomen et al., 2014) on the AVIS model, through files only.
 
 A measurement campaign as it runs on the real vibration-isolation table: the estimator writes an
-excitation file (the reference ``r`` of (30) for the loop with ``C^exp``), the rig applies it and
-writes a record (the measured plant outputs), the campaign validates the record and computes the
-output of ``Delta_o`` by (31). Here the rig is :class:`jaxhinf.CampaignRig` on the 2x2 (z, phi)
-AVIS model with measurement noise, so no array passes between the estimator and the "rig" except
-through the CSV files in ``--out``. The same campaign from the command line (``campaign systems``
-writes the controller and the order-8 model this script writes, and the plant)::
+excitation file (the reference ``r`` of [O14 (30)] for the loop with ``C^exp``), the rig applies
+it and writes a record (the measured plant outputs), the campaign validates the record and
+computes the output of ``Delta_o`` by [O14 (31)]. Here the rig is :class:`jaxhinf.CampaignRig` on
+the 2x2 (z, phi) AVIS model with measurement noise, so no array passes between the estimator
+and the "rig" except through the CSV files in ``--out``. The same campaign from the command line
+(``campaign systems`` writes the controller and the order-8 model this script writes, and the
+plant)::
 
     jaxhinf campaign systems SYS --plant avis --order 8
     jaxhinf campaign init DIR --procedure 4 --inputs 2 --outputs 2 --samples 1024 --dt 0.001 \\

@@ -1,24 +1,25 @@
-"""IDDA on the twin-rotor vertical plant: Table 1, Fig. 2–5, repeatability, NN-gradient error.
+"""IDDA on the twin-rotor plant: [R] Table 1, [R] Fig. 2–5, repeatability, NN-gradient error.
 
 Radac, Precup, Petriu, Preitl, *Iterative data-driven controller tuning with actuator
-constraints and reduced sensitivity*, Sec. V, reproduced on :func:`jaxhinf.plants.trms_vertical`.
+constraints and reduced sensitivity*, [R] Sec. V, reproduced on the twin-rotor vertical plant
+:func:`jaxhinf.plants.trms_vertical`.
 Every IDDA run is repeated with the exact gradient (``jax.grad`` of the same simulated
 experiment) in place of the NN estimate, to separate the algorithm from its gradient estimator.
 
 Choices of ours, where the paper leaves room (see the printed notes):
 
-* J2 (37): ``d y / d rho1`` is read as the output change for a 1 % change of ``rho1``
-  (``sensitivity_step=0.01``, the perturbation of criterion (38)); the term is then
-  ``alpha/2`` times (38) and the paper's ``alpha = 1e4`` is a weight of the size of J1. With the
-  raw derivative (``sensitivity_step=None``) the term is ~1e8 times larger and the first step
+* J2 [R (37)]: ``d y / d rho1`` is read as the output change for a 1 % change of ``rho1``
+  (``sensitivity_step=0.01``, the perturbation of criterion [R (38)]); the term is then
+  ``alpha/2`` times [R (38)] and the paper's ``alpha = 1e4`` is a weight of the size of J1. With
+  the raw derivative (``sensitivity_step=None``) the term is ~1e8 times larger and the first step
   destabilizes the loop (also printed).
 * Constrained case: the paper's ``gamma_j``, ``p_j = 15 j^0.5`` unchanged; the BFGS matrix is
-  reset when one of the four constraints of (29) switches on/off (not when the set of
+  reset when one of the four constraints of [R (29)] switches on/off (not when the set of
   violating samples changes, which it does at every noisy experiment); BFGS secant pairs use
-  one penalty parameter. ``d u / d rho`` from ``M_ru`` (the paper's (8)) and from the known PI
-  law with ``M_ry`` (``u_sensitivity="controller"``) are both shown.
+  one penalty parameter. ``d u / d rho`` from ``M_ru`` (the paper's [R (8)]) and from the known
+  PI law with ``M_ry`` (``u_sensitivity="controller"``) are both shown.
 
-Fig. 2 is not reproduced: the least-squares start of the NN is already close to the best that
+[R] Fig. 2 is not reproduced: the least-squares start of the NN is already close to the best that
 the paper's regressors reach on this plant (the noise floor with 1 mrad of noise; about 6e-4 rad
 noise-free), so the ILC has no x1000 to gain; the full run prints the evidence.
 
@@ -81,13 +82,14 @@ PAPER = {
 
 
 def j1_clean(plant, rho, r):
-    """J1 (36) of the noise-free loop: the fair yardstick of every final controller."""
+    """J1 [R (36)] of the noise-free loop: the fair yardstick of every final controller."""
     d = tuning.run_closed_loop(plant, rho, r)
     return float(0.5 * jnp.mean(d.e**2))
 
 
 def criterion_38(plant, rho, r):
-    """Sensitivity criterion (38): mean squared change of y when rho1 grows by 1 % (no noise)."""
+    """Sensitivity criterion [R (38)]: mean squared change of y when rho1 grows by 1 % (no
+    noise)."""
     y0 = tuning.run_closed_loop(plant, rho, r).y
     y1 = tuning.run_closed_loop(plant, np.asarray(rho) * [1.01, 1.0], r).y
     return float(jnp.mean((y1 - y0) ** 2))
@@ -180,7 +182,7 @@ def main(argv=None):
     print(f"# IDDA on the twin-rotor vertical plant ({'quick' if q else 'full'} run)")
     print(f"plant: {plant.params}")
 
-    # ---- Fig. 2: ILC training of M_ry on the initial experiment --------------------------
+    # ---- [R] Fig. 2: ILC training of M_ry on the initial experiment ----------------------
     d0 = tuning.run_closed_loop(plant, RHO0, r, key, 1e-3)
     d_clean = tuning.run_closed_loop(plant, RHO0, r)
     print("\n## NN training error ||E_j|| (rad) per ILC iteration (Fig. 2; entry 0 after LS init)")
@@ -243,9 +245,9 @@ def main(argv=None):
                 print(f"| {pname} | {scaling} | {noise:g} | {np.array2string(gx, precision=3)} | "
                       + " ".join(cells) + " |")  # fmt: skip
 
-    # ---- Table 1: J1 and J2 ----------------------------------------------------------------
-    # J2 (37): the sensitivity term weights the output change for a 1 % change of rho1
-    # (sensitivity_step=0.01, the perturbation of criterion (38)), so alpha/2 (38) is set
+    # ---- [R] Table 1: J1 and J2 ------------------------------------------------------------
+    # J2 [R (37)]: the sensitivity term weights the output change for a 1 % change of rho1
+    # (sensitivity_step=0.01, the perturbation of criterion [R (38)]), so alpha/2 [R (38)] is set
     # against J1 and the paper's alpha = 1e4 is a weight of the same size as J1 (~1e-4).
     runs = {}
     common = dict(key=key, nn_key=nn_key)
@@ -269,7 +271,7 @@ def main(argv=None):
     for grad in ("nn", "exact", "exact+sg", "arx", "arx+sg"):
         runs["J2", grad] = tuning.idda(plant, RHO0, r, cost=tuning.CostOptions("J2", alpha=1e4),
                                        steps=j2_steps, **source(grad), **common)  # fmt: skip
-    if not q:  # (37) literally (raw d y / d rho1): unstable at the first step
+    if not q:  # [R (37)] literally (raw d y / d rho1): unstable at the first step
         raw = tuning.CostOptions("J2", alpha=1e4, sensitivity_step=None)
         runs["J2raw", "nn"] = tuning.idda(plant, RHO0, r, cost=raw, steps=j2_steps, **common)
     print("\n## Table 1 analogue (criterion (38) noise-free; J1 noise-free at the final rho)")
@@ -307,7 +309,7 @@ def main(argv=None):
     plot_run(args.out / "fig4_J2.png", "IDDA on J2 (37)",
              [(f"J2 {g}", runs["J2", g]) for g in ("nn", "exact+sg", "arx+sg")], plant, r)  # fmt: skip
 
-    # ---- Fig. 5: constrained tuning, SD vs BFGS ------------------------------------------
+    # ---- [R] Fig. 5: constrained tuning, SD vs BFGS --------------------------------------
     print("\n## Constrained J1, -0.02 <= Delta u <= 0.02, gamma_j = 0.3/(j+1)^0.6, p_j = 15 j^0.5")
     print(
         "(d u / d rho from M_ru (the paper's (8)) or from the known PI law and M_ry; BFGS "
@@ -343,7 +345,7 @@ def main(argv=None):
              [(f"{m} {g} {u}", con[m, g, u]) for m in ("sd", "bfgs")
               for g, u in (("nn", "controller"), ("arx", "model"))], plant, r)  # fmt: skip
 
-    # ---- Sec. V-B repeatability ---------------------------------------------------------------
+    # ---- [R] Sec. V-B repeatability -----------------------------------------------------------
     print(f"\n## Repeatability of J1 tuning ({n_rep} + {n_rep} runs, {rep_iter} iterations each)")
     rng = np.random.default_rng(3)
     pert = [RHO0 * (1 + np.clip(rng.normal(0, 0.01, 2), -0.03, 0.03)) for _ in range(n_rep)]

@@ -1,14 +1,14 @@
-"""Inter-grid H-infinity estimates from local rational models (Tacx & Oomen, Figs. 5-6, Table I).
+"""Inter-grid H-infinity estimates from local rational models ([TO] Figs. 5-6, [TO] Table I).
 
 A 2x2 lightly damped motion system (two modes, 1 kHz) is excited by an orthogonal random-phase
-multisine with a coarse 3.5 Hz resolution, as in Sec. VI, and its outputs are measured with
-white noise. ``jaxhinf.lrm`` fits a local rational model at every bin (N_W = 12, a 2x2 matrix
-denominator, orders 2/2/2, one period from rest so the transient term is needed), with
-three Sanathanan-Koerner iterations; ``jaxhinf.local_peak`` takes the maximum of each model over its validity range (13). The
-figure shows the true largest singular value, every local model over its validity range and
-the at-grid points; the table compares the at-grid and the inter-grid estimate with the true
-H-infinity norm (SLICOT), and a batched Monte Carlo over noise realizations gives the spread of
-the inter-grid error.
+multisine with a coarse 3.5 Hz resolution, as in the example of Tacx & Oomen, [TO] Sec. VI, and
+its outputs are measured with white noise. ``jaxhinf.lrm`` fits a local rational model at every
+bin (N_W = 12, a 2x2 matrix denominator, orders 2/2/2, one period from rest so the transient
+term is needed), with three Sanathanan-Koerner iterations; ``jaxhinf.local_peak`` takes the
+maximum of each model over its validity range [TO (13)]. The figure shows the true largest
+singular value, every local model over its validity range and the at-grid points; the table
+compares the at-grid and the inter-grid estimate with the true H-infinity norm (SLICOT), and a
+batched Monte Carlo over noise realizations gives the spread of the inter-grid error.
 
 Run ``python examples/local_models.py [--quick] [--out DIR]``.
 """
@@ -101,7 +101,7 @@ def main(argv=None) -> None:
     print(f"peak frequency: local models {f_peak:.3f} Hz, SLICOT {truth.frequency_hz:.3f} Hz, "
           f"model of bin {bins[int(peaks.bin[0])] * FS / N:.2f} Hz")  # fmt: skip
 
-    # Figures 5 and 6: the whole band, and a zoom on the peak
+    # [TO] Figures 5 and 6: the whole band, and a zoom on the peak
     m0 = jax.tree.map(
         lambda x: x[0] if getattr(x, "ndim", 0) and x.shape[:1] == (R,) else x, models
     )

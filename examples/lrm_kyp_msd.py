@@ -1,19 +1,19 @@
 """Certified inter-grid H-infinity estimate of a robust-control-relevant uncertainty (Tacx & Oomen,
-Sec. VI: Table I, Figs. 3, 5 and 6).
+[TO] Sec. VI: [TO] Table I, [TO] Figs. 3, 5 and 6).
 
 What is reproduced. A 12th-order 2x2 mass-spring-damper motion system ``P_o`` (two weakly coupled
 chains of three masses, collocated force inputs and position outputs, sampled at 1 kHz) is
 stabilized by a diagonal PD controller ``C_exp``; an 8th-order nominal model ``P_hat`` is made
 by balanced truncation. The uncertainty of the dual-Youla (robust-control-relevant) structure
-(24), ``Delta_o``, is excited directly, as in the paper: an orthogonal random-phase multisine
+[TO (24)], ``Delta_o``, is excited directly, as in the paper: an orthogonal random-phase multisine
 with a linear 3.5 Hz grid (``N = 286`` samples, 3.4965 Hz, all 142 lines, 2 experiments), one
 period from rest (so a transient is present), white output noise with a signal-to-noise ratio
 of 11 (rms of the noise-free output over rms of the noise, per output). Local rational models
 (``N_W = 12``, validity ``[-1, 1]`` lines, a full 2x2 matrix denominator) are fitted at every
-line; the inter-grid estimate (5) is the maximum of their finite-frequency peaks (4), certified
-by the generalized-KYP LMI of Theorem 1 for the models near the maximum
+line; the inter-grid estimate [TO (5)] is the maximum of their finite-frequency peaks [TO (4)],
+certified by the generalized-KYP LMI of [TO] Theorem 1 for the models near the maximum
 (``hinf_from_local_models(method="lmi")``: level-set fast path for all models, LMIs only where
-the maximum can be); the at-grid estimate is the maximum over the lines only. Table I is
+the maximum can be); the at-grid estimate is the maximum over the lines only. [TO] Table I is
 printed beside the paper's values, with a Monte Carlo over noise realizations.
 
 The system (all parameters are module constants):
@@ -45,13 +45,14 @@ factorization of it, and ``N_hat = P_hat (I + C P_hat)^{-1}``, ``D_hat = (I + C 
 of ``P_hat`` (they satisfy the Bezout identity with the controller's factors). With negative
 feedback the model set is ``P = (N_hat + D_C Delta) (D_hat - N_C Delta)^{-1}``, and the true
 plant is in it with ``Delta_o = (I + P_o C)^{-1} (P_o - P_hat) (I + C P_hat)^{-1}``, which is
-stable. The paper's (24) has ``+ N_C Delta`` because of its sign convention: with the
+stable. The paper's [TO (24)] has ``+ N_C Delta`` because of its sign convention: with the
 controller's minus sign inside ``C`` (positive feedback, ``C' = -C``), ``D_hat - N_C Delta =
-D_hat + N_C' Delta``. The robust-control-relevant normalization of its ref. [22] (weighting
+D_hat + N_C' Delta``. The robust-control-relevant normalization of [TO] ref. [22] (weighting
 filters around ``Delta``) is not applied here, so the numbers are in nm/N and not comparable
-in level with the paper's 82.5 dB. ``Delta_o`` is built with ``jh.feedback``/``jh.series``/``jh.parallel`` and checked on a
-frequency grid against the formula and against ``P_o = (N_hat + Delta_o) (D_hat - C
-Delta_o)^{-1}``. Its true norm is SLICOT's (AB13DD).
+in level with the paper's 82.5 dB. ``Delta_o`` is built with
+``jh.feedback``/``jh.series``/``jh.parallel`` and checked on a frequency grid against the
+formula and against ``P_o = (N_hat + Delta_o) (D_hat - C Delta_o)^{-1}``. Its true norm is
+SLICOT's (AB13DD).
 
 What differs from the paper.
 
@@ -104,14 +105,14 @@ DT = 1 / FS
 N = 286  # samples per period: 1000 / 286 = 3.4965 Hz lines
 BINS = np.arange(1, (N - 1) // 2 + 1)  # all 142 lines below Nyquist
 N_W = 12  # local window half-width (the paper's)
-VALIDITY = (-1.0, 1.0)  # validity range (13) in lines (the paper's)
+VALIDITY = (-1.0, 1.0)  # validity range [TO (13)] in lines (the paper's)
 SNR = 11.0  # rms(noise-free output) / rms(noise), per output
 ORDERS = (2, 2, 2)  # (N_N, N_D, N_M) of the table
 SK_ITERATIONS = 2  # Sanathanan-Koerner re-weightings of the table's models
 PAPER_ORDERS = (8, 8, 4)
 # (orders, SK iterations) of the orders comparison; the table's own are reused, not refitted
 VARIANTS = [(PAPER_ORDERS, 0), ((4, 4, 2), 0), ((2, 2, 2), 0), (ORDERS, SK_ITERATIONS)]
-PAPER = {"true": 82.50, "inter": 82.48, "grid": 78.61}  # Table I [dB]
+PAPER = {"true": 82.50, "inter": 82.48, "grid": 78.61}  # [TO] Table I [dB]
 
 MASSES = ((2.0, 0.5, 0.3), (1.8, 0.45, 0.25))  # kg, chain 1 and chain 2
 SPRINGS = ((2e4, 5e5, 1.0007e6), (2.5e4, 6e5, 1.3e6))  # N/m: ground-m1, m1-m2, m2-m3
@@ -167,7 +168,8 @@ def controller(P: jh.StateSpace) -> jh.StateSpace:
 
 
 def balanced_truncation(P: jh.StateSpace, order: int) -> tuple[jh.StateSpace, np.ndarray]:
-    """Discrete-time balanced truncation (SLICOT AB09AD, DICO='D') and the Hankel singular values."""
+    """Discrete-time balanced truncation (SLICOT AB09AD, DICO='D') and the Hankel singular
+    values."""
     import slycot
 
     A, B, C, D = (np.array(X, float) for X in (P.A, P.B, P.C, P.D))
@@ -284,7 +286,8 @@ def compare_orders(U, Y, models, inter, est, g_true, n_cmp):
 
 
 def figure(P, P_hat, Delta, models, est, truth, out: Path):
-    """Fig. 3 (plant and model), Fig. 5 (whole band) and Fig. 6 (zoom on the peak)."""
+    """[TO] Fig. 3 (plant and model), [TO] Fig. 5 (whole band) and [TO] Fig. 6 (zoom on the
+    peak)."""
     hz = FS / (2 * np.pi)
     w = 2 * np.pi * BINS / N
     dense = np.linspace(1e-3, np.pi, 20000)

@@ -4,22 +4,23 @@ Two estimators of the H-infinity norm of the 2x2 two-mass system (``jaxhinf.plan
 1 kHz) are run over many output-noise realizations with the Monte Carlo harness
 (``jaxhinf.montecarlo.run``: vmapped blocks, checkpointed chunks, bootstrap summaries):
 
-1. **Power iterations** (Oomen et al. 2014, Procedure 2, estimator (22), and jaxhinf's Lanczos
-   variant on the same experiments), ``y = Delta u + e`` with white ``e`` of variance
-   ``lambda_e`` on both outputs. Sec. III-C3 states that once the input has converged to the
-   worst-case singular vector the estimate is unbiased and its variance is proportional to
-   ``lambda_e`` and decreases with ``N``; to first order ``std(gamma_hat) = sqrt(lambda_e / (2 q
-   N))`` (the forward experiment and the ``p q`` transposed ones both add noise). Every
-   realization starts from the converged input (the top right singular vector of the lifted
-   matrix) and runs 10 noisy iterations; every experiment has input energy ``||u||^2 = q N``
-   (``level = sqrt(q N)``), ``SNR = ||Delta_N||^2 / lambda_e``. Truth: the finite-time norm
-   ``||Delta_N||_i2`` (dense SVD of ``jh.lifted_matrix``), next to ``jh.hinf_norm``.
+1. **Power iterations** (Oomen et al. 2014, [O14] Procedure 2, estimator [O14 (22)], and
+   jaxhinf's Lanczos variant on the same experiments), ``y = Delta u + e`` with white ``e`` of
+   variance ``lambda_e`` on both outputs. [O14] Sec. III-C3 states that once the input has
+   converged to the worst-case singular vector the estimate is unbiased and its variance is
+   proportional to ``lambda_e`` and decreases with ``N``; to first order ``std(gamma_hat) =
+   sqrt(lambda_e / (2 q N))`` (the forward experiment and the ``p q`` transposed ones both add
+   noise). Every realization starts from the converged input (the top right singular vector of
+   the lifted matrix) and runs 10 noisy iterations; every experiment has input energy
+   ``||u||^2 = q N`` (``level = sqrt(q N)``), ``SNR = ||Delta_N||^2 / lambda_e``. Truth: the
+   finite-time norm ``||Delta_N||_i2`` (dense SVD of ``jh.lifted_matrix``), next to
+   ``jh.hinf_norm``.
 
    Second order, the noise of iteration ``k`` also tilts the next input away from the singular
    vector, and a Rayleigh quotient at a tilted vector is low. Per iteration the tilt along right
    singular vector ``i`` has variance ``(1 + s_i^2) / (q N SNR)`` (``s_i = sigma_i / sigma_1``:
    transposed-experiment noise, white, plus the forward noise mapped by ``T^T``) and decays by
-   ``s_i^4`` per iteration, which gives after ``n`` iterations the relative bias of (22)
+   ``s_i^4`` per iteration, which gives after ``n`` iterations the relative bias of [O14 (22)]
 
        bias_n / ||Delta_N|| = -1 / (2 SNR) * (1 / (q N)) * sum_{i >= 2} (1 - s_i^(4 (n - 1))),
 
@@ -29,14 +30,15 @@ Two estimators of the H-infinity norm of the 2x2 two-mass system (``jaxhinf.plan
    jaxhinf's Lanczos can collapse to ``gamma = 0`` under heavy noise (see examples/noise_study.py);
    such realizations are counted in "collapsed" and left out of every statistic.
 
-2. **Local rational models** (Tacx & Oomen, (8)-(13)): one period of an orthogonal random-phase
-   multisine (all lines ``1 .. N/2 - 1``) from rest on both inputs, white output noise with
-   ``SNR = mean(y_clean^2) / noise variance`` (mean over both outputs and experiments), an LRM
-   with ``N_W = 8`` and orders (2, 2, 2) at every line, and ``jh.local_peak``: the inter-grid
-   estimate (5) (maximum of every local model over its validity range) against the at-grid one
-   (the largest ``sigma_max`` at the lines). Truth: ``jh.hinf_norm`` (SLICOT). The H-infinity
-   peak of this system is at 8.006 Hz, 0.19 Hz above a line for any power-of-two ``N``, with a
-   half-power bandwidth of about 2 Hz: ``N = 1024`` (0.98 Hz lines) resolves it.
+2. **Local rational models** (Tacx & Oomen, [TO (8)-(13)]): one period of an orthogonal
+   random-phase multisine (all lines ``1 .. N/2 - 1``) from rest on both inputs, white output
+   noise with ``SNR = mean(y_clean^2) / noise variance`` (mean over both outputs and
+   experiments), an LRM with ``N_W = 8`` and orders (2, 2, 2) at every line, and
+   ``jh.local_peak``: the inter-grid estimate [TO (5)] (maximum of every local model over its
+   validity range) against the at-grid one (the largest ``sigma_max`` at the lines). Truth:
+   ``jh.hinf_norm`` (SLICOT). The H-infinity peak of this system is at 8.006 Hz, 0.19 Hz above a
+   line for any power-of-two ``N``, with a half-power bandwidth of about 2 Hz: ``N = 1024``
+   (0.98 Hz lines) resolves it.
 
 For every setting the script reports the number of realizations, mean, bias and standard
 deviation with 95 % intervals (t for the mean, percentile bootstrap for the std), the ratio to
@@ -46,10 +48,11 @@ the theory and the harness throughput. Power-iteration and LRM runs are checkpoi
 Run ``python examples/montecarlo_noise.py [--quick] [--out DIR]``; ``--quick`` (for the tests)
 uses N = 256 only, 200 realizations per power-iteration setting and 50 LRM fits at N = 512.
 
-References: T. Oomen, R. van der Maas, C. R. Rojas, H. Hjalmarsson, "Iterative data-driven
-H-infinity norm estimation of multivariable systems with application to robust active vibration
-isolation", IEEE TCST 2014, Sec. III-C3; P. Tacx, T. Oomen, "Accurate H-infinity-norm estimation
-via finite-frequency norms of local parametric models", (5), (8)-(13).
+References: [O14] T. Oomen, R. van der Maas, C. R. Rojas, H. Hjalmarsson, "Iterative
+data-driven H-infinity norm estimation of multivariable systems with application to robust
+active vibration isolation", IEEE TCST 2014, [O14] Sec. III-C3; [TO] P. Tacx, T. Oomen,
+"Accurate H-infinity-norm estimation via finite-frequency norms of local parametric models",
+[TO (5)], [TO (8)-(13)].
 """
 
 from __future__ import annotations
@@ -98,7 +101,7 @@ def finite_time_truth(sys, N):
 
 
 def relative_bias_theory(sv, snr: float, n: int) -> float:
-    """Second-order relative bias of (22) after ``n`` noisy iterations (module docstring)."""
+    """Second-order relative bias of [O14 (22)] after ``n`` noisy iterations (module docstring)."""
     s2 = (sv[1:] / sv[0]) ** 2
     return float(-np.sum(1.0 - s2 ** (2 * (n - 1))) / (2.0 * snr * sv.size))
 

@@ -1,16 +1,16 @@
-"""Bias and variance of the data-driven H-infinity estimates under output noise (Sec. III-C3).
+"""Bias and variance of the data-driven H-infinity estimates under output noise ([O14] Sec. III-C3).
 
-Oomen et al. (2014), Sec. III-C3, state for ``y = Delta u + e`` with white ``e`` of variance
-``lambda_e``: once the input has converged to the worst-case eigenvector, estimator (17)/(22) is
-unbiased, its variance is proportional to ``lambda_e`` and decreases with ``N``. This study
-checks that on the 2x2 two-mass system (``jaxhinf.plants.two_mass``, 1 kHz) for
-``method="paper"`` (Procedure 2, (22)) and ``method="lanczos"``, with R noise realizations per
-setting in ONE batched ``jaxhinf.power_iteration`` call (``u0`` of shape (R, 2, N), one input
-record broadcast, noise from ``key=``):
+Oomen et al. (2014), [O14] Sec. III-C3, state for ``y = Delta u + e`` with white ``e`` of
+variance ``lambda_e``: once the input has converged to the worst-case eigenvector, estimator
+[O14 (17)]/[O14 (22)] is unbiased, its variance is proportional to ``lambda_e`` and decreases
+with ``N``. This study checks that on the 2x2 two-mass system (``jaxhinf.plants.two_mass``,
+1 kHz) for ``method="paper"`` ([O14] Procedure 2, [O14 (22)]) and ``method="lanczos"``, with R
+noise realizations per setting in ONE batched ``jaxhinf.power_iteration`` call (``u0`` of shape
+(R, 2, N), one input record broadcast, noise from ``key=``):
 
 * study A ("converged", the paper's claim): ``u0`` is the finite-time worst-case input (the Ritz
   vector of a long noise-free Lanczos run), then ``--iters-converged`` noisy iterations;
-* study B ("cold start", as in Sec. V-C): ``u0`` is one white-noise record, then
+* study B ("cold start", as in [O14] Sec. V-C): ``u0`` is one white-noise record, then
   ``--iters-cold`` noisy iterations; noise-free runs from the same ``u0`` separate the bias due
   to noise from the bias of stopping before convergence.
 
@@ -157,8 +157,8 @@ def select(rows, **kw):
 def tag(method, ok):
     """``holds``/``FAILS`` for the paper's claim, ``measured`` for rows outside its premise.
 
-    Sec. III-C3 claims unbiasedness and a variance proportional to lambda_e once the input IS
-    the worst-case eigenvector: that is ``paper n=1`` (the first estimate of study A). After
+    [O14] Sec. III-C3 claims unbiasedness and a variance proportional to lambda_e once the input
+    IS the worst-case eigenvector: that is ``paper n=1`` (the first estimate of study A). After
     noisy iterations the input carries the noise, so the claim says nothing about those rows;
     they are measured and printed, not judged against it.
     """
@@ -168,7 +168,7 @@ def tag(method, ok):
 
 
 def claims(rows_a, Ns, snrs):
-    """The three statements of Sec. III-C3, checked on study A (converged input)."""
+    """The three statements of [O14] Sec. III-C3, checked on study A (converged input)."""
     out = []
     for m in labels(rows_a):
         sel = [r for r in select(rows_a, method=m) if r["snr"] >= 100]

@@ -1,17 +1,17 @@
-"""Procedure 2 on a lightly damped 2x2 system: the AVIS study of Oomen et al. (2014), Figs. 11-13.
+"""[O14] Procedure 2 on a lightly damped 2x2 system: the AVIS study's [O14] Figs. 11-13.
 
 The H-infinity norm of a two-mass motion system (``jaxhinf.plants.two_mass``, sampled at
 1 kHz, outputs in mm) is estimated from noisy experiments only, starting from white noise as in
-Sec. V-C of the paper:
+[O14] Sec. V-C (Oomen et al., 2014):
 
-* ``method="paper"``: Procedure 2 with estimator (22), as published;
+* ``method="paper"``: [O14] Procedure 2 with estimator [O14 (22)], as published;
 * ``method="lanczos"``: Krylov acceleration on the same experiments.
 
 Every experiment of the paper run is recorded with the ask/tell driver ``jaxhinf.PowerIteration``
 (same noise as the functional ``jaxhinf.power_iteration``, which is checked), so the figures show
 the measured input ``u`` and the measured output ``w`` of ``Delta^T Delta`` of iterations 1, 3
-and 40 (Fig. 11), their power spectral densities (Fig. 12) and the estimate per iteration
-against the model-based truth (Fig. 13).
+and 40 ([O14] Fig. 11), their power spectral densities ([O14] Fig. 12) and the estimate per
+iteration against the model-based truth ([O14] Fig. 13).
 
 Run ``python examples/power_iteration_mimo.py [--out DIR] [--quick]``.
 """
@@ -34,7 +34,7 @@ import numpy as np
 import jaxhinf as jh
 from jaxhinf.plants import two_mass
 
-SHOWN = (1, 3, 40)  # iterations shown in Figs. 11 and 12 (as in the paper)
+SHOWN = (1, 3, 40)  # iterations shown in [O14] Figs. 11 and 12 (as in the paper)
 
 
 def noise_levels(sys, u0, snr):
@@ -44,7 +44,7 @@ def noise_levels(sys, u0, snr):
 
 
 def record_paper(sys, exp, u0, n_iter, key):
-    """Procedure 2 through the ask/tell driver, keeping every experiment.
+    """[O14] Procedure 2 through the ask/tell driver, keeping every experiment.
 
     The noise of every experiment is drawn exactly as ``power_iteration(exp, u0, key=key)``
     does (realization 0 uses ``fold_in(key, 0)``; iteration ``n`` draws its forward noise with
@@ -62,12 +62,13 @@ def record_paper(sys, exp, u0, n_iter, key):
     zeros_tr = jnp.zeros((q * p, q, N))
     records = []
     for n in range(n_iter):
-        # step 2: forward experiment
+        # [O14] Procedure 2, step 2: forward experiment
         u = np.asarray(est.ask())
         e = np.asarray(exp(zeros_fwd, jax.random.fold_in(base, 2 * n)))[0]  # noise only
         y = np.asarray(jh.simulate(sys, u)) + e
         est.tell(y)
-        # steps 3-5: p q experiments on the time-reversed output, channel j on input i
+        # steps 3-5 of [O14] Procedure 2: p q experiments on the time-reversed output,
+        # channel j on input i
         read = np.tile(np.arange(p), q)  # experiment (i, j) reads output j
         e_tr = np.asarray(exp.measure(zeros_tr, read, jax.random.fold_in(base, 2 * n + 1)))
         z = np.zeros((q, N))
@@ -77,7 +78,7 @@ def record_paper(sys, exp, u0, n_iter, key):
             yv = np.array(jh.simulate(sys, v))
             yv[j] += e_tr[idx]  # the read output's noise (the others are not read)
             est.tell(yv)
-            # undo the scaling (23) of this experiment: x_j = flip(y_j), v_i = mu x_j
+            # undo the scaling [O14 (23)] of this experiment: x_j = flip(y_j), v_i = mu x_j
             mu = np.linalg.norm(v[i]) / np.linalg.norm(y[j])
             z[i] += yv[j] / mu
         w = z[:, ::-1]  # w = Delta^T (Delta u + e) + noise, for the input u as applied
@@ -192,7 +193,7 @@ def main(argv=None) -> int:
     gamma_inf, f_peak = float(truth.gamma), float(truth.frequency_hz)
     gamma_N = jh.finite_time_norm(sys, N)
     key_u, key_e = jax.random.split(jax.random.PRNGKey(args.seed))
-    u0 = jax.random.normal(key_u, (sys.n_inputs, N))  # white-noise initial input (Sec. V-C)
+    u0 = jax.random.normal(key_u, (sys.n_inputs, N))  # white-noise initial input ([O14] Sec. V-C)
     std = noise_levels(sys, u0, args.snr)
     exp = jh.Experiment.from_system(sys, N, noise_std=std, key=key_e, noise_dtype=jnp.float64)
     print(f"2x2 two-mass system at 1 kHz, N = {N} ({N * dt:.3f} s), {n_iter} iterations")
@@ -211,7 +212,7 @@ def main(argv=None) -> int:
     recorded = np.asarray(est.result().history)
     functional = np.asarray(results["paper"][0].history)
     gap = float(np.max(np.abs(recorded - functional)) / gamma_N)
-    # the recorded w is the product the estimator uses: (22) from the recorded data
+    # the recorded w is the product the estimator uses: [O14 (22)] from the recorded data
     g22 = [np.sqrt(np.vdot(r["u"], r["w"]) / np.vdot(r["u"], r["u"])) for r in records]
     gap22 = float(np.max(np.abs(np.array(g22) - recorded)) / gamma_N)
 
