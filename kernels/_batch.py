@@ -26,6 +26,17 @@ def broadcast_apply(
     ``sig_core_ndims`` core dimensions each. ``core`` takes unbatched matrices and signals with
     one flat leading batch axis, and returns an array with that flat axis first.
 
+    Returns
+    -------
+    out : array
+        ``core``'s result with the flat axis unfolded into the broadcast batch shape (system
+        batch and signal batch).
+
+    See Also
+    --------
+    simulate : the kernel that runs its four algorithms through it.
+    jaxhinf.simulate : the user-facing simulation, batched over systems and signals.
+
     Examples
     --------
     >>> import jax.numpy as jnp

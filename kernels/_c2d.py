@@ -13,6 +13,16 @@ def c2d_zoh(A: jax.Array, B: jax.Array, dt: jax.Array) -> tuple[jax.Array, jax.A
 
     Batch dimensions of ``A`` and ``B`` broadcast; ``C`` and ``D`` are unchanged by ZOH.
 
+    Returns
+    -------
+    Ad, Bd : array
+        The discrete-time ``A`` and ``B``, ``(..., n, n)`` and ``(..., n, m)``.
+
+    See Also
+    --------
+    jaxhinf.c2d : the user-facing discretization of a :class:`jaxhinf.StateSpace`.
+    simulate : simulates the discrete-time result.
+
     Examples
     --------
     >>> import jax.numpy as jnp

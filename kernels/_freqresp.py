@@ -13,6 +13,17 @@ def freqresp(A: jax.Array, B: jax.Array, C: jax.Array, D: jax.Array, s: jax.Arra
     For a discrete-time system pass ``s = exp(1j * w)`` (``w`` in rad/sample); for a
     continuous-time one ``s = 1j * w``. Batch dimensions of the matrices and of ``s`` broadcast.
 
+    Returns
+    -------
+    G : (..., K, p, q) complex array
+        The frequency response at each point.
+
+    See Also
+    --------
+    sigma_max : its largest singular value per point.
+    peak_gain : the peak of that over frequency.
+    jaxhinf.freqresp : the user-facing frequency response of a system on ``w``.
+
     Examples
     --------
     >>> import jax.numpy as jnp
@@ -38,6 +49,18 @@ def freqresp(A: jax.Array, B: jax.Array, C: jax.Array, D: jax.Array, s: jax.Arra
 @jax.jit
 def sigma_max(G: jax.Array) -> jax.Array:
     """Largest singular value of each matrix of a frequency response ``(..., K, p, q)``.
+
+    Returns
+    -------
+    sigma : (..., K) array
+        ``sigma_max(G[..., k, :, :])``, the gain at each point (the 2-norm for a row or column).
+
+    See Also
+    --------
+    freqresp : the response ``G`` it takes.
+    peak_gain : the peak of the gain over frequency.
+    jaxhinf.sigma_max : the user-facing gain of a system on ``w``.
+    jaxhinf.local_peak : the inter-grid peak of local models, evaluated with it.
 
     Examples
     --------

@@ -21,6 +21,17 @@ def golden_section_max(
     two final interior points and its value. Finds the maximum of a unimodal function on the
     bracket; the callers make the brackets unimodal (a grid that resolves the peaks).
 
+    Returns
+    -------
+    x, f : array
+        The maximizer and the maximum of each bracket, of the brackets' shape.
+
+    See Also
+    --------
+    peak_gain : refines the grid peaks of ``sigma_max`` with it.
+    segment_setup : the first estimate of a segment's peak, refined with it.
+    jaxhinf.local_peak : the inter-grid peak of local models, refined with it.
+
     Examples
     --------
     >>> import jax.numpy as jnp

@@ -58,8 +58,21 @@ def peak_gain(
     The ``n_candidates`` largest local maxima of the sampled gain are refined by golden-section
     search between their neighbouring grid points (``n_refine`` steps shrink each bracket by
     ``0.618^n_refine``). ``chunk`` evaluates the grid that many frequencies at a time (memory
-    ``chunk n^2`` per system instead of ``K n^2``; the result is the same). Returns
-    ``(gamma, w_peak)`` with the batch shape of the inputs.
+    ``chunk n^2`` per system instead of ``K n^2``; the result is the same).
+
+    Returns
+    -------
+    gamma : (...) array
+        The largest gain found, a lower bound of the H-infinity norm (the norm when the grid
+        resolves every resonance).
+    w_peak : (...) array
+        The frequency where it is attained (rad/sample for ``discrete``, else rad/s).
+
+    See Also
+    --------
+    freqresp, sigma_max : the gain it maximizes.
+    golden_section_max : the refinement between grid points.
+    jaxhinf.hinf_norm : the H-infinity norm of a system, on a pole-adapted grid through it.
 
     Examples
     --------

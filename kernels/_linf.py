@@ -1,7 +1,7 @@
 """Finite-frequency peak of descriptor models on a real interval, by level sets (batched).
 
 For ``G(xi) = C (xi E - A)^{-1} B + D`` with complex coefficients and real ``xi`` in
-``[lo, hi]`` (the validity range (13) of a local model, Tacx & Oomen), ``gamma`` is a singular
+``[lo, hi]`` (the validity range [TO (13)] of a local model, Tacx & Oomen), ``gamma`` is a singular
 value of ``G(xi)`` at a real ``xi`` exactly when ``xi`` is a finite eigenvalue of the pencil
 
     [[A, 0, B, 0], [0, A^H, 0, C^H], [C, 0, D, -gamma I], [0, B^H, -gamma I, D^H]]
@@ -45,6 +45,15 @@ _SHIFT = 0.0123 + 0.6180j
 STATUS_CONVERGED = status_code("converged")
 """Status code of :func:`segment_peak`: the final level test proved the peak to ``rtol``.
 
+See Also
+--------
+:func:`segment_peak`
+    the kernel that returns it (``status``).
+:data:`STATUS_WORDS`
+    the word of every code.
+:class:`jaxhinf.Status`
+    the status table of every jaxhinf result.
+
 Examples
 --------
 >>> from jaxhinf import kernels
@@ -54,6 +63,15 @@ Examples
 STATUS_MAX_ITER = status_code("max_iter")
 """Status code of :func:`segment_peak`: ``max_iter`` level-set steps did not close the bracket.
 
+See Also
+--------
+:func:`segment_peak`
+    the kernel that returns it (``status``).
+:data:`STATUS_WORDS`
+    the word of every code.
+:class:`jaxhinf.Status`
+    the status table of every jaxhinf result.
+
 Examples
 --------
 >>> from jaxhinf import kernels
@@ -62,6 +80,15 @@ Examples
 """
 STATUS_POLE = status_code("pole")
 """Status code of :func:`segment_peak`: a pole lies on the segment (the peak is ``inf``).
+
+See Also
+--------
+:func:`segment_peak`
+    the kernel that returns it (``status``).
+:data:`STATUS_WORDS`
+    the word of every code.
+:class:`jaxhinf.Status`
+    the status table of every jaxhinf result.
 
 Examples
 --------
@@ -75,6 +102,15 @@ Examples
 """
 STATUS_NONFINITE = status_code("nonfinite")
 """Status code of :func:`segment_peak`: the model gave NaN or Inf.
+
+See Also
+--------
+:func:`segment_peak`
+    the kernel that returns it (``status``).
+:data:`STATUS_WORDS`
+    the word of every code.
+:class:`jaxhinf.Status`
+    the status table of every jaxhinf result.
 
 Examples
 --------
@@ -140,6 +176,12 @@ def segment_setup(
     Returns ``(model, g, x, scale, c, h, flag)`` where ``model = (Es, As, B, Cs, Ds)`` is the
     model in ``x = (xi - c) / h`` divided by ``scale``, ``g`` the best gain found (scaled,
     about 1), ``x`` where, and ``flag`` 0, ``STATUS_POLE`` or ``STATUS_NONFINITE``.
+
+    See Also
+    --------
+    segment_levels : the level-set steps that start from it.
+    segment_peak : the three stages in one call.
+    jaxhinf.finite_frequency_linf : the host driver of the three stages.
 
     Examples
     --------
@@ -209,6 +251,13 @@ def segment_levels(
 
     Returns ``(g, x, done, n_iter, singular)``: models not ``done`` after ``max_iter`` steps
     have not converged; ``singular`` marks pencils whose eigenvalues were not finite.
+
+    See Also
+    --------
+    segment_setup : the first estimate it starts from.
+    segment_finish : the unscaled result and status.
+    segment_peak : the three stages in one call.
+    jaxhinf.finite_frequency_linf : continues only the models not yet done.
 
     Examples
     --------
@@ -281,6 +330,12 @@ def segment_finish(
 ) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
     """Unscaled ``(gamma, xi, upper, status)`` of :func:`segment_peak`.
 
+    See Also
+    --------
+    segment_levels : the steps whose result it unscales.
+    segment_peak : the three stages in one call.
+    jaxhinf.finite_frequency_linf : the host driver of the three stages.
+
     Examples
     --------
     >>> import numpy as np, jax.numpy as jnp
@@ -320,7 +375,9 @@ def segment_peak(
 ) -> _Arrays5:
     """Global maximum of ``sigma_max(C (xi E - A)^{-1} B + D)`` over real ``xi`` in ``[lo, hi]``.
 
-    Pure and jittable (one ``while_loop`` shared by the batch); the host driver
+    The finite-frequency L-infinity norm [TO (4)] of a local model [TO (20)] on its validity
+    range [TO (13)] [1]_, by level sets [2]_, [3]_ instead of the LMI bisection of [TO]
+    Algorithm 1. Pure and jittable (one ``while_loop`` shared by the batch); the host driver
     ``jaxhinf.finite_frequency_linf(..., method="fast")`` runs the same steps but continues only
     the models not yet done (most finish after one level test).
 
@@ -336,13 +393,36 @@ def segment_peak(
 
     Returns
     -------
-    gamma : (...) the peak (an attained value; ``inf`` if a pole lies on the segment)
-    xi : (...) where it is attained
-    upper : (...) ``gamma (1 + rtol)``, proved by the final level test (``nan`` unless converged)
-    n_iter : (...) level-set steps taken
-    status : (...) int, a code of :data:`STATUS_WORDS`: :data:`STATUS_CONVERGED`,
-        :data:`STATUS_MAX_ITER` (``max_iter`` reached), :data:`STATUS_POLE` (a pole on the
-        segment), :data:`STATUS_NONFINITE` (non-finite coefficients or a singular pencil)
+    gamma : (...) array
+        The peak (an attained value, a lower bound; ``inf`` if a pole lies on the segment).
+    xi : (...) array
+        Where it is attained, in ``[lo, hi]``.
+    upper : (...) array
+        ``gamma (1 + rtol)``, proved an upper bound by the final level test (``nan`` unless
+        converged).
+    n_iter : (...) int array
+        Level-set steps taken.
+    status : (...) int array
+        A code of :data:`STATUS_WORDS`: :data:`STATUS_CONVERGED`, :data:`STATUS_MAX_ITER`
+        (``max_iter`` reached), :data:`STATUS_POLE` (a pole on the segment),
+        :data:`STATUS_NONFINITE` (non-finite coefficients or a singular pencil).
+
+    See Also
+    --------
+    segment_setup, segment_levels, segment_finish : its three stages.
+    local_descriptor : the descriptor form of a local model it takes.
+    jaxhinf.finite_frequency_linf : the user-facing norm of local models (``method="fast"``).
+    jaxhinf.hinf_from_local_models : the global norm from the segments' peaks [TO (5)].
+
+    References
+    ----------
+    .. [1] P. Tacx and T. Oomen, "Accurate H∞-norm estimation via finite-frequency norms of
+       local parametric models." (4), (13), (20)–(21).
+    .. [2] S. Boyd, V. Balakrishnan and P. Kabamba, "A bisection method for computing the
+       H∞ norm of a transfer matrix and related problems," Math. Control Signals Systems,
+       1989.
+    .. [3] N. A. Bruinsma and M. Steinbuch, "A fast algorithm to compute the H∞-norm of a
+       transfer function matrix," Systems & Control Letters, 1990.
 
     Examples
     --------

@@ -1,6 +1,7 @@
 """Local polynomial / rational frequency-response models, fitted at every bin at once.
 
-Tacx & Oomen, Sec. IV, (7)-(12): around bin ``k`` the data of the window ``r = -N_W..N_W`` obey
+[TO] Sec. IV, [TO (7)–(12)] (Tacx & Oomen): around bin ``k`` the data of the window
+``r = -N_W..N_W`` obey
 
     D_k(x) Y(k+r) = N_k(x) U(k+r) + M_k(x) + D_k(x) V(k+r),     D_k(0) = I,
 
@@ -55,6 +56,20 @@ def lstsq(A: ArrayLike, b: ArrayLike, solver: str = "qr") -> tuple[jax.Array, ja
     column-scaled ``A``) or ``"svd"`` (minimum-norm). Returns the solution ``(..., n, k)``, the
     inverse Gram matrix ``(A^H A)^{-1}`` (for covariances) and whether the scaled problem had
     full column rank.
+
+    Returns
+    -------
+    t : (..., n, k) array
+        The least-squares solution.
+    gram_inv : (..., n, n) array
+        ``(A^H A)^{-1}``, the parameter covariance per unit noise variance.
+    full_rank : (...) bool array
+        Whether the column-scaled ``A`` had full column rank.
+
+    See Also
+    --------
+    local_fit : the local models fitted with it.
+    jaxhinf.etfe, jaxhinf.h1 : the FRF estimates that solve with it.
 
     Examples
     --------
@@ -162,14 +177,17 @@ def local_fit(
     solver: str = "qr",
     shared_run: tuple | None = None,
 ) -> LocalFit:
-    """Fit a local model at every bin (Tacx & Oomen (8)-(12); polynomial when ``n_den = 0``).
+    """Fit a local model at every bin ([TO (8)–(12)]; polynomial when ``n_den = 0``).
+
+    The local rational model [TO (8)–(12)] of Tacx & Oomen [1]_ (with ``n_den = 0`` the local
+    polynomial method), every bin one small least-squares problem, all in one batched QR.
 
     Parameters
     ----------
     U, Y : complex arrays ``(..., K, E, W, q)`` and ``(..., K, E, W, p)``, windowed DFT data.
     x : real ``(K, W)``, the scaled local frequency variable of each window (0 at the bin).
-    n_num, n_den, n_trans : orders of ``N``, ``D`` and ``M`` in (10)-(12).
-    denominator : ``"matrix"`` (``D`` is ``p x p``, as in (10)) or ``"scalar"`` (common ``d I``).
+    n_num, n_den, n_trans : orders of ``N``, ``D`` and ``M`` in [TO (10)–(12)].
+    denominator : ``"matrix"`` (``D`` is ``p x p``, as in [TO (10)]) or ``"scalar"`` (``d I``).
     sk_iterations : Sanathanan-Koerner re-weightings after the linearized (Levy) solution.
     solver : ``"qr"`` or ``"svd"``.
     shared_run : ``(a, b)`` or ``None``: the bins ``a .. b-1`` have the same ``x`` (to rounding,
@@ -178,14 +196,29 @@ def local_fit(
 
     Returns
     -------
-    LocalFit (a NamedTuple) with ``num (..., K, n_num+1, p, q)``, ``den (..., K, n_den+1, p, p)``,
-    ``trans (..., K, n_trans+1, E, p)``, ``noise_cov (..., K, p, p)``, ``frf_cov (..., K, p q, p q)``
-    (row-major ``vec``), ``full_rank (..., K)``.
+    fit : LocalFit
+        A NamedTuple with ``num (..., K, n_num+1, p, q)``, ``den (..., K, n_den+1, p, p)``,
+        ``trans (..., K, n_trans+1, E, p)``, ``noise_cov (..., K, p, p)``,
+        ``frf_cov (..., K, p q, p q)`` (row-major ``vec``), ``full_rank (..., K)``.
 
+    See Also
+    --------
+    LocalFit : the result's fields.
+    local_frf : evaluates the fitted models between the lines.
+    gather_windows : the windowed data ``U``, ``Y`` it takes.
+    jaxhinf.lrm, jaxhinf.lpm : the user-facing local rational and polynomial methods.
+
+    Notes
+    -----
     Traced (under ``jit`` or ``vmap``) it is one jitted function. Called with arrays on the
     CPU, the shared-regressor QR fit (matrix denominator, no Sanathanan-Koerner step, ``"qr"``)
     runs as three jitted stages instead, the batched QR as the first operation of its own
     (``fit_split``); the results are the same.
+
+    References
+    ----------
+    .. [1] P. Tacx and T. Oomen, "Accurate H∞-norm estimation via finite-frequency norms of
+       local parametric models." Sec. IV, (8)–(13).
 
     Examples
     --------
@@ -308,8 +341,27 @@ def _local_fit(
 
 @jax.jit
 def local_frf(num: jax.Array, den: jax.Array, x: jax.Array) -> jax.Array:
-    """Evaluate ``D(x)^{-1} N(x)`` (8): ``num (..., K, a, p, q)``, ``den (..., K, b, p, p)``,
+    """Evaluate ``D(x)^{-1} N(x)`` [TO (8)]: ``num (..., K, a, p, q)``, ``den (..., K, b, p, p)``,
     ``x (..., K, M)`` -> ``(..., K, M, p, q)`` (batch dimensions broadcast).
+
+    The local model of Tacx & Oomen [1]_ anywhere in its window, not only at the lines.
+
+    Returns
+    -------
+    G : (..., K, M, p, q) array
+        The local models' response at the ``M`` points ``x`` of each bin.
+
+    See Also
+    --------
+    local_fit : fits ``num`` and ``den``.
+    local_descriptor : the same model as a descriptor system.
+    jaxhinf.LocalModels : the user-facing models (``evaluate``, ``sigma_max``) built on it.
+    jaxhinf.local_peak : the inter-grid peak, evaluated with it.
+
+    References
+    ----------
+    .. [1] P. Tacx and T. Oomen, "Accurate H∞-norm estimation via finite-frequency norms of
+       local parametric models." (8), (10)–(11).
 
     Examples
     --------
@@ -329,12 +381,31 @@ def local_frf(num: jax.Array, den: jax.Array, x: jax.Array) -> jax.Array:
 
 @jax.jit  # one program: its dozens of scatters run eagerly cost a compilation each
 def local_descriptor(num: jax.Array, den: jax.Array) -> tuple:
-    """Descriptor realization ``C (x E - A)^{-1} B + 0`` of ``D(x)^{-1} N(x)`` (Theorem 1's (20)).
+    """Descriptor realization ``C (x E - A)^{-1} B + 0`` of ``D(x)^{-1} N(x)`` ([TO (20)]).
 
     With ``c_s = D_s y - N_s u`` the model says ``sum_s x^s c_s = 0``. Horner's scheme
     ``h_d = c_d``, ``h_s = c_s + x h_{s+1}``, ``0 = c_0 + x h_1`` is a first-order (in ``x``)
     system in ``z = [h_1 .. h_d, y]`` of size ``p (d + 1)``, ``d = max(orders)``; its last block
     row is algebraic, so ``E`` is singular and improper (polynomial) models are covered too.
+    This is the form (20) that [TO] Theorem 1 asks of a local model [1]_.
+
+    Returns
+    -------
+    E, A, B, C, D : array
+        ``(..., n, n)``, ``(..., n, n)``, ``(..., n, q)``, ``(..., p, n)`` and a zero
+        ``(..., p, q)``, ``n = p (d + 1)``.
+
+    See Also
+    --------
+    local_frf : the same model evaluated directly.
+    segment_peak : the peak of such a descriptor model on a segment.
+    jaxhinf.LocalModels : its ``descriptor()`` calls this kernel.
+    jaxhinf.Descriptor : what that method returns.
+
+    References
+    ----------
+    .. [1] P. Tacx and T. Oomen, "Accurate H∞-norm estimation via finite-frequency norms of
+       local parametric models." Theorem 1, (8), (20).
 
     Examples
     --------

@@ -1,8 +1,8 @@
 """The shared-regressor path of the local fit: one local variable for a run of uniform windows.
 
 On the interior of a uniform grid every window has the same ``x``, so the regressor of
-Tacx & Oomen (10)-(12) shares its structure across bins: one Householder pass per bin on the
-stacked data, a written-out back substitution for small ``R11``, and the covariances of (13).
+Tacx & Oomen [TO (10)–(12)] shares its structure across bins: one Householder pass per bin on the
+stacked data, a written-out back substitution for small ``R11``, and the covariances.
 """
 
 from __future__ import annotations
@@ -302,6 +302,18 @@ def promote(U, Y, x):
 
 class LocalFit(NamedTuple):
     """What :func:`local_fit` returns (arrays only: a pytree through ``jit`` and ``vmap``).
+
+    The coefficients of the local models [TO (8)–(12)] at every bin and their covariances:
+    ``num (..., K, n_num+1, p, q)`` (``N_s``), ``den (..., K, n_den+1, p, p)`` (``D_s``,
+    ``D_0 = I``), ``trans (..., K, n_trans+1, E, p)`` (``M_s`` per experiment), ``noise_cov
+    (..., K, p, p)``, ``frf_cov (..., K, p q, p q)`` (row-major ``vec`` of ``N_0``) and
+    ``full_rank (..., K)``.
+
+    See Also
+    --------
+    local_fit : the fit that returns it.
+    local_frf : evaluates ``num`` and ``den`` in the window.
+    jaxhinf.LocalModels : the user-facing models built from it by :func:`jaxhinf.lrm`.
 
     Examples
     --------

@@ -13,6 +13,16 @@ from . import _dd
 def matrix_powers(A: jax.Array, n: int) -> jax.Array:
     """``[A^0, A^1, ..., A^{n-1}]`` stacked on a new leading axis, shape ``(n, nx, nx)``.
 
+    Returns
+    -------
+    powers : (n, nx, nx) array
+        ``powers[k] = A^k`` (ordinary rounding; :func:`markov` uses double-double products).
+
+    See Also
+    --------
+    markov : the Markov parameters ``C A^{k-1} B``.
+    jaxhinf.markov : the user-facing Markov parameters of a system.
+
     Examples
     --------
     >>> import jax.numpy as jnp
@@ -72,9 +82,28 @@ def lifted_operators(A, B, C, D, L: int):
 def markov(A: jax.Array, B: jax.Array, C: jax.Array, D: jax.Array, N: int) -> jax.Array:
     """Markov parameters ``h_0 = D, h_k = C A^{k-1} B`` for ``k < N``, shape ``(..., N, p, q)``.
 
-    These are the entries of the lifted matrix of (13) and (18) of Oomen et al. (2014).
+    These are the entries of the lifted matrix of [O14 (13)] and [O14 (18)] [1]_.
     Batch dimensions of ``A, B, C, D`` lead and broadcast. Correctly rounded (double-double
     products), also for non-normal ``A`` with poles near the unit circle.
+
+    Returns
+    -------
+    h : (..., N, p, q) array
+        The impulse response ``h_0 .. h_{N-1}``.
+
+    See Also
+    --------
+    lifted_matrix : the lifted matrix of these parameters.
+    toeplitz_matvec : its product with a signal, by FFT.
+    jaxhinf.markov : the user-facing Markov parameters of a system.
+    jaxhinf.lifted_matrix : the lifted matrix of a system.
+
+    References
+    ----------
+    .. [1] T. Oomen, R. van der Maas, C. R. Rojas and H. Hjalmarsson, "Iterative data-driven
+       H∞ norm estimation of multivariable systems with application to robust active
+       vibration isolation," IEEE Trans. Control Syst. Technol., 2014,
+       doi:10.1109/TCST.2014.2303047. (13), (18).
 
     Examples
     --------
@@ -97,6 +126,17 @@ def markov(A: jax.Array, B: jax.Array, C: jax.Array, D: jax.Array, N: int) -> ja
 
 def free_response_core(A: jax.Array, C: jax.Array, x0: jax.Array, N: int) -> jax.Array:
     """``y_k = C A^k x0`` for a flat batch ``x0`` of shape ``(M, n)``; returns ``(M, p, N)``.
+
+    Returns
+    -------
+    y : (M, p, N) array
+        The free response of each initial state (correctly rounded ``C A^t``, ``A^L``).
+
+    See Also
+    --------
+    simulate : adds it to the forced response for a given ``x0``.
+    markov : the forced (impulse) response.
+    jaxhinf.simulate : the user-facing simulation from an initial state.
 
     Examples
     --------

@@ -6,8 +6,8 @@ Four algorithms with the same contract ``u (..., q, N), x0 (..., n) -> y (..., p
 * ``lifted``: the block-lifted recursion over chunks of ``L`` samples,
   ``y_b = O_L x_b + T_L u_b`` and ``x_{b+1} = A^L x_b + R_L u_b``, so that almost all work is
   large matrix products (only an ``N/L``-step scan on the small state remains);
-* ``fft``: the lifted (Toeplitz) product (13)/(18) by FFT from the Markov parameters, plus the
-  free response;
+* ``fft``: the lifted (Toeplitz) product [O14 (13)]/[O14 (18)] by FFT from the Markov
+  parameters, plus the free response;
 * ``dense``: the lifted matrix times the stacked signal (small ``N``; a reference).
 
 The operators the last three reuse (``O_L``, ``R_L``, ``A^L``, the Markov parameters) are
@@ -57,7 +57,13 @@ def default_block_length(N: int, n_states: int, n_outputs: int = 1, n_inputs: in
 
     Returns
     -------
-    L : int, ``1 <= L <= max(N, 1)``.
+    L : int
+        The chunk length, ``1 <= L <= max(N, 1)``.
+
+    See Also
+    --------
+    simulate : the lifted recursion it sizes (``block_length`` default).
+    jaxhinf.simulate : the user-facing simulation (``block_length`` there too).
 
     Examples
     --------
@@ -157,13 +163,21 @@ def simulate(
     A, B, C, D : system matrices with optional leading batch dimensions.
     u : (..., q, N) input. Batch dimensions of the system, ``u`` and ``x0`` broadcast.
     x0 : (..., n) initial state, or ``None`` for the system at rest (the finite-time operator
-        of (13)).
+        of [O14 (13)]).
     method : ``"scan"``, ``"lifted"``, ``"fft"`` or ``"dense"`` (see the module docstring).
     block_length : chunk length ``L`` of the lifted recursion (default: ``default_block_length``).
 
     Returns
     -------
-    y : (..., p, N)
+    y : (..., p, N) array
+        The output, with the broadcast batch shape of the system, ``u`` and ``x0``.
+
+    See Also
+    --------
+    default_block_length : the chunk length of ``"lifted"``.
+    toeplitz_matvec : the forced response from Markov parameters.
+    jaxhinf.simulate : the user-facing simulation of a system.
+    jaxhinf.Experiment : simulated experiments with noise, through this kernel.
 
     Examples
     --------

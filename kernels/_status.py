@@ -31,6 +31,13 @@ STATUS_WORDS = (
 )
 """Every status word, at the position of its integer code.
 
+See Also
+--------
+:func:`status_code`
+    the code of a word.
+:class:`jaxhinf.Status`
+    the enum built on this table, with a message per status.
+
 Examples
 --------
 >>> from jaxhinf import kernels
@@ -41,6 +48,16 @@ Examples
 
 def status_code(word: str) -> int:
     """The integer code of a status word of :data:`STATUS_WORDS`.
+
+    Returns
+    -------
+    code : int
+        The word's position in :data:`STATUS_WORDS`.
+
+    See Also
+    --------
+    jaxhinf.Status : the enum of the same codes (``Status.from_code``).
+    segment_peak : a kernel that reports one of these codes.
 
     Examples
     --------

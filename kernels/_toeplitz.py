@@ -1,9 +1,9 @@
 """Lifted (block Toeplitz) representation of finite-time LTI operators.
 
-Conventions (Oomen et al. 2014, (13) and (18)): a signal is ``(..., channels, N)``; stacking its
-channels one after another gives the paper's vector. The lifted matrix is block lower-triangular
-Toeplitz in that channel-major layout: block ``(i, j)`` is the ``N x N`` Toeplitz matrix of the
-impulse response ``h[:, i, j]``.
+Conventions ([O14 (13)] and [O14 (18)], Oomen et al. 2014): a signal is ``(..., channels, N)``;
+stacking its channels one after another gives the paper's vector. The lifted matrix is block
+lower-triangular Toeplitz in that channel-major layout: block ``(i, j)`` is the ``N x N`` Toeplitz
+matrix of the impulse response ``h[:, i, j]``.
 """
 
 from __future__ import annotations
@@ -18,8 +18,26 @@ import jax.numpy as jnp
 def lifted_matrix(h: jax.Array, N: int) -> jax.Array:
     """Block lower-triangular Toeplitz matrix of Markov parameters ``h`` (..., Nh, p, q).
 
-    Returns ``(..., p*N, q*N)``; entry ``[i*N + t, j*N + s] = h[t - s, i, j]`` for ``t >= s``
-    and zero otherwise (Markov parameters beyond ``Nh`` are taken as zero).
+    The lifted matrix of [O14 (13)] (SISO) and [O14 (18)] (MIMO) [1]_, channel-major.
+
+    Returns
+    -------
+    T : (..., p*N, q*N) array
+        Entry ``[i*N + t, j*N + s] = h[t - s, i, j]`` for ``t >= s`` and zero otherwise
+        (Markov parameters beyond ``Nh`` are taken as zero).
+
+    See Also
+    --------
+    markov : the Markov parameters ``h`` of a state-space system.
+    toeplitz_matvec : its product with a signal without forming it.
+    jaxhinf.lifted_matrix : the user-facing lifted matrix of a system.
+
+    References
+    ----------
+    .. [1] T. Oomen, R. van der Maas, C. R. Rojas and H. Hjalmarsson, "Iterative data-driven
+       H∞ norm estimation of multivariable systems with application to robust active
+       vibration isolation," IEEE Trans. Control Syst. Technol., 2014,
+       doi:10.1109/TCST.2014.2303047. (13), (18).
 
     Examples
     --------
@@ -28,7 +46,7 @@ def lifted_matrix(h: jax.Array, N: int) -> jax.Array:
     >>> A, B, C, D = (jnp.array([[0.5]]), jnp.array([[1.0]]), jnp.array([[1.0]]),
     ...               jnp.array([[0.0]]))  # y(k) = 0.5 y(k-1) + u(k-1)
     >>> h = kernels.markov(A, B, C, D, 4)         # (4, 1, 1): 0, 1, 0.5, 0.25
-    >>> kernels.lifted_matrix(h, 4)[:, :].tolist()   # the lower-triangular Toeplitz (13)
+    >>> kernels.lifted_matrix(h, 4)[:, :].tolist()   # the lower-triangular Toeplitz [O14 (13)]
     [[0.0, 0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0], [0.5, 1.0, 0.0, 0.0], [0.25, 0.5, 1.0, 0.0]]
     """
     Nh = h.shape[-3]
@@ -49,7 +67,9 @@ def _fft_length(n: int) -> int:
 
 @partial(jax.jit, static_argnames=("method",))
 def toeplitz_matvec(h: jax.Array, u: jax.Array, method: str = "fft") -> jax.Array:
-    """Finite-time response ``y = T(h) u`` of the lifted operator (13)/(18), zero initial state.
+    """Finite-time response ``y = T(h) u`` of the lifted operator [O14 (13)]/[O14 (18)].
+
+    Zero initial state; the experiment step of [O14] Procedures 1 and 2 [1]_ on a model.
 
     Parameters
     ----------
@@ -60,7 +80,21 @@ def toeplitz_matvec(h: jax.Array, u: jax.Array, method: str = "fft") -> jax.Arra
 
     Returns
     -------
-    y : (..., p, N)
+    y : (..., p, N) array
+        The output of the finite-time operator, the first ``N`` samples of ``h * u``.
+
+    See Also
+    --------
+    toeplitz_rmatvec : the transposed product.
+    lifted_matrix : the matrix ``T(h)`` itself (``method="dense"``).
+    jaxhinf.toeplitz_matvec : the user-facing product for a system or measured ``h``.
+
+    References
+    ----------
+    .. [1] T. Oomen, R. van der Maas, C. R. Rojas and H. Hjalmarsson, "Iterative data-driven
+       H∞ norm estimation of multivariable systems with application to robust active
+       vibration isolation," IEEE Trans. Control Syst. Technol., 2014,
+       doi:10.1109/TCST.2014.2303047. (13), (18), Procedures 1–2.
 
     Examples
     --------
@@ -70,7 +104,7 @@ def toeplitz_matvec(h: jax.Array, u: jax.Array, method: str = "fft") -> jax.Arra
     ...               jnp.array([[0.0]]))  # y(k) = 0.5 y(k-1) + u(k-1)
     >>> h = kernels.markov(A, B, C, D, 4)
     >>> u = jnp.array([[1.0, 2.0, 0.0, 0.0]])
-    >>> y = kernels.toeplitz_matvec(h, u)                 # T(h) u, (13)
+    >>> y = kernels.toeplitz_matvec(h, u)                 # T(h) u, [O14 (13)]
     >>> (jnp.round(y, 12) + 0.0).tolist(), bool(jnp.allclose(y[0], kernels.lifted_matrix(h, 4) @ u[0]))
     ([[0.0, 1.0, 2.5, 1.25]], True)
     """
@@ -101,7 +135,7 @@ def toeplitz_matvec(h: jax.Array, u: jax.Array, method: str = "fft") -> jax.Arra
 def toeplitz_rmatvec(h: jax.Array, y: jax.Array, method: str = "fft") -> jax.Array:
     """Transposed finite-time operator ``x = T(h)^T y`` by time reversal.
 
-    Implements (15) and (19)-(21) of Oomen et al. (2014): ``T^T = T_qN T(h~) T_pN`` where
+    Implements [O14 (15)] and [O14 (19)–(21)] [1]_: ``T^T = T_qN T(h~) T_pN`` where
     ``T_N`` reverses time and ``h~`` is the impulse response of the transposed system
     (``h~[k] = h[k]^T``). The transpose is thus one forward product on reversed data.
 
@@ -112,7 +146,21 @@ def toeplitz_rmatvec(h: jax.Array, y: jax.Array, method: str = "fft") -> jax.Arr
 
     Returns
     -------
-    x : (..., q, N)
+    x : (..., q, N) array
+        ``T(h)^T y``, the signal in the input space (the next input of a power iteration).
+
+    See Also
+    --------
+    toeplitz_matvec : the forward product.
+    jaxhinf.toeplitz_rmatvec : the user-facing transposed product.
+    jaxhinf.power_iteration : the iteration that alternates the two.
+
+    References
+    ----------
+    .. [1] T. Oomen, R. van der Maas, C. R. Rojas and H. Hjalmarsson, "Iterative data-driven
+       H∞ norm estimation of multivariable systems with application to robust active
+       vibration isolation," IEEE Trans. Control Syst. Technol., 2014,
+       doi:10.1109/TCST.2014.2303047. (15), (19)–(21), Procedure 2.
 
     Examples
     --------
@@ -122,7 +170,7 @@ def toeplitz_rmatvec(h: jax.Array, y: jax.Array, method: str = "fft") -> jax.Arr
     ...               jnp.array([[0.0]]))  # y(k) = 0.5 y(k-1) + u(k-1)
     >>> h = kernels.markov(A, B, C, D, 4)
     >>> y = jnp.array([[0.0, 0.0, 0.0, 1.0]])
-    >>> x = kernels.toeplitz_rmatvec(h, y)                # T(h)^T y by time reversal, (15)
+    >>> x = kernels.toeplitz_rmatvec(h, y)                # T(h)^T y by time reversal, [O14 (15)]
     >>> (jnp.round(x, 12) + 0.0).tolist(), bool(jnp.allclose(x[0], kernels.lifted_matrix(h, 4).T @ y[0]))
     ([[0.25, 0.5, 1.0, 0.0]], True)
     """

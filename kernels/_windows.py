@@ -14,6 +14,17 @@ import numpy as np
 def window_starts(n_lines: int, n_window: int, at: np.ndarray) -> np.ndarray:
     """First line of the window of every bin in ``at``, shifted inwards at the band edges.
 
+    Returns
+    -------
+    starts : (len(at),) int array
+        The first of the ``2 n_window + 1`` lines of each window, in ``0 .. n_lines - width``.
+
+    See Also
+    --------
+    gather_windows : collects the data of these windows.
+    shared_window_run : the stretch of windows that share one local variable.
+    jaxhinf.lrm : the local models fitted on these windows.
+
     Examples
     --------
     >>> import numpy as np
@@ -37,6 +48,18 @@ def shared_window_run(
     ``shared_run``, the run is fitted with one variable. O(K) on the host: the gaps are
     compared through a running count, not window by window. Returns ``(start, stop)`` when
     the run has at least ``min_length`` windows.
+
+    Returns
+    -------
+    run : tuple of int or None
+        ``(start, stop)``: the windows ``start .. stop - 1`` share the variable; ``None`` if
+        no run is long enough.
+
+    See Also
+    --------
+    local_fit : its ``shared_run`` argument.
+    window_starts : the windows it compares.
+    jaxhinf.lrm : passes the run to the fit.
 
     Examples
     --------
@@ -72,6 +95,18 @@ def shared_window_run(
 def gather_windows(X: jax.Array, index: np.ndarray) -> jax.Array:
     """``X (..., E, c, L)`` -> ``(..., K, E, W, c)`` with ``index (K, W)`` lines per window.
 
+    Returns
+    -------
+    Xw : (..., K, E, W, c) array
+        The data of every window, in the layout :func:`local_fit` takes.
+
+    See Also
+    --------
+    window_starts : the first line of each window.
+    local_fit : the fit of the gathered windows.
+    window_excitation : how well the gathered inputs excite.
+    jaxhinf.lrm : gathers the DFT data with it.
+
     Examples
     --------
     >>> import numpy as np, jax.numpy as jnp
@@ -100,6 +135,17 @@ def window_excitation(Uw: jax.Array) -> jax.Array:
     singular value of the window's ``(E W, q)`` input matrix over the largest singular value of
     any window's. A window with input at rounding level only (an unexcited band) gives about
     1e-16 even where the column-scaled regression has full rank (scaling blows its columns up).
+
+    Returns
+    -------
+    excitation : (..., K) array
+        In ``[0, 1]``, 1 for the best-excited window.
+
+    See Also
+    --------
+    gather_windows : the windowed inputs it takes.
+    local_fit : the fit whose unexcited windows it detects.
+    jaxhinf.lrm : treats windows below ``1e3 eps max(m, q)`` as not excited.
 
     Examples
     --------

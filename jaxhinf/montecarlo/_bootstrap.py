@@ -65,6 +65,14 @@ _N_GROUPS = 2048  # groups of the sorted sample in the grouped mean/std bootstra
 class ConfidenceInterval(NamedTuple):  # a (low, high) pair: unpacks, indexes, serializes
     """A confidence interval ``(low, high)``; unpacks like a tuple.
 
+    What :func:`bootstrap_ci` returns, and every interval of a :class:`FieldSummary`.
+
+    See Also
+    --------
+    bootstrap_ci : the function that returns it.
+    FieldSummary : its ``mean_ci``, ``std_ci``, ``quantile_cis`` and ``bias_ci``.
+    plot_histogram : the sample whose mean and spread the interval describes, drawn.
+
     Examples
     --------
     >>> import numpy as np
@@ -73,6 +81,8 @@ class ConfidenceInterval(NamedTuple):  # a (low, high) pair: unpacks, indexes, s
     >>> ci = bootstrap_ci(x, n_bootstrap=200)
     >>> isinstance(ci, ConfidenceInterval), bool(ci.low < x.mean() < ci.high)
     (True, True)
+    >>> round(ci.low, 3), round(ci.high, 3)  # 95 % percentile interval of the mean
+    (-0.148, 0.059)
     """
 
     low: float
@@ -348,8 +358,14 @@ def bootstrap_ci(
 
     Returns
     -------
-    ConfidenceInterval
-        ``(low, high)``.
+    ci : ConfidenceInterval
+        ``(low, high)``, in the units of ``x``.
+
+    See Also
+    --------
+    ConfidenceInterval : the result's type.
+    summarize : intervals of the mean, std and quantiles of every field at once.
+    FieldSummary : where those intervals are kept.
 
     Notes
     -----
@@ -370,11 +386,11 @@ def bootstrap_ci(
     >>> import numpy as np
     >>> x = np.random.default_rng(1).normal(10.0, 2.0, size=400)
     >>> low, high = bootstrap_ci(x, "mean", n_bootstrap=2000, seed=0)
-    >>> bool(low < 10.0 < high), round(high - low, 1)
-    (True, 0.4)
+    >>> round(low, 2), round(high, 2), round(high - low, 1)
+    (9.66, 10.01, 0.4)
     >>> low, high = bootstrap_ci(x, 0.5, method="bca")  # the median, BCa
-    >>> bool(low < 10.0 < high)
-    True
+    >>> round(low, 2), round(high, 2)
+    (9.67, 10.06)
     """
     confidence = check_confidence(confidence)
     n_bootstrap = check_n_bootstrap(n_bootstrap)

@@ -46,9 +46,23 @@ MAIN_FIELD = {"power_iteration": "gamma", "lrm_peak": "gamma_inter"}
 def load_config(path: str | os.PathLike) -> dict:
     """Read a ``.json`` or ``.toml`` study file into a dict (clear errors for bad files).
 
+    The keys are those of the module docstring of ``jaxhinf/montecarlo/_config.py`` (``study``,
+    ``system``, ``n``, ``N``, the noise, the study's and the harness's settings); they are
+    checked when the config is run.
+
     Parameters
     ----------
     path : the file; its suffix picks the format.
+
+    Returns
+    -------
+    config : dict
+        The settings as read (TOML tables become nested dicts), not yet checked.
+
+    See Also
+    --------
+    run_config : runs the study a config describes.
+    power_iteration_study, lrm_peak_study : the two studies a config can name.
 
     Examples
     --------
@@ -195,7 +209,20 @@ def run_config(
 
     Returns
     -------
-    (MonteCarloResult, Summary, main field name)
+    result : MonteCarloResult
+        The realizations of the study, as :func:`run` returns them.
+    summary : Summary
+        Their statistics, the main field against the truth (``truth`` setting).
+    field : str
+        The main field's name: ``"gamma"`` (``power_iteration``) or ``"gamma_inter"``
+        (``lrm_peak``).
+
+    See Also
+    --------
+    load_config : reads the file into the dict this takes.
+    run : the harness it calls.
+    summarize : the summary it returns.
+    power_iteration_study, lrm_peak_study : the studies it builds.
 
     Examples
     --------
@@ -205,6 +232,8 @@ def run_config(
     >>> res, summary, field = jh.montecarlo.run_config(cfg, progress=False, n_bootstrap=200)
     >>> field, res.results[field].shape, summary.fields[field].n
     ('gamma', (32,), 32)
+    >>> round(summary.fields[field].truth, 3)  # the "hinf" truth of two_mass (SLICOT)
+    1.447
     """
     from ._result import summarize
     from ._run import run

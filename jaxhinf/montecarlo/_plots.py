@@ -81,7 +81,16 @@ def plot_histogram(
 
     Returns
     -------
-    matplotlib.axes.Axes
+    ax : matplotlib.axes.Axes
+        The axes drawn on (``ax`` itself when given), with the histogram, the two lines and
+        the legend.
+
+    See Also
+    --------
+    plot_convergence : the running mean of the same sample.
+    summarize : the numbers behind the figure: mean, std, bias, quantiles.
+    ConfidenceInterval : the interval of the mean the figure's spread suggests.
+    run : the Monte Carlo run whose field it draws.
 
     Examples
     --------
@@ -90,8 +99,29 @@ def plot_histogram(
     >>> import numpy as np
     >>> x = np.random.default_rng(0).normal(1.0, 0.1, size=500)
     >>> ax = plot_histogram(x, truth=1.0, label="gamma")
-    >>> [line.get_label().split()[0] for line in ax.lines]
-    ['mean', 'truth']
+    >>> [line.get_label() for line in ax.lines]
+    ['mean 0.9973', 'truth 1']
+
+    The grid peak of a noisy frequency response, 2000 realizations: noise biases the peak up,
+    above the true H-infinity norm.
+
+    .. plot::
+
+       import jax
+       import jax.numpy as jnp
+
+       g = jh.StateSpace([[1.6, -0.8], [1.0, 0.0]], [[1.0], [0.0]], [[0.1, 0.05]], [[0.0]],
+                         dt=1)
+       w = np.linspace(0.0, np.pi, 512)
+       G = jnp.asarray(jh.freqresp(g, w)[:, 0, 0])  # the true FRF on a grid
+
+       def study(key):  # the grid peak of the FRF measured with complex noise
+           v = 0.05 * jax.random.normal(key, (2, w.size))
+           return {"gamma": jnp.max(jnp.abs(G + v[0] + 1j * v[1]))}
+
+       res = jh.montecarlo.run(study, 2000, key=jax.random.key(0), progress=False)
+       truth = float(jh.hinf_norm(g).gamma)
+       jh.montecarlo.plot_histogram(res.results["gamma"], truth, label="grid peak of |G|")
     """
     values, dropped = _finite_sample(x)
     truth = _check_truth(truth)
@@ -129,7 +159,15 @@ def plot_convergence(x: ArrayLike, truth: float | None = None, *, ax: Axes | Non
 
     Returns
     -------
-    matplotlib.axes.Axes
+    ax : matplotlib.axes.Axes
+        The axes drawn on (``ax`` itself when given), logarithmic in x, with the curve, the
+        band and the legend.
+
+    See Also
+    --------
+    plot_histogram : the distribution of the same sample.
+    summarize : the final mean and its interval, in numbers.
+    run : the Monte Carlo run whose field it draws.
 
     Examples
     --------
@@ -140,6 +178,29 @@ def plot_convergence(x: ArrayLike, truth: float | None = None, *, ax: Axes | Non
     >>> ax = plot_convergence(x, truth=1.0)
     >>> ax.get_xscale(), [line.get_label() for line in ax.lines]
     ('log', ['running mean', 'truth'])
+    >>> print(f"{ax.lines[0].get_ydata()[-1]:.4f}")  # the mean of all 10 000
+    1.0006
+
+    The running mean of the grid peak of a noisy frequency response: it settles, with its
+    band, on a value above the true norm (the noise bias), not on the truth.
+
+    .. plot::
+
+       import jax
+       import jax.numpy as jnp
+
+       g = jh.StateSpace([[1.6, -0.8], [1.0, 0.0]], [[1.0], [0.0]], [[0.1, 0.05]], [[0.0]],
+                         dt=1)
+       w = np.linspace(0.0, np.pi, 512)
+       G = jnp.asarray(jh.freqresp(g, w)[:, 0, 0])  # the true FRF on a grid
+
+       def study(key):  # the grid peak of the FRF measured with complex noise
+           v = 0.05 * jax.random.normal(key, (2, w.size))
+           return {"gamma": jnp.max(jnp.abs(G + v[0] + 1j * v[1]))}
+
+       res = jh.montecarlo.run(study, 2000, key=jax.random.key(0), progress=False)
+       truth = float(jh.hinf_norm(g).gamma)
+       jh.montecarlo.plot_convergence(res.results["gamma"], truth)
     """
     values, dropped = _finite_sample(x)
     truth = _check_truth(truth)

@@ -22,6 +22,9 @@ _NAMES = 8  # fields of the results named in the repr
 class MonteCarloResult:
     """What :func:`run` returns.
 
+    The realizations in ``results`` and how they were computed (devices, blocks, checkpoint,
+    timing); ``summary(truth=...)`` gives their statistics.
+
     Attributes
     ----------
     results : the study's pytree with a leading axis of ``n`` realizations (numpy arrays),
@@ -39,6 +42,13 @@ class MonteCarloResult:
     throughput : computed realizations per second, compilation excluded.
     checkpoint : the checkpoint directory, or ``None``.
     labels : names of the study's integer codes (its ``labels`` attribute), for the summary.
+
+    See Also
+    --------
+    run : the function that returns it.
+    summarize : the statistics of its ``results`` (also ``summary``).
+    Summary : what ``summary`` returns.
+    plot_histogram, plot_convergence : figures of one of its fields.
 
     Examples
     --------

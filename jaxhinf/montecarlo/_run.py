@@ -106,9 +106,16 @@ def run(
 
     Returns
     -------
-    MonteCarloResult
+    result : MonteCarloResult
         ``results`` (numpy pytree with leading axis ``n``), timing and layout information, and
         ``summary(truth=...)`` for the statistics.
+
+    See Also
+    --------
+    MonteCarloResult : the result's fields.
+    summarize : the statistics of the results.
+    power_iteration_study, lrm_peak_study : ready-made studies to run.
+    run_config : a study described by a JSON or TOML file.
 
     Examples
     --------
@@ -119,8 +126,8 @@ def run(
     >>> res = jh.montecarlo.run(study, 1000, key=jax.random.key(0), progress=False)
     >>> res.results["mean"].shape
     (1000,)
-    >>> bool(abs(res.results["mean"].std() - 0.1) < 0.01)
-    True
+    >>> print(f"{res.results['mean'].std():.4f}")  # the standard error 1 / sqrt(100)
+    0.0997
     """
     if not callable(study):
         raise InputTypeError(f"study must be a callable key -> pytree, got {study!r}")

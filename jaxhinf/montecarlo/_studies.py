@@ -38,12 +38,15 @@ def power_iteration_study(
 ) -> Callable[[jax.Array], dict[str, jax.Array]]:
     """One noisy power-iteration estimate of ``||Delta||_i2`` per key (Oomen et al. 2014).
 
+    The data-driven estimate of [1]_ ([O14] Procedures 1 and 2), repeated over noise
+    realizations: its bias and spread at a given noise level and experiment length.
+
     Parameters
     ----------
     system : the discrete-time ``Delta`` (anything :func:`jaxhinf.as_statespace` accepts).
     N : samples per experiment.
-    n_iter, method : as in :func:`jaxhinf.power_iteration` (``"paper"``: Procedures 1/2 with
-        estimators (17)/(22); ``"lanczos"``).
+    n_iter, method : as in :func:`jaxhinf.power_iteration` (``"paper"``: [O14] Procedures 1/2
+        with estimators [O14 (17)]/[O14 (22)]; ``"lanczos"``).
     noise_std, snr : the output noise of :meth:`jaxhinf.Experiment.from_system`.
     u0 : ``(q, N)`` initial input shared by all realizations (default: white noise drawn from
         ``seed``), so the realizations differ by their noise only.
@@ -52,9 +55,24 @@ def power_iteration_study(
 
     Returns
     -------
-    study : ``key -> {"gamma", "status", "converged", "n_experiments", "n_samples"}``
-        (``converged``: the result's own ``converged`` where it has one, else ``status`` is
-        ``converged``; the summary counts it beside the status).
+    study : callable
+        ``key -> {"gamma", "status", "converged", "n_experiments", "n_samples"}``, pure, for
+        :func:`run` (``converged``: the result's own ``converged`` where it has one, else
+        ``status`` is ``converged``; the summary counts it beside the status).
+
+    See Also
+    --------
+    jaxhinf.power_iteration : the estimator of one realization.
+    lrm_peak_study : the local-model estimate of the same norm, per key.
+    run : runs a study over many keys.
+    run_config : the same study from a config file.
+
+    References
+    ----------
+    .. [1] T. Oomen, R. van der Maas, C. R. Rojas and H. Hjalmarsson, "Iterative data-driven
+       H∞ norm estimation of multivariable systems with application to robust active
+       vibration isolation," IEEE Trans. Control Syst. Technol., 2014,
+       doi:10.1109/TCST.2014.2303047. Procedures 1 and 2, (12)–(22).
 
     Examples
     --------
@@ -64,6 +82,8 @@ def power_iteration_study(
     ...                                             noise_std=0.01)
     >>> res = jh.montecarlo.run(study, 64, key=jax.random.key(0), progress=False)
     >>> truth = jh.hinf_norm(g).gamma                                # 1.6395 (SLICOT)
+    >>> print(f"{res.results['gamma'].mean():.3f}")  # mean of 64, within 1 % of the truth
+    1.630
     >>> bool(abs(res.results["gamma"].mean() / truth - 1) < 0.01)
     True
     """
@@ -110,13 +130,14 @@ def lrm_peak_study(
     seed: int = 0,
     n_grid: int = 32,
 ) -> Callable[[jax.Array], dict[str, jax.Array]]:
-    """One LRM fit and its inter-grid peak per key (Tacx & Oomen, (8)-(13) and (5)).
+    """One LRM fit and its inter-grid peak per key (Tacx & Oomen, [TO (8)–(13)] and [TO (5)]).
 
     One period of an orthogonal random-phase multisine (``bins``: excited lines, default
     ``1 .. N/2 - 1``) is applied from rest to ``system`` (a transient in every experiment),
     white output noise of ``noise_std`` is added, the local rational models are fitted at every
     bin with :func:`jaxhinf.lrm` and :func:`jaxhinf.local_peak` gives the inter-grid peak (the
-    dense-sub-grid estimate of (5)) and the at-grid peak.
+    dense-sub-grid estimate of [TO (5)]) and the at-grid peak: the estimator of [1]_ over
+    noise realizations.
 
     Parameters
     ----------
@@ -130,7 +151,23 @@ def lrm_peak_study(
 
     Returns
     -------
-    study : ``key -> {"gamma_inter", "gamma_grid", "frequency"}`` (frequency in rad/sample).
+    study : callable
+        ``key -> {"gamma_inter", "gamma_grid", "frequency"}``: the inter-grid and the at-grid
+        peak of one realization and the frequency of the first (rad/sample); pure, for
+        :func:`run`.
+
+    See Also
+    --------
+    power_iteration_study : the power-iteration estimate of the same norm, per key.
+    jaxhinf.power_iteration : the time-domain estimator it is compared with.
+    jaxhinf.lrm : the local rational models of one realization.
+    jaxhinf.local_peak : their inter-grid peak.
+    run : runs a study over many keys.
+
+    References
+    ----------
+    .. [1] P. Tacx and T. Oomen, "Accurate H∞-norm estimation via finite-frequency norms of
+       local parametric models." (4)–(13).
 
     Examples
     --------
@@ -141,9 +178,11 @@ def lrm_peak_study(
     >>> study = jh.montecarlo.lrm_peak_study(g, 256, noise_std=0.01)
     >>> res = jh.montecarlo.run(study, 16, key=jax.random.key(0), progress=False)
     >>> truth = jh.hinf_norm(g).gamma                             # 49.06
+    >>> print(f"{res.results['gamma_inter'].mean():.1f}")        # inter-grid: the truth
+    49.1
+    >>> print(f"{res.results['gamma_grid'].mean():.1f}")         # at the grid: half of it
+    23.9
     >>> bool(abs(res.results["gamma_inter"].mean() / truth - 1) < 0.01)    # inter-grid
-    True
-    >>> bool(res.results["gamma_grid"].mean() < 0.6 * truth)             # at the grid
     True
     """
     from .._local._fit import lrm

@@ -21,6 +21,9 @@ from ._report import jsonable, summary_markdown
 class FieldSummary:
     """Statistics of one floating field over its finite realizations.
 
+    ``Summary.fields[name]``: the moments, quantiles and extremes, each with a confidence
+    interval, and bias and RMSE against a truth.
+
     Attributes
     ----------
     name : field name (``"a.b"`` for nested dicts, ``"u[1]"`` for an element).
@@ -36,6 +39,13 @@ class FieldSummary:
         ``relative_bias = bias / |truth|`` (NaN for a zero truth) and
         ``rmse = sqrt(mean((x - truth)^2))``; otherwise None.
 
+    See Also
+    --------
+    Summary : holds one per floating field, in ``fields``.
+    CountSummary : the counterpart for integer fields.
+    bootstrap_ci : the bootstrap intervals, for one statistic.
+    ConfidenceInterval : the type of every interval here.
+
     Examples
     --------
     >>> import numpy as np
@@ -45,8 +55,10 @@ class FieldSummary:
     ...            "status": np.r_[np.ones(5, int), np.zeros(495, int)]}
     >>> s = montecarlo.summarize(results, truth={"gamma": 2.0}, n_bootstrap=100)
     >>> g = s.fields["gamma"]  # float fields: moments, intervals, bias and RMSE against truth
-    >>> g.n, round(g.mean, 1), round(g.std, 1), bool(g.mean_ci.low < 2.0 < g.mean_ci.high)
-    (500, 2.0, 0.1, True)
+    >>> g.n, round(g.mean, 4), round(g.std, 4), bool(g.mean_ci.low < 2.0 < g.mean_ci.high)
+    (500, 1.9973, 0.1015, True)
+    >>> round(g.mean_ci.low, 3), round(g.mean_ci.high, 3)  # t-interval of the mean
+    (1.988, 2.006)
     """
 
     name: str
@@ -88,6 +100,12 @@ class CountSummary:
     converged and how many stopped on a budget; ``converged`` is the count of a boolean
     ``converged`` field beside the status (a result's own convergence test), which it then
     reports in place of the count of the ``converged`` status.
+
+    See Also
+    --------
+    Summary : holds one per integer field, in ``counts``.
+    FieldSummary : the counterpart for floating fields.
+    jaxhinf.Status : the status table that names the codes of a ``status`` field.
 
     Examples
     --------
@@ -140,12 +158,22 @@ class CountSummary:
 class Summary:
     """What :func:`summarize` returns; ``str()`` gives the markdown report.
 
+    One :class:`FieldSummary` per floating field and one :class:`CountSummary` per integer
+    field; :meth:`to_json` and :meth:`to_markdown` write them out.
+
     Attributes
     ----------
     fields : dict of name -> :class:`FieldSummary` (floating fields).
     counts : dict of name -> :class:`CountSummary` (integer and boolean fields).
     notes : leaves that were skipped, and why.
     confidence, n_bootstrap, method, quantile_levels : the settings used.
+
+    See Also
+    --------
+    summarize : the function that returns it.
+    FieldSummary, CountSummary : its entries.
+    MonteCarloResult : a run's result; its ``summary`` returns one.
+    bootstrap_ci : the interval of one statistic of one sample.
 
     Examples
     --------
@@ -157,8 +185,9 @@ class Summary:
     >>> s = montecarlo.summarize(results, truth={"gamma": 2.0}, n_bootstrap=100)
     >>> sorted(s.fields), sorted(s.counts), s.confidence
     (['gamma'], ['status'], 0.95)
-    >>> print(s.to_markdown().splitlines()[0])
-    Monte Carlo summary: 95% intervals (t for the mean; percentile bootstrap, 100 resamples, ...)
+    >>> print(s.to_markdown().splitlines()[0].replace("; ", ";\\n"))
+    Monte Carlo summary: 95% intervals (t for the mean;
+    percentile bootstrap, 100 resamples, otherwise)
     """
 
     fields: dict[str, FieldSummary]

@@ -299,7 +299,16 @@ def summarize(
 
     Returns
     -------
-    Summary
+    summary : Summary
+        ``fields`` (name -> :class:`FieldSummary`), ``counts`` (name -> :class:`CountSummary`),
+        notes on skipped leaves and the settings; ``str()`` is the markdown report.
+
+    See Also
+    --------
+    run : the Monte Carlo run whose results it summarizes.
+    MonteCarloResult : a run's result; its ``summary`` calls this with the study's labels.
+    Summary, FieldSummary, CountSummary : what it returns, per field.
+    bootstrap_ci : the bootstrap interval of one statistic.
 
     Notes
     -----
@@ -316,8 +325,8 @@ def summarize(
     >>> results = {"gamma": gamma, "status": np.r_[np.ones(3, int), np.zeros(997, int)]}
     >>> s = summarize(results, truth={"gamma": 2.0}, n_bootstrap=200)
     >>> g = s.fields["gamma"]
-    >>> g.n, g.n_nonfinite, round(g.mean, 2), round(g.std, 2), round(g.rmse, 2)
-    (997, 3, 2.0, 0.1, 0.1)
+    >>> g.n, g.n_nonfinite, round(g.mean, 3), round(g.std, 3), round(g.bias, 4)
+    (997, 3, 1.995, 0.098, -0.0049)
     >>> s.counts["status"].counts
     {0: 997, 1: 3}
     >>> print(s.to_markdown().splitlines()[2])

@@ -1,11 +1,11 @@
 """Iterative data-driven controller tuning (IDDA) with NN gradients and actuator constraints.
 
 Radac, Precup, Petriu, Preitl, *Iterative data-driven controller tuning with actuator
-constraints and reduced sensitivity*: the closed loop of Sec. V, NARX NN models trained by
-norm-optimal ILC (9)–(18), gradients from perturbed references (5)–(8), second-order
-information (19)–(23), the reduced-sensitivity cost (24)–(27), quadratic penalties (28)–(32),
-the IDDA steps S1–S5 with steepest descent (33) or BFGS; IFT, SPSA and the exact ``jax.grad``
-gradient as baselines.
+constraints and reduced sensitivity* ([R] in the docstrings): the closed loop of [R] Sec. V,
+NARX NN models trained by norm-optimal ILC [R (9)–(18)], gradients from perturbed references
+[R (5)–(8)], second-order information [R (19)–(23)], the reduced-sensitivity cost
+[R (24)–(27)], quadratic penalties [R (28)–(32)], the IDDA steps [R] S1–S5 with steepest
+descent [R (33)] or BFGS; IFT, SPSA and the exact ``jax.grad`` gradient as baselines.
 """
 
 from ._arx import ARXModel as ARXModel

@@ -1,7 +1,7 @@
-"""Linear ARX closed-loop models fitted to prefiltered data: an alternative to the NNs of (6)–(7).
+"""Linear ARX closed-loop models fitted to prefiltered data: an alternative to the NNs [R (6)–(7)].
 
-Beyond the paper. The gradient (26) needs the closed loop's response to the perturbed
-references (5), which differ from the nominal reference only by a small filtered error
+Beyond the paper. The gradient [R (26)] needs the closed loop's response to the perturbed
+references [R (5)], which differ from the nominal reference only by a small filtered error
 signal; near the optimum the gradient is a small difference of large terms and the models'
 error decides its sign. Two things spoil the NN estimate there on the twin rotor (see
 ``examples/idda_trms.py``): the paper's regressors are of lower order than the loop, and the
@@ -29,12 +29,23 @@ from ._nn import PAD, regressors
 class ARXModel(NamedTuple):
     """``out(k) = sum_i a_i out(k-i) + sum_l b_l r(k - lag_l) + c``, deviations from rest.
 
+    A linear closed-loop model ``M_ry`` or ``M_ru`` (beyond the paper, in place of the NNs of
+    [R (6)–(7)]), fitted by least squares on prefiltered data by
+    ``identify_closed_loop(..., model="arx")``: deterministic, of the loop's order.
+
     Attributes
     ----------
     theta : (n_out + len(r_lags) + 1,) ``[a_1 .. a_n_out, b_1 .., c]``.
     out_rest, r_rest : () rest values the model's signals are deviations from.
     r_lags : reference lags (static).
     n_out : number of past outputs (static).
+
+    See Also
+    --------
+    identify_closed_loop : fits it with ``model="arx"``.
+    NNModel : the paper's NARX network it replaces.
+    ClosedLoopModels : holds the two models of an iteration.
+    ModelOptions : ``ModelOptions("arx")`` selects it in IDDA.
 
     Examples
     --------
@@ -119,7 +130,7 @@ def fit_arx(out, r, out_rest, r_rest, *, r_lags, n_out, prefilter=None) -> ARXMo
 
 
 def simulate_arx(model: ARXModel, r: jax.Array) -> jax.Array:
-    """Free-run response of the model to the reference ``r (N,)`` from rest (the ``y_bar`` of (8))."""
+    """Free-run response of the model to a reference ``r (N,)`` from rest (``y_bar`` of [R (8)])."""
     n_out, lags = int(model.n_out), tuple(int(v) for v in model.r_lags)
     a, b, c = model.theta[:n_out], model.theta[n_out:-1], model.theta[-1]
     dr = jnp.concatenate([jnp.zeros(PAD, r.dtype), r - model.r_rest])

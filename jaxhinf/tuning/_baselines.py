@@ -63,11 +63,11 @@ def exact_cost(
     du_bounds: tuple[float, float] | None = None,
     relative_step: float | None = None,
 ) -> jax.Array:
-    """The augmented cost (24)+(29) of one simulated experiment, differentiable in ``rho``.
+    """The augmented cost [R (24)] + [R (29)] of one simulated experiment, differentiable.
 
     With the same ``key`` it is the cost IDDA measures, so ``jax.grad`` of it is the exact
-    gradient the NN estimate (26), (31) approximates (the sensitivities in (24) come from
-    ``jax.jacfwd`` of the simulator).
+    gradient the NN estimate [R (26), (31)] approximates (the sensitivities [R (25)] in
+    [R (24)] come from ``jax.jacfwd`` of the simulator) [1]_.
 
     Parameters
     ----------
@@ -76,9 +76,9 @@ def exact_cost(
     r : (N,) reference.
     key : noise key of the experiment (``None``: noise-free).
     noise_std : output-noise standard deviation.
-    gamma_y : diagonal of ``Gamma_y`` in (24).
-    gamma_u : diagonal of ``Gamma_u`` in (24).
-    penalty : penalty parameter ``p`` of (29).
+    gamma_y : diagonal of ``Gamma_y`` in [R (24)].
+    gamma_u : diagonal of ``Gamma_u`` in [R (24)].
+    penalty : penalty parameter ``p`` of [R (29)].
     u_bounds : ``(u_min, u_max)`` or ``None``.
     du_bounds : ``(du_min, du_max)`` or ``None``.
     relative_step : ``None`` or ``kappa``: the sensitivities are ``kappa rho_h d/d rho_h``
@@ -86,16 +86,34 @@ def exact_cost(
 
     Returns
     -------
-    () array.
+    J_tilde : () array
+        ``J + penalty phi`` of the experiment (``J`` is ``J1`` [R (36)] for zero weights),
+        differentiable in ``rho`` and ``r``.
+
+    See Also
+    --------
+    cost_and_gradient : the estimate of the same cost from measured data.
+    idda : reports ``jax.grad`` of it beside the estimate (``exact=True``).
+    ift, spsa : the baselines that estimate the gradient from experiments.
+    CostOptions : the weights and bounds of IDDA's cost.
+
+    References
+    ----------
+    .. [1] M.-B. Radac, R.-E. Precup, E. M. Petriu and S. Preitl, "Iterative data-driven
+       controller tuning with actuator constraints and reduced sensitivity."
+       (24)–(26), (29), (31), (36).
 
     Examples
     --------
     >>> import jax, jax.numpy as jnp
     >>> from jaxhinf import plants, tuning
     >>> plant, r = plants.trms_vertical(), tuning.paper_reference()[:300]
-    >>> g = jax.grad(lambda p: tuning.exact_cost(plant, p, r))(jnp.array([0.012, 0.001]))
-    >>> bool(g[0] < 0)
-    True
+    >>> rho = jnp.array([0.012, 0.001])
+    >>> print(f"{float(tuning.exact_cost(plant, rho, r)):.3e}")  # noise-free J1
+    4.878e-04
+    >>> g = jax.grad(lambda p: tuning.exact_cost(plant, p, r))(rho)  # the exact gradient
+    >>> [round(float(v), 4) for v in g]
+    [-0.03, -0.0292]
     """
     r = jnp.asarray(r, float)
     noise = jnp.zeros_like(r) if key is None else noise_std * jax.random.normal(key, r.shape)
@@ -117,6 +135,9 @@ def exact_cost(
 class BaselineResult:
     """Result of :func:`ift` and :func:`spsa`.
 
+    The baselines' counterpart of :class:`IDDAResult`: the iterates and their cost, for a
+    comparison by iterations or by experiments spent.
+
     Attributes
     ----------
     rho : (2,) final controller parameters.
@@ -126,6 +147,12 @@ class BaselineResult:
     n_experiments : closed-loop experiments spent (IFT: 2 per iteration + the final one;
         SPSA: 2 per iteration + the final one).
     method : ``"ift"`` or ``"spsa"``.
+
+    See Also
+    --------
+    ift : Iterative Feedback Tuning, which returns it.
+    spsa : simultaneous perturbation stochastic approximation, which returns it.
+    idda : the method they are compared with; it returns an :class:`IDDAResult`.
 
     Examples
     --------
@@ -159,9 +186,10 @@ def ift(
     noise_std: float = 1e-3,
     key: jax.Array | None = None,
 ) -> BaselineResult:
-    """Iterative Feedback Tuning of ``J1`` (36) for the PI controller (Hjalmarsson et al. 1998).
+    """Iterative Feedback Tuning of ``J1`` [R (36)] for the PI controller (Hjalmarsson et al.).
 
-    Per iteration: the normal experiment ``r -> y1`` and one gradient experiment with the
+    IFT [1]_, the baseline of [2]_. Per iteration: the normal experiment ``r -> y1`` and one
+    gradient experiment with the
     reference ``r + beta e1`` (the special experiment of IFT, scaled by ``beta`` so that the
     nonlinear plant stays near its trajectory). ``dy/d rho_h = F_h (y2 - y1) / beta`` with the
     controller filter ``F_h = H^-1 dH/d rho_h``; the step is ``-gamma_j R^-1 grad`` with the
@@ -182,7 +210,23 @@ def ift(
 
     Returns
     -------
-    BaselineResult
+    result : BaselineResult
+        The final ``rho`` (2,), the iterates, the measured ``J1`` at each and the experiments
+        spent (two per iteration and the final one).
+
+    See Also
+    --------
+    idda : the NN-based tuning that needs no gradient experiment.
+    spsa : the other baseline, from two cost evaluations per iteration.
+    BaselineResult : the result's fields.
+    exact_cost : the exact cost and gradient on a simulated plant.
+
+    References
+    ----------
+    .. [1] H. Hjalmarsson, M. Gevers, S. Gunnarsson and O. Lequin, "Iterative feedback
+       tuning: theory and applications," IEEE Control Systems Magazine 18(4), 1998.
+    .. [2] M.-B. Radac, R.-E. Precup, E. M. Petriu and S. Preitl, "Iterative data-driven
+       controller tuning with actuator constraints and reduced sensitivity." (3), (36).
 
     Examples
     --------
@@ -235,7 +279,9 @@ def spsa(
     noise_std: float = 1e-3,
     key: jax.Array | None = None,
 ) -> BaselineResult:
-    """Simultaneous perturbation stochastic approximation of ``J1`` (36) (Spall's gains).
+    """Simultaneous perturbation stochastic approximation of ``J1`` [R (36)] (Spall's gains).
+
+    SPSA [1]_ as a baseline beside IDDA [2]_.
 
     ``g_j = (J(rho + c_j Delta) - J(rho - c_j Delta)) / (2 c_j) Delta^-1`` with Rademacher
     ``Delta``, ``rho <- rho - a_j g_j``, ``a_j = a / (j + 1 + A)^alpha``,
@@ -257,7 +303,21 @@ def spsa(
 
     Returns
     -------
-    BaselineResult
+    result : BaselineResult
+        The final ``rho`` (2,), the iterates, the noise-free ``J1`` at each and the
+        experiments spent (two per iteration and the final one).
+
+    See Also
+    --------
+    idda : the NN-based tuning it is compared with.
+    ift : the other baseline, with one gradient experiment per iteration.
+    BaselineResult : the result's fields.
+
+    References
+    ----------
+    .. [1] J. C. Spall and J. A. Cristion, IEEE Trans. Autom. Control 43(9), 1998.
+    .. [2] M.-B. Radac, R.-E. Precup, E. M. Petriu and S. Preitl, "Iterative data-driven
+       controller tuning with actuator constraints and reduced sensitivity." (36).
 
     Examples
     --------

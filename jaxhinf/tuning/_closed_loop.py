@@ -1,4 +1,4 @@
-"""The closed loop of Sec. V: discrete PI controller around a sampled plant, and the reference.
+"""The closed loop of [R] Sec. V: discrete PI controller around a sampled plant, the reference.
 
 Plant protocol: any hashable object with ``x0`` (initial state), ``u0`` (control that holds it),
 ``Ts`` (sample time), ``step(x, u) -> x_next`` and ``output(x) -> y`` (pure JAX functions), for
@@ -45,10 +45,17 @@ class ClosedLoopData(NamedTuple):
     r : reference applied.
     y : measured output (with noise).
     u : control signal of the PI controller.
-    du : control rate ``(u(k) - u(k-1)) / Ts``, the ``Delta u`` of (28)–(32) (with (32)'s
-        ``1/delta t``), ``u(-1) = u_init``.
+    du : control rate ``(u(k) - u(k-1)) / Ts``, the ``Delta u`` of [R (28)–(32)] (with
+        [R (32)]'s ``1/delta t``), ``u(-1) = u_init``.
     e : control error ``r - y``.
     u_init : () control before the experiment (the integrator's initial state).
+
+    See Also
+    --------
+    run_closed_loop : the simulated experiment that returns it.
+    IDDA : ``tell`` takes one per experiment (a rig's measurement in this form).
+    identify_closed_loop : the models fitted to one.
+    cost_and_gradient : the cost and gradient estimated from one.
 
     Examples
     --------
@@ -75,7 +82,7 @@ def paper_reference(
     ramp_duration: float = 20.0,
     zero_duration: float = 35.0,
 ) -> jax.Array:
-    """The 90 s reference of Sec. V-B: step, ramp, zero.
+    """The 90 s reference of [R] Sec. V-B: step, ramp, zero.
 
     Step of ``amplitude`` (0.1 rad) for 35 s, a ramp for 20 s and zero for 35 s. The paper does
     not say where the ramp goes; we read it as the ramp from the step level down to zero (the
@@ -91,7 +98,15 @@ def paper_reference(
 
     Returns
     -------
-    (N,) array, ``N = round(90 / Ts)`` for the defaults (900 samples).
+    r : (N,) array
+        The reference [rad], ``N = round(90 / Ts)`` samples for the defaults (900 at
+        ``Ts = 0.1``).
+
+    See Also
+    --------
+    run_closed_loop : one experiment with this reference.
+    idda : uses it when ``r`` is None.
+    jaxhinf.plants.trms_vertical : the twin-rotor plant it was written for.
 
     Examples
     --------
@@ -157,7 +172,17 @@ def run_closed_loop(
 
     Returns
     -------
-    ClosedLoopData
+    data : ClosedLoopData
+        The ``(N,)`` signals ``r``, ``y`` (with noise), ``u``, ``du``, ``e`` and the initial
+        control ``u_init``.
+
+    See Also
+    --------
+    ClosedLoopData : the result's fields.
+    paper_reference : the reference of the paper's experiments.
+    idda : runs it once per iterate (and per rejected step).
+    IDDA : the driver whose experiments a rig runs instead.
+    jaxhinf.plants.trms_vertical : a plant of the protocol.
 
     Examples
     --------

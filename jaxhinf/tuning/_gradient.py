@@ -1,5 +1,6 @@
-"""Gradient estimates from perturbed references (5)–(8), second-order information (19)–(23),
-the reduced-sensitivity cost (24)–(27) and the quadratic penalty of the constraints (28)–(32)."""
+"""Gradient estimates from perturbed references [R (5)–(8)], second-order information
+[R (19)–(23)], the reduced-sensitivity cost [R (24)–(27)] and the quadratic penalty of the
+constraints [R (28)–(32)]."""
 
 from __future__ import annotations
 
@@ -21,15 +22,25 @@ from ._nn import PAD, NNModel, simulate_model
 class Sensitivities:
     """Estimated derivatives of the closed-loop signals with respect to ``rho``.
 
+    What :func:`estimate_sensitivities` returns and :func:`cost_and_gradient` consumes: the
+    sensitivity functions [R (25)] and second derivatives [R (27)] of one normal experiment.
+
     Attributes
     ----------
-    dr : (2, N) perturbed-reference directions ``delta r_h`` of (5) for ``delta rho_h = 1``.
-    mu : (2,) scalings ``mu_h`` of (8) actually used.
-    dy : (2, N) ``d y / d rho_h`` (8).
-    du : (2, N) ``d u / d rho_h`` (8).
-    ddu : (2, N) ``d Delta u / d rho_h`` (32).
+    dr : (2, N) perturbed-reference directions ``delta r_h`` of [R (5)] for ``delta rho_h = 1``.
+    mu : (2,) scalings ``mu_h`` of [R (8)] actually used.
+    dy : (2, N) ``d y / d rho_h`` [R (8)].
+    du : (2, N) ``d u / d rho_h`` [R (8)].
+    ddu : (2, N) ``d Delta u / d rho_h`` [R (32)].
     d2y : (2, 2, N) ``d^2 y / d rho_i d rho_j`` (zeros when not requested).
     d2u : (2, 2, N) ``d^2 u / d rho_i d rho_j`` (zeros when not requested).
+
+    See Also
+    --------
+    estimate_sensitivities : the function that returns it.
+    cost_and_gradient : the cost and gradient computed from it.
+    perturbed_references : the directions ``dr``.
+    CostEstimate : the cost and gradient built on it.
 
     Examples
     --------
@@ -68,9 +79,10 @@ def controller_filter(rho: jax.Array, s: jax.Array, h: int) -> jax.Array:
 
 
 def perturbed_references(rho: jax.Array, e: jax.Array) -> jax.Array:
-    """(5) for the PI controller: ``rho1 dr(k) + rho2 dr(k-1) = dC/d rho_h``, i.e. ``F_h e``.
+    """[R (5)] for the PI controller: ``rho1 dr(k) + rho2 dr(k-1) = dC/d rho_h``, i.e. ``F_h e``.
 
-    ``dC/d rho_1 = e(k)``, ``dC/d rho_2 = e(k-1)``, ``dC/dr(k) = rho1``, ``dC/dr(k-1) = rho2``.
+    ``dC/d rho_1 = e(k)``, ``dC/d rho_2 = e(k-1)``, ``dC/dr(k) = rho1``, ``dC/dr(k-1) = rho2``:
+    the reference deviation that moves ``u`` as a change of ``rho_h`` would [1]_.
 
     Parameters
     ----------
@@ -79,7 +91,21 @@ def perturbed_references(rho: jax.Array, e: jax.Array) -> jax.Array:
 
     Returns
     -------
-    (2, N) array, row ``h`` the reference deviation equivalent to ``delta rho_h = 1``.
+    dr : (2, N) array
+        Row ``h`` the reference deviation equivalent to ``delta rho_h = 1`` (the
+        ``delta r_h`` of [R (5)]; :func:`estimate_sensitivities` scales it by ``mu_h``).
+
+    See Also
+    --------
+    estimate_sensitivities : the models' response to these references, [R (8)].
+    Sensitivities : ``dr`` stores them.
+    cost_and_gradient : the gradient they lead to.
+
+    References
+    ----------
+    .. [1] M.-B. Radac, R.-E. Precup, E. M. Petriu and S. Preitl, "Iterative data-driven
+       controller tuning with actuator constraints and reduced sensitivity."
+       (4)–(5).
 
     Examples
     --------
@@ -124,22 +150,23 @@ def estimate_sensitivities(
     Ts: float = 0.1,
     u_sensitivity: str = "model",
 ) -> Sensitivities:
-    """Sensitivities of ``y``, ``u`` and ``Delta u`` to ``rho`` from the identified models (5)–(8), (32).
+    """Sensitivities of ``y``, ``u``, ``Delta u`` to ``rho`` from the models, [R (5)–(8), (32)].
 
-    The perturbed references ``r + mu_h delta r_h`` (5) are filtered through the models
-    (free run) and differenced against the nominal reference (8); ``mu_h`` makes the largest
-    reference change ``mu_rel * max|r|``. ``model_y``, ``model_u`` are :class:`NNModel` or any
-    callables ``(r (N,), rest) -> (N,)`` with the same meaning (e.g. an exact linear model).
+    The perturbed references ``r + mu_h delta r_h`` [R (5)] are filtered through the models
+    (free run) and differenced against the nominal reference [R (8)] [1]_; ``mu_h`` makes the
+    largest reference change ``mu_rel * max|r|``. ``model_y``, ``model_u`` are :class:`NNModel`
+    or any callables ``(r (N,), rest) -> (N,)`` with the same meaning (e.g. an exact linear
+    model).
 
     Second-order information:
 
     * ``"model"`` (default): ``d^2 y / d rho_i d rho_j = -T[F_j s_i + F_i s_j]`` with ``s_i``
-      the first-order sensitivities, ``F_h`` the controller filter of (5) and ``T`` the model's
+      the first-order sensitivities, ``F_h`` the controller filter of [R (5)] and ``T`` the model's
       response linearized along the nominal reference, the same for ``u`` with ``M_ru``. This
       is the exact second derivative of a closed loop with a time-varying linearization and a
       linear controller, obtained "via simulation using the closed-loop identified models"
-      (Sec. III-C) with no experiment.
-    * ``"paper"``: (22)–(23) literally: a larger deviation ``epsilon mu_h delta r_h``, and the
+      ([R] Sec. III-C) with no experiment.
+    * ``"paper"``: [R (22)–(23)] literally: a larger deviation ``epsilon mu_h delta r_h``, and the
       cross terms from ``epsilon mu (delta r_i + delta r_j)``. It measures only the curvature
       of the closed loop in the reference: on a linear closed loop it is zero whatever the true
       second derivative (see the tests).
@@ -149,13 +176,13 @@ def estimate_sensitivities(
     ----------
     rho : (2,) controller parameters of the nominal experiment.
     data : the nominal experiment, :class:`ClosedLoopData`.
-    model_y : identified map ``r -> y`` (6).
-    model_u : identified map ``r -> u`` (7).
-    mu_rel : reference change of (8) relative to ``max|r|``.
+    model_y : identified map ``r -> y`` [R (6)].
+    model_u : identified map ``r -> u`` [R (7)].
+    mu_rel : reference change of [R (8)] relative to ``max|r|``.
     second_order : ``"model"``, ``"paper"`` or ``"none"``.
-    epsilon : the ``epsilon > 1`` of (22)–(23) (``"paper"`` only).
-    Ts : sample time, the ``delta t`` of (32).
-    u_sensitivity : ``"model"`` (the paper's (8): ``d u / d rho`` from ``M_ru``) or
+    epsilon : the ``epsilon > 1`` of [R (22)–(23)] (``"paper"`` only).
+    Ts : sample time, the ``delta t`` of [R (32)].
+    u_sensitivity : ``"model"`` (the paper's [R (8)]: ``d u / d rho`` from ``M_ru``) or
         ``"controller"``: from the known controller and ``d y / d rho``,
         ``d/d rho_h [u(k) - u(k-1)] = e(k - h) - rho1 dy_h(k) - rho2 dy_h(k-1)``. The
         constraint samples of ``Delta u`` sit at the reference step, a transient of a few
@@ -164,7 +191,22 @@ def estimate_sensitivities(
 
     Returns
     -------
-    Sensitivities
+    sens : Sensitivities
+        The directions ``dr``, scalings ``mu``, first derivatives ``dy``, ``du``, ``ddu``
+        (``(2, N)`` each) and second derivatives ``d2y``, ``d2u`` (``(2, 2, N)``).
+
+    See Also
+    --------
+    perturbed_references : the reference directions it filters through the models.
+    identify_closed_loop : the models ``model_y``, ``model_u``.
+    cost_and_gradient : the cost and gradient from the sensitivities.
+    Sensitivities : the result's fields.
+
+    References
+    ----------
+    .. [1] M.-B. Radac, R.-E. Precup, E. M. Petriu and S. Preitl, "Iterative data-driven
+       controller tuning with actuator constraints and reduced sensitivity."
+       (5)–(8), (20)–(23), (32), Sec. III-C.
 
     Examples
     --------
@@ -256,19 +298,27 @@ def _second_order_paper(sim_y, sim_u, ybar, ubar, dr, mu, dy, du, epsilon):
 
 @result
 class CostEstimate:
-    """Augmented cost (29) and its gradient (31) at one iterate.
+    """Augmented cost [R (29)] and its gradient [R (31)] at one iterate.
+
+    What :func:`cost_and_gradient` returns; :class:`IDDA` records it in the history.
 
     Attributes
     ----------
     J_tilde : ``J + p phi``, the cost the search minimizes.
-    J : the cost (2)/(24) without the penalty.
-    phi : the penalty ``phi`` of (29).
-    grad : (2,) gradient (26) + (31) of ``J_tilde``.
+    J : the cost [R (2)]/[R (24)] without the penalty.
+    phi : the penalty ``phi`` of [R (29)].
+    grad : (2,) gradient [R (26)] + [R (31)] of ``J_tilde``.
     grad_phi : (2,) gradient of the penalty ``phi`` alone (``grad = dJ + penalty grad_phi``;
         BFGS forms its secant pairs on one penalty parameter with it).
     active : (4, N) boolean mask of violated constraints (``u`` upper, lower, ``Delta u``
         upper, lower); :func:`active_set` reduces it to the set of active constraints whose
         changes reset the BFGS matrix.
+
+    See Also
+    --------
+    cost_and_gradient : the function that returns it.
+    Sensitivities : what it is computed from.
+    active_set : the active constraint set of ``active``.
 
     Examples
     --------
@@ -296,7 +346,7 @@ class CostEstimate:
 
 
 def constraint_values(u, du, u_bounds, du_bounds):
-    """``q(rho)`` of (29) as a (4, N) array; an absent bound gives ``+inf`` (never violated)."""
+    """``q(rho)`` of [R (29)] as a (4, N) array; an absent bound gives ``+inf`` (never violated)."""
     inf = jnp.full_like(u, jnp.inf)
     ulo, uhi = (-jnp.inf, jnp.inf) if u_bounds is None else u_bounds
     dlo, dhi = (-jnp.inf, jnp.inf) if du_bounds is None else du_bounds
@@ -305,12 +355,12 @@ def constraint_values(u, du, u_bounds, du_bounds):
 
 
 def active_set(active: ArrayLike, definition: str = "block") -> tuple:
-    """The set of active constraints of (29) whose changes reset the BFGS matrix (Sec. V-C).
+    """The set of active constraints of [R (29)] whose changes reset the BFGS matrix ([R] Sec. V-C).
 
     ``"block"`` (default): which of the four constraints ``u <= u_max``, ``u >= u_min``,
     ``Delta u <= Delta u_max``, ``Delta u >= Delta u_min`` is violated somewhere in the
     experiment. This is the paper's "one or more constraints become active/inactive": the
-    penalty term of (29) switches on or off, so the augmented cost the BFGS matrix
+    penalty term of [R (29)] switches on or off, so the augmented cost the BFGS matrix
     approximates changes. ``"sample"``: the set of violating samples ``m = 1..4N``; with
     measurement noise the samples at the bound flip at every experiment, so the matrix would
     reset at every iteration and BFGS would reduce to steepest descent.
@@ -322,7 +372,15 @@ def active_set(active: ArrayLike, definition: str = "block") -> tuple:
 
     Returns
     -------
-    tuple of bools (hashable, comparable between iterations).
+    active : tuple of bool
+        Four entries (``"block"``) or ``4N`` (``"sample"``), True where active; hashable, so
+        two iterations' sets compare with ``==``.
+
+    See Also
+    --------
+    CostEstimate : its ``active`` mask is the input.
+    StepOptions : ``active_set`` picks the definition for IDDA.
+    cost_and_gradient : the penalty whose active constraints these are.
 
     Examples
     --------
@@ -356,20 +414,21 @@ def cost_and_gradient(
     rho: ArrayLike | None = None,
     relative_step: ArrayLike | None = None,
 ) -> CostEstimate:
-    """The estimated cost (24) with penalty (29) and its gradient (26), (30)–(31).
+    """The estimated cost [R (24)] with penalty [R (29)] and its gradient [R (26), (30)–(31)].
 
     ``J = 1/(2N) sum[e^2 + dy^T Gamma_y dy + du^T Gamma_u du]`` with diagonal ``Gamma``;
-    ``J1`` (36) is ``Gamma = 0`` and ``J2`` (37) is ``Gamma_y = diag(alpha, 0)``. The gradient is
-    ``1/N sum[-e dy + d2y^T Gamma_y dy + d2u^T Gamma_u du]``: (26) with ``e = r - y`` (the
-    paper's (26) writes ``+e``, which holds for ``e = y - y^d``). The penalty
-    ``phi = 1/2 sum max(0, -q)^2`` over the ``4N`` constraints on ``u`` and ``Delta u`` has
-    the gradient ``-sum max(0, -q) dq/d rho`` (31), ``dq/d rho`` from the sensitivities.
+    ``J1`` [R (36)] is ``Gamma = 0`` and ``J2`` [R (37)] is ``Gamma_y = diag(alpha, 0)``. The
+    gradient is ``1/N sum[-e dy + d2y^T Gamma_y dy + d2u^T Gamma_u du]``: [R (26)] with
+    ``e = r - y`` (the paper's (26) writes ``+e``, which holds for ``e = y - y^d``) [1]_. The
+    penalty ``phi = 1/2 sum max(0, -q)^2`` over the ``4N`` constraints on ``u`` and
+    ``Delta u`` has the gradient ``-sum max(0, -q) dq/d rho`` [R (31)], ``dq/d rho`` from the
+    sensitivities.
 
     With ``relative_step = kappa`` the sensitivity terms weight the output (control) change
     caused by a relative parameter change ``kappa``: ``dy/d rho_h`` is replaced by
     ``kappa rho_h dy/d rho_h``, i.e. ``Gamma_h`` by ``Gamma_h kappa^2 rho_h^2``; the gradient
     then has the extra term ``Gamma_h kappa^2 rho_h / N sum dy_h^2``. With ``kappa = 0.01``
-    the ``J2`` term is ``alpha / 2`` times the sensitivity criterion (38) (to first order),
+    the ``J2`` term is ``alpha / 2`` times the sensitivity criterion [R (38)] (to first order),
     which makes the paper's ``alpha = 10000`` a weight of the same size as ``J1``.
 
     Parameters
@@ -380,14 +439,30 @@ def cost_and_gradient(
     gamma_u : diagonal of ``Gamma_u`` (2,).
     u_bounds : ``(u_min, u_max)`` or ``None``.
     du_bounds : ``(du_min, du_max)`` on ``Delta u = (u(k) - u(k-1)) / Ts``, or ``None``.
-    penalty : the penalty parameter ``p_j`` of (29).
+    penalty : the penalty parameter ``p_j`` of [R (29)].
     rho : (2,) controller parameters of the experiment; needed with ``relative_step``.
-    relative_step : ``None`` (raw derivatives, (24) literally) or the relative parameter
+    relative_step : ``None`` (raw derivatives, [R (24)] literally) or the relative parameter
         change ``kappa > 0`` whose output change the sensitivity terms weight.
 
     Returns
     -------
-    CostEstimate
+    est : CostEstimate
+        The augmented cost ``J_tilde``, its parts ``J`` and ``phi``, the gradient ``grad``
+        (2,), the penalty's gradient ``grad_phi`` (2,) and the ``(4, N)`` mask ``active`` of
+        violated constraints.
+
+    See Also
+    --------
+    estimate_sensitivities : the sensitivities ``sens``.
+    CostEstimate : the result's fields.
+    exact_cost : the same cost on a simulated experiment, whose ``jax.grad`` is exact.
+    CostOptions : the weights and bounds IDDA passes here.
+
+    References
+    ----------
+    .. [1] M.-B. Radac, R.-E. Precup, E. M. Petriu and S. Preitl, "Iterative data-driven
+       controller tuning with actuator constraints and reduced sensitivity."
+       (24)–(32), (36)–(38).
 
     Examples
     --------

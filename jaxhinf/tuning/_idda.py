@@ -1,4 +1,4 @@
-"""The iterative data-driven algorithm (IDDA), steps S1–S5 of Sec. IV, on a simulated plant.
+"""The iterative data-driven algorithm (IDDA), [R] steps S1–S5 (Sec. IV), on a simulated plant.
 
 The steps themselves are the ask/tell driver :class:`IDDA` (``_idda_asktell.py``); the option
 groups are in ``_idda_options.py``, the result in ``_idda_result.py``.
@@ -43,21 +43,22 @@ def idda(
     experiment: Callable[[jax.Array, jax.Array, jax.Array], ClosedLoopData] | None = None,
     **legacy,
 ) -> IDDAResult:
-    """Tune the PI controller ``(rho1 + rho2 q^-1) / (1 - q^-1)`` by IDDA, steps S1–S5 (Sec. IV).
+    """Tune the PI controller ``(rho1 + rho2 q^-1) / (1 - q^-1)`` by IDDA, [R] steps S1–S5.
 
-    S1: ``rho_0``, the bounds and the sequences ``gamma_j = step_size / (j + 1)^step_decay``,
-    ``p_j = penalty_scale * j^penalty_growth``. S2: the normal experiment at ``rho_j``; the
-    measured cost. S3: NN models ``M_ry``, ``M_ru`` trained by norm-optimal ILC (12)–(18), the
-    perturbed references (5), the sensitivities (8), (32), second-order information and the
-    gradient (26), (31). S4: ``rho_{j+1} = rho_j - gamma_j R_j^-1 grad`` (33) with ``R_j = I``
-    (``"sd"``) or the BFGS inverse-Hessian estimate (``"bfgs"``), reset to ``I`` whenever the
-    set of active constraints changes (Sec. V-C, see ``StepOptions.active_set``). S5: stop when
-    ``||grad|| < tol``.
+    The iterative data-driven algorithm of [R] Sec. IV [1]_. S1: ``rho_0``, the bounds and the
+    sequences ``gamma_j = step_size / (j + 1)^step_decay``, ``p_j = penalty_scale *
+    j^penalty_growth``. S2: the normal experiment at ``rho_j``; the measured cost. S3: NN
+    models ``M_ry``, ``M_ru`` trained by norm-optimal ILC [R (12)–(18)], the perturbed
+    references [R (5)], the sensitivities [R (8), (32)], second-order information and the
+    gradient [R (26), (31)]. S4: ``rho_{j+1} = rho_j - gamma_j R_j^-1 grad`` [R (3), (33)] with
+    ``R_j = I`` (``"sd"``) or the BFGS inverse-Hessian estimate (``"bfgs"``), reset to ``I``
+    whenever the set of active constraints changes ([R] Sec. V-C, see
+    ``StepOptions.active_set``). S5: stop when ``||grad|| < tol``.
 
     A step whose experiment looks unstable (``y`` beyond ``SafeguardOptions.y_limit`` or not
-    settled) is halved up to ``max_backtracks`` times, each trial costing one experiment. Beyond the paper, the
-    exact gradient of the same simulated experiment (``jax.grad``, same noise) is computed at
-    every iterate to report the NN estimate's error (``exact=True``).
+    settled) is halved up to ``max_backtracks`` times, each trial costing one experiment.
+    Beyond the paper, the exact gradient of the same simulated experiment (``jax.grad``, same
+    noise) is computed at every iterate to report the NN estimate's error (``exact=True``).
 
     Parameters
     ----------
@@ -70,7 +71,7 @@ def idda(
         Reference; ``None`` is :func:`paper_reference` for the plant's ``Ts``.
     cost : CostOptions or str, optional
         The cost and constraints (:class:`CostOptions`); a word is its ``kind``
-        (``"J1"``, ``"J2"``, ``"custom"``). Default: J1 (36), unconstrained.
+        (``"J1"``, ``"J2"``, ``"custom"``). Default: J1 [R (36)], unconstrained.
     steps : StepOptions, optional
         The update rule and schedules of S1 and S4, ``max_iter`` and ``tol``
         (:class:`StepOptions`).
@@ -97,8 +98,9 @@ def idda(
 
     Returns
     -------
-    IDDAResult
-        The final controller, the status, and the history of every iterate.
+    result : IDDAResult
+        The final controller ``rho`` (2,), the status, the experiments spent and the history
+        of every iterate (cost, gradient and its error, constraint margins).
 
     Raises
     ------
@@ -109,8 +111,17 @@ def idda(
 
     See Also
     --------
-    IDDA : the same steps one experiment at a time.
-    ift, spsa : the baselines.
+    IDDA : the same steps one experiment at a time, for a rig that cannot be called back.
+    IDDAResult : what it returns; ``history`` is an :class:`IDDAHistory`.
+    CostOptions, StepOptions, ModelOptions, SafeguardOptions : the option groups.
+    ift, spsa, BaselineResult : the baselines on the same closed-loop protocol, their result.
+    exact_cost : the cost whose ``jax.grad`` is the exact gradient reported.
+
+    References
+    ----------
+    .. [1] M.-B. Radac, R.-E. Precup, E. M. Petriu and S. Preitl, "Iterative data-driven
+       controller tuning with actuator constraints and reduced sensitivity." Steps S1–S5,
+       (5)–(8), (12)–(18), (22)–(33), (36)–(37).
 
     Examples
     --------
@@ -123,6 +134,25 @@ def idda(
     ...                   key=jax.random.PRNGKey(0), nn_key=jax.random.PRNGKey(1), exact=False)
     >>> res.history.rho.shape, res.status_name in tuning.STATUS, res.method, res.cost
     ((2, 2), True, 'bfgs', 'J2')
+
+    The cost per iteration on the paper's J1 problem (here with the ARX models of
+    ``ModelOptions("arx")``, which need no NN training and make the figure quick):
+
+    .. plot::
+
+       import jax
+       from jaxhinf import plants, tuning
+
+       res = tuning.idda(plants.trms_vertical(), [0.012, 0.001],
+                         models=tuning.ModelOptions("arx", second_order="none"),
+                         steps=tuning.StepOptions(max_iter=8), key=jax.random.PRNGKey(0),
+                         exact=False)
+       J = res.history.J
+       fig, ax = plt.subplots()
+       ax.plot(np.arange(J.size), J, "o-")
+       ax.set_xlabel("iteration j")
+       ax.set_ylabel("measured cost J1")
+       ax.set_title(f"IDDA, rho = [{res.rho[0]:.4f} {res.rho[1]:.4f}]")
     """
     groups = legacy_options("idda", {"cost": cost, "steps": steps, "models": models,
                                      "safeguard": safeguard}, legacy)  # fmt: skip

@@ -109,13 +109,15 @@ def _check_data(data, N: int) -> None:
 
 
 class IDDA:
-    """IDDA (S1–S5 of Sec. IV) as an ask/tell driver: the caller runs every experiment.
+    """IDDA ([R] steps S1–S5, Sec. IV) as an ask/tell driver: the caller runs every experiment.
 
     ``ask()`` gives the controller ``rho`` of the next closed-loop experiment with the
     reference ``r``; ``tell(data)`` reports what the loop measured (a :class:`ClosedLoopData`);
     the driver trains the models, estimates the gradient, takes the step (halving it after an
     unstable or, with the cost safeguard, a rejected experiment) until ``done``.
-    :func:`idda` is this loop around a simulated plant; it gives the same result.
+    :func:`idda` is this loop around a simulated plant; it gives the same result. The steps
+    are those of [1]_: S2 is the experiment the caller runs, S3 (models, perturbed references
+    [R (5)], gradient [R (8), (26), (31)]) and S4 (the step [R (3), (33)]) run in ``tell``.
 
     Parameters
     ----------
@@ -140,6 +142,19 @@ class IDDA:
     exact_cost : callable, optional
         ``(rho, j, p) -> float`` the exact augmented cost of the same experiment; needed (with
         ``exact_gradient``) by ``gradient="exact"``.
+
+    See Also
+    --------
+    idda : the same loop around a simulated plant, in one call.
+    IDDAResult : what :meth:`result` returns.
+    run_closed_loop : a simulated experiment to tell, and its :class:`ClosedLoopData`.
+    CostOptions, StepOptions, ModelOptions, SafeguardOptions : the option groups.
+
+    References
+    ----------
+    .. [1] M.-B. Radac, R.-E. Precup, E. M. Petriu and S. Preitl, "Iterative data-driven
+       controller tuning with actuator constraints and reduced sensitivity." Steps S1–S5,
+       (3), (5)–(8), (26)–(33).
 
     Examples
     --------

@@ -1,4 +1,4 @@
-"""The option groups of IDDA (S1 of Sec. IV): cost, step schedule, models, safeguard.
+"""The option groups of IDDA ([R] S1, Sec. IV): cost, step schedule, models, safeguard.
 
 Each group is a frozen dataclass validated when it is made, so a mistake is named where it is
 written, and hashable, so a group is part of a jit cache key. :func:`legacy_options` maps the
@@ -40,27 +40,44 @@ def _set(obj, **values) -> None:  # normalized values into a frozen dataclass
 
 @dataclasses.dataclass(frozen=True)
 class CostOptions:
-    """The cost that IDDA minimizes and its constraints, (24)–(29) and (36)–(37).
+    """The cost that IDDA minimizes and its constraints, [R (24)–(29)] and [R (36)–(37)].
+
+    The criteria of the case study of [1]_ (``J1``, ``J2``), the general reduced-sensitivity
+    cost, and the bounds whose quadratic penalty [R (29)] the augmented cost adds.
 
     Parameters
     ----------
     kind : str
-        ``"J1"`` (36), ``"J2"`` (37) or ``"custom"`` (24) with ``gamma_y`` and ``gamma_u``.
+        ``"J1"`` [R (36)], ``"J2"`` [R (37)] or ``"custom"`` [R (24)] with ``gamma_y`` and
+        ``gamma_u``.
     alpha : float
         Weight of the sensitivity term of ``J2`` (paper: 10000).
     sensitivity_step : float or None
         Relative parameter change ``kappa`` whose output change the sensitivity terms of
-        ``J2`` and ``"custom"`` weight: ``dy/d rho_h`` in (24), (37) is taken as
+        ``J2`` and ``"custom"`` weight: ``dy/d rho_h`` in [R (24), (37)] is taken as
         ``kappa rho_h dy/d rho_h`` (see :func:`cost_and_gradient`). The default 0.01 is the 1 %
-        change of ``rho1`` of criterion (38), so the ``J2`` term is ``alpha / 2`` times (38).
-        ``None`` takes the raw derivative, (37) literally: its term is then about ``1e8``
-        times larger and ``alpha = 10000`` destabilizes the loop at the first step.
+        change of ``rho1`` of criterion [R (38)], so the ``J2`` term is ``alpha / 2`` times
+        [R (38)]. ``None`` takes the raw derivative, [R (37)] literally: its term is then about
+        ``1e8`` times larger and ``alpha = 10000`` destabilizes the loop at the first step.
     gamma_y, gamma_u : pair of float or None
         Diagonals of ``Gamma_y`` and ``Gamma_u`` for ``kind="custom"``.
     u_bounds : pair of float or None
-        ``(u_min, u_max)`` constraint on ``u`` (28).
+        ``(u_min, u_max)`` constraint on ``u`` [R (28)].
     du_bounds : pair of float or None
-        ``(du_min, du_max)`` constraint on ``Delta u = (u(k) - u(k-1)) / Ts``.
+        ``(du_min, du_max)`` constraint on ``Delta u = (u(k) - u(k-1)) / Ts`` [R (28)].
+
+    See Also
+    --------
+    idda : the tuning run it configures (``cost=``).
+    IDDA : the ask/tell driver it configures (``cost=``).
+    cost_and_gradient : the estimated cost and gradient these settings define.
+    exact_cost : the same cost on a simulated experiment, differentiable.
+
+    References
+    ----------
+    .. [1] M.-B. Radac, R.-E. Precup, E. M. Petriu and S. Preitl, "Iterative data-driven
+       controller tuning with actuator constraints and reduced sensitivity."
+       (24)–(32), (36)–(39).
 
     Examples
     --------
@@ -101,7 +118,7 @@ class CostOptions:
 
     @property
     def weights(self) -> tuple[tuple[float, float], tuple[float, float]]:
-        """The diagonal weights ``(gamma_y, gamma_u)`` of the cost (24)–(27)."""
+        """The diagonal weights ``(gamma_y, gamma_u)`` of the cost [R (24)–(27)]."""
         if self.kind == "J1":
             return (0.0, 0.0), (0.0, 0.0)
         if self.kind == "J2":
@@ -115,18 +132,21 @@ class CostOptions:
 
     @property
     def constrained(self) -> bool:
-        """Whether a constraint (28) on ``u`` or ``Delta u`` is set."""
+        """Whether a constraint [R (28)] on ``u`` or ``Delta u`` is set."""
         return self.u_bounds is not None or self.du_bounds is not None
 
 
 @dataclasses.dataclass(frozen=True)
 class StepOptions:
-    """The update S4 and its schedules (S1, (33)).
+    """The update S4 and its schedules ([R] S1, [R (33)]).
+
+    The step lengths ``gamma_j`` and penalty parameters ``p_j`` chosen in S1 of [1]_, the
+    update rule of S4 and the stopping rule of S5.
 
     Parameters
     ----------
     method : str
-        ``"sd"`` (steepest descent (33)) or ``"bfgs"``.
+        ``"sd"`` (steepest descent [R (33)]) or ``"bfgs"`` (``R_j`` of [R (3)] by BFGS).
     step_size : float
         ``gamma_0`` of ``gamma_j = step_size / (j + 1)^step_decay``.
     step_decay : float
@@ -137,12 +157,24 @@ class StepOptions:
         Exponent of ``p_j`` (paper: 0.5).
     active_set : str
         What counts as a change of the active constraint set that resets the BFGS matrix:
-        ``"block"`` (the paper's: one of the four constraints of (29) switches between violated
+        ``"block"`` (the paper's: one of the four constraints of [R (29)] switches between violated
         somewhere and satisfied everywhere) or ``"sample"`` (see :func:`active_set`).
     max_iter : int
         Maximum number of updates.
     tol : float
-        The ``tol_N`` of S5: stop when ``||grad|| < tol``.
+        The ``tol_N`` of [R] S5: stop when ``||grad|| < tol``.
+
+    See Also
+    --------
+    idda : the tuning run it configures (``steps=``).
+    IDDA : the ask/tell driver it configures (``steps=``).
+    active_set : the two definitions of ``active_set``.
+
+    References
+    ----------
+    .. [1] M.-B. Radac, R.-E. Precup, E. M. Petriu and S. Preitl, "Iterative data-driven
+       controller tuning with actuator constraints and reduced sensitivity."
+       Steps S1, S4, S5, (3), (29), (33).
 
     Examples
     --------
@@ -203,12 +235,16 @@ def regressor_structure(structure) -> tuple:
 
 @dataclasses.dataclass(frozen=True)
 class ModelOptions:
-    """The closed-loop models and the gradient of S3 (Sec. III).
+    """The closed-loop models and the gradient of S3 ([R] Sec. III).
+
+    How S3 of [1]_ identifies ``M_ry`` and ``M_ru`` from the normal experiment and turns them
+    into the sensitivities and the gradient.
 
     Parameters
     ----------
     model : str
-        ``"nn"`` (the paper's NARX networks (9), trained by norm-optimal ILC (12)–(18)) or
+        ``"nn"`` (the paper's NARX networks [R (9)], trained by norm-optimal ILC
+        [R (12)–(18)]) or
         ``"arx"`` (beyond the paper: linear ARX models on prefiltered data, see
         :func:`identify_closed_loop`).
     n_hidden : int
@@ -216,7 +252,7 @@ class ModelOptions:
     n_ilc : int
         ILC training iterations per model.
     Q : float
-        Increment penalty of the ILC (12) (paper: 0.0005).
+        Increment penalty of the ILC [R (12)] (paper: 0.0005).
     mode : str
         NN training, ``"series"`` or ``"parallel"`` (see :func:`train_narx`).
     structure : str, tuple or None
@@ -231,16 +267,29 @@ class ModelOptions:
         twin-rotor loop's bandwidth; it removes most of the noise bias of the least-squares
         fit). :attr:`cutoff` is the resolved value.
     mu_rel : float
-        Reference change of (8) relative to ``max|r|``, in (0, 1).
+        Reference change of [R (8)] relative to ``max|r|``, in (0, 1).
     second_order : str
         ``"model"``, ``"paper"`` or ``"none"`` (see :func:`estimate_sensitivities`).
     epsilon : float
-        Scale of the larger deviation of (22)–(23).
+        Scale of the larger deviation of [R (22)–(23)].
     u_sensitivity : str
         ``"model"`` (``M_ru``, the paper's) or ``"controller"`` (the known PI law and ``M_ry``).
     gradient : str
         ``"nn"`` (IDDA) or ``"exact"`` (the ``jax.grad`` baseline in the same loop; it needs
         the simulated plant).
+
+    See Also
+    --------
+    idda : the tuning run it configures (``models=``).
+    IDDA : the ask/tell driver it configures (``models=``).
+    identify_closed_loop : the models these settings train.
+    estimate_sensitivities : the sensitivities computed from them.
+
+    References
+    ----------
+    .. [1] M.-B. Radac, R.-E. Precup, E. M. Petriu and S. Preitl, "Iterative data-driven
+       controller tuning with actuator constraints and reduced sensitivity."
+       (6)–(9), (12)–(18), (22)–(23).
 
     Examples
     --------
@@ -302,7 +351,7 @@ class ModelOptions:
 
 @dataclasses.dataclass(frozen=True)
 class SafeguardOptions:
-    """What IDDA does with a step whose experiment goes wrong (S2; ``"cost"`` is beyond the paper).
+    """What IDDA does with a step whose experiment goes wrong ([R] S2; ``"cost"`` is beyond it).
 
     Parameters
     ----------
@@ -322,6 +371,12 @@ class SafeguardOptions:
     max_backtracks : int
         Step halvings tried after an unstable (or rejected) experiment, and before the
         experiment for a step that leaves ``|rho2| < |rho1|``.
+
+    See Also
+    --------
+    idda : the tuning run it configures (``safeguard=``).
+    IDDA : the ask/tell driver it configures (``safeguard=``).
+    IDDAResult : ``status`` says whether a safeguard ended the run.
 
     Examples
     --------

@@ -21,6 +21,13 @@ STATUS = {
 The keys are :class:`jaxhinf.Status` members; a result stores the integer code
 (``IDDAResult.status``) and ``IDDAResult.status_name`` is the member.
 
+See Also
+--------
+:class:`IDDAResult`
+    its ``status`` and ``status_name``.
+:class:`jaxhinf.Status`
+    the one status table of jaxhinf.
+
 Examples
 --------
 >>> from jaxhinf import tuning
@@ -35,20 +42,23 @@ Examples
 class IDDAHistory:
     """One row per iterate ``rho_0 .. rho_n`` of :func:`idda` (a pytree of arrays).
 
+    ``IDDAResult.history`` holds it; every field has the iterates on its leading axis, so the
+    cost or the gradient error of a run plots directly against the iteration.
+
     Attributes
     ----------
     rho : (n + 1, 2) array
         The iterates.
     J_tilde : (n + 1,) array
-        Measured augmented cost (29) at every iterate.
+        Measured augmented cost [R (29)] at every iterate.
     J : (n + 1,) array
-        Measured cost (36)/(37) without the penalty.
+        Measured cost [R (36)]/[R (37)] without the penalty.
     phi : (n + 1,) array
-        Penalty ``phi`` of (29).
+        Penalty ``phi`` of [R (29)].
     penalty : (n + 1,) array
         Penalty parameter ``p_j``.
     grad : (n + 1, 2) array
-        Estimated gradient (26)+(31).
+        Estimated gradient [R (26)] + [R (31)].
     grad_exact : (n + 1, 2) array
         Exact gradient (``jax.grad`` of the same simulated experiment, same noise); ``nan``
         where not computed.
@@ -64,6 +74,12 @@ class IDDAHistory:
         ILC training-error norms of ``M_ry`` per iterate.
     bfgs_reset : (n + 1,) bool array
         True where the BFGS matrix was reset (the active set changed; always at ``j = 0``).
+
+    See Also
+    --------
+    IDDAResult : the result that holds it, as ``history``.
+    idda : the run that fills it.
+    IDDA : the ask/tell driver; ``IDDA.result().history`` is the run so far.
 
     Examples
     --------
@@ -127,6 +143,9 @@ _OLD_FIELDS = {
 class IDDAResult:
     """Result of :func:`idda` and of :meth:`IDDA.result`.
 
+    The tuned controller of the [R] steps S1–S5, why the run stopped and, in ``history``, every
+    iterate.
+
     Attributes
     ----------
     rho : (2,) array
@@ -153,6 +172,13 @@ class IDDAResult:
 
     The first version's flat fields (``history_rho``, ``grad_angle_deg``, ...) still read,
     with a warning naming the :class:`IDDAHistory` field.
+
+    See Also
+    --------
+    idda : the tuning run that returns it.
+    IDDA : the ask/tell driver; :meth:`IDDA.result` returns it too.
+    IDDAHistory : the per-iterate record in ``history``.
+    STATUS : the statuses ``status`` can take, with their messages.
 
     Examples
     --------

@@ -1,4 +1,4 @@
-"""S3's closed-loop models: ``M_ry`` (6) and ``M_ru`` (7) from one normal experiment (Sec. III-B)."""
+"""S3's closed-loop models: ``M_ry`` [R (6)] and ``M_ru`` [R (7)] from one normal experiment."""
 
 from __future__ import annotations
 
@@ -15,14 +15,24 @@ from ._nn import PAD, NNModel, train_narx
 
 @result
 class ClosedLoopModels:
-    """The NN closed-loop models of one iteration (S3).
+    """The NN closed-loop models of one iteration ([R] S3).
+
+    What :func:`identify_closed_loop` returns; :func:`estimate_sensitivities` filters the
+    perturbed references through ``model_y`` and ``model_u``.
 
     Attributes
     ----------
-    model_y : ``M_ry`` (6), an :class:`NNModel` (or :class:`ARXModel`).
-    model_u : ``M_ru`` (7), the same kind.
-    error_y : (n_iter + 1,) ILC training-error norms of ``M_ry`` (Fig. 2).
+    model_y : ``M_ry`` [R (6)], an :class:`NNModel` (or :class:`ARXModel`).
+    model_u : ``M_ru`` [R (7)], the same kind.
+    error_y : (n_iter + 1,) ILC training-error norms of ``M_ry`` ([R] Fig. 2).
     error_u : (n_iter + 1,) the same for ``M_ru``.
+
+    See Also
+    --------
+    identify_closed_loop : the function that returns it.
+    NNModel : the kind of ``model_y`` and ``model_u`` with ``model="nn"``.
+    ARXModel : their kind with ``model="arx"``.
+    train_narx : the training of each NN model.
 
     Examples
     --------
@@ -60,9 +70,9 @@ def identify_closed_loop(
     model: str = "nn",
     prefilter: float | None = None,
 ) -> ClosedLoopModels:
-    """Train ``M_ry`` and ``M_ru`` on one normal experiment (S3, Sec. III-B, V-A).
+    """Train ``M_ry`` and ``M_ru`` on one normal experiment ([R] S3, Sec. III-B, V-A).
 
-    ``model="nn"`` (the paper's) trains the NARX networks (9) by norm-optimal ILC;
+    ``model="nn"`` (the paper's [1]_) trains the NARX networks [R (9)] by norm-optimal ILC;
     ``model="arx"`` (beyond the paper) fits linear ARX models with the same regressors by
     least squares, optionally on data prefiltered by a Butterworth low-pass (see
     ``jaxhinf.tuning._arx``): deterministic, and on the twin rotor its gradient stays right
@@ -76,11 +86,11 @@ def identify_closed_loop(
     data : the normal experiment.
     key : key of the hidden-weight initialization (split between the two models).
     n_hidden : hidden neurons (paper: 6).
-    n_iter : ILC iterations (18).
-    Q : increment penalty of (12) (paper: 0.0005).
+    n_iter : ILC iterations [R (18)].
+    Q : increment penalty of [R (12)] (paper: 0.0005).
     mode : ``"series"`` (the paper's) or ``"parallel"`` (free-run training), see
         :func:`train_narx`.
-    structure : regressors, ``"paper"`` (Sec. V-A: 2 past outputs, ``M_ry`` one reference
+    structure : regressors, ``"paper"`` ([R] Sec. V-A: 2 past outputs, ``M_ry`` one reference
         lag, ``M_ru`` two), ``"extended"`` (4 past outputs and 4 reference lags, the order
         of the twin-rotor loop) or a tuple ``(n_out, r_lags of M_ry, r_lags of M_ru)``.
     scaling : ``"none"`` (physical units, the paper's) or ``"standard"``, see
@@ -92,8 +102,23 @@ def identify_closed_loop(
 
     Returns
     -------
-    ClosedLoopModels
-        For ``"arx"`` the error fields hold one entry, the free-run (simulation) error norm.
+    models : ClosedLoopModels
+        ``model_y`` (``M_ry``), ``model_u`` (``M_ru``) and their training-error histories,
+        ``(n_iter + 1,)`` each; for ``"arx"`` the error fields hold one entry, the free-run
+        (simulation) error norm.
+
+    See Also
+    --------
+    train_narx : the training of one NN model.
+    ClosedLoopModels : the result's fields.
+    estimate_sensitivities : what the models are for.
+    ModelOptions : these settings as IDDA's option group.
+
+    References
+    ----------
+    .. [1] M.-B. Radac, R.-E. Precup, E. M. Petriu and S. Preitl, "Iterative data-driven
+       controller tuning with actuator constraints and reduced sensitivity."
+       (6)–(7), (9)–(18), Sec. V-A.
 
     Examples
     --------

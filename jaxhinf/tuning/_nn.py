@@ -1,9 +1,10 @@
-"""NARX neural-network models of the closed loop, (6)–(7), (9), trained by norm-optimal ILC (10)–(18).
+"""NARX neural-network models of the closed loop, [R (6)–(7), (9)], trained by ILC [R (10)–(18)].
 
 One hidden layer of ``H`` tanh neurons and a linear output, ``y_hat(k+1) = W^T sigma(V x(k))``
-(9). The network is seen as a system in the iteration domain whose inputs are the weight
-increments; the increments minimizing ``E^T R E + U^T Q U`` of the linearized error (12)–(16)
-are the regularized Gauss–Newton step (17), applied as the ILC update (18).
+[R (9)]. The network is seen as a system in the iteration domain whose inputs are the weight
+increments; the increments minimizing ``E^T R E + U^T Q U`` of the linearized error
+[R (12)–(16)] are the regularized Gauss–Newton step [R (17)], applied as the ILC update
+[R (18)].
 """
 
 from __future__ import annotations
@@ -34,7 +35,10 @@ PAD = 6  # samples of rest before k = 0 that the regressors read (enough for 6 l
 
 
 class NNModel(NamedTuple):
-    """A trained NARX network (9) and the affine scalings of its inputs and output.
+    """A trained NARX network [R (9)] and the affine scalings of its inputs and output.
+
+    ``TrainingResult.model``; as ``M_ry`` or ``M_ru`` of :class:`ClosedLoopModels` it is the
+    closed-loop map :func:`estimate_sensitivities` filters the perturbed references through.
 
     Attributes
     ----------
@@ -44,6 +48,13 @@ class NNModel(NamedTuple):
     z_mean, z_scale : () scaling of the output.
     r_lags : lags of the reference among the regressors (static).
     n_out : number of past outputs among the regressors (static).
+
+    See Also
+    --------
+    train_narx : the training that returns it.
+    ClosedLoopModels : holds one for ``M_ry`` and one for ``M_ru``.
+    ARXModel : the linear alternative (``model="arx"``).
+    identify_closed_loop : trains both models of one experiment.
 
     Examples
     --------
@@ -75,7 +86,13 @@ class TrainingResult:
     model : the trained :class:`NNModel`.
     error_history : (n_iter + 1,) training-error norm ``||E_j||_2`` (output units; scaled
         units for ``scaling="standard"``), entry 0 after the least-squares initialization of
-        ``W`` (as in Fig. 2).
+        ``W`` (as in [R] Fig. 2).
+
+    See Also
+    --------
+    train_narx : the function that returns it.
+    NNModel : the trained network in ``model``.
+    ClosedLoopModels : the two models of an IDDA iteration and their error histories.
 
     Examples
     --------
@@ -199,32 +216,34 @@ def train_narx(
     mode: str = "series",
     scaling: str = "none",
 ) -> TrainingResult:
-    """Identify a closed-loop map ``r -> out`` by the NN (9) trained with norm-optimal ILC (12)–(18).
+    """Identify a closed-loop map ``r -> out`` by the NN [R (9)] trained by ILC [R (12)–(18)].
+
+    The norm-optimal ILC training of [1]_ Sec. III-B.
 
     The paper lists the constant 1 among the inputs as well as a hidden bias (5 parameters per
     neuron, 37 in all); here the bias alone carries it (4 per neuron, 31 in all), the same
     model with an initial bias of variance 1 instead of 2.
 
-    Hidden weights are drawn from ``N(0, 1)`` (Sec. V-A) and act on the regressors in their
+    Hidden weights are drawn from ``N(0, 1)`` ([R] Sec. V-A) and act on the regressors in their
     physical units (``scaling="none"``, the paper's setting: with signals of ~0.1 rad the
-    neurons start in their near-linear range). ``W`` is initialized by least squares (Sec.
-    V-A) regularized with the same ``Q`` as the ILC, ``W_0 = (Phi^T Phi + Q I)^-1 Phi^T Y_d``:
-    this is step (17) from ``W = 0`` restricted to the output weights. Then ``n_iter`` ILC
-    updates (17)–(18) with ``R = I`` and ``Q = Q I``; each tries ``Q``, ``10 Q``, ...
-    ``1e8 Q`` and keeps the increment of least error (a Levenberg–Marquardt safeguard of
-    (17); none is kept if all increase the error).
+    neurons start in their near-linear range). ``W`` is initialized by least squares ([R]
+    Sec. V-A) regularized with the same ``Q`` as the ILC, ``W_0 = (Phi^T Phi + Q I)^-1 Phi^T
+    Y_d``: this is step [R (17)] from ``W = 0`` restricted to the output weights. Then
+    ``n_iter`` ILC updates [R (17)–(18)] with ``R = I`` and ``Q = Q I``; each tries ``Q``,
+    ``10 Q``, ... ``1e8 Q`` and keeps the increment of least error (a Levenberg–Marquardt
+    safeguard of [R (17)]; none is kept if all increase the error).
 
-    Why the regularized initialization: the nominal reference of Sec. V-B is piecewise
+    Why the regularized initialization: the nominal reference of [R] Sec. V-B is piecewise
     constant or a ramp, so the data barely constrain the model's derivative with respect to
-    the reference, which is all that (8) uses. The bare least-squares ``W`` on six nearly
+    the reference, which is all that [R (8)] uses. The bare least-squares ``W`` on six nearly
     collinear tanh features reaches the same training error with large, cancelling weights
     whose sensitivity to the reference is arbitrary (the NN gradient of J1 pointed the wrong
     way for two of three seeds on the twin rotor); the ``Q`` penalty removes those weights.
 
     ``mode="series"`` (default) is the paper's series-parallel training: measured past
-    outputs in the regressors, ``Psi`` is (15). ``mode="parallel"`` trains the model in free
-    run as it is used in (8): ``Y_j`` the simulated output and ``Psi`` its Jacobian (the
-    same (17)).
+    outputs in the regressors, ``Psi`` is [R (15)]. ``mode="parallel"`` trains the model in
+    free run as it is used in [R (8)]: ``Y_j`` the simulated output and ``Psi`` its Jacobian
+    (the same [R (17)]).
 
     Parameters
     ----------
@@ -236,16 +255,32 @@ def train_narx(
     n_out : number of past outputs among the regressors (paper: 2; at most ``PAD``).
     n_hidden : number of hidden neurons ``H`` (paper: 6).
     n_iter : number of ILC iterations.
-    Q : weight of the increment penalty ``Q I`` in (12) (paper: 0.0005), also the ridge of
+    Q : weight of the increment penalty ``Q I`` in [R (12)] (paper: 0.0005), also the ridge of
         the initial ``W``.
     mode : ``"series"`` or ``"parallel"`` (see above).
     scaling : ``"none"`` (physical units, the paper's) or ``"standard"`` (regressors and
         output scaled to zero mean and unit variance first; the neurons then start
-        saturated-nonlinear and the sensitivities (8) came out wrong, kept for comparison).
+        saturated-nonlinear and the sensitivities [R (8)] came out wrong, kept for comparison).
 
     Returns
     -------
-    TrainingResult
+    result : TrainingResult
+        The trained :class:`NNModel` and the training-error norms ``||E_j||_2``,
+        ``(n_iter + 1,)``, entry 0 after the least-squares start.
+
+    See Also
+    --------
+    identify_closed_loop : trains ``M_ry`` and ``M_ru`` of one experiment with it.
+    ClosedLoopModels : those two models and their training errors.
+    NNModel : the trained network.
+    TrainingResult : the result's fields.
+    ARXModel : the linear, deterministic alternative.
+
+    References
+    ----------
+    .. [1] M.-B. Radac, R.-E. Precup, E. M. Petriu and S. Preitl, "Iterative data-driven
+       controller tuning with actuator constraints and reduced sensitivity."
+       (9)–(18), Sec. V-A.
 
     Examples
     --------
