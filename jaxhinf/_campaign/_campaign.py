@@ -46,10 +46,14 @@ class Excitation(NamedTuple):
 
     Attributes
     ----------
-    sequence : the experiment's number (1, 2, ...).
-    path : the excitation file the rig applies.
-    record : the file the rig must write its record to.
-    channels : the channels the record must hold.
+    sequence : int
+        The experiment's number (1, 2, ...).
+    path : Path
+        The excitation file the rig applies.
+    record : Path
+        The file the rig must write its record to.
+    channels : tuple of str
+        The channels the record must hold.
     """
 
     sequence: int
@@ -435,9 +439,10 @@ class Campaign:
 
         Returns
         -------
-        records : (n_accepted, p, samples) ndarray
-            The outputs of every accepted experiment, as the rig measured them (for
-            Procedure 4 the plant outputs, not those of ``Delta_o``).
+        records : numpy.ndarray
+            Shape ``(n_accepted, p, samples)``: the outputs of every accepted experiment, as
+            the rig measured them (for Procedure 4 the plant outputs, not those of
+            ``Delta_o``).
         """
         s = self.spec
         out = []

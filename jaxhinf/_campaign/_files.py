@@ -48,8 +48,10 @@ class SignalFile(NamedTuple):
 
     Attributes
     ----------
-    header : dict of the header fields (``campaign``, ``sequence``, ``dt``, ...).
-    signals : dict ``channel name -> (n_samples,) float64 array``, in file order.
+    header : dict
+        The header fields (``campaign``, ``sequence``, ``dt``, ...).
+    signals : dict
+        ``channel name -> (n_samples,) float64 array``, in file order.
     """
 
     header: dict

@@ -36,14 +36,14 @@ class CampaignRig:
     plant : StateSpace
         The system under test (``p x q``, discrete-time; anything :func:`as_statespace`
         takes; a saved system is read by :func:`load_system`).
-    noise_std : float
-        Standard deviation of the white measurement noise on every output.
-    seed : int
-        The noise seed; experiment ``k`` uses ``fold_in(PRNGKey(seed), k)``.
+    noise_std : float, optional
+        Standard deviation of the white measurement noise on every output (default 0).
+    seed : int, optional
+        The noise seed; experiment ``k`` uses ``fold_in(PRNGKey(seed), k)`` (default 0).
     clip : float, optional
         Clip every output at ``+-clip`` (as a saturated ADC would).
-    drop : int
-        Drop this many samples at the end of every record (as a lost buffer would).
+    drop : int, optional
+        Drop this many samples at the end of every record (as a lost buffer would; default 0).
     controller : StateSpace, optional
         A controller ``C`` (``q x p``): run the closed loop of [O14] Procedure 4 (step 2), the
         excitation being its reference ``r`` of [O14 (30)].

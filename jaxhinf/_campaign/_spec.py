@@ -45,8 +45,8 @@ class CampaignSpec:
     id : str
         Random identifier written into every excitation and expected back in every record
         (:meth:`Campaign.new_id`).
-    kind : str
-        ``"power"`` or ``"multisine"``.
+    kind : {"power", "multisine"}
+        The kind of campaign: power iterations or multisines.
     procedure : int or None
         1, 2 or 4 (power campaigns), ``None`` for multisine.
     n_inputs, n_outputs : int
@@ -56,17 +56,33 @@ class CampaignSpec:
         Samples per experiment (multisine: per period).
     dt : float
         Sample time in seconds.
-    method, n_iter, constraint, level, seed
-        The power iteration (see :class:`jaxhinf.PowerIteration`; ``constraint`` is the
-        library's name of the input constraint [O14 (23)]).
-    file_format : str
-        ``"csv"``, ``"mat"`` or ``"npz"`` for excitations and records.
+    method : {"paper", "lanczos"}
+        The power iteration's estimator (see :class:`jaxhinf.PowerIteration`; default
+        ``"paper"``).
+    n_iter : int
+        Iterations of the power iteration, at most (default 20).
+    constraint : {"energy", "rms", "amplitude"}
+        The library's name of the input constraint [O14 (23)] (default ``"energy"``).
+    level : float or None
+        The constraint's level (``None``, the default: experiments keep the
+        energy/rms/amplitude of the initial input).
+    seed : int
+        The seed of the initial white-noise input (power) or of the multisine's random
+        phases (default 0).
+    file_format : {"csv", "mat", "npz"}
+        The format of excitations and records (default ``"csv"``).
     excitation_channels, record_channels : tuple of str
         Channel names in the files.
     output_range : float or None
         The rig's declared measurement range: a record reaching it is clipped (and refused).
-    bins, periods, design, rms
-        The multisine: excited lines, periods per record, MIMO design, rms of every input.
+    bins : tuple of int
+        The multisine's excited lines.
+    periods : int
+        The multisine's periods per record (1 for a power campaign).
+    design : {"orthogonal", "zippered"}
+        The multisine's MIMO design.
+    rms : float
+        The multisine's rms of every input (default 1).
 
     See Also
     --------

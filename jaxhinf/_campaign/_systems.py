@@ -31,10 +31,12 @@ def save_system(path: str | os.PathLike, system: SystemLike, dt: float | None = 
     ----------
     path : str or Path
         The file to write (atomically: a reader sees the old file or the new one).
-    system : StateSpace, control.StateSpace, control.TransferFunction, scipy dlti, or tuple
-        A discrete-time system, anything :func:`jaxhinf.as_statespace` takes: campaigns run on
-        sampled data. A continuous-time one is refused (discretize it first: :func:`jaxhinf.c2d`
-        for a zero-order hold, ``control.c2d(sys, dt, "tustin")`` for a controller).
+    system : StateSpace, tuple or LTI object
+        A discrete-time system, anything :func:`jaxhinf.as_statespace` takes (a
+        :class:`StateSpace`, a ``control.StateSpace`` or ``control.TransferFunction``, a scipy
+        ``dlti`` or an ``(A, B, C, D)`` tuple): campaigns run on sampled data. A
+        continuous-time one is refused (discretize it first: :func:`jaxhinf.c2d` for a
+        zero-order hold, ``control.c2d(sys, dt, "tustin")`` for a controller).
     dt : float, optional
         The sample time in seconds where the system has none of its own (python-control's
         ``dt=True``, an ``(A, B, C, D)`` tuple); where it has one, ``dt`` must agree with it.

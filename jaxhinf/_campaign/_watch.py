@@ -40,11 +40,15 @@ class WatchResult(NamedTuple):
 
     Attributes
     ----------
-    told : records accepted by this run.
-    refused : records refused by this run (each logged, each left in place).
-    finished : True when the campaign has finished (nothing more to measure).
-    stopped : why it ended before that: ``"timeout"``, ``"stopped"`` (the ``stop`` event was
-        set, e.g. by SIGINT/SIGTERM), or ``None`` when finished.
+    told : int
+        Records accepted by this run.
+    refused : int
+        Records refused by this run (each logged, each left in place).
+    finished : bool
+        True when the campaign has finished (nothing more to measure).
+    stopped : {"timeout", "stopped"} or None
+        Why it ended before that: ``"timeout"``, ``"stopped"`` (the ``stop`` event was set,
+        e.g. by SIGINT/SIGTERM), or ``None`` when finished.
     """
 
     told: int
@@ -95,20 +99,28 @@ def watch(path, *, poll: float = 0.02, settle: float = 0.05, timeout: float | No
 
     Parameters
     ----------
-    path : the campaign directory (``jaxhinf campaign init``).
-    poll : seconds between two looks at the record waited for.
-    settle : a record not renamed into place counts as complete once unchanged this long
-        (seconds); one older than that when first seen is taken at once.
-    timeout : give up (``stopped="timeout"``) when no record has been accepted for this many
-        seconds; ``None``: wait for ever.
-    stop : a :class:`threading.Event` (anything with ``is_set()``) that ends the run cleanly
+    path : str or Path
+        The campaign directory (``jaxhinf campaign init``).
+    poll : float, optional
+        Seconds between two looks at the record waited for (default 0.02).
+    settle : float, optional
+        A record not renamed into place counts as complete once unchanged this long
+        (seconds, default 0.05); one older than that when first seen is taken at once.
+    timeout : float or None, optional
+        Give up (``stopped="timeout"``) when no record has been accepted for this many
+        seconds; ``None`` (the default): wait for ever.
+    stop : threading.Event or None, optional
+        A :class:`threading.Event` (anything with ``is_set()``) that ends the run cleanly
         between two steps; the command line sets it on SIGINT and SIGTERM. Only ``is_set`` is
         called, so a signal handler may set it.
-    out, err : text streams for progress and refusals (default ``sys.stdout``, ``sys.stderr``).
+    out, err : file-like, optional
+        Text streams for progress and refusals (default ``sys.stdout``, ``sys.stderr``).
 
     Returns
     -------
-    WatchResult
+    result : WatchResult
+        How the run ended: the records told and refused, and whether (or why not) the
+        campaign finished.
 
     Examples
     --------

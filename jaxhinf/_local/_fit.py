@@ -226,38 +226,47 @@ def lrm(
 
     Parameters
     ----------
-    U : (..., n_experiments, q, K) complex array
-        Input DFT lines (see :func:`dft`); ``(q, K)`` for one experiment.
-    Y : (..., n_experiments, p, K) complex array
-        Output DFT lines at the same frequencies. Leading batch dimensions of ``U`` and ``Y``
-        broadcast (one input design, many noisy outputs).
+    U : array_like
+        Input DFT lines (see :func:`dft`), complex, shape ``(..., n_experiments, q, K)``;
+        ``(q, K)`` for one experiment.
+    Y : array_like
+        Output DFT lines at the same frequencies, complex, shape
+        ``(..., n_experiments, p, K)``. Leading batch dimensions of ``U`` and ``Y`` broadcast
+        (one input design, many noisy outputs).
     n_window : int
         Half-width ``N_W`` of the local window.
-    orders : (int, int, int)
-        ``(N_N, N_D, N_M)``: orders of the numerator, denominator and transient numerator.
-        ``N_D = 0`` is the local polynomial method.
-    frequency : (K,) array, optional
+    orders : tuple of int, optional
+        ``(N_N, N_D, N_M)``: orders of the numerator, denominator and transient numerator
+        (default ``(2, 2, 2)``). ``N_D = 0`` is the local polynomial method.
+    frequency : array_like, shape (K,), optional
         Frequency of each line in rad/sample (``2 pi bins / N``), increasing. Without it the
         lines are taken as equally spaced and only ``variable="linear"`` is possible.
     dt : float, optional
         Sample time, for frequencies in Hz (``frequency_hz``).
-    denominator : {"matrix", "scalar"}
-        ``p x p`` matrix ``D_k`` as in [TO (10)], or a common scalar ``d_k I``.
-    sk_iterations : int
-        Sanathanan-Koerner iterations after the linearized solution (0: Levy only).
-    variable : {"auto", "bilinear", "linear"}
-        Local frequency variable (module docstring): ``"bilinear"`` is exact for sampled
-        systems and is the default when ``frequency`` is given; ``"linear"`` is the paper's
-        ``r``.
-    validity : (float, float)
+    denominator : {"matrix", "scalar"}, optional
+        ``p x p`` matrix ``D_k`` as in [TO (10)] (default), or a common scalar ``d_k I``.
+    sk_iterations : int, optional
+        Sanathanan-Koerner iterations after the linearized solution (default 0: Levy only).
+    variable : {"auto", "bilinear", "linear"}, optional
+        Local frequency variable ``xi`` of model ``k`` (zero at its bin, about one per line; see
+        :doc:`/concepts/local_models`). ``"linear"``: ``xi = (w - w_k) / delta_k``, the paper's
+        ``r``: exact for rational functions of ``i w`` (continuous-time, band-limited data),
+        an approximation for sampled systems. ``"bilinear"``:
+        ``xi = tan((w - w_k) / 2) / tan(delta_k / 2)``, exact for sampled systems: a rational
+        function of ``z`` of degree ``n`` is a rational function of ``xi`` of degree ``n``, so
+        an LRM of orders ``>= n`` is exact for a discrete-time system of order ``n`` and its
+        transient (same poles), and the validity range is still a real segment, as [TO]
+        Theorem 1 needs. ``"auto"`` (default): ``"bilinear"`` when ``frequency`` is given, else
+        ``"linear"``.
+    validity : tuple of float, optional
         Validity range [TO (13)] ``[r_min, r_max]`` in lines around each bin (``(-1, 1)`` in
         the paper's example, [TO] Sec. VI; the default ``(-0.5, 0.5)`` tiles the band once).
     at : sequence of int, optional
         Indices (into the ``K`` lines) of the bins to model; all lines by default.
-    solver : {"qr", "svd"}
-        ``"qr"`` raises when a local regression is rank deficient; ``"svd"`` returns the
-        minimum-norm solution and reports ``full_rank``.
-    transient : bool
+    solver : {"qr", "svd"}, optional
+        ``"qr"`` (default) raises when a local regression is rank deficient; ``"svd"`` returns
+        the minimum-norm solution and reports ``full_rank``.
+    transient : bool, optional
         Estimate the transient term [TO (9)] (default). ``False`` drops it (``M_k = 0``), which
         is right only for steady-state periodic data.
 
@@ -366,29 +375,30 @@ def lpm(
 
     Parameters
     ----------
-    U : (..., n_experiments, q, K) complex array
-        Input DFT lines; ``(q, K)`` for one experiment.
-    Y : (..., n_experiments, p, K) complex array
-        Output DFT lines.
+    U : array_like
+        Input DFT lines, complex, shape ``(..., n_experiments, q, K)``; ``(q, K)`` for one
+        experiment.
+    Y : array_like
+        Output DFT lines, complex, shape ``(..., n_experiments, p, K)``.
     n_window : int
         Half-width ``N_W`` of the local window.
-    order : int
-        Polynomial order of the frequency response.
+    order : int, optional
+        Polynomial order of the frequency response (default 2).
     transient_order : int, optional
         Polynomial order of the transient (default ``order``).
-    frequency : (K,) array, optional
+    frequency : array_like, shape (K,), optional
         Frequencies in rad/sample (see :func:`lrm`).
     dt : float, optional
         Sample time, for frequencies in Hz.
-    variable : {"auto", "bilinear", "linear"}
+    variable : {"auto", "bilinear", "linear"}, optional
         Local frequency variable (see :func:`lrm`).
-    validity : (float, float)
-        Validity range in lines around each bin.
+    validity : tuple of float, optional
+        Validity range in lines around each bin (default ``(-0.5, 0.5)``).
     at : sequence of int, optional
         Indices of the bins to model.
-    solver : {"qr", "svd"}
+    solver : {"qr", "svd"}, optional
         See :func:`lrm`.
-    transient : bool
+    transient : bool, optional
         Estimate the transient term (default); ``False`` for steady-state periodic data.
 
     Returns

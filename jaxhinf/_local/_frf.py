@@ -21,13 +21,14 @@ class FrfEstimate:
 
     Attributes
     ----------
-    frf : (..., K, p, q) complex array
-        The estimate at every bin.
-    noise_cov : (..., K, p, p) complex array or None
-        Output-noise covariance ``E[V V^H]`` of one DFT line from the residual (``None`` when
-        no degrees of freedom are left).
-    frf_cov : (..., K, p q, p q) complex array or None
-        Covariance of ``vec(frf)`` (row-major).
+    frf : jax.Array, shape (..., K, p, q)
+        Complex: the estimate at every bin.
+    noise_cov : jax.Array or None, shape (..., K, p, p)
+        Complex output-noise covariance ``E[V V^H]`` of one DFT line from the residual
+        (``None`` when no degrees of freedom are left).
+    frf_cov : jax.Array or None
+        Complex covariance of ``vec(frf)`` (row-major), shape ``(..., K, p q, p q)``
+        (``None`` with ``noise_cov``).
     n_averages : int
         Number of records (periods x experiments) that each bin averages.
 
@@ -91,10 +92,11 @@ def etfe(U: ArrayLike, Y: ArrayLike) -> FrfEstimate:
 
     Parameters
     ----------
-    U : (..., n_experiments, q, K) complex array
-        Input DFT lines of ``n_experiments >= q`` experiments (``Y / U`` for SISO).
-    Y : (..., n_experiments, p, K) complex array
-        Output DFT lines.
+    U : array_like
+        Input DFT lines of ``n_experiments >= q`` experiments (``Y / U`` for SISO), complex,
+        shape ``(..., n_experiments, q, K)``.
+    Y : array_like
+        Output DFT lines, complex, shape ``(..., n_experiments, p, K)``.
 
     Returns
     -------
@@ -137,11 +139,12 @@ def h1(U: ArrayLike, Y: ArrayLike) -> FrfEstimate:
 
     Parameters
     ----------
-    U : (..., n_experiments, n_periods, q, K) complex array
-        Input DFT lines of every period: ``dft(split_periods(u, P), bins)`` of records ``u``
-        shaped ``(n_experiments, q, P N)``.
-    Y : (..., n_experiments, n_periods, p, K) complex array
-        Output DFT lines.
+    U : array_like
+        Input DFT lines of every period, complex, shape
+        ``(..., n_experiments, n_periods, q, K)``: ``dft(split_periods(u, P), bins)`` of records
+        ``u`` shaped ``(n_experiments, q, P N)``.
+    Y : array_like
+        Output DFT lines, complex, shape ``(..., n_experiments, n_periods, p, K)``.
 
     Returns
     -------

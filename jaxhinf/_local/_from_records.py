@@ -256,27 +256,28 @@ def hinf_from_records(
     periods : int, optional
         Periods ``P`` of the periodic excitation in each record; detected from ``u`` when
         ``None`` (:func:`detect_periods`).
-    keep_transient : bool, default False
-        Average all ``P`` periods (by default the first is dropped as a transient, for
+    keep_transient : bool, optional
+        Average all ``P`` periods (default False: the first is dropped as a transient, for
         ``P > 1``).
     bins : sequence of int, optional
         The DFT lines of a period to model (increasing, ``1 .. (N - 1) // 2``); by default
         the lines ``u`` excites (:func:`detect_lines` with ``threshold_db``).
-    threshold_db : float, default 60
-        Detection threshold of the excited lines.
-    method : {"lrm", "lpm"}, default "lrm"
-        Local rational (:func:`lrm`) or polynomial (:func:`lpm`) models.
-    window : int, default 8
-        Half-width ``N_W``: ``2 N_W + 1`` lines per local model.
-    orders : sequence of int, optional
+    threshold_db : float, optional
+        Detection threshold of the excited lines, in decibels (default 60).
+    method : {"lrm", "lpm"}, optional
+        Local rational (:func:`lrm`, default) or polynomial (:func:`lpm`) models.
+    window : int, optional
+        Half-width ``N_W``: ``2 N_W + 1`` lines per local model (default 8).
+    orders : int or sequence of int, optional
         ``lrm``: ``(numerator, denominator, transient)``, default ``(2, 2, 2)``; ``lpm``:
         ``order`` or ``(order, transient)``, default 2.
-    peak : {"fast", "grid", "lmi"}, default "fast"
-        How the peak between the lines is found (:func:`hinf_from_local_models`); ``"lmi"``
-        certifies it by KYP LMIs.
-    sensitivity : bool, default True
-        Run the model-sensitivity check (refits of the alternative models: their compilation
-        is most of a first run's time); when False the result says it was not checked.
+    peak : {"fast", "grid", "lmi"}, optional
+        How the peak between the lines is found (:func:`hinf_from_local_models`; default
+        ``"fast"``); ``"lmi"`` certifies it by KYP LMIs.
+    sensitivity : bool, optional
+        Run the model-sensitivity check (default True; refits of the alternative models: their
+        compilation is most of a first run's time); when False the result says it was not
+        checked.
     input_names, output_names : str or sequence of str, optional
         Names of the channels for the report and the warnings (default ``u``, ``y``).
 

@@ -36,37 +36,40 @@ class LocalHinfResult:
 
     Attributes
     ----------
-    gamma : (...) array
+    gamma : numpy.ndarray, shape (...)
         The estimate ``max_k gamma_k`` [TO (5)]; for the LMI methods the certified upper bound of
         the local models' peak (a bound on the models, not on the system: how well they fit is
         what :func:`model_sensitivity` and :func:`periodicity_test` look at).
         Models from a rank-deficient local regression (``models.full_rank`` False: a line the
         input does not excite) are left out, with status ``"rank-deficient"`` and a warning;
         ``nan`` when no model is left.
-    gamma_lower : (...) array
+    gamma_lower : numpy.ndarray, shape (...)
         ``max_k`` of the attained peaks (a lower bound of [TO (5)]).
-    bin : (...) int array
+    bin : numpy.ndarray of int, shape (...)
         Index of the model attaining ``gamma``.
-    frequency, frequency_hz : (...) arrays
-        Where (rad/sample; Hz when the models know ``dt``, else ``None``).
-    gamma_k : (..., K) array
+    frequency : numpy.ndarray, shape (...)
+        Where, rad/sample.
+    frequency_hz : numpy.ndarray or None, shape (...)
+        Where, in Hz when the models know ``dt``, else ``None``.
+    gamma_k : numpy.ndarray, shape (..., K)
         Every local model's finite-frequency peak [TO (4)]: certified upper bounds where
         ``certified``, the fast path's value elsewhere.
-    frequency_k : (..., K) array
+    frequency_k : numpy.ndarray, shape (..., K)
         Where each ``gamma_k`` is attained, rad/sample.
-    gamma_at_grid, frequency_at_grid : (...) arrays
+    gamma_at_grid, frequency_at_grid : numpy.ndarray, shape (...)
         The traditional estimate: ``max_k sigma_max`` of the local models' FRF
         (``models.frf``) at the bins only: the models' value at the lines, not the measured
         FRF (:func:`etfe`).
-    certified : (..., K) bool array
+    certified : numpy.ndarray of bool, shape (..., K)
         Which ``gamma_k`` carry a verified LMI certificate.
-    status : (..., K) int array
+    status : numpy.ndarray of int, shape (..., K)
         Per model, :class:`~jaxhinf.Status` codes (``status_name`` gives the words; see
         :class:`jaxhinf.LinfResult`); ``PRUNED`` for models the LMI methods skipped because
         their peak is far below the maximum, ``RANK_DEFICIENT`` for those left out.
     n_certified : int
         LMIs that were solved and verified.
-    method : str
+    method : {"fast", "grid", "lmi", "bisection"}
+        The ``method`` of :func:`hinf_from_local_models` that computed it.
     stats : dict
         ``n_solves``, ``solve_time`` (solver seconds), ``n_lmi`` (models given to the LMI),
         ``realizations`` (how many of each kind), ``failures``.
@@ -147,18 +150,19 @@ def hinf_from_local_models(
         From :func:`jaxhinf.lrm` or :func:`jaxhinf.lpm`. Batched models (leading dimensions,
         e.g. Monte Carlo runs) are allowed for ``"fast"`` and ``"grid"``.
     method : {"fast", "grid", "lmi", "bisection"}
-        ``"fast"``: batched level sets (:func:`jaxhinf.finite_frequency_linf`); ``"grid"``: the
-        sub-grid of :func:`jaxhinf.local_peak`; ``"lmi"``: the fast path, then [TO] Theorem 1
-        as one verified SDP for the models within ``prune_rtol`` of the maximum;
+        ``"fast"`` (default): batched level sets (:func:`jaxhinf.finite_frequency_linf`);
+        ``"grid"``: the sub-grid of :func:`jaxhinf.local_peak`; ``"lmi"``: the fast path, then
+        [TO] Theorem 1 as one verified SDP for the models within ``prune_rtol`` of the maximum;
         ``"bisection"``: the same with [TO] Algorithm 1.
-    prune_rtol : float
-        Relative distance from the maximum within which models get an LMI.
-    certify_all : bool
-        Give every model an LMI (the paper's route; slow).
+    prune_rtol : float, optional
+        Relative distance from the maximum within which models get an LMI (default 1e-2).
+    certify_all : bool, optional
+        Give every model an LMI (the paper's route; slow). Default False.
     rtol : float, optional
         Passed to :func:`jaxhinf.finite_frequency_linf`.
-    executor : "auto", "serial", None or concurrent.futures.Executor
-        Where the LMIs run (``"auto"``: a spawn process pool for more than 8 LMIs).
+    executor : str, Executor or None, optional
+        Where the LMIs run: ``"auto"`` (default: a spawn process pool for more than 8 LMIs),
+        ``"serial"`` or ``None`` (in this process), or a ``concurrent.futures.Executor``.
 
     Returns
     -------

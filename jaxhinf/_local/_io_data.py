@@ -38,10 +38,11 @@ class IOData(NamedTuple):
 
     Attributes
     ----------
-    u : (n_experiments, q, N) float array
-        The input channels, in the order their names were given.
-    y : (n_experiments, p, N) float array
-        The output channels.
+    u : numpy.ndarray
+        The input channels, float, shape ``(n_experiments, q, N)``, in the order their names
+        were given.
+    y : numpy.ndarray
+        The output channels, float, shape ``(n_experiments, p, N)``.
     dt : float or None
         Sample time in seconds, ``None`` when neither given nor found in the file.
     input, output : tuple of str
@@ -206,12 +207,21 @@ def read_io_data(
     Parameters
     ----------
     path : str or Path
-        The data file (the format follows the extension; see the module docstring).
+        The data file; the format follows the extension: ``.npz`` (numpy), one array per
+        variable; ``.mat`` (MATLAB up to v7), one matrix per variable; ``.csv`` (UTF-8) with a
+        header row naming the columns, every column one signal, ``#`` comment lines before it
+        (``# dt: 0.001``, or ``Ts``, ``fs``, gives the sample time, as in a campaign's records).
+        Read as untrusted (:ref:`cli-record-files`): sizes checked before anything is
+        allocated, nothing unpickled.
     input, output : str or sequence of str, optional
-        Variable names of the input and output channels (a comma-separated string is split);
-        ``"u"`` and ``"y"`` by default.
+        Variable names of the input and output channels (a comma-separated string is split;
+        several names stack their channels); ``"u"`` and ``"y"`` by default. A variable holds
+        one or more channels of a record, shaped ``(N,)``, ``(channels, N)``, ``(N, channels)``
+        (a 2-d array is read with time along its longer axis, so MATLAB's column vectors
+        ``(N, 1)`` work) or ``(n_experiments, channels, N)``.
     dt : float, optional
-        Sample time in seconds; overrides ``dt``/``Ts``/``fs`` variables in the file.
+        Sample time in seconds; overrides ``dt``/``Ts``/``fs`` variables in the file (``dt``
+        or ``Ts`` in seconds, ``fs`` in Hz: scalar variables).
 
     Returns
     -------
@@ -222,7 +232,7 @@ def read_io_data(
     Raises
     ------
     RecordError
-        Every refusal : a missing or unreadable file, one that
+        Every refusal: a missing or unreadable file, one that
         declares more than it holds, an unknown variable (the message lists the file's
         variables), shapes that are not records, input and output records of different length
         or number of experiments, non-finite samples, a bad sample time. The message names the

@@ -45,34 +45,35 @@ class LinfResult:
 
     Attributes
     ----------
-    gamma : (...) array
+    gamma : numpy.ndarray, shape (...)
         The answer: for ``"fast"`` and ``"grid"`` the peak found (an attained value); for
         ``"lmi"`` and ``"bisection"`` the certified upper bound (``nan`` where not certified).
         ``inf`` where a pole lies on the segment.
-    lower : (...) array
+    lower : numpy.ndarray, shape (...)
         An attained value of ``sigma_max`` (a lower bound of the peak).
-    upper : (...) array
+    upper : numpy.ndarray, shape (...)
         An upper bound: the LMI's (verified ``Q > 0``, ``F < 0``) for the LMI methods, the final
         level test's for ``"fast"`` (``nan`` where none).
-    xi : (...) array
+    xi : numpy.ndarray, shape (...)
         Where ``lower`` is attained.
-    certified : (...) bool array
+    certified : numpy.ndarray of bool, shape (...)
         Whether ``upper`` comes from a verified LMI certificate.
-    status : (...) int array
+    status : numpy.ndarray of int, shape (...)
         :class:`~jaxhinf.Status` codes (``status_name`` gives the words): ``CONVERGED`` (the
         fast method), ``SAMPLED`` (grid), ``CERTIFIED`` (``CERTIFIED_WIDE``: certified, but the
         bracket ``[lower, gamma]`` is wider than ``rtol``); ``POLE`` (a pole on the segment:
         the norm is infinite), ``INFEASIBLE`` (the LMI has no solution at any ``gamma``),
         ``MAX_ITER``, ``NONFINITE``, or ``FAILED`` (``notes`` says what each realization and
         solver answered).
-    realization : (...) int array
+    realization : numpy.ndarray of int, shape (...)
         The realization the LMI was solved on, a code of ``REALIZATIONS`` (``"none"``,
         ``"modal"``, ``"schur"``, ``"descriptor"``; ``realization_name`` gives the words).
-    n_solves : (...) int array
+    n_solves : numpy.ndarray of int, shape (...)
         SDP solves per model (0 for the fast and grid methods).
-    solve_time : (...) array
+    solve_time : numpy.ndarray, shape (...)
         Solver seconds per model.
-    method : str
+    method : {"fast", "grid", "lmi", "bisection"}
+        The ``method`` of :func:`finite_frequency_linf` that computed it.
     notes : tuple of str
         Free text: one line per model the LMI methods could not solve (its index and what
         every realization and solver answered).
@@ -213,12 +214,25 @@ def finite_frequency_linf(
 
     Parameters
     ----------
-    E, A : (..., n, n) arrays (complex allowed)
-    B : (..., n, q); C : (..., p, n); D : (..., p, q)
-    r_min, r_max : float or (...) arrays
-        The segment [TO (13)] of the real variable ``xi``.
+    E, A : array_like, shape (..., n, n)
+        The pencil ``xi E - A`` (complex allowed; ``E`` may be singular).
+    B : array_like, shape (..., n, q)
+        The input matrix (complex allowed).
+    C : array_like, shape (..., p, n)
+        The output matrix (complex allowed).
+    D : array_like, shape (..., p, q)
+        The feedthrough (complex allowed).
+    r_min, r_max : float or array_like
+        The segment [TO (13)] of the real variable ``xi``: floats or ``(...)`` arrays that
+        broadcast with the models' batch dimensions.
     method : {"fast", "grid", "lmi", "bisection"}
-        See the module docstring. The LMI methods solve one model at a time (through
+        ``"fast"`` (default): the batched level-set method of
+        :func:`jaxhinf.kernels.segment_peak` (global maximum with an eigenvalue-based upper
+        bound), continued only for the models that need more than one level test;
+        ``"grid"``: samples, the poles' real parts and golden-section refinement (no bound);
+        ``"lmi"``: [TO] Theorem 1 as one SDP that minimizes ``gamma^2``, verified in numpy (a
+        certified upper bound), the fast path's value as the lower bound; ``"bisection"``:
+        [TO] Algorithm 1 on the same LMI. The LMI methods solve one model at a time (through
         ``executor``) and also run the fast path for the lower bound.
     rtol : float, optional
         ``"fast"``: relative tolerance of the final level test (default 1e-10);
@@ -227,11 +241,13 @@ def finite_frequency_linf(
         also worked to afterwards. The certificate is guaranteed, the width is not (it is
         reached when the SDP solver's accuracy allows): ``status`` is ``"certified"`` within
         ``rtol`` and ``"certified-wide"`` for a verified but wider bracket.
-    n_grid, n_refine, max_iter : int
-        First-estimate samples, golden-section steps, level-set steps.
-    executor : "auto", "serial", None or concurrent.futures.Executor
-        Where the LMIs run (``"auto"``: a spawn process pool for more than 8 models, else in
-        this process).
+    n_grid, n_refine, max_iter : int, optional
+        First-estimate samples, golden-section steps, level-set steps (defaults 16, 40, 30).
+    executor : str, Executor or None, optional
+        Where the LMIs run: ``"auto"`` (default: a spawn process pool for more than 8 models,
+        else in this process), ``"serial"`` or ``None`` (in this process), or any
+        ``concurrent.futures.Executor`` (a ``dask.distributed`` client's ``get_executor()``
+        works too).
 
     Returns
     -------

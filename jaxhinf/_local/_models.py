@@ -56,14 +56,18 @@ class Descriptor:
 
     Attributes
     ----------
-    E, A : (..., K, n, n) complex arrays
-    B : (..., K, n, q) complex array
-    C : (..., K, p, n) complex array
-    D : (..., K, p, q) complex array
-    lower, upper : (K,) arrays
+    E, A : jax.Array, shape (..., K, n, n)
+        Complex: the pencil ``xi E - A`` of every bin's realization (``E`` is singular).
+    B : jax.Array, shape (..., K, n, q)
+        Complex: the input matrix of every realization.
+    C : jax.Array, shape (..., K, p, n)
+        Complex: the output matrix of every realization.
+    D : jax.Array, shape (..., K, p, q)
+        Complex: the feedthrough of every realization.
+    lower, upper : jax.Array, shape (K,)
         Validity range [TO (13)] of each model in its variable ``xi``.
-    variable : str
-        ``"linear"`` or ``"bilinear"`` (see :func:`lrm`).
+    variable : {"linear", "bilinear"}
+        The models' local variable ``xi`` (see :func:`lrm`).
 
     See Also
     --------
@@ -117,28 +121,42 @@ class LocalModels:
 
     Attributes
     ----------
-    frf : (..., K, p, q) complex array
-        The estimate at the bins, ``D_k(0)^{-1} N_k(0) = N_k(0)``.
-    num, den, trans : complex arrays
-        Coefficients of ``N_k``, ``D_k`` (``den[..., 0] = I``) and ``M_k`` in the scaled variable
-        ``x = xi / scale``: ``(..., K, n_num + 1, p, q)``, ``(..., K, n_den + 1, p, p)``,
+    frf : jax.Array, shape (..., K, p, q)
+        Complex: the estimate at the bins, ``D_k(0)^{-1} N_k(0) = N_k(0)``.
+    num, den, trans : jax.Array
+        Complex coefficients of ``N_k``, ``D_k`` (``den[..., 0] = I``) and ``M_k`` in the scaled
+        variable ``x = xi / scale``: ``(..., K, n_num + 1, p, q)``, ``(..., K, n_den + 1, p, p)``,
         ``(..., K, n_trans + 1, n_experiments, p)`` (``n_trans = -1``: no transient term).
-    noise_cov : (..., K, p, p) complex array
-        Estimate of the output-noise covariance of one DFT line, ``E[V V^H]``, from the residual
-        and its degrees of freedom (exact in expectation for the LPM; see :func:`lrm`).
-    frf_cov : (..., K, p q, p q) complex array
-        Covariance of ``vec(frf)`` (row-major: entry ``(i, j)`` at ``i q + j``).
-    full_rank : (..., K) bool array
+    noise_cov : jax.Array, shape (..., K, p, p)
+        Complex estimate of the output-noise covariance of one DFT line, ``E[V V^H]``, from the
+        residual and its degrees of freedom (exact in expectation for the LPM; see :func:`lrm`).
+    frf_cov : jax.Array, shape (..., K, p q, p q)
+        Complex covariance of ``vec(frf)`` (row-major: entry ``(i, j)`` at ``i q + j``).
+    full_rank : jax.Array of bool, shape (..., K)
         Whether the local regression had full column rank.
-    frequency : (K,) array
+    frequency : jax.Array, shape (K,)
         The bins' frequencies (rad/sample; line numbers when no frequency was given).
-    spacing, scale : (K,) arrays
+    spacing, scale : jax.Array, shape (K,)
         Line spacing ``delta_k`` used by the local variable, and the window's ``max |xi|``.
-    lower, upper : (K,) arrays
+    lower, upper : jax.Array, shape (K,)
         Validity range [TO (13)] in rad/sample.
-    method, variable, orders, denominator, n_window, dof, dt, sk_iterations
-        How the models were fitted; ``orders = (n_num, n_den, n_trans)``; ``dof`` is the residual
-        degrees of freedom of one output equation (of all of them for a scalar denominator).
+    method : {"lrm", "lpm"}
+        How the models were fitted: the function that fitted them.
+    variable : {"linear", "bilinear"}
+        The local variable ``xi`` (``"auto"`` resolved; see :func:`lrm`).
+    orders : tuple of int
+        ``(n_num, n_den, n_trans)``.
+    denominator : {"matrix", "scalar", "none"}
+        The denominator ``D_k`` (``"none"`` when ``n_den = 0``: the LPM).
+    n_window : int
+        Half-width ``N_W`` of the local window.
+    dof : int
+        The residual degrees of freedom of one output equation (of all of them for a scalar
+        denominator).
+    dt : float or None
+        Sample time, for frequencies in Hz (``None`` when not given).
+    sk_iterations : int
+        Sanathanan-Koerner iterations after the linearized solution.
 
     See Also
     --------
@@ -201,14 +219,15 @@ class LocalModels:
 
         Parameters
         ----------
-        omega : array broadcastable to ``(..., K, M)``
-            Frequencies (rad/sample) at which model ``k`` is evaluated: ``omega[..., k, :]``.
-            A ``(M,)`` array evaluates every model at the same ``M`` frequencies.
+        omega : array_like, shape (..., K, M)
+            Frequencies (rad/sample) at which model ``k`` is evaluated: ``omega[..., k, :]``;
+            any array broadcastable to ``(..., K, M)``. A ``(M,)`` array evaluates every model
+            at the same ``M`` frequencies.
 
         Returns
         -------
-        frf : (..., K, M, p, q) complex array
-            Model ``k``'s frequency response at ``omega[..., k, m]``.
+        frf : jax.Array, shape (..., K, M, p, q)
+            Complex: model ``k``'s frequency response at ``omega[..., k, m]``.
 
         Examples
         --------
@@ -224,12 +243,12 @@ class LocalModels:
 
         Parameters
         ----------
-        omega : array broadcastable to ``(..., K, M)``
-            As for :meth:`evaluate`.
+        omega : array_like, shape (..., K, M)
+            As for :meth:`evaluate` (broadcastable to ``(..., K, M)``).
 
         Returns
         -------
-        gain : (..., K, M) array
+        gain : jax.Array, shape (..., K, M)
             ``sigma_max`` of :meth:`evaluate` (the gain a figure of the models draws).
 
         Examples
@@ -248,7 +267,7 @@ class LocalModels:
 
         Returns
         -------
-        omega : (K, n) array
+        omega : jax.Array, shape (K, n)
             Row ``k`` runs from ``lower[k]`` to ``upper[k]`` (rad/sample): the argument
             :meth:`evaluate` and :meth:`sigma_max` take.
 

@@ -22,21 +22,21 @@ class LocalPeakResult:
 
     Attributes
     ----------
-    gamma : (...) array
+    gamma : jax.Array, shape (...)
         Inter-grid estimate ``max_k gamma_k`` [TO (5)] of the H-infinity norm.
-    frequency : (...) array
+    frequency : jax.Array, shape (...)
         Where it is attained, rad/sample.
-    frequency_hz : (...) array or None
+    frequency_hz : jax.Array or None, shape (...)
         The same in Hz when the models know their sample time.
-    bin : (...) int array
+    bin : jax.Array of int, shape (...)
         Index of the model (into ``models.frequency``) that attains it.
-    gamma_k : (..., K) array
+    gamma_k : jax.Array, shape (..., K)
         Finite-frequency peak [TO (4)] of every local model over its validity range.
-    frequency_k : (..., K) array
+    frequency_k : jax.Array, shape (..., K)
         Where each ``gamma_k`` is attained.
-    gamma_at_grid : (...) array
+    gamma_at_grid : jax.Array, shape (...)
         ``max_k sigma_max(frf_k)``: the traditional at-grid estimate.
-    frequency_at_grid : (...) array
+    frequency_at_grid : jax.Array, shape (...)
         The bin frequency of the at-grid maximum.
 
     See Also
@@ -121,10 +121,10 @@ def local_peak(models: LocalModels, *, n_grid: int = 32, n_refine: int = 40) -> 
     ----------
     models : LocalModels
         From :func:`lpm` or :func:`lrm` (may be batched).
-    n_grid : int
-        Sub-grid points per validity range.
-    n_refine : int
-        Golden-section steps (each shrinks the bracket by 0.618).
+    n_grid : int, optional
+        Sub-grid points per validity range (default 32).
+    n_refine : int, optional
+        Golden-section steps (each shrinks the bracket by 0.618; default 40).
 
     Returns
     -------

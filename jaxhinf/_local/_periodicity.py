@@ -32,21 +32,21 @@ class PeriodicityResult:
 
     Attributes
     ----------
-    periodic : bool array
+    periodic : numpy.bool
         ``True`` unless some tested line drifts significantly (``p_value < alpha``).
-    p_value : float array
+    p_value : numpy.float64
         The smallest per-line p-value times the number of tests (Bonferroni), at most 1.
-    statistic : (..., channels, L) array
+    statistic : numpy.ndarray, shape (..., channels, L)
         Per line: the F statistic of the polynomial trend over the periods.
-    p_values : (..., channels, L) array
+    p_values : numpy.ndarray, shape (..., channels, L)
         Per line, unadjusted (1 where the trend is below the rounding floor).
-    drift : (..., channels, L) array
+    drift : numpy.ndarray, shape (..., channels, L)
         RMS over the periods of the fitted trend (its constant part removed), in the units of
         the signal: for line 0 the drift of the per-period mean.
-    noise : (..., channels, L) array
+    noise : numpy.ndarray, shape (..., channels, L)
         Standard deviation of one period's line about the trend, in the same units.
-    period_means : (..., n_periods, channels) array
-        The mean of every period.
+    period_means : numpy.ndarray, shape (..., P, channels)
+        The mean of every period (``P = n_periods``).
     alpha : float
         The false-alarm rate the test is designed for (for the whole record).
     degree : int
@@ -115,18 +115,18 @@ def periodicity_test(
 
     Parameters
     ----------
-    x : (..., channels, P * N) real array
-        The records (time along the last axis).
+    x : array_like, shape (..., channels, P * N)
+        The records, real (time along the last axis).
     n_periods : int
         ``P >= 3``: the number of periods in the record. Leave out a transient period first
         (a transient decays over the first periods and is a trend too).
-    lines : sequence of int
+    lines : sequence of int, optional
         DFT lines ``0 .. N // 2`` of one period to test (default: line 0, the per-period mean).
-    degree : int
+    degree : int, optional
         Degree ``d`` of the trend (default 2: linear and quadratic drift); lowered to
         ``P - 2`` when there are fewer periods.
-    alpha : float
-        False-alarm rate of the whole test, ``0 < alpha < 1``.
+    alpha : float, optional
+        False-alarm rate of the whole test, ``0 < alpha < 1`` (default 0.01).
 
     Returns
     -------

@@ -34,14 +34,14 @@ def detect_periods(u: ArrayLike, min_period: int = 8) -> int:
 
     Parameters
     ----------
-    u : (..., n) array_like
+    u : array_like, shape (..., n)
         Real records, time along the last axis (for an input: what the excitation repeats).
-    min_period : int, default 8
-        The shortest period considered, in samples.
+    min_period : int, optional
+        The shortest period considered, in samples (default 8).
 
     Returns
     -------
-    int
+    n_periods : int
         The number of periods, 1 when the record does not repeat.
 
     See Also
@@ -85,18 +85,18 @@ def detect_lines(U: ArrayLike, threshold_db: float = 60.0) -> np.ndarray:
 
     Parameters
     ----------
-    U : (..., q, N) array_like
+    U : array_like, shape (..., q, N)
         DFT of the input over one period (every line ``0 .. N - 1``), e.g.
         ``jaxhinf.dft(jaxhinf.split_periods(u, P))``; the leading dimensions (experiments,
         periods) are averaged in power.
-    threshold_db : float, default 60
-        A line counts when its power is within this many decibels of the strongest line of
-        its channel, in some channel of some experiment (zippered designs excite different
-        lines per input).
+    threshold_db : float, optional
+        A line counts when its power is within this many decibels (default 60) of the
+        strongest line of its channel, in some channel of some experiment (zippered designs
+        excite different lines per input).
 
     Returns
     -------
-    (K,) int ndarray
+    lines : numpy.ndarray of int, shape (K,)
         The excited lines ``1 .. (N - 1) // 2`` (DC and Nyquist left out), increasing; empty
         when the input is zero.
 
@@ -145,7 +145,7 @@ def band_edge_warning(
 
     Parameters
     ----------
-    bins : (K,) array_like of int
+    bins : array_like of int, shape (K,)
         The lines modelled, increasing.
     N : int
         Samples per period (line ``b`` is at ``2 pi b / N`` rad/sample).
@@ -158,7 +158,7 @@ def band_edge_warning(
 
     Returns
     -------
-    str or None
+    warning : str or None
         The warning, or ``None`` when the peak lies inside the band.
 
     See Also

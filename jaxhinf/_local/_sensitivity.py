@@ -33,30 +33,30 @@ class ModelSensitivity:
 
     Attributes
     ----------
-    spread : float array
+    spread : numpy.float64
         ``max - min`` of the peaks of the counted models.
-    relative_spread : float array
+    relative_spread : numpy.float64
         ``spread`` over the first (the given) model's peak.
-    estimates : (n,) array
-        The peak [TO (5)] of every model, computed alike for all of them (a refined grid over the
-        validity ranges, so the given model's entry may differ from a level-set or LMI value in
-        the last digits).
-    frequencies : (n,) array
+    estimates : numpy.ndarray, shape (n,)
+        The peak [TO (5)] of every model (one per entry of ``names``), computed alike for all
+        of them (a refined grid over the validity ranges, so the given model's entry may differ
+        from a level-set or LMI value in the last digits).
+    frequencies : numpy.ndarray, shape (n,)
         Where each peak lies, rad/sample.
-    residual_ratio : (n,) array
+    residual_ratio : numpy.ndarray, shape (n,)
         Each model's residual variance of its own least-squares equation (Levy's
         ``D Y - N U - M``) in the window of its peak, over what the noise alone would leave
         there: the reference variance of every line times ``||D(x_l)||_F^2 / p`` (see
         ``reference``). About 1 (or below, for extra parameters) for a model that fits.
-    noise_uncertainty : float array
+    noise_uncertainty : numpy.float64
         The largest of ``noise_uncertainties`` over the counted models.
-    noise_uncertainties : (n,) array
+    noise_uncertainties : numpy.ndarray, shape (n,)
         Per model: the standard deviation of ``sigma_max`` of its FRF at its peak line, to
         first order from its ``frf_cov`` (which rests on the model's residual, so it grows
         with a misfit too).
-    sensitive : bool array
+    sensitive : numpy.bool
         ``spread > threshold * noise_uncertainty``.
-    fits_noise : bool array
+    fits_noise : numpy.bool
         Whether some model passes the fit test (with ``reference="best model"`` the best
         model always does).
     names : tuple of str
@@ -67,7 +67,7 @@ class ModelSensitivity:
         none does (the data then cannot decide between them).
     skipped : tuple of str
         Alternatives that could not be fitted (no degrees of freedom left, rank deficient).
-    reference : str
+    reference : {"period-to-period noise", "best model"}
         ``"period-to-period noise"`` (the sample variance over the periods) or ``"best model"``
         (the smallest output-noise variance a model implies, with a single period).
     threshold, alpha : float
@@ -280,25 +280,26 @@ def model_sensitivity(
 
     Parameters
     ----------
-    U : (n_experiments, n_periods, q, K) complex array
-        Input DFT lines of every period (``dft(split_periods(u, P))`` at the used lines).
-    Y : (n_experiments, n_periods, p, K) complex array
-        Output DFT lines.
+    U : array_like
+        Input DFT lines of every period (``dft(split_periods(u, P))`` at the used lines),
+        complex, shape ``(n_experiments, n_periods, q, K)``.
+    Y : array_like
+        Output DFT lines, complex, shape ``(n_experiments, n_periods, p, K)``.
     n_window : int
         Half-width of the local window.
-    frequency : (K,) array
+    frequency : array_like, shape (K,)
         The lines' frequencies, rad/sample.
-    method : {"lrm", "lpm"}
-        The given model's family.
+    method : {"lrm", "lpm"}, optional
+        The given model's family (default ``"lrm"``).
     orders : tuple of int, optional
         ``(n_num, n_den, n_trans)`` for ``"lrm"`` (default ``(2, 2, 2)``),
         ``(order, transient_order)`` for ``"lpm"`` (default ``(2, 2)``).
     dt : float, optional
         Sample time (passed to the models).
-    threshold : float
-        The rule for ``sensitive``, in noise standard deviations.
-    alpha : float
-        Level of the fit test.
+    threshold : float, optional
+        The rule for ``sensitive``, in noise standard deviations (default 3).
+    alpha : float, optional
+        Level of the fit test (default 0.01).
 
     Returns
     -------
