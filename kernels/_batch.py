@@ -28,7 +28,7 @@ def broadcast_apply(
 
     Returns
     -------
-    out : array
+    out : jax.Array
         ``core``'s result with the flat axis unfolded into the broadcast batch shape (system
         batch and signal batch).
 

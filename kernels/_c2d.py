@@ -15,7 +15,7 @@ def c2d_zoh(A: jax.Array, B: jax.Array, dt: jax.Array) -> tuple[jax.Array, jax.A
 
     Returns
     -------
-    Ad, Bd : array
+    Ad, Bd : jax.Array
         The discrete-time ``A`` and ``B``, ``(..., n, n)`` and ``(..., n, m)``.
 
     See Also

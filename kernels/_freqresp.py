@@ -15,7 +15,7 @@ def freqresp(A: jax.Array, B: jax.Array, C: jax.Array, D: jax.Array, s: jax.Arra
 
     Returns
     -------
-    G : (..., K, p, q) complex array
+    G : jax.Array, complex, shape (..., K, p, q)
         The frequency response at each point.
 
     See Also
@@ -52,7 +52,7 @@ def sigma_max(G: jax.Array) -> jax.Array:
 
     Returns
     -------
-    sigma : (..., K) array
+    sigma : jax.Array, shape (..., K)
         ``sigma_max(G[..., k, :, :])``, the gain at each point (the 2-norm for a row or column).
 
     See Also

@@ -23,7 +23,7 @@ def golden_section_max(
 
     Returns
     -------
-    x, f : array
+    x, f : jax.Array
         The maximizer and the maximum of each bracket, of the brackets' shape.
 
     See Also

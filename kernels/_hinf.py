@@ -62,10 +62,10 @@ def peak_gain(
 
     Returns
     -------
-    gamma : (...) array
+    gamma : jax.Array, shape (...)
         The largest gain found, a lower bound of the H-infinity norm (the norm when the grid
         resolves every resonance).
-    w_peak : (...) array
+    w_peak : jax.Array, shape (...)
         The frequency where it is attained (rad/sample for ``discrete``, else rad/s).
 
     See Also

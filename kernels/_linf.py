@@ -383,26 +383,38 @@ def segment_peak(
 
     Parameters
     ----------
-    E, A : (..., n, n) complex arrays
-    B : (..., n, q); C : (..., p, n); D : (..., p, q)
-    lo, hi : (...) real arrays, ``lo < hi``
-    rtol : relative tolerance of the final level test
-    n_grid : uniform points for the first estimate (besides the ends and the poles' real parts)
-    n_refine : golden-section steps around the best of them
-    max_iter : cap on level-set steps
+    E, A : array_like, complex, shape (..., n, n)
+        The descriptor pencil ``xi E - A``.
+    B : array_like, shape (..., n, q)
+        The input matrix.
+    C : array_like, shape (..., p, n)
+        The output matrix.
+    D : array_like, shape (..., p, q)
+        The feedthrough.
+    lo, hi : array_like, real, shape (...)
+        The ends of the segment, ``lo < hi``.
+    rtol : float, optional
+        Relative tolerance of the final level test. Default 1e-10.
+    n_grid : int, optional
+        Uniform points for the first estimate (besides the ends and the poles' real parts).
+        Default 16.
+    n_refine : int, optional
+        Golden-section steps around the best of them. Default 40.
+    max_iter : int, optional
+        Cap on level-set steps. Default 30.
 
     Returns
     -------
-    gamma : (...) array
+    gamma : jax.Array, shape (...)
         The peak (an attained value, a lower bound; ``inf`` if a pole lies on the segment).
-    xi : (...) array
+    xi : jax.Array, shape (...)
         Where it is attained, in ``[lo, hi]``.
-    upper : (...) array
+    upper : jax.Array, shape (...)
         ``gamma (1 + rtol)``, proved an upper bound by the final level test (``nan`` unless
         converged).
-    n_iter : (...) int array
+    n_iter : jax.Array of int, shape (...)
         Level-set steps taken.
-    status : (...) int array
+    status : jax.Array of int, shape (...)
         A code of :data:`STATUS_WORDS`: :data:`STATUS_CONVERGED`, :data:`STATUS_MAX_ITER`
         (``max_iter`` reached), :data:`STATUS_POLE` (a pole on the segment),
         :data:`STATUS_NONFINITE` (non-finite coefficients or a singular pencil).

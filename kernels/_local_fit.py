@@ -59,11 +59,11 @@ def lstsq(A: ArrayLike, b: ArrayLike, solver: str = "qr") -> tuple[jax.Array, ja
 
     Returns
     -------
-    t : (..., n, k) array
+    t : jax.Array, shape (..., n, k)
         The least-squares solution.
-    gram_inv : (..., n, n) array
+    gram_inv : jax.Array, shape (..., n, n)
         ``(A^H A)^{-1}``, the parameter covariance per unit noise variance.
-    full_rank : (...) bool array
+    full_rank : jax.Array of bool, shape (...)
         Whether the column-scaled ``A`` had full column rank.
 
     See Also
@@ -184,14 +184,23 @@ def local_fit(
 
     Parameters
     ----------
-    U, Y : complex arrays ``(..., K, E, W, q)`` and ``(..., K, E, W, p)``, windowed DFT data.
-    x : real ``(K, W)``, the scaled local frequency variable of each window (0 at the bin).
-    n_num, n_den, n_trans : orders of ``N``, ``D`` and ``M`` in [TO (10)–(12)].
-    denominator : ``"matrix"`` (``D`` is ``p x p``, as in [TO (10)]) or ``"scalar"`` (``d I``).
-    sk_iterations : Sanathanan-Koerner re-weightings after the linearized (Levy) solution.
-    solver : ``"qr"`` or ``"svd"``.
-    shared_run : ``(a, b)`` or ``None``: the bins ``a .. b-1`` have the same ``x`` (to rounding,
-        see ``shared_window_run``) and are fitted with the ``x`` of bin ``a``, which makes the
+    U, Y : jax.Array, complex
+        Windowed DFT data, ``U`` of shape ``(..., K, E, W, q)`` and ``Y`` of shape
+        ``(..., K, E, W, p)``.
+    x : jax.Array, real, shape (K, W)
+        The scaled local frequency variable of each window (0 at the bin).
+    n_num, n_den, n_trans : int
+        Orders of ``N``, ``D`` and ``M`` in [TO (10)–(12)].
+    denominator : {"matrix", "scalar"}, optional
+        ``"matrix"`` (``D`` is ``p x p``, as in [TO (10)]) or ``"scalar"`` (``d I``). Default
+        ``"matrix"``.
+    sk_iterations : int, optional
+        Sanathanan-Koerner re-weightings after the linearized (Levy) solution. Default 0.
+    solver : {"qr", "svd"}, optional
+        The least-squares solver. Default ``"qr"``.
+    shared_run : tuple of int or None, optional
+        ``(a, b)`` or ``None``: the bins ``a .. b-1`` have the same ``x`` (to rounding, see
+        ``shared_window_run``) and are fitted with the ``x`` of bin ``a``, which makes the
         shared-regressor QR fit quicker. Ignored by the other fits.
 
     Returns
@@ -348,7 +357,7 @@ def local_frf(num: jax.Array, den: jax.Array, x: jax.Array) -> jax.Array:
 
     Returns
     -------
-    G : (..., K, M, p, q) array
+    G : jax.Array, shape (..., K, M, p, q)
         The local models' response at the ``M`` points ``x`` of each bin.
 
     See Also
@@ -391,7 +400,7 @@ def local_descriptor(num: jax.Array, den: jax.Array) -> tuple:
 
     Returns
     -------
-    E, A, B, C, D : array
+    E, A, B, C, D : jax.Array
         ``(..., n, n)``, ``(..., n, n)``, ``(..., n, q)``, ``(..., p, n)`` and a zero
         ``(..., p, q)``, ``n = p (d + 1)``.
 

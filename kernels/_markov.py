@@ -15,7 +15,7 @@ def matrix_powers(A: jax.Array, n: int) -> jax.Array:
 
     Returns
     -------
-    powers : (n, nx, nx) array
+    powers : jax.Array, shape (n, nx, nx)
         ``powers[k] = A^k`` (ordinary rounding; :func:`markov` uses double-double products).
 
     See Also
@@ -88,7 +88,7 @@ def markov(A: jax.Array, B: jax.Array, C: jax.Array, D: jax.Array, N: int) -> ja
 
     Returns
     -------
-    h : (..., N, p, q) array
+    h : jax.Array, shape (..., N, p, q)
         The impulse response ``h_0 .. h_{N-1}``.
 
     See Also
@@ -129,7 +129,7 @@ def free_response_core(A: jax.Array, C: jax.Array, x0: jax.Array, N: int) -> jax
 
     Returns
     -------
-    y : (M, p, N) array
+    y : jax.Array, shape (M, p, N)
         The free response of each initial state (correctly rounded ``C A^t``, ``A^L``).
 
     See Also

@@ -51,9 +51,12 @@ def default_block_length(N: int, n_states: int, n_outputs: int = 1, n_inputs: in
 
     Parameters
     ----------
-    N : number of samples.
-    n_states : state dimension ``n``.
-    n_outputs, n_inputs : ``p`` and ``q`` (default 1, SISO).
+    N : int
+        Number of samples.
+    n_states : int
+        State dimension ``n``.
+    n_outputs, n_inputs : int, optional
+        ``p`` and ``q`` (default 1, SISO).
 
     Returns
     -------
@@ -160,16 +163,28 @@ def simulate(
 
     Parameters
     ----------
-    A, B, C, D : system matrices with optional leading batch dimensions.
-    u : (..., q, N) input. Batch dimensions of the system, ``u`` and ``x0`` broadcast.
-    x0 : (..., n) initial state, or ``None`` for the system at rest (the finite-time operator
-        of [O14 (13)]).
-    method : ``"scan"``, ``"lifted"``, ``"fft"`` or ``"dense"`` (see the module docstring).
-    block_length : chunk length ``L`` of the lifted recursion (default: ``default_block_length``).
+    A, B, C, D : jax.Array
+        System matrices with optional leading batch dimensions.
+    u : jax.Array, shape (..., q, N)
+        Input. Batch dimensions of the system, ``u`` and ``x0`` broadcast.
+    x0 : jax.Array, shape (..., n), optional
+        Initial state, or ``None`` (the default) for the system at rest (the finite-time
+        operator of [O14 (13)]).
+    method : str, optional
+        One of ``"scan"``, ``"lifted"`` (the default), ``"fft"`` and ``"dense"``. ``"scan"``:
+        the state recursion ``x_{k+1} = A x_k + B u_k``, ``y_k = C x_k + D u_k``; ``"lifted"``:
+        the block-lifted recursion over chunks of ``L`` samples, ``y_b = O_L x_b + T_L u_b`` and
+        ``x_{b+1} = A^L x_b + R_L u_b``, almost all large matrix products; ``"fft"``: the lifted
+        (Toeplitz) product [O14 (13)]/[O14 (18)] by FFT from the Markov parameters, plus the
+        free response; ``"dense"``: the lifted matrix times the stacked signal (small ``N``; a
+        reference). The last three compute their operators in double-double and round once,
+        so all are as accurate as the recursion.
+    block_length : int or None, optional
+        Chunk length ``L`` of the lifted recursion (default: ``default_block_length``).
 
     Returns
     -------
-    y : (..., p, N) array
+    y : jax.Array, shape (..., p, N)
         The output, with the broadcast batch shape of the system, ``u`` and ``x0``.
 
     See Also

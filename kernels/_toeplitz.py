@@ -22,7 +22,7 @@ def lifted_matrix(h: jax.Array, N: int) -> jax.Array:
 
     Returns
     -------
-    T : (..., p*N, q*N) array
+    T : jax.Array, shape (..., p*N, q*N)
         Entry ``[i*N + t, j*N + s] = h[t - s, i, j]`` for ``t >= s`` and zero otherwise
         (Markov parameters beyond ``Nh`` are taken as zero).
 
@@ -73,14 +73,17 @@ def toeplitz_matvec(h: jax.Array, u: jax.Array, method: str = "fft") -> jax.Arra
 
     Parameters
     ----------
-    h : (..., Nh, p, q) Markov parameters (computed or measured impulse responses).
-    u : (..., q, N) input signals. Batch dimensions of ``h`` and ``u`` broadcast.
-    method : ``"fft"`` (exact linear convolution by zero-padded FFT, O(N log N)) or
-        ``"dense"`` (the lifted matrix times the stacked signal, O(N^2); a reference).
+    h : jax.Array, shape (..., Nh, p, q)
+        Markov parameters (computed or measured impulse responses).
+    u : jax.Array, shape (..., q, N)
+        Input signals. Batch dimensions of ``h`` and ``u`` broadcast.
+    method : {"fft", "dense"}, optional
+        ``"fft"`` (exact linear convolution by zero-padded FFT, O(N log N)) or ``"dense"`` (the
+        lifted matrix times the stacked signal, O(N^2); a reference). Default ``"fft"``.
 
     Returns
     -------
-    y : (..., p, N) array
+    y : jax.Array, shape (..., p, N)
         The output of the finite-time operator, the first ``N`` samples of ``h * u``.
 
     See Also
@@ -141,12 +144,16 @@ def toeplitz_rmatvec(h: jax.Array, y: jax.Array, method: str = "fft") -> jax.Arr
 
     Parameters
     ----------
-    h : (..., Nh, p, q) Markov parameters.
-    y : (..., p, N) signals in the output space.
+    h : jax.Array, shape (..., Nh, p, q)
+        Markov parameters.
+    y : jax.Array, shape (..., p, N)
+        Signals in the output space.
+    method : {"fft", "dense"}, optional
+        The forward product's method, as in :func:`toeplitz_matvec`. Default ``"fft"``.
 
     Returns
     -------
-    x : (..., q, N) array
+    x : jax.Array, shape (..., q, N)
         ``T(h)^T y``, the signal in the input space (the next input of a power iteration).
 
     See Also

@@ -16,7 +16,7 @@ def window_starts(n_lines: int, n_window: int, at: np.ndarray) -> np.ndarray:
 
     Returns
     -------
-    starts : (len(at),) int array
+    starts : numpy.ndarray of int, shape (len(at),)
         The first of the ``2 n_window + 1`` lines of each window, in ``0 .. n_lines - width``.
 
     See Also
@@ -97,7 +97,7 @@ def gather_windows(X: jax.Array, index: np.ndarray) -> jax.Array:
 
     Returns
     -------
-    Xw : (..., K, E, W, c) array
+    Xw : jax.Array, shape (..., K, E, W, c)
         The data of every window, in the layout :func:`local_fit` takes.
 
     See Also
@@ -138,7 +138,7 @@ def window_excitation(Uw: jax.Array) -> jax.Array:
 
     Returns
     -------
-    excitation : (..., K) array
+    excitation : jax.Array, shape (..., K)
         In ``[0, 1]``, 1 for the best-excited window.
 
     See Also

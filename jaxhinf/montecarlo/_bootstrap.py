@@ -338,23 +338,26 @@ def bootstrap_ci(
 
     Parameters
     ----------
-    x : (n,) array_like of real numbers
+    x : array_like of real numbers, shape (n,)
         The sample (finite; drop NaN/Inf first).
-    statistic : {"mean", "std", "var", "median"}, float in [0, 1] or callable, default "mean"
-        ``"std"`` and ``"var"`` use ``ddof=1``; a float ``q`` is the q-quantile (numpy's
-        linear interpolation); a callable is called as ``statistic(samples, axis=-1)`` on a
+    statistic : str, float or callable, optional
+        ``"mean"`` (the default), ``"std"``, ``"var"`` or ``"median"``, a float in [0, 1] or a
+        callable. ``"std"`` and ``"var"`` use ``ddof=1``; a float ``q`` is the q-quantile
+        (numpy's linear interpolation); a callable is called as ``statistic(samples, axis=-1)`` on a
         ``(k, n)`` block of resamples and must return ``k`` values (``np.mean``,
         ``np.median`` and ``np.std`` do).
-    n_bootstrap : int, default 1000
-        Number of resamples ``B``.
-    confidence : float in (0, 1), default 0.95
-    seed : int, numpy Generator or None, default 0
-        The interval is deterministic for a given integer seed.
-    method : {"percentile", "bca"}, default "percentile"
-        ``"percentile"``: the ``alpha/2`` and ``1 - alpha/2`` quantiles of the replicates
-        (Efron & Tibshirani 1993, ch. 13). ``"bca"``: bias-corrected and accelerated
-        (Efron 1987; Efron & Tibshirani 1993, ch. 14) with ``z0`` from the mid-rank of the
-        estimate among the replicates and the jackknife acceleration.
+    n_bootstrap : int, optional
+        Number of resamples ``B``. Default 1000.
+    confidence : float, optional
+        Confidence level of the interval, in (0, 1). Default 0.95.
+    seed : int, Generator or None, optional
+        An integer seed, a ``numpy.random.Generator`` or ``None``; the interval is
+        deterministic for a given integer seed. Default 0.
+    method : {"percentile", "bca"}, optional
+        ``"percentile"`` (the default): the ``alpha/2`` and ``1 - alpha/2`` quantiles of the
+        replicates (Efron & Tibshirani 1993, ch. 13). ``"bca"``: bias-corrected and
+        accelerated (Efron 1987; Efron & Tibshirani 1993, ch. 14) with ``z0`` from the
+        mid-rank of the estimate among the replicates and the jackknife acceleration.
 
     Returns
     -------
@@ -372,7 +375,12 @@ def bootstrap_ci(
     The resampling is exact for quantiles (drawn from the order-statistic distribution, O(B)
     after a sort) and for a callable (blocked index draws, O(n B) time, bounded memory). For
     the mean, std and var it is exact up to ``n * B = 2e7`` and beyond uses grouped
-    multinomial counts with a moment-matched normal within groups; see the module docstring.
+    multinomial counts with a moment-matched normal within groups: the sorted sample is cut
+    into up to 2048 groups of equal count (32 values at least), the number of draws in each
+    group is drawn exactly (a multinomial), and the sum and sum of squares of the draws within
+    a group, whose first two moments are known in closed form, are drawn from the bivariate
+    normal with those moments; the approximation is not visible next to the Monte Carlo error
+    of ``B`` resamples.
     For a callable with ``n > 2000`` the acceleration comes from a jackknife of a 2000-value
     subsample scaled by ``sqrt(2000 / n)``.
 

@@ -46,13 +46,13 @@ MAIN_FIELD = {"power_iteration": "gamma", "lrm_peak": "gamma_inter"}
 def load_config(path: str | os.PathLike) -> dict:
     """Read a ``.json`` or ``.toml`` study file into a dict (clear errors for bad files).
 
-    The keys are those of the module docstring of ``jaxhinf/montecarlo/_config.py`` (``study``,
-    ``system``, ``n``, ``N``, the noise, the study's and the harness's settings); they are
-    checked when the config is run.
+    The keys are those of :ref:`montecarlo-keys` (``study``, ``system``, ``n``, ``N``, the
+    noise, the study's and the harness's settings); they are checked when the config is run.
 
     Parameters
     ----------
-    path : the file; its suffix picks the format.
+    path : str or os.PathLike
+        The file; its suffix (``.json`` or ``.toml``) picks the format.
 
     Returns
     -------
@@ -198,14 +198,20 @@ def run_config(
 
     Parameters
     ----------
-    config : a dict of settings or the path of a ``.json`` / ``.toml`` file (see the module
-        docstring for the keys).
-    base_dir : directory that relative paths in the config refer to (default: the file's).
-    progress : show the progress bar.
-    n_bootstrap : resamples of the bootstrap intervals of the summary.
-    overrides : settings that replace the file's (e.g. ``n=100``, ``checkpoint=...``).
-        With ``distributed = true`` the process joins its SLURM / Open MPI job first (unless
-        ``jax.distributed`` is initialized already), so call it before any JAX computation.
+    config : dict or str or os.PathLike
+        A dict of settings or the path of a ``.json`` / ``.toml`` file (the keys are those of
+        :ref:`montecarlo-keys`).
+    base_dir : str or os.PathLike or None, optional
+        Directory that relative paths in the config refer to (default: the file's).
+    progress : bool, optional
+        Show the progress bar. Default True.
+    n_bootstrap : int, optional
+        Resamples of the bootstrap intervals of the summary. Default 1000.
+    **overrides
+        Settings that replace the file's (e.g. ``n=100``, ``checkpoint=...``); ``None``
+        values are ignored. With ``distributed = true`` the process joins its SLURM / Open
+        MPI job first (unless ``jax.distributed`` is initialized already), so call it before
+        any JAX computation.
 
     Returns
     -------

@@ -78,13 +78,16 @@ def initialize(
 
     Parameters
     ----------
-    distributed : let JAX detect the job (SLURM ``srun``, Open MPI ``mpirun``: the coordinator,
-        the number of processes and this process's id come from the environment).
-    coordinator, num_processes, process_id : an explicit job, all three or none: ``HOST:PORT``
-        of process 0 (which starts the coordination service there; every process gives the same
-        address), the number of processes ``K`` and this process's id in ``0..K-1``. They take
-        precedence over cluster detection.
-    timeout : seconds after which a process that sent no heartbeat counts as dead (default
+    distributed : bool, optional
+        Let JAX detect the job (SLURM ``srun``, Open MPI ``mpirun``: the coordinator, the
+        number of processes and this process's id come from the environment). Default False.
+    coordinator, num_processes, process_id : str, int, int, optional
+        An explicit job, all three or none: ``HOST:PORT`` of process 0 (which starts the
+        coordination service there; every process gives the same address), the number of
+        processes ``K`` and this process's id in ``0..K-1``. They take precedence over cluster
+        detection.
+    timeout : float, optional
+        Seconds after which a process that sent no heartbeat counts as dead (default
         :data:`DEFAULT_TIMEOUT`, 60 s). The coordination service then ends every process of the
         job: a survivor exits with a non-zero status (JAX aborts it) within about twice this
         time, instead of waiting forever in a collective for a dead peer. Connecting waits up to
@@ -92,7 +95,7 @@ def initialize(
 
     Returns
     -------
-    bool
+    initialized : bool
         ``True`` when the distributed system was initialized here, ``False`` when nothing was
         asked (neither ``distributed`` nor an explicit job): a single process.
 

@@ -66,18 +66,18 @@ def plot_histogram(
 
     Parameters
     ----------
-    x : (n,) array_like
+    x : array_like, shape (n,)
         The realizations; NaN/Inf are left out (their count goes into the legend).
     truth : float, optional
         Drawn as a solid black vertical line.
-    bins : int, sequence or str, default "auto"
-        As for :func:`numpy.histogram`.
+    bins : int, sequence or str, optional
+        As for :func:`numpy.histogram`. Default ``"auto"``.
     ax : matplotlib Axes, optional
         Where to draw; a new figure if None.
     label : str, optional
         Legend label of the histogram and x-axis label.
-    density : bool, default True
-        Normalize to a probability density (else counts).
+    density : bool, optional
+        Normalize to a probability density (else counts). Default True.
 
     Returns
     -------
@@ -150,7 +150,7 @@ def plot_convergence(x: ArrayLike, truth: float | None = None, *, ax: Axes | Non
 
     Parameters
     ----------
-    x : (n,) array_like
+    x : array_like, shape (n,)
         The realizations, in the order they were drawn.
     truth : float, optional
         Drawn as a horizontal black line.

@@ -27,21 +27,34 @@ class MonteCarloResult:
 
     Attributes
     ----------
-    results : the study's pytree with a leading axis of ``n`` realizations (numpy arrays),
+    results : pytree of numpy.ndarray
+        The study's pytree with a leading axis of ``n`` realizations (numpy arrays),
         realization ``i`` in row ``i``.
-    n : number of realizations.
-    batch_size : realizations per device per step (the compiled block).
-    chunk_size : realizations per checkpointed chunk (a whole number of steps).
-    n_devices, n_processes : devices and processes the run was sharded over.
-    n_computed : realizations computed by this call; ``n_resumed`` came from the checkpoint.
-    n_evaluated : realizations the compiled steps evaluated in this call, the padding of short
-        last blocks included (``n_computed`` rounded up to whole steps per computed range).
-    elapsed : wall time of the call in seconds; ``compile_time`` of it went to compilation
-        (with several processes also the first gather of results: compiling it and waiting
-        for the slowest process to finish compiling).
-    throughput : computed realizations per second, compilation excluded.
-    checkpoint : the checkpoint directory, or ``None``.
-    labels : names of the study's integer codes (its ``labels`` attribute), for the summary.
+    n : int
+        Number of realizations.
+    batch_size : int
+        Realizations per device per step (the compiled block).
+    chunk_size : int
+        Realizations per checkpointed chunk (a whole number of steps).
+    n_devices, n_processes : int
+        Devices and processes the run was sharded over.
+    n_computed, n_resumed : int
+        Realizations computed by this call; ``n_resumed`` came from the checkpoint.
+    n_evaluated : int
+        Realizations the compiled steps evaluated in this call, the padding of short last
+        blocks included (``n_computed`` rounded up to whole steps per computed range).
+    elapsed, compile_time : float
+        Wall time of the call in seconds; ``compile_time`` of it went to compilation (with
+        several processes also the first gather of results: compiling it and waiting for the
+        slowest process to finish compiling).
+    throughput : float
+        Computed realizations per second, compilation excluded.
+    checkpoint : str or None
+        The checkpoint directory, or ``None``.
+    info : dict
+        The run's ``platform`` (of its devices) and ``keys`` (a fingerprint of its keys).
+    labels : dict
+        Names of the study's integer codes (its ``labels`` attribute), for the summary.
 
     See Also
     --------

@@ -72,35 +72,49 @@ def run(
 
     Parameters
     ----------
-    study : pure function ``key -> pytree of arrays`` (any jaxhinf computation that traces:
-        a noisy power iteration, an LRM fit and its peak, ...). It is vmapped and jitted.
-    n_or_keys : the number of realizations ``n`` (then ``key=`` is required and realization
-        ``i`` uses ``jax.random.fold_in(key, i)``), or the keys themselves (typed keys of
-        shape ``(n,)`` or raw uint32 key data ``(n, k)``).
-    key : base key for ``n``; typed (``jax.random.key``) or raw (``PRNGKey``): the study gets
+    study : callable
+        Pure function ``key -> pytree of arrays`` (any jaxhinf computation that traces: a noisy
+        power iteration, an LRM fit and its peak, ...). It is vmapped and jitted.
+    n_or_keys : int or jax.Array
+        The number of realizations ``n`` (then ``key=`` is required and realization ``i``
+        uses ``jax.random.fold_in(key, i)``), or the keys themselves (typed keys of shape
+        ``(n,)`` or raw uint32 key data ``(n, k)``).
+    key : jax.Array or None, optional
+        Base key for ``n``; typed (``jax.random.key``) or raw (``PRNGKey``): the study gets
         keys of the same kind.
-    batch_size : realizations per device per step. Default: the largest power of two that is
-        at most 1024 and at most ``n`` whose compiled step needs at most ``memory_limit``
-        bytes per device. Results are bitwise reproducible for a fixed ``batch_size``; the
-        default does not depend on the number of devices, hosts or the chunk size. Across
-        block sizes results agree to rounding (XLA may vectorize a reduction differently).
-    chunk_size : realizations per checkpoint, rounded up to a whole number of steps (a step
-        is ``batch_size`` realizations on each device): a chunk smaller than a step would pad
+    batch_size : int or None, optional
+        Realizations per device per step. Default: the largest power of two that is at most
+        1024 and at most ``n`` whose compiled step needs at most ``memory_limit`` bytes per
+        device. Results are bitwise reproducible for a fixed ``batch_size``; the default does
+        not depend on the number of devices, hosts or the chunk size. Across block sizes
+        results agree to rounding (XLA may vectorize a reduction differently).
+    chunk_size : int or None, optional
+        Realizations per checkpoint, rounded up to a whole number of steps (a step is
+        ``batch_size`` realizations on each device): a chunk smaller than a step would pad
         every chunk to a full step. The result's ``chunk_size`` is the value used; to
         checkpoint more often than a default step allows, give a smaller ``batch_size``.
         Default: 8 steps, at least 1/64 of ``n``.
-    checkpoint : directory for checkpoints; a run with the same keys, ``n`` and batch size
-        resumes from it (``resume=True``) and computes only the realizations not yet on disk.
-    resume : continue a run found in ``checkpoint`` (``False``: refuse a non-empty directory).
-    progress : show a tqdm progress bar (realizations, realizations/s) on process 0.
-    memory_limit : bytes one device may use for a block (default: half of an accelerator's
-        memory, 1 GiB on the CPU).
-    devices : the devices to shard over (default ``jax.devices()``, all hosts).
-    description : label of the progress bar.
-    compilation_cache : keep the compiled study in JAX's persistent compilation cache, so that
-        the next run of the same study in a new process (a rerun, a resume, the other hosts of
-        a job sharing the directory) loads it instead of compiling; in the user's cache
-        directory (``~/.cache/jaxhinf/jax``, ``$JAXHINF_CACHE_DIR``; off with
+    checkpoint : str or os.PathLike or None, optional
+        Directory for checkpoints; a run with the same keys, ``n`` and batch size resumes from
+        it (``resume=True``) and computes only the realizations not yet on disk. Default
+        ``None``: no checkpoint.
+    resume : bool, optional
+        Continue a run found in ``checkpoint`` (``False``: refuse a non-empty directory).
+        Default True.
+    progress : bool, optional
+        Show a tqdm progress bar (realizations, realizations/s) on process 0. Default True.
+    memory_limit : int or None, optional
+        Bytes one device may use for a block (default: half of an accelerator's memory, 1 GiB
+        on the CPU).
+    devices : sequence of jax.Device, optional
+        The devices to shard over (default ``jax.devices()``, all hosts).
+    description : str or None, optional
+        Label of the progress bar.
+    compilation_cache : bool, optional
+        Keep the compiled study in JAX's persistent compilation cache (the default, True), so
+        that the next run of the same study in a new process (a rerun, a resume, the other
+        hosts of a job sharing the directory) loads it instead of compiling; in the user's
+        cache directory (``~/.cache/jaxhinf/jax``, ``$JAXHINF_CACHE_DIR``; off with
         ``JAXHINF_NO_COMPILATION_CACHE=1``; see :doc:`/concepts/compilation_cache`). A
         ``jax_compilation_cache_dir`` of the user's own is left as it is.
 

@@ -43,14 +43,24 @@ def power_iteration_study(
 
     Parameters
     ----------
-    system : the discrete-time ``Delta`` (anything :func:`jaxhinf.as_statespace` accepts).
-    N : samples per experiment.
-    n_iter, method : as in :func:`jaxhinf.power_iteration` (``"paper"``: [O14] Procedures 1/2
+    system : StateSpace or system-like
+        The discrete-time ``Delta`` (anything :func:`jaxhinf.as_statespace` accepts).
+    N : int
+        Samples per experiment.
+    n_iter : int, optional
+        Iterations, as in :func:`jaxhinf.power_iteration`. Default 10.
+    method : {"paper", "lanczos"}, optional
+        As in :func:`jaxhinf.power_iteration` (``"paper"``, the default: [O14] Procedures 1/2
         with estimators [O14 (17)]/[O14 (22)]; ``"lanczos"``).
-    noise_std, snr : the output noise of :meth:`jaxhinf.Experiment.from_system`.
-    u0 : ``(q, N)`` initial input shared by all realizations (default: white noise drawn from
-        ``seed``), so the realizations differ by their noise only.
-    kwargs : further keyword arguments of :func:`jaxhinf.power_iteration` (``constraint``,
+    noise_std, snr : array_like or None, optional
+        The output noise of :meth:`jaxhinf.Experiment.from_system` (one of them is needed).
+    u0 : array_like, shape (q, N), optional
+        Initial input shared by all realizations (default: white noise drawn from ``seed``),
+        so the realizations differ by their noise only.
+    seed : int, optional
+        Seed of the default ``u0``. Default 0.
+    **kwargs
+        Further keyword arguments of :func:`jaxhinf.power_iteration` (``constraint``,
         ``level``, ``krylov_dim``, ...).
 
     Returns
@@ -141,13 +151,22 @@ def lrm_peak_study(
 
     Parameters
     ----------
-    system : the discrete-time system (anything :func:`jaxhinf.as_statespace` accepts).
-    N : samples of the one period applied.
-    noise_std : standard deviation of the white output noise.
-    n_window, orders : window half-width ``N_W`` and ``(N_N, N_D, N_M)`` of :func:`jaxhinf.lrm`.
-    bins : the excited lines (default ``1 .. N/2 - 1``).
-    seed : seed of the multisine's random phases (shared by all realizations).
-    n_grid : sub-grid points per validity range of :func:`jaxhinf.local_peak`.
+    system : StateSpace or system-like
+        The discrete-time system (anything :func:`jaxhinf.as_statespace` accepts).
+    N : int
+        Samples of the one period applied.
+    noise_std : float
+        Standard deviation of the white output noise.
+    n_window : int, optional
+        Window half-width ``N_W`` of :func:`jaxhinf.lrm`. Default 8.
+    orders : tuple of int, optional
+        ``(N_N, N_D, N_M)`` of :func:`jaxhinf.lrm`. Default ``(2, 2, 2)``.
+    bins : array_like of int, optional
+        The excited lines (default ``1 .. N/2 - 1``).
+    seed : int, optional
+        Seed of the multisine's random phases (shared by all realizations). Default 0.
+    n_grid : int, optional
+        Sub-grid points per validity range of :func:`jaxhinf.local_peak`. Default 32.
 
     Returns
     -------

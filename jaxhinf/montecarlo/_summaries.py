@@ -26,18 +26,32 @@ class FieldSummary:
 
     Attributes
     ----------
-    name : field name (``"a.b"`` for nested dicts, ``"u[1]"`` for an element).
-    n : number of finite realizations; ``n_nonfinite`` NaN/Inf ones were excluded.
-    mean, mean_ci, mean_ci_bootstrap : the mean, its t-interval (from the standard error) and
-        its bootstrap interval.
-    std, std_ci : the sample standard deviation (``ddof=1``) and its bootstrap interval.
-    sem : the standard error of the mean, ``std / sqrt(n)``.
-    quantiles, quantile_cis : level -> value and level -> bootstrap interval.
-    min, max : extremes of the finite values.
-    truth, bias, bias_ci, relative_bias, rmse : with a truth, ``bias = mean - truth`` (its
-        interval is the t-interval of the mean shifted by the truth),
-        ``relative_bias = bias / |truth|`` (NaN for a zero truth) and
-        ``rmse = sqrt(mean((x - truth)^2))``; otherwise None.
+    name : str
+        Field name (``"a.b"`` for nested dicts, ``"u[1]"`` for an element).
+    n, n_nonfinite : int
+        Number of finite realizations; ``n_nonfinite`` NaN/Inf ones were excluded.
+    mean : float
+        The mean.
+    mean_ci, mean_ci_bootstrap : ConfidenceInterval
+        The mean's t-interval (from the standard error) and its bootstrap interval.
+    std : float
+        The sample standard deviation (``ddof=1``).
+    std_ci : ConfidenceInterval
+        Its bootstrap interval.
+    sem : float
+        The standard error of the mean, ``std / sqrt(n)``.
+    quantiles : dict of float to float
+        Level -> value.
+    quantile_cis : dict of float to ConfidenceInterval
+        Level -> bootstrap interval.
+    min, max : float
+        Extremes of the finite values.
+    truth, bias, relative_bias, rmse : float or None
+        With a truth, ``bias = mean - truth``, ``relative_bias = bias / |truth|`` (NaN for a
+        zero truth) and ``rmse = sqrt(mean((x - truth)^2))``; otherwise None.
+    bias_ci : ConfidenceInterval or None
+        With a truth, the interval of ``bias``: the t-interval of the mean shifted by the
+        truth; otherwise None.
 
     See Also
     --------
@@ -163,10 +177,20 @@ class Summary:
 
     Attributes
     ----------
-    fields : dict of name -> :class:`FieldSummary` (floating fields).
-    counts : dict of name -> :class:`CountSummary` (integer and boolean fields).
-    notes : leaves that were skipped, and why.
-    confidence, n_bootstrap, method, quantile_levels : the settings used.
+    fields : dict of str to FieldSummary
+        Name -> :class:`FieldSummary` (floating fields).
+    counts : dict of str to CountSummary
+        Name -> :class:`CountSummary` (integer and boolean fields).
+    notes : tuple of str
+        Leaves that were skipped, and why.
+    confidence : float
+        The confidence level of the intervals (a setting used).
+    n_bootstrap : int
+        Bootstrap resamples (a setting used).
+    method : {"percentile", "bca"}
+        The bootstrap interval method (a setting used).
+    quantile_levels : tuple of float
+        The quantile levels (a setting used).
 
     See Also
     --------

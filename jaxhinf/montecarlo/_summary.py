@@ -267,26 +267,33 @@ def summarize(
 
     Parameters
     ----------
-    results : pytree (dict, nested dict, list, tuple, dataclass) of arrays, or a MonteCarloResult
-        Every leaf has the realizations on its leading axis. Floating leaves of shape ``(n,)``
-        become one field; leaves ``(n, *trailing)`` with at most 16 trailing elements become one
-        field per element (``"u[0,1]"``); larger ones are skipped with a note. Integer and
-        boolean leaves get counts per value. Nested dict keys are joined as ``"a.b"``.
+    results : pytree of array_like or MonteCarloResult
+        A pytree (dict, nested dict, list, tuple, dataclass) of arrays, or a
+        :class:`MonteCarloResult`. Every leaf has the realizations on its leading axis.
+        Floating leaves of shape ``(n,)`` become one field; leaves ``(n, *trailing)`` with at
+        most 16 trailing elements become one field per element (``"u[0,1]"``); larger ones
+        are skipped with a note. Integer and boolean leaves get counts per value. Nested dict
+        keys are joined as ``"a.b"``.
     truth : float or dict, optional
         A value for the single floating field, or a dict (may be nested) of field -> value
         (a scalar, or an array broadcasting to the field's trailing shape; element names such as
         ``"u[1]"`` work too). Names of fields left out by ``fields`` or skipped are ignored;
         names not in ``results`` are an error.
-    quantiles : sequence of float in [0, 1], default (0.05, 0.5, 0.95)
-    confidence : float in (0, 1), default 0.95
-    n_bootstrap : int, default 1000
-    seed : int or None, default 0
+    quantiles : sequence of float, optional
+        Quantile levels in [0, 1]. Default ``(0.05, 0.5, 0.95)``.
+    confidence : float, optional
+        Confidence level of every interval, in (0, 1). Default 0.95.
+    n_bootstrap : int, optional
+        Bootstrap resamples per interval. Default 1000.
+    seed : int or None, optional
         Each field's resampling is seeded from ``(seed, field name)``, so results are
         deterministic and a field's intervals do not change when other fields come or go.
+        Default 0.
     fields : str or sequence of str, optional
         Only these fields (a name also selects the leaves nested below it).
-    method : {"percentile", "bca"}, default "percentile"
+    method : {"percentile", "bca"}, optional
         Bootstrap interval for the mean, std and quantiles (see :func:`bootstrap_ci`).
+        Default ``"percentile"``.
     labels : dict, optional
         Names of integer values per field, ``{"status": {2: "max_iter", ...}}``, shown in
         place of the numbers (the studies of :mod:`jaxhinf.montecarlo` give theirs to

@@ -35,10 +35,14 @@ class ARXModel(NamedTuple):
 
     Attributes
     ----------
-    theta : (n_out + len(r_lags) + 1,) ``[a_1 .. a_n_out, b_1 .., c]``.
-    out_rest, r_rest : () rest values the model's signals are deviations from.
-    r_lags : reference lags (static).
-    n_out : number of past outputs (static).
+    theta : jax.Array, shape (n_theta,)
+        ``[a_1 .. a_n_out, b_1 .., c]``, ``n_theta = n_out + len(r_lags) + 1``.
+    out_rest, r_rest : jax.Array, shape ()
+        Rest values the model's signals are deviations from.
+    r_lags : tuple of int
+        Reference lags (static).
+    n_out : int
+        Number of past outputs (static).
 
     See Also
     --------
@@ -101,7 +105,8 @@ def fit_arx(out, r, out_rest, r_rest, *, r_lags, n_out, prefilter=None) -> ARXMo
 
     Returns
     -------
-    ARXModel
+    model : ARXModel
+        The fitted ``theta`` with the rest values, ``r_lags`` and ``n_out``.
 
     Examples
     --------

@@ -71,22 +71,35 @@ def exact_cost(
 
     Parameters
     ----------
-    plant : plant of the closed-loop protocol (hashable).
-    rho : (2,) controller parameters.
-    r : (N,) reference.
-    key : noise key of the experiment (``None``: noise-free).
-    noise_std : output-noise standard deviation.
-    gamma_y : diagonal of ``Gamma_y`` in [R (24)].
-    gamma_u : diagonal of ``Gamma_u`` in [R (24)].
-    penalty : penalty parameter ``p`` of [R (29)].
-    u_bounds : ``(u_min, u_max)`` or ``None``.
-    du_bounds : ``(du_min, du_max)`` or ``None``.
-    relative_step : ``None`` or ``kappa``: the sensitivities are ``kappa rho_h d/d rho_h``
+    plant : object
+        A hashable plant of the closed-loop protocol: ``x0`` (initial state), ``u0`` (the
+        control that holds it), ``Ts`` (sample time), ``step(x, u) -> x_next`` and
+        ``output(x) -> y`` (pure JAX functions), e.g. :func:`jaxhinf.plants.trms_vertical`.
+    rho : array_like, shape (2,)
+        Controller parameters.
+    r : array_like, shape (N,)
+        Reference.
+    key : jax.Array or None, optional
+        Noise key of the experiment (``None``: noise-free, the default).
+    noise_std : float, optional
+        Output-noise standard deviation. Default 0.
+    gamma_y : array_like, shape (2,), optional
+        Diagonal of ``Gamma_y`` in [R (24)]. Default ``(0.0, 0.0)``.
+    gamma_u : array_like, shape (2,), optional
+        Diagonal of ``Gamma_u`` in [R (24)]. Default ``(0.0, 0.0)``.
+    penalty : float, optional
+        Penalty parameter ``p`` of [R (29)]. Default 0.
+    u_bounds : tuple of float or None, optional
+        ``(u_min, u_max)`` or ``None`` (the default, unbounded).
+    du_bounds : tuple of float or None, optional
+        ``(du_min, du_max)`` or ``None`` (the default, unbounded).
+    relative_step : float or None, optional
+        ``None`` (the default) or ``kappa``: the sensitivities are ``kappa rho_h d/d rho_h``
         (see :func:`cost_and_gradient`).
 
     Returns
     -------
-    J_tilde : () array
+    J_tilde : jax.Array, shape ()
         ``J + penalty phi`` of the experiment (``J`` is ``J1`` [R (36)] for zero weights),
         differentiable in ``rho`` and ``r``.
 
@@ -140,13 +153,18 @@ class BaselineResult:
 
     Attributes
     ----------
-    rho : (2,) final controller parameters.
-    history_rho : (n_iter + 1, 2) iterates.
-    history_J : (n_iter + 1,) cost ``J1`` measured at every iterate (noise-free evaluation
-        for SPSA's iterates, measured for IFT's nominal experiments).
-    n_experiments : closed-loop experiments spent (IFT: 2 per iteration + the final one;
-        SPSA: 2 per iteration + the final one).
-    method : ``"ift"`` or ``"spsa"``.
+    rho : numpy.ndarray, shape (2,)
+        Final controller parameters.
+    history_rho : numpy.ndarray, shape (n_iter + 1, 2)
+        Iterates.
+    history_J : numpy.ndarray, shape (n_iter + 1,)
+        Cost ``J1`` measured at every iterate (noise-free evaluation for SPSA's iterates,
+        measured for IFT's nominal experiments).
+    n_experiments : int
+        Closed-loop experiments spent (IFT: 2 per iteration + the final one; SPSA: 2 per
+        iteration + the final one).
+    method : {"ift", "spsa"}
+        The baseline that produced it.
 
     See Also
     --------
@@ -197,16 +215,28 @@ def ift(
 
     Parameters
     ----------
-    plant : plant of the closed-loop protocol.
-    rho0 : (2,) initial controller parameters.
-    r : (N,) reference.
-    n_iter : number of iterations.
-    step_size : ``gamma_0`` of ``gamma_j = gamma_0 / (j + 1)^step_decay``.
-    step_decay : exponent of the step sequence.
-    beta : scale of the gradient experiment's reference deviation.
-    gauss_newton : use the Gauss–Newton ``R`` (else steepest descent).
-    noise_std : output-noise standard deviation of the experiments.
-    key : ``jax.random`` key of the noise.
+    plant : object
+        A hashable plant of the closed-loop protocol: ``x0`` (initial state), ``u0`` (the
+        control that holds it), ``Ts`` (sample time), ``step(x, u) -> x_next`` and
+        ``output(x) -> y`` (pure JAX functions), e.g. :func:`jaxhinf.plants.trms_vertical`.
+    rho0 : array_like, shape (2,)
+        Initial controller parameters.
+    r : array_like, shape (N,)
+        Reference.
+    n_iter : int, optional
+        Number of iterations. Default 10.
+    step_size : float, optional
+        ``gamma_0`` of ``gamma_j = gamma_0 / (j + 1)^step_decay``. Default 0.9.
+    step_decay : float, optional
+        Exponent of the step sequence. Default 0.6.
+    beta : float, optional
+        Scale of the gradient experiment's reference deviation. Default 0.1.
+    gauss_newton : bool, optional
+        Use the Gauss–Newton ``R`` (else steepest descent). Default True.
+    noise_std : float, optional
+        Output-noise standard deviation of the experiments. Default 1e-3.
+    key : jax.Array or None, optional
+        ``jax.random`` key of the noise (``None``: ``jax.random.PRNGKey(0)``).
 
     Returns
     -------
@@ -289,17 +319,30 @@ def spsa(
 
     Parameters
     ----------
-    plant : plant of the closed-loop protocol.
-    rho0 : (2,) initial controller parameters.
-    r : (N,) reference.
-    n_iter : number of iterations.
-    a : gain numerator.
-    c : perturbation size numerator.
-    A : stability constant of the gain sequence.
-    alpha : decay exponent of ``a_j``.
-    gamma : decay exponent of ``c_j``.
-    noise_std : output-noise standard deviation of the experiments.
-    key : ``jax.random`` key (noise and perturbations).
+    plant : object
+        A hashable plant of the closed-loop protocol: ``x0`` (initial state), ``u0`` (the
+        control that holds it), ``Ts`` (sample time), ``step(x, u) -> x_next`` and
+        ``output(x) -> y`` (pure JAX functions), e.g. :func:`jaxhinf.plants.trms_vertical`.
+    rho0 : array_like, shape (2,)
+        Initial controller parameters.
+    r : array_like, shape (N,)
+        Reference.
+    n_iter : int, optional
+        Number of iterations. Default 20.
+    a : float, optional
+        Gain numerator. Default 0.5.
+    c : float, optional
+        Perturbation size numerator. Default 1e-3.
+    A : float, optional
+        Stability constant of the gain sequence. Default 2.
+    alpha : float, optional
+        Decay exponent of ``a_j``. Default 0.602.
+    gamma : float, optional
+        Decay exponent of ``c_j``. Default 0.101.
+    noise_std : float, optional
+        Output-noise standard deviation of the experiments. Default 1e-3.
+    key : jax.Array or None, optional
+        ``jax.random`` key (noise and perturbations; ``None``: ``jax.random.PRNGKey(0)``).
 
     Returns
     -------

@@ -21,7 +21,11 @@ from .._errors import InputError, ShapeError
 
 
 class Plant(Protocol):
-    """The plant protocol of the module docstring, for annotations (it must also be hashable)."""
+    """The plant protocol, for annotations (it must also be hashable).
+
+    ``x0`` (initial state), ``u0`` (control that holds it), ``Ts`` (sample time),
+    ``step(x, u) -> x_next`` and ``output(x) -> y`` (pure JAX functions).
+    """
 
     @property
     def x0(self) -> jax.Array: ...
@@ -42,13 +46,19 @@ class ClosedLoopData(NamedTuple):
 
     Attributes
     ----------
-    r : reference applied.
-    y : measured output (with noise).
-    u : control signal of the PI controller.
-    du : control rate ``(u(k) - u(k-1)) / Ts``, the ``Delta u`` of [R (28)–(32)] (with
+    r : jax.Array, shape (N,)
+        Reference applied.
+    y : jax.Array, shape (N,)
+        Measured output (with noise).
+    u : jax.Array, shape (N,)
+        Control signal of the PI controller.
+    du : jax.Array, shape (N,)
+        Control rate ``(u(k) - u(k-1)) / Ts``, the ``Delta u`` of [R (28)–(32)] (with
         [R (32)]'s ``1/delta t``), ``u(-1) = u_init``.
-    e : control error ``r - y``.
-    u_init : () control before the experiment (the integrator's initial state).
+    e : jax.Array, shape (N,)
+        Control error ``r - y``.
+    u_init : jax.Array, shape ()
+        Control before the experiment (the integrator's initial state).
 
     See Also
     --------
@@ -90,15 +100,20 @@ def paper_reference(
 
     Parameters
     ----------
-    Ts : sample time (s).
-    amplitude : step level (rad).
-    step_duration : length of the step (s).
-    ramp_duration : length of the ramp (s).
-    zero_duration : length of the final zero part (s).
+    Ts : float, optional
+        Sample time (s). Default 0.1.
+    amplitude : float, optional
+        Step level (rad). Default 0.1.
+    step_duration : float, optional
+        Length of the step (s). Default 35.
+    ramp_duration : float, optional
+        Length of the ramp (s). Default 20.
+    zero_duration : float, optional
+        Length of the final zero part (s). Default 35.
 
     Returns
     -------
-    r : (N,) array
+    r : jax.Array, shape (N,)
         The reference [rad], ``N = round(90 / Ts)`` samples for the defaults (900 at
         ``Ts = 0.1``).
 
@@ -164,11 +179,18 @@ def run_closed_loop(
 
     Parameters
     ----------
-    plant : object of the plant protocol (see the module docstring), hashable.
-    rho : (2,) controller parameters ``[rho1, rho2]`` of ``H(q^-1)``.
-    r : (N,) reference.
-    key : ``jax.random`` key of the output noise ``v``; ``None`` for none.
-    noise_std : standard deviation of ``v``.
+    plant : object
+        A hashable plant of the closed-loop protocol: ``x0`` (initial state), ``u0`` (the
+        control that holds it), ``Ts`` (sample time), ``step(x, u) -> x_next`` and
+        ``output(x) -> y`` (pure JAX functions), e.g. :func:`jaxhinf.plants.trms_vertical`.
+    rho : array_like, shape (2,)
+        Controller parameters ``[rho1, rho2]`` of ``H(q^-1)``.
+    r : array_like, shape (N,)
+        Reference.
+    key : jax.Array or None, optional
+        ``jax.random`` key of the output noise ``v``; ``None`` (the default) for none.
+    noise_std : float, optional
+        Standard deviation of ``v``. Default 0.
 
     Returns
     -------

@@ -27,13 +27,20 @@ class Sensitivities:
 
     Attributes
     ----------
-    dr : (2, N) perturbed-reference directions ``delta r_h`` of [R (5)] for ``delta rho_h = 1``.
-    mu : (2,) scalings ``mu_h`` of [R (8)] actually used.
-    dy : (2, N) ``d y / d rho_h`` [R (8)].
-    du : (2, N) ``d u / d rho_h`` [R (8)].
-    ddu : (2, N) ``d Delta u / d rho_h`` [R (32)].
-    d2y : (2, 2, N) ``d^2 y / d rho_i d rho_j`` (zeros when not requested).
-    d2u : (2, 2, N) ``d^2 u / d rho_i d rho_j`` (zeros when not requested).
+    dr : jax.Array, shape (2, N)
+        Perturbed-reference directions ``delta r_h`` of [R (5)] for ``delta rho_h = 1``.
+    mu : jax.Array, shape (2,)
+        Scalings ``mu_h`` of [R (8)] actually used.
+    dy : jax.Array, shape (2, N)
+        ``d y / d rho_h`` [R (8)].
+    du : jax.Array, shape (2, N)
+        ``d u / d rho_h`` [R (8)].
+    ddu : jax.Array, shape (2, N)
+        ``d Delta u / d rho_h`` [R (32)].
+    d2y : jax.Array, shape (2, 2, N)
+        ``d^2 y / d rho_i d rho_j`` (zeros when not requested).
+    d2u : jax.Array, shape (2, 2, N)
+        ``d^2 u / d rho_i d rho_j`` (zeros when not requested).
 
     See Also
     --------
@@ -86,12 +93,14 @@ def perturbed_references(rho: jax.Array, e: jax.Array) -> jax.Array:
 
     Parameters
     ----------
-    rho : (2,) controller parameters; ``|rho2 / rho1| < 1`` keeps the filter stable.
-    e : (N,) measured control error of the nominal experiment.
+    rho : jax.Array, shape (2,)
+        Controller parameters; ``|rho2 / rho1| < 1`` keeps the filter stable.
+    e : jax.Array, shape (N,)
+        Measured control error of the nominal experiment.
 
     Returns
     -------
-    dr : (2, N) array
+    dr : jax.Array, shape (2, N)
         Row ``h`` the reference deviation equivalent to ``delta rho_h = 1`` (the
         ``delta r_h`` of [R (5)]; :func:`estimate_sensitivities` scales it by ``mu_h``).
 
@@ -174,15 +183,24 @@ def estimate_sensitivities(
 
     Parameters
     ----------
-    rho : (2,) controller parameters of the nominal experiment.
-    data : the nominal experiment, :class:`ClosedLoopData`.
-    model_y : identified map ``r -> y`` [R (6)].
-    model_u : identified map ``r -> u`` [R (7)].
-    mu_rel : reference change of [R (8)] relative to ``max|r|``.
-    second_order : ``"model"``, ``"paper"`` or ``"none"``.
-    epsilon : the ``epsilon > 1`` of [R (22)–(23)] (``"paper"`` only).
-    Ts : sample time, the ``delta t`` of [R (32)].
-    u_sensitivity : ``"model"`` (the paper's [R (8)]: ``d u / d rho`` from ``M_ru``) or
+    rho : array_like, shape (2,)
+        Controller parameters of the nominal experiment.
+    data : ClosedLoopData
+        The nominal experiment.
+    model_y : NNModel, ARXModel or callable
+        Identified map ``r -> y`` [R (6)].
+    model_u : NNModel, ARXModel or callable
+        Identified map ``r -> u`` [R (7)].
+    mu_rel : float, optional
+        Reference change of [R (8)] relative to ``max|r|``. Default 0.01.
+    second_order : {"model", "paper", "none"}, optional
+        The second-order information (see above). Default ``"model"``.
+    epsilon : float, optional
+        The ``epsilon > 1`` of [R (22)–(23)] (``"paper"`` only). Default 3.
+    Ts : float, optional
+        Sample time, the ``delta t`` of [R (32)]. Default 0.1.
+    u_sensitivity : {"model", "controller"}, optional
+        ``"model"`` (the default; the paper's [R (8)]: ``d u / d rho`` from ``M_ru``) or
         ``"controller"``: from the known controller and ``d y / d rho``,
         ``d/d rho_h [u(k) - u(k-1)] = e(k - h) - rho1 dy_h(k) - rho2 dy_h(k-1)``. The
         constraint samples of ``Delta u`` sit at the reference step, a transient of a few
@@ -304,15 +322,21 @@ class CostEstimate:
 
     Attributes
     ----------
-    J_tilde : ``J + p phi``, the cost the search minimizes.
-    J : the cost [R (2)]/[R (24)] without the penalty.
-    phi : the penalty ``phi`` of [R (29)].
-    grad : (2,) gradient [R (26)] + [R (31)] of ``J_tilde``.
-    grad_phi : (2,) gradient of the penalty ``phi`` alone (``grad = dJ + penalty grad_phi``;
-        BFGS forms its secant pairs on one penalty parameter with it).
-    active : (4, N) boolean mask of violated constraints (``u`` upper, lower, ``Delta u``
-        upper, lower); :func:`active_set` reduces it to the set of active constraints whose
-        changes reset the BFGS matrix.
+    J_tilde : jax.Array, shape ()
+        ``J + p phi``, the cost the search minimizes.
+    J : jax.Array, shape ()
+        The cost [R (2)]/[R (24)] without the penalty.
+    phi : jax.Array, shape ()
+        The penalty ``phi`` of [R (29)].
+    grad : jax.Array, shape (2,)
+        Gradient [R (26)] + [R (31)] of ``J_tilde``.
+    grad_phi : jax.Array, shape (2,)
+        Gradient of the penalty ``phi`` alone (``grad = dJ + penalty grad_phi``; BFGS forms
+        its secant pairs on one penalty parameter with it).
+    active : jax.Array of bool, shape (4, N)
+        Boolean mask of violated constraints (``u`` upper, lower, ``Delta u`` upper, lower);
+        :func:`active_set` reduces it to the set of active constraints whose changes reset
+        the BFGS matrix.
 
     See Also
     --------
@@ -367,8 +391,10 @@ def active_set(active: ArrayLike, definition: str = "block") -> tuple:
 
     Parameters
     ----------
-    active : (4, N) boolean mask ``CostEstimate.active``.
-    definition : ``"block"`` or ``"sample"``.
+    active : array_like of bool, shape (4, N)
+        The boolean mask ``CostEstimate.active``.
+    definition : {"block", "sample"}, optional
+        Which set (see above). Default ``"block"``.
 
     Returns
     -------
@@ -433,15 +459,24 @@ def cost_and_gradient(
 
     Parameters
     ----------
-    data : the nominal experiment.
-    sens : its estimated :class:`Sensitivities`.
-    gamma_y : diagonal of ``Gamma_y`` (2,).
-    gamma_u : diagonal of ``Gamma_u`` (2,).
-    u_bounds : ``(u_min, u_max)`` or ``None``.
-    du_bounds : ``(du_min, du_max)`` on ``Delta u = (u(k) - u(k-1)) / Ts``, or ``None``.
-    penalty : the penalty parameter ``p_j`` of [R (29)].
-    rho : (2,) controller parameters of the experiment; needed with ``relative_step``.
-    relative_step : ``None`` (raw derivatives, [R (24)] literally) or the relative parameter
+    data : ClosedLoopData
+        The nominal experiment.
+    sens : Sensitivities
+        Its estimated :class:`Sensitivities`.
+    gamma_y : array_like, shape (2,), optional
+        Diagonal of ``Gamma_y``. Default ``(0.0, 0.0)``.
+    gamma_u : array_like, shape (2,), optional
+        Diagonal of ``Gamma_u``. Default ``(0.0, 0.0)``.
+    u_bounds : tuple of float or None, optional
+        ``(u_min, u_max)`` or ``None`` (the default, unbounded).
+    du_bounds : tuple of float or None, optional
+        ``(du_min, du_max)`` on ``Delta u = (u(k) - u(k-1)) / Ts``, or ``None`` (the default).
+    penalty : float, optional
+        The penalty parameter ``p_j`` of [R (29)]. Default 0.
+    rho : array_like, shape (2,), optional
+        Controller parameters of the experiment; needed with ``relative_step``.
+    relative_step : float or None, optional
+        ``None`` (the default; raw derivatives, [R (24)] literally) or the relative parameter
         change ``kappa > 0`` whose output change the sensitivity terms weight.
 
     Returns

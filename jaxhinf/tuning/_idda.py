@@ -62,12 +62,13 @@ def idda(
 
     Parameters
     ----------
-    plant : Plant
-        Plant of the closed-loop protocol (``Ts``, ``simulate``), e.g.
-        :func:`jaxhinf.plants.trms_vertical`.
-    rho0 : (2,) array_like
+    plant : object
+        A hashable plant of the closed-loop protocol: ``x0`` (initial state), ``u0`` (the
+        control that holds it), ``Ts`` (sample time), ``step(x, u) -> x_next`` and
+        ``output(x) -> y`` (pure JAX functions), e.g. :func:`jaxhinf.plants.trms_vertical`.
+    rho0 : array_like, shape (2,)
         Initial controller; must stabilize the loop (checked on the first experiment).
-    r : (N,) array_like, optional
+    r : array_like, shape (N,), optional
         Reference; ``None`` is :func:`paper_reference` for the plant's ``Ts``.
     cost : CostOptions or str, optional
         The cost and constraints (:class:`CostOptions`); a word is its ``kind``
@@ -80,14 +81,14 @@ def idda(
     safeguard : SafeguardOptions or str, optional
         What happens to a step whose experiment looks unstable or raised the cost
         (:class:`SafeguardOptions`); a word is its ``kind`` (``"none"``, ``"cost"``).
-    noise_std : float
-        Output-noise standard deviation of the simulated experiments.
+    noise_std : float, optional
+        Output-noise standard deviation of the simulated experiments. Default 1e-3.
     key : jax.random key, optional
         Key of the experiments' noise (iterate ``j`` uses ``fold_in(key, j)``).
     nn_key : jax.random key, optional
         Key of the NN initializations (``fold_in(nn_key, j)`` at iterate ``j``).
-    exact : bool
-        Compute the exact gradient at every iterate for the error report.
+    exact : bool, optional
+        Compute the exact gradient at every iterate for the error report. Default True.
     experiment : callable, optional
         ``(rho, r, key) -> ClosedLoopData`` replacing the simulated experiment (e.g. a real
         rig); then ``exact`` is ignored. A rig that cannot be called back runs :class:`IDDA`.

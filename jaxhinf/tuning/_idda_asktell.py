@@ -121,9 +121,9 @@ class IDDA:
 
     Parameters
     ----------
-    rho0 : (2,) array_like
+    rho0 : array_like, shape (2,)
         The initial controller; must stabilize the loop and satisfy ``|rho2| < |rho1|``.
-    r : (N,) array_like
+    r : array_like, shape (N,)
         The reference of every experiment.
     Ts : float
         The sampling period [s].

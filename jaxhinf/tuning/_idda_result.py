@@ -47,32 +47,32 @@ class IDDAHistory:
 
     Attributes
     ----------
-    rho : (n + 1, 2) array
+    rho : numpy.ndarray, shape (n + 1, 2)
         The iterates.
-    J_tilde : (n + 1,) array
+    J_tilde : numpy.ndarray, shape (n + 1,)
         Measured augmented cost [R (29)] at every iterate.
-    J : (n + 1,) array
+    J : numpy.ndarray, shape (n + 1,)
         Measured cost [R (36)]/[R (37)] without the penalty.
-    phi : (n + 1,) array
+    phi : numpy.ndarray, shape (n + 1,)
         Penalty ``phi`` of [R (29)].
-    penalty : (n + 1,) array
+    penalty : numpy.ndarray, shape (n + 1,)
         Penalty parameter ``p_j``.
-    grad : (n + 1, 2) array
+    grad : numpy.ndarray, shape (n + 1, 2)
         Estimated gradient [R (26)] + [R (31)].
-    grad_exact : (n + 1, 2) array
+    grad_exact : numpy.ndarray, shape (n + 1, 2)
         Exact gradient (``jax.grad`` of the same simulated experiment, same noise); ``nan``
         where not computed.
-    grad_angle_deg : (n + 1,) array
+    grad_angle_deg : numpy.ndarray, shape (n + 1,)
         Angle between the estimated and the exact gradient, degrees.
-    grad_rel_error : (n + 1,) array
+    grad_rel_error : numpy.ndarray, shape (n + 1,)
         ``||g_hat - g|| / ||g||``.
-    max_du : (n + 1,) array
+    max_du : numpy.ndarray, shape (n + 1,)
         ``max_k |Delta u(k)|`` measured.
-    max_u : (n + 1,) array
+    max_u : numpy.ndarray, shape (n + 1,)
         ``max_k |u(k)|`` measured.
-    nn_error_y : (n + 1, n_ilc + 1) array
+    nn_error_y : numpy.ndarray, shape (n + 1, n_ilc + 1)
         ILC training-error norms of ``M_ry`` per iterate.
-    bfgs_reset : (n + 1,) bool array
+    bfgs_reset : numpy.ndarray of bool, shape (n + 1,)
         True where the BFGS matrix was reset (the active set changed; always at ``j = 0``).
 
     See Also
@@ -144,11 +144,12 @@ class IDDAResult:
     """Result of :func:`idda` and of :meth:`IDDA.result`.
 
     The tuned controller of the [R] steps S1–S5, why the run stopped and, in ``history``, every
-    iterate.
+    iterate. The first version's flat fields (``history_rho``, ``grad_angle_deg``, ...) still
+    read, with a warning naming the :class:`IDDAHistory` field.
 
     Attributes
     ----------
-    rho : (2,) array
+    rho : numpy.ndarray, shape (2,)
         Final controller parameters ``rho_n``.
     n_iterations : int
         Number of updates (S4) done, ``n``.
@@ -163,15 +164,12 @@ class IDDAResult:
         One row per iterate ``rho_0 .. rho_n``.
     data : ClosedLoopData
         The last accepted normal experiment.
-    method : str
-        ``"sd"`` or ``"bfgs"``.
-    cost : str
-        ``"J1"``, ``"J2"`` or ``"custom"``.
+    method : {"sd", "bfgs"}
+        The update rule of S4.
+    cost : {"J1", "J2", "custom"}
+        The cost minimized.
     notes : tuple of str
         Why the run stopped, in words.
-
-    The first version's flat fields (``history_rho``, ``grad_angle_deg``, ...) still read,
-    with a warning naming the :class:`IDDAHistory` field.
 
     See Also
     --------

@@ -22,10 +22,14 @@ class ClosedLoopModels:
 
     Attributes
     ----------
-    model_y : ``M_ry`` [R (6)], an :class:`NNModel` (or :class:`ARXModel`).
-    model_u : ``M_ru`` [R (7)], the same kind.
-    error_y : (n_iter + 1,) ILC training-error norms of ``M_ry`` ([R] Fig. 2).
-    error_u : (n_iter + 1,) the same for ``M_ru``.
+    model_y : NNModel or ARXModel
+        ``M_ry`` [R (6)], an :class:`NNModel` (or :class:`ARXModel`).
+    model_u : NNModel or ARXModel
+        ``M_ru`` [R (7)], the same kind.
+    error_y : jax.Array, shape (n_iter + 1,)
+        ILC training-error norms of ``M_ry`` ([R] Fig. 2).
+    error_u : jax.Array, shape (n_iter + 1,)
+        The same for ``M_ru``.
 
     See Also
     --------
@@ -75,7 +79,7 @@ def identify_closed_loop(
     ``model="nn"`` (the paper's [1]_) trains the NARX networks [R (9)] by norm-optimal ILC;
     ``model="arx"`` (beyond the paper) fits linear ARX models with the same regressors by
     least squares, optionally on data prefiltered by a Butterworth low-pass (see
-    ``jaxhinf.tuning._arx``): deterministic, and on the twin rotor its gradient stays right
+    :class:`ARXModel`): deterministic, and on the twin rotor its gradient stays right
     near the optimum where the NN's does not.
 
     The loop is at rest before ``k = 0`` (``y = y(0)``, ``r = y(0)``, ``u = u_init``); these rest
@@ -83,22 +87,32 @@ def identify_closed_loop(
 
     Parameters
     ----------
-    data : the normal experiment.
-    key : key of the hidden-weight initialization (split between the two models).
-    n_hidden : hidden neurons (paper: 6).
-    n_iter : ILC iterations [R (18)].
-    Q : increment penalty of [R (12)] (paper: 0.0005).
-    mode : ``"series"`` (the paper's) or ``"parallel"`` (free-run training), see
+    data : ClosedLoopData
+        The normal experiment.
+    key : jax.Array
+        Key of the hidden-weight initialization (split between the two models).
+    n_hidden : int, optional
+        Hidden neurons (paper: 6). Default 6.
+    n_iter : int, optional
+        ILC iterations [R (18)]. Default 4.
+    Q : float, optional
+        Increment penalty of [R (12)] (paper: 0.0005). Default 0.0005.
+    mode : {"series", "parallel"}, optional
+        ``"series"`` (the paper's, the default) or ``"parallel"`` (free-run training), see
         :func:`train_narx`.
-    structure : regressors, ``"paper"`` ([R] Sec. V-A: 2 past outputs, ``M_ry`` one reference
-        lag, ``M_ru`` two), ``"extended"`` (4 past outputs and 4 reference lags, the order
-        of the twin-rotor loop) or a tuple ``(n_out, r_lags of M_ry, r_lags of M_ru)``.
-    scaling : ``"none"`` (physical units, the paper's) or ``"standard"``, see
+    structure : {"paper", "extended"} or tuple, optional
+        Regressors, ``"paper"`` (the default; [R] Sec. V-A: 2 past outputs, ``M_ry`` one
+        reference lag, ``M_ru`` two), ``"extended"`` (4 past outputs and 4 reference lags, the
+        order of the twin-rotor loop) or a tuple ``(n_out, r_lags of M_ry, r_lags of M_ru)``.
+    scaling : {"none", "standard"}, optional
+        ``"none"`` (the default; physical units, the paper's) or ``"standard"``, see
         :func:`train_narx`.
-    model : ``"nn"`` or ``"arx"``.
-    prefilter : ``None`` or the cutoff (fraction of the Nyquist frequency) of the 4th-order
-        Butterworth low-pass applied to ``r``, ``y`` and ``u`` before the fit (``"arx"``;
-        for ``"nn"`` it filters the training data the same way).
+    model : {"nn", "arx"}, optional
+        The kind of the two models: NARX networks or linear ARX models. Default ``"nn"``.
+    prefilter : float or None, optional
+        ``None`` (the default) or the cutoff (fraction of the Nyquist frequency) of the
+        4th-order Butterworth low-pass applied to ``r``, ``y`` and ``u`` before the fit
+        (``"arx"``; for ``"nn"`` it filters the training data the same way).
 
     Returns
     -------

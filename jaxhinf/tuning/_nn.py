@@ -42,12 +42,18 @@ class NNModel(NamedTuple):
 
     Attributes
     ----------
-    W : (H + 1,) output weights, ``W[0]`` the output bias.
-    V : (H, n_in + 1) hidden weights, column 0 the hidden biases.
-    x_mean, x_scale : (n_in,) scaling of the regressors (``(x - x_mean) / x_scale``).
-    z_mean, z_scale : () scaling of the output.
-    r_lags : lags of the reference among the regressors (static).
-    n_out : number of past outputs among the regressors (static).
+    W : jax.Array, shape (H + 1,)
+        Output weights, ``W[0]`` the output bias.
+    V : jax.Array, shape (H, n_in + 1)
+        Hidden weights, column 0 the hidden biases.
+    x_mean, x_scale : jax.Array, shape (n_in,)
+        Scaling of the regressors (``(x - x_mean) / x_scale``).
+    z_mean, z_scale : jax.Array, shape ()
+        Scaling of the output.
+    r_lags : tuple of int
+        Lags of the reference among the regressors (static).
+    n_out : int
+        Number of past outputs among the regressors (static).
 
     See Also
     --------
@@ -83,10 +89,12 @@ class TrainingResult:
 
     Attributes
     ----------
-    model : the trained :class:`NNModel`.
-    error_history : (n_iter + 1,) training-error norm ``||E_j||_2`` (output units; scaled
-        units for ``scaling="standard"``), entry 0 after the least-squares initialization of
-        ``W`` (as in [R] Fig. 2).
+    model : NNModel
+        The trained network.
+    error_history : jax.Array, shape (n_iter + 1,)
+        Training-error norm ``||E_j||_2`` (output units; scaled units for
+        ``scaling="standard"``), entry 0 after the least-squares initialization of ``W`` (as
+        in [R] Fig. 2).
 
     See Also
     --------
@@ -247,19 +255,29 @@ def train_narx(
 
     Parameters
     ----------
-    out : (N + PAD,) output record (``y`` or ``u``) with ``PAD = 6`` samples of rest first.
-    r : (N + PAD,) reference, padded the same way.
-    key : ``jax.random`` key of the hidden-weight initialization.
-    r_lags : reference lags among the regressors: ``RY_LAGS`` for ``M_ry``, ``RU_LAGS`` for
-        ``M_ru`` (static).
-    n_out : number of past outputs among the regressors (paper: 2; at most ``PAD``).
-    n_hidden : number of hidden neurons ``H`` (paper: 6).
-    n_iter : number of ILC iterations.
-    Q : weight of the increment penalty ``Q I`` in [R (12)] (paper: 0.0005), also the ridge of
-        the initial ``W``.
-    mode : ``"series"`` or ``"parallel"`` (see above).
-    scaling : ``"none"`` (physical units, the paper's) or ``"standard"`` (regressors and
-        output scaled to zero mean and unit variance first; the neurons then start
+    out : array_like, shape (N + PAD,)
+        Output record (``y`` or ``u``) with ``PAD = 6`` samples of rest first.
+    r : array_like, shape (N + PAD,)
+        Reference, padded the same way.
+    key : jax.Array
+        ``jax.random`` key of the hidden-weight initialization.
+    r_lags : tuple of int, optional
+        Reference lags among the regressors: ``RY_LAGS = (2,)`` (the default) for ``M_ry``,
+        ``RU_LAGS = (0, 1)`` for ``M_ru`` (static).
+    n_out : int, optional
+        Number of past outputs among the regressors (paper: 2, the default; at most ``PAD``).
+    n_hidden : int, optional
+        Number of hidden neurons ``H`` (paper: 6). Default 6.
+    n_iter : int, optional
+        Number of ILC iterations. Default 4.
+    Q : float, optional
+        Weight of the increment penalty ``Q I`` in [R (12)] (paper: 0.0005, the default), also
+        the ridge of the initial ``W``.
+    mode : {"series", "parallel"}, optional
+        ``"series"`` (the default) or ``"parallel"`` (see above).
+    scaling : {"none", "standard"}, optional
+        ``"none"`` (the default; physical units, the paper's) or ``"standard"`` (regressors
+        and output scaled to zero mean and unit variance first; the neurons then start
         saturated-nonlinear and the sensitivities [R (8)] came out wrong, kept for comparison).
 
     Returns
