@@ -132,7 +132,8 @@ def test_no_import_cycles_lazy_imports_included():
     assert not cycles, cycles
 
 
-FILE_LINES_MAX = 450  # a file is one idea (issue "The second renovation")
+FILE_LINES_MAX = 450  # lines of code in a file, docstrings left out: a file is one idea
+FILE_TOTAL_MAX = 800  # lines in all: the docstrings (See also, References, figures) included
 FUNCTION_LINES_MAX = 120  # lines of a function's code, its docstring left out
 # Files and functions over the bounds that wait for their split (none left). The lists may only
 # shrink: one that meets the bound must leave them (so they always say what is left).
@@ -150,19 +151,34 @@ def _code_lines(node) -> int:
     return node.end_lineno - start + 1
 
 
+def _docstring_lines(tree) -> int:
+    """Lines of the module's, classes' and functions' docstrings (what the API pages show)."""
+    n = 0
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Module | ast.ClassDef | ast.FunctionDef | ast.AsyncFunctionDef):
+            first = node.body[0] if node.body else None
+            if (isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant)
+                    and isinstance(first.value.value, str)):  # fmt: skip
+                n += first.end_lineno - first.lineno + 1
+    return n
+
+
 def test_files_and_functions_are_short():
     long_files, long_functions = set(), set()
     for path in MODULES.values():
         where = str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(path)
         text = path.read_text()
-        if text.count("\n") > FILE_LINES_MAX:
+        tree = ast.parse(text)
+        total = text.count("\n")
+        if total - _docstring_lines(tree) > FILE_LINES_MAX or total > FILE_TOTAL_MAX:
             long_files.add(where)
-        for node in ast.walk(ast.parse(text)):
+        for node in ast.walk(tree):
             if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
                 if _code_lines(node) > FUNCTION_LINES_MAX:
                     long_functions.add(f"{where}:{node.name}")
     assert long_files <= LONG_FILES, (
-        f"over {FILE_LINES_MAX} lines: {sorted(long_files - LONG_FILES)}"
+        f"over {FILE_LINES_MAX} lines of code or {FILE_TOTAL_MAX} in all: "
+        f"{sorted(long_files - LONG_FILES)}"
     )
     assert long_functions <= LONG_FUNCTIONS, (
         f"over {FUNCTION_LINES_MAX} lines: {sorted(long_functions - LONG_FUNCTIONS)}"
@@ -175,14 +191,20 @@ def test_files_and_functions_are_short():
     )
 
 
-@pytest.mark.parametrize("rule", ["kernels", "private", "cycles", "long file", "long function"])
+@pytest.mark.parametrize(
+    "rule", ["kernels", "private", "cycles", "long file", "long documented file", "long function"]
+)
 def test_the_rules_catch_what_they_forbid(rule, tmp_path, monkeypatch):
     """Each rule fails on a planted violation (a rule that cannot fail checks nothing)."""
     planted = {
         "kernels": ("jaxhinf.kernels._planted", "from .. import _hinf\n"),
         "private": ("jaxhinf._planted", "from ._hinf import _AB13DD_WORKER\n"),
         "cycles": ("jaxhinf._planted", "def f():\n    from ._planted_b import g\n"),
-        "long file": ("jaxhinf._planted", "x = 1\n" * (FILE_LINES_MAX + 1)),
+        "long file": ("jaxhinf._planted", '"""Doc."""\n' + "x = 1\n" * (FILE_LINES_MAX + 1)),
+        "long documented file": (
+            "jaxhinf._planted",
+            'def f():\n    """' + "Doc.\n" * FILE_TOTAL_MAX + '    """\n',
+        ),
         "long function": (
             "jaxhinf._planted",
             'def f():\n    """Doc."""\n' + "    x = 1\n" * (FUNCTION_LINES_MAX + 1),
@@ -202,6 +224,7 @@ def test_the_rules_catch_what_they_forbid(rule, tmp_path, monkeypatch):
         "private": test_no_module_imports_another_modules_private_name,
         "cycles": test_no_import_cycles_lazy_imports_included,
         "long file": test_files_and_functions_are_short,
+        "long documented file": test_files_and_functions_are_short,
         "long function": test_files_and_functions_are_short,
     }[rule]
     with pytest.raises(AssertionError):
