@@ -90,8 +90,8 @@ def _option_entry(parser: argparse.ArgumentParser, action: argparse.Action) -> l
 def page(parser: argparse.ArgumentParser) -> str:
     """The reference as reST: one section per (sub)command."""
     lines: list[str] = []
-    for program, sub in walk(parser):
-        depth = program.count(" ")
+    for program, sub in [("jaxhinf", parser), *walk(parser)]:
+        depth = max(program.count(" "), 1)
         title = program  # plain text: headings carry no markup
         lines += [title, ("-" if depth == 1 else "~") * len(title), ""]
         lines += [".. code-block:: text", ""]
@@ -104,7 +104,8 @@ def page(parser: argparse.ArgumentParser) -> str:
                 continue
             if isinstance(action, argparse._SubParsersAction):
                 names = ", ".join(f"``{n}``" for n in action.choices)
-                lines += [f"Actions: {names} (each below).", ""]
+                kind = "Commands" if sub is parser else "Actions"
+                lines += [f"{kind}: {names} (each below).", ""]
                 continue
             lines += _option_entry(sub, action)
     return "\n".join(lines) + "\n"
