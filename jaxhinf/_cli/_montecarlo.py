@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._argtypes import positive_float, positive_int
+from ._argtypes import nonnegative_int, positive_float, positive_int
 
 
 def _host_port(text: str) -> str:
@@ -23,18 +23,6 @@ def _host_port(text: str) -> str:
             f"node017:12345), got {text!r}"
         ) from None
     return text.strip()
-
-
-def _process_id(text: str) -> int:
-    import argparse
-
-    try:
-        v = int(text)
-    except ValueError:
-        v = -1
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
-    return v
 
 
 def add_montecarlo(subparsers):
@@ -67,7 +55,7 @@ def add_montecarlo(subparsers):
                    help="address of process 0 and a free port (with the next two options)")
     g.add_argument("--num-processes", type=positive_int, metavar="K",
                    help="number of processes of the job")
-    g.add_argument("--process-id", type=_process_id, metavar="I",
+    g.add_argument("--process-id", type=nonnegative_int, metavar="I",
                    help="this process's id, 0..K-1 (process 0 hosts the coordinator)")
     g.add_argument(
         "--timeout", type=positive_float, metavar="SECONDS",
