@@ -5,7 +5,8 @@ built; their gallery pages show what the slow test group's run of the same scrip
 drew. ``.ci/slow`` sets ``JAXHINF_GALLERY_ARTIFACTS`` to the checkout's ``docs/_artifacts``;
 :func:`keep` then copies every figure, the printed output and a ``run.json`` (the command, date,
 machine and commit) of one example run into ``docs/_artifacts/<example>/``, replacing the last
-run's. Without the variable it does nothing. No jaxhinf code here.
+run's. Without the variable it does nothing. No jaxhinf code here (the CPU's name comes
+from the benchmark harness, which describes machines the same way).
 """
 
 from __future__ import annotations
@@ -16,22 +17,18 @@ import os
 import platform
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def machine() -> str:
-    """The CPU model and the number of cores the run had, in words."""
-    model = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{model}, {os.cpu_count()} cores, {platform.system()}"
+    """The CPU model and the number of cores the run had, in words (the benchmarks' words)."""
+    sys.path.insert(0, str(ROOT))
+    from bench._harness import cpu_model
+
+    return f"{cpu_model()}, {os.cpu_count()} cores, {platform.system()}"
 
 
 def _commit() -> str:
